@@ -1,0 +1,27 @@
+from setuptools import find_packages, setup
+
+package_name = 'tli_bringup'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/tli_bringup']),
+        ('share/tli_bringup', ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='TLI developers',
+    maintainer_email='dev@tli-robotics.org',
+    description='Runs the TLI graph (separate processes or composed), records the bag, demo and experiments.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'graph = tli_bringup.graph:main',
+            'recorder_node = tli_bringup.recorder_node:main',
+            'demo = tli_bringup.demo:main',
+            'experiment = tli_bringup.experiments.runner:main',
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""Runs the TLI graph (separate processes or composed), records the bag, demo and experiments."""

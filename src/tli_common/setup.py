@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+package_name = 'tli_common'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/tli_common']),
+        ('share/tli_common', ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='TLI developers',
+    maintainer_email='dev@tli-robotics.org',
+    description='Shared plain-Python helpers of TLI: QoS profiles, message <-> core conversion, rosbag2 recording.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+
+        ],
+    },
+)

@@ -1,0 +1,55 @@
+"""Small helpers for awaiting inside rclpy coroutine callbacks (no blocking spins)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import time
+from typing import Any
+
+from rclpy.client import Client
+from rclpy.node import Node
+from rclpy.task import Future
+
+
+async def sleep(node: Node, seconds: float) -> None:
+    """Yield to the executor for about `seconds` of wall time, without blocking it."""
+    future = Future()
+    timer = None
+
+    def _done() -> None:
+        timer.cancel()
+        if not future.done():
+            future.set_result(None)
+
+    # A wall-clock timer, so that waiting works also while simulated time stands still.
+    from rclpy.clock import Clock, ClockType
+    timer = node.create_timer(max(seconds, 1e-4), _done, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    try:
+        await future
+    finally:
+        node.destroy_timer(timer)
+
+
+async def wait_until(node: Node, predicate: Callable[[], bool], timeout: float,
+                     period: float = 0.005) -> bool:
+    """Poll predicate (between executor turns) until it holds or timeout [s] passes."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        await sleep(node, period)
+    return True
+
+
+async def call(node: Node, client: Client, request: Any, timeout: float) -> Any:
+    """Call a service from a coroutine; raises TimeoutError naming the service."""
+    if not client.service_is_ready():
+        ready = await wait_until(node, client.service_is_ready, timeout)
+        if not ready:
+            raise TimeoutError(f'service {client.srv_name} is not available')
+    future = client.call_async(request)
+    done = await wait_until(node, future.done, timeout)
+    if not done:
+        client.remove_pending_request(future)
+        raise TimeoutError(f'service {client.srv_name} did not answer within {timeout:.1f} s')
+    return future.result()

@@ -1,0 +1,1 @@
+"""Learning node: ConstructData and Learn with scikit-learn; recognition service."""

@@ -1,0 +1,12 @@
+# One item of a learning plan's evidence: where to get it, how much, and what it is for.
+
+string SOURCE_WORLD="world"     # new episodes requested from the world
+string SOURCE_MEMORY="memory"   # records recalled from the knowledge K_t
+
+uint8 PURPOSE_TRAIN=0           # learning material D_t
+uint8 PURPOSE_HOLDOUT=1         # held out for verification only
+
+string source           # one of SOURCE_* (other sources may be added by later strategies)
+uint32 count            # number of episodes / records wanted
+uint8 purpose           # one of PURPOSE_*
+string description      # why this evidence is wanted

@@ -1,0 +1,1 @@
+"""Perception node: turns camera, depth and scale data into named candidate features."""

@@ -1,0 +1,1 @@
+"""Thinking node: Evaluate, IdentifyNeed, PlanEvidence, Verify, UpdateObject; owns O_t."""
