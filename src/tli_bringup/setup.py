@@ -18,10 +18,10 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'graph = tli_bringup.graph:main',
+            'tli_graph = tli_bringup.graph:main',
             'recorder_node = tli_bringup.recorder_node:main',
-            'demo = tli_bringup.demo:main',
-            'experiment = tli_bringup.experiments.runner:main',
+            'tli_demo = tli_bringup.demo:main',
+            'tli_experiment = tli_bringup.experiments.runner:main',
         ],
     },
 )

@@ -1,0 +1,27 @@
+# TLI: the three commands of the README, plus helpers. Every target sets up what is missing first.
+SHELL := /bin/bash
+ENV := source scripts/env.sh &&
+EXPERIMENTS ?=
+ROUNDS ?= 30
+
+.PHONY: demo test experiments setup build clean lint
+
+demo: setup
+	$(ENV) tli_demo $(DEMO_ARGS)
+
+test: setup
+	$(ENV) python -m pytest tests $(PYTEST_ARGS)
+
+experiments: setup
+	$(ENV) tli_experiment $(EXPERIMENTS) --rounds $(ROUNDS)
+
+setup:
+	@bash scripts/setup_env.sh
+
+build: setup
+
+lint: setup
+	$(ENV) python -m ruff check src tests scripts
+
+clean:
+	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log

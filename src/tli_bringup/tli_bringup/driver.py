@@ -1,0 +1,131 @@
+"""The world-side driver used by the demo and the experiments (an evaluator, not the robot).
+
+It presents episodes through the world's services, sends the Adapt goal to thinking, asks for
+recognitions and compares them with the world's ground truth. It owns no learning state.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+import time
+
+from rclpy.action import ActionClient
+from rclpy.node import Node
+from tli_common import topics
+from tli_common.qos import EVENT_QOS, LATCHED_QOS
+from tli_msgs.action import Adapt
+from tli_msgs.msg import (Evidence, LearningObjects, LearningPlan, Observation, ThinkingState,
+                          VerificationResult)
+from tli_msgs.srv import EpisodeTruth, PlaceObject, Recall, Recognize
+
+
+class DriverError(RuntimeError):
+    """The graph did not answer in time or answered with a failure."""
+
+
+class WorldDriver(Node):
+    """Drives an episode protocol against a running TLI graph, with bounded waits."""
+
+    def __init__(self, spin_once: Callable[[float], None] | None = None, **kwargs) -> None:
+        super().__init__('tli_driver', **kwargs)
+        self._spin_once = spin_once
+        self.observations: dict[str, Observation] = {}
+        self.objects: list[LearningObjects] = []
+        self.state: ThinkingState | None = None
+        self.plans: list[LearningPlan] = []
+        self.evidence: list[Evidence] = []
+        self.verifications: list[VerificationResult] = []
+        self.create_subscription(Observation, topics.OBSERVATIONS, self._on_observation,
+                                 EVENT_QOS)
+        self.create_subscription(LearningObjects, topics.LEARNING_OBJECTS, self.objects.append,
+                                 LATCHED_QOS)
+        self.create_subscription(ThinkingState, topics.THINKING_STATE, self._on_state,
+                                 LATCHED_QOS)
+        self.create_subscription(LearningPlan, topics.PLANS, self.plans.append, EVENT_QOS)
+        self.create_subscription(Evidence, topics.EVIDENCE, self.evidence.append, EVENT_QOS)
+        self.create_subscription(VerificationResult, topics.VERIFICATIONS,
+                                 self.verifications.append, EVENT_QOS)
+        self._place = self.create_client(PlaceObject, topics.PLACE_OBJECT)
+        self._truth = self.create_client(EpisodeTruth, topics.EPISODE_TRUTH)
+        self._recognize = self.create_client(Recognize, topics.RECOGNIZE)
+        self._recall = self.create_client(Recall, topics.RECALL)
+        self._adapt = ActionClient(self, Adapt, topics.ADAPT)
+
+    # ------------------------------------------------------------------ spinning
+    def _on_observation(self, msg: Observation) -> None:
+        self.observations[msg.episode_id] = msg
+
+    def _on_state(self, msg: ThinkingState) -> None:
+        self.state = msg
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise DriverError(f'timed out after {timeout:.0f} s waiting for {what}')
+            self._spin_once(0.05)
+
+    def call(self, client, request, timeout: float = 60.0):
+        self.spin_until(client.service_is_ready, timeout, f'service {client.srv_name}')
+        future = client.call_async(request)
+        self.spin_until(future.done, timeout, f'an answer from {client.srv_name}')
+        response = future.result()
+        if hasattr(response, 'success') and not response.success:
+            raise DriverError(f'{client.srv_name}: {response.message}')
+        return response
+
+    def wait_for_graph(self, timeout: float = 60.0) -> None:
+        for client in (self._place, self._recognize, self._recall):
+            self.spin_until(client.service_is_ready, timeout, f'service {client.srv_name}')
+        self.spin_until(self._adapt.server_is_ready, timeout, 'the Adapt action server')
+        self.spin_until(lambda: bool(self.objects), timeout, 'the latched learning objects')
+
+    # ------------------------------------------------------------------ protocol steps
+    def present(self, count: int, labelled: bool,
+                progress: Callable[[int], None] | None = None) -> list[str]:
+        """Present `count` new episodes; returns their ids once perception observed them all."""
+        ids = []
+        for _ in range(count):
+            response = self.call(self._place, PlaceObject.Request(provide_label=labelled))
+            ids.append(response.episode_id)
+            if progress:
+                progress(1)
+        self.spin_until(lambda: all(i in self.observations for i in ids), 60.0,
+                        f'observations of {len(ids)} episodes')
+        return ids
+
+    def wait_in_memory(self, ids: Sequence[str], labelled: bool, timeout: float = 30.0) -> None:
+        def stored() -> bool:
+            response = self.call(self._recall, Recall.Request(
+                kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=list(ids),
+                labelled_only=labelled))
+            return len(response.observations) == len(ids)
+        self.spin_until(stored, timeout, f'{len(ids)} episodes in memory')
+
+    def adapt(self, max_cycles: int = 0, feedback: Callable[[Adapt.Feedback], None] | None = None,
+              timeout: float = 900.0) -> Adapt.Result:
+        self.spin_until(self._adapt.server_is_ready, 60.0, 'the Adapt action server')
+        goal_future = self._adapt.send_goal_async(
+            Adapt.Goal(max_cycles=max_cycles),
+            feedback_callback=(lambda fb: feedback(fb.feedback)) if feedback else None)
+        self.spin_until(goal_future.done, 60.0, 'the Adapt goal to be accepted')
+        handle = goal_future.result()
+        if not handle.accepted:
+            raise DriverError('thinking rejected the Adapt goal')
+        result_future = handle.get_result_async()
+        self.spin_until(result_future.done, timeout, 'the Adapt result')
+        result = result_future.result().result
+        if not result.success:
+            raise DriverError(f'adaptation failed: {result.message}')
+        # The final O_t is published before the result; make sure it arrived here too.
+        self.spin_until(lambda: self.objects and self.objects[-1].revision >= result.revision,
+                        30.0, f'learning objects revision {result.revision}')
+        return result
+
+    def recognize(self, ids: Sequence[str], model_id: str = '') -> list[str]:
+        request = Recognize.Request(observations=[self.observations[i] for i in ids],
+                                    model_id=model_id)
+        return list(self.call(self._recognize, request).labels)
+
+    def truth(self, ids: Sequence[str]) -> list[str]:
+        return [self.call(self._truth, EpisodeTruth.Request(episode_id=i)).category for i in ids]

@@ -1,0 +1,173 @@
+"""Experiment protocol: N rounds per method, one result file per round with a completion flag.
+
+An interrupted run resumes from the first incomplete round: a round counts as done only when
+its file exists and says `"complete": true` (files are written atomically, so a crash leaves
+either no file or a whole one). Aggregation writes a Markdown and CSV table, a JSON summary with
+one entry per method (the paper's metric names) and PNG plots under output/<experiment>/.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+import csv
+import json
+import math
+import os
+import pathlib
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Metric:
+    key: str            # key in the round files and the JSON summary (the paper's name)
+    column: str         # short table header, as in the paper
+    digits: int = 3
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    name: str
+    title: str
+    methods: tuple[str, ...]
+    metrics: tuple[Metric, ...]
+    paper: Mapping[str, Mapping[str, float]]   # method -> metric key -> the paper's figure
+    plots: tuple[tuple[str, str], ...]          # (metric key, png file stem)
+
+
+def round_path(out: pathlib.Path, method: str, index: int) -> pathlib.Path:
+    return out / 'rounds' / method / f'round_{index:02d}.json'
+
+
+def load_round(path: pathlib.Path) -> dict[str, Any] | None:
+    """A complete round's result, or None when missing, partial or unreadable."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return data if isinstance(data, dict) and data.get('complete') is True else None
+
+
+def write_round(path: pathlib.Path, result: Mapping[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix('.json.tmp')
+    tmp.write_text(json.dumps({**result, 'complete': True}, indent=2, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def run_rounds(spec: ExperimentSpec, out: pathlib.Path, rounds: int, methods: Sequence[str],
+               run_one: Callable[[str, int], Mapping[str, Any]],
+               progress: Callable[[str, int, bool], None] | None = None) -> dict[str, list]:
+    """Run every missing round; return all complete results per method (round order)."""
+    results: dict[str, list] = {}
+    for method in methods:
+        if method not in spec.methods:
+            raise ValueError(f'{spec.name} has no method {method!r}; it has {spec.methods}')
+        results[method] = []
+        for index in range(rounds):
+            path = round_path(out, method, index)
+            done = load_round(path)
+            if done is None:
+                done = {**run_one(method, index), 'round': index, 'method': method}
+                write_round(path, done)
+                done = load_round(path)
+                if progress:
+                    progress(method, index, False)
+            elif progress:
+                progress(method, index, True)
+            results[method].append(done)
+    return results
+
+
+def _stats(values: Sequence[float]) -> tuple[float, float]:
+    arr = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if arr.size == 0:
+        return float('nan'), float('nan')
+    return float(arr.mean()), float(arr.std(ddof=1)) if arr.size > 1 else 0.0
+
+
+def summarise(spec: ExperimentSpec, results: Mapping[str, list]) -> dict[str, Any]:
+    methods = {}
+    for method, rows in results.items():
+        entry = {'rounds': len(rows)}
+        for metric in spec.metrics:
+            mean, std = _stats([row.get(metric.key) for row in rows])
+            entry[metric.key] = mean
+            entry[f'{metric.key}_std'] = std
+        methods[method] = entry
+    return {'experiment': spec.name, 'title': spec.title, 'methods': methods,
+            'paper': {m: dict(v) for m, v in spec.paper.items()}}
+
+
+def write_outputs(spec: ExperimentSpec, out: pathlib.Path, summary: Mapping[str, Any],
+                  results: Mapping[str, list]) -> list[pathlib.Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    path = out / 'summary.json'
+    path.write_text(json.dumps(summary, indent=2, sort_keys=True))
+    written.append(path)
+
+    path = out / 'results.csv'
+    with path.open('w', newline='') as f:
+        writer = csv.writer(f)
+        writer.writerow(['method', 'rounds'] + [c for m in spec.metrics
+                                                for c in (m.key, f'{m.key}_std')])
+        for method, entry in summary['methods'].items():
+            writer.writerow([method, entry['rounds']] + [
+                f'{entry[c]:.6f}' for m in spec.metrics for c in (m.key, f'{m.key}_std')])
+    written.append(path)
+
+    path = out / 'rounds.csv'
+    with path.open('w', newline='') as f:
+        writer = csv.writer(f)
+        writer.writerow(['method', 'round', 'seed'] + [m.key for m in spec.metrics])
+        for method, rows in results.items():
+            for row in rows:
+                writer.writerow([method, row['round'], row.get('seed', '')]
+                                + [row.get(m.key) for m in spec.metrics])
+    written.append(path)
+
+    lines = [f'# {spec.title}', '',
+             f'Rounds per method: {max((e["rounds"] for e in summary["methods"].values()), default=0)}'
+             ' (mean, with the standard deviation over rounds in parentheses).', '',
+             '| Method | ' + ' | '.join(m.column for m in spec.metrics) + ' |',
+             '|---|' + '---|' * len(spec.metrics)]
+    for method, entry in summary['methods'].items():
+        cells = [f'{entry[m.key]:.{m.digits}f} ({entry[m.key + "_std"]:.{m.digits}f})'
+                 for m in spec.metrics]
+        lines.append(f'| {method} | ' + ' | '.join(cells) + ' |')
+    lines += ['', 'The paper\'s table, for comparison:', '',
+              '| Method | ' + ' | '.join(m.column for m in spec.metrics) + ' |',
+              '|---|' + '---|' * len(spec.metrics)]
+    for method, figures in spec.paper.items():
+        cells = [f'{figures[m.key]:.{m.digits}f}' if m.key in figures else '-'
+                 for m in spec.metrics]
+        lines.append(f'| {method} (paper) | ' + ' | '.join(cells) + ' |')
+    path = out / 'results.md'
+    path.write_text('\n'.join(lines) + '\n')
+    written.append(path)
+
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    names = list(summary['methods'])
+    for key, stem in spec.plots:
+        metric = next(m for m in spec.metrics if m.key == key)
+        fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
+        means = [summary['methods'][n][key] for n in names]
+        stds = [summary['methods'][n][key + '_std'] for n in names]
+        ax.bar(names, means, yerr=stds, capsize=4, color='#4C72B0', label='this run')
+        paper = [spec.paper.get(n, {}).get(key, float('nan')) for n in names]
+        ax.scatter(names, paper, marker='D', color='#DD8452', zorder=3, label='paper')
+        ax.set_ylabel(metric.column)
+        ax.set_title(f'{spec.title}: {metric.column}')
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = out / f'{stem}.png'
+        fig.savefig(path)
+        plt.close(fig)
+        written.append(path)
+    return written

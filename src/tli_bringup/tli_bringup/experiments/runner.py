@@ -1,0 +1,56 @@
+"""`tli_experiment`: run the paper's experiments (30 rounds per method, resumable)."""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import pathlib
+import sys
+
+from tqdm import tqdm
+
+from tli_bringup.experiments import feature_adaptation
+from tli_bringup.experiments.protocol import run_rounds, summarise, write_outputs
+
+EXPERIMENTS = {
+    'feature_adaptation': feature_adaptation,
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument('experiments', nargs='*', default=list(EXPERIMENTS),
+                        help=f'which experiments to run (default: all of {list(EXPERIMENTS)})')
+    parser.add_argument('--rounds', type=int, default=30)
+    parser.add_argument('--methods', default='', help='comma-separated subset of the methods')
+    parser.add_argument('--output', default='output', help='parent folder of the results')
+    parser.add_argument('--scenario', default='', help='another scenario file for the world')
+    parser.add_argument('--seed', type=int, default=1000, help='base seed (round i: seed+i)')
+    args = parser.parse_args(argv)
+    for name in args.experiments:
+        if name not in EXPERIMENTS:
+            parser.error(f'unknown experiment {name!r}; known: {list(EXPERIMENTS)}')
+        module = EXPERIMENTS[name]
+        spec = module.SPEC
+        methods = [m for m in args.methods.split(',') if m] or list(spec.methods)
+        scenario = args.scenario or module.DEFAULT_SCENARIO
+        out = pathlib.Path(args.output) / spec.name
+        run_one = functools.partial(module.run_round, scenario=scenario, base_seed=args.seed)
+        bar = tqdm(total=args.rounds * len(methods), desc=spec.name, unit='round')
+
+        def progress(method: str, index: int, resumed: bool) -> None:
+            bar.set_postfix_str(f'{method} {index + 1}/{args.rounds}'
+                                + (' (done earlier)' if resumed else ''))
+            bar.update(1)
+
+        results = run_rounds(spec, out, args.rounds, methods, run_one, progress)
+        bar.close()
+        summary = summarise(spec, results)
+        for path in write_outputs(spec, out, summary, results):
+            print(f'wrote {path}')
+        print((out / 'results.md').read_text())
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

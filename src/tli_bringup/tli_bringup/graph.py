@@ -1,0 +1,193 @@
+"""Start the TLI node graph: each node its own process (default) or composed in one executor.
+
+This is the launch layer (launch/launch_ros are not available as wheels): it reads a scenario
+only to configure the world and perception, exactly like a launch file reading a config. The
+nodes themselves never read it; thinking gets X_0 and the protocol sizes as parameters.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import yaml
+from ament_index_python.packages import get_package_prefix
+
+# (package, executable, node name) of every node of the graph, in start order.
+NODES = (
+    ('tli_memory', 'memory_node', 'memory_node'),
+    ('tli_learning', 'learning_node', 'learning_node'),
+    ('tli_thinking', 'thinking_node', 'thinking_node'),
+    ('tli_perception', 'perception_node', 'perception_node'),
+    ('tli_sim', 'sim_node', 'sim_node'),
+)
+RECORDER = ('tli_bringup', 'recorder_node', 'recorder_node')
+
+
+@dataclass(frozen=True)
+class GraphConfig:
+    """What a run of the graph needs: scenario, seed, thinking strategy, recording."""
+
+    scenario: str = 'feature_adaptation'
+    seed: int = 0
+    strategy: str = 'proposed'
+    bag: str = ''                # '' : no recorder
+    record_sensors: bool = False
+    use_sim_time: bool = True
+    thinking_overrides: Mapping[str, Any] | None = None
+
+
+def node_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
+    """Parameters of every node, derived from the scenario file and the run configuration."""
+    from tli_sim.scenario import load_scenario
+
+    scenario = load_scenario(config.scenario)
+    perception = scenario.perception
+    protocol = scenario.protocol
+    sim_time = {'use_sim_time': config.use_sim_time}
+    thinking = {
+        'strategy': config.strategy,
+        'initial_features': list(perception.initial_features),
+        'seed': int(config.seed),
+        'evidence_batch': int(protocol.evidence_batch),
+        'holdout_batch': int(protocol.holdout_batch),
+        **sim_time,
+    }
+    thinking.update(dict(config.thinking_overrides or {}))
+    params = {
+        'sim_node': {'scenario': str(scenario.path), 'seed': int(config.seed)},
+        'perception_node': {'features': list(perception.offered_features), **sim_time},
+        'memory_node': dict(sim_time),
+        'learning_node': {'seed': int(config.seed), **sim_time},
+        'thinking_node': thinking,
+    }
+    if config.bag:
+        params['recorder_node'] = {'output': config.bag, 'record_sensors': config.record_sensors}
+    return params
+
+
+def node_classes() -> dict[str, type]:
+    from tli_bringup.recorder_node import RecorderNode
+    from tli_learning.learning_node import LearningNode
+    from tli_memory.memory_node import MemoryNode
+    from tli_perception.perception_node import PerceptionNode
+    from tli_sim.sim_node import SimNode
+    from tli_thinking.thinking_node import ThinkingNode
+
+    return {'memory_node': MemoryNode, 'learning_node': LearningNode,
+            'thinking_node': ThinkingNode, 'perception_node': PerceptionNode,
+            'sim_node': SimNode, 'recorder_node': RecorderNode}
+
+
+def compose(context, executor, params: Mapping[str, Mapping[str, Any]]) -> list:
+    """Create every node of `params` in `context` and add it to `executor` (one process)."""
+    from rclpy.parameter import Parameter
+
+    classes = node_classes()
+    nodes = []
+    order = [n for _, _, n in (RECORDER,) + NODES if n in params]
+    for name in order:
+        overrides = [Parameter(k, value=v) for k, v in params[name].items()]
+        node = classes[name](context=context, parameter_overrides=overrides)
+        executor.add_node(node)
+        nodes.append(node)
+    return nodes
+
+
+def destroy(executor, nodes) -> None:
+    for node in reversed(nodes):
+        executor.remove_node(node)
+        node.destroy_node()
+
+
+def executable(package: str, name: str) -> pathlib.Path:
+    """The installed executable as `ros2 run` finds it: <prefix>/lib/<package>/<name>."""
+    path = pathlib.Path(get_package_prefix(package)) / 'lib' / package / name
+    if not path.exists():
+        raise FileNotFoundError(f'{path} does not exist; build the workspace (make build)')
+    return path
+
+
+def start_processes(params: Mapping[str, Mapping[str, Any]], log_dir: pathlib.Path,
+                    env: Mapping[str, str] | None = None) -> dict[str, subprocess.Popen]:
+    """Start each node as its own process with a ROS parameters file; logs go to log_dir."""
+    log_dir.mkdir(parents=True, exist_ok=True)
+    processes = {}
+    environment = dict(os.environ if env is None else env)
+    environment.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    for package, exe, name in (RECORDER,) + NODES:
+        if name not in params:
+            continue
+        param_file = log_dir / f'{name}.params.yaml'
+        param_file.write_text(yaml.safe_dump({name: {'ros__parameters': dict(params[name])}}))
+        log = open(log_dir / f'{name}.log', 'w')  # noqa: SIM115 (kept open for the process)
+        processes[name] = subprocess.Popen(
+            [str(executable(package, exe)), '--ros-args', '--params-file', str(param_file)],
+            stdout=log, stderr=subprocess.STDOUT, env=environment)
+    return processes
+
+
+def stop_processes(processes: Mapping[str, subprocess.Popen], timeout: float = 10.0) -> None:
+    for proc in processes.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout
+    for proc in processes.values():
+        try:
+            proc.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description='Run the TLI node graph until Ctrl-C.')
+    parser.add_argument('--scenario', default='feature_adaptation')
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--strategy', default='proposed')
+    parser.add_argument('--mode', choices=('processes', 'composed'), default='processes')
+    parser.add_argument('--bag', default='', help='record events to this new bag directory')
+    parser.add_argument('--record-sensors', action='store_true')
+    parser.add_argument('--autonomous', action='store_true',
+                        help='let thinking start cycles by itself as labelled evidence arrives')
+    args, ros_args = parser.parse_known_args(argv)
+    config = GraphConfig(scenario=args.scenario, seed=args.seed, strategy=args.strategy,
+                         bag=args.bag, record_sensors=args.record_sensors,
+                         thinking_overrides={'autonomous': args.autonomous})
+    params = node_parameters(config)
+    if args.mode == 'processes':
+        processes = start_processes(params, pathlib.Path('output') / 'logs' / 'graph')
+        print(f'started {", ".join(processes)}; logs in output/logs/graph; Ctrl-C stops')
+        try:
+            while all(p.poll() is None for p in processes.values()):
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            stop_processes(processes)
+        return
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    rclpy.init(args=ros_args)
+    executor = SingleThreadedExecutor()
+    nodes = compose(rclpy.get_default_context(), executor, params)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        destroy(executor, nodes)
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main(sys.argv[1:])

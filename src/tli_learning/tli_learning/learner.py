@@ -1,0 +1,391 @@
+"""ConstructData and Learn (ROS-free): data sets, scikit-learn models and a model store.
+
+Feature names and labels are opaque strings here: the caller decides which features a model uses
+and the labels come from the data.
+"""
+
+from __future__ import annotations
+
+from collections import Counter, OrderedDict
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+import hashlib
+import json
+import math
+from typing import Any
+
+import numpy as np
+from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.calibration import CalibratedClassifierCV
+from sklearn.dummy import DummyClassifier
+from sklearn.ensemble import ExtraTreesClassifier, RandomForestClassifier
+from sklearn.linear_model import LogisticRegression
+from sklearn.metrics import confusion_matrix
+from sklearn.model_selection import cross_val_predict, StratifiedKFold
+from sklearn.neighbors import KNeighborsClassifier
+from sklearn.pipeline import Pipeline
+from sklearn.preprocessing import StandardScaler
+from sklearn.svm import SVC
+
+from tli_common.features import FeatureSet
+
+DEFAULT_MODEL_TYPE = 'random_forest'
+
+
+def _random_forest(seed: int) -> RandomForestClassifier:
+    return RandomForestClassifier(n_estimators=100, random_state=seed)
+
+
+def _extra_trees(seed: int) -> ExtraTreesClassifier:
+    return ExtraTreesClassifier(n_estimators=100, random_state=seed)
+
+
+def _logistic(seed: int) -> LogisticRegression:
+    return LogisticRegression(max_iter=1000, random_state=seed)
+
+
+def _knn(seed: int) -> KNeighborsClassifier:
+    del seed  # deterministic by construction
+    return KNeighborsClassifier(n_neighbors=5)
+
+
+class CalibratedSVC(ClassifierMixin, BaseEstimator):
+    """An SVC with probabilities from sigmoid calibration on internal stratified folds.
+
+    SVC(probability=True) is deprecated; this wraps CalibratedClassifierCV(SVC(), ensemble=False)
+    and picks the number of calibration folds from the data it is fitted on, so that small
+    training sets (and small cross-validation folds) still work. A class with a single sample
+    leaves no held-out data: the calibration then uses the training data itself.
+    """
+
+    def __init__(self, C: float = 1.0, kernel: str = 'rbf', gamma: str | float = 'scale',
+                 calibration_folds: int = 5) -> None:
+        self.C = C
+        self.kernel = kernel
+        self.gamma = gamma
+        self.calibration_folds = calibration_folds
+
+    def fit(self, X: np.ndarray, y: np.ndarray) -> CalibratedSVC:
+        y = np.asarray(y)
+        smallest = min(Counter(y.tolist()).values())
+        if smallest >= 2:
+            cv: Any = min(self.calibration_folds, smallest)
+        else:
+            cv = [(np.arange(len(y)), np.arange(len(y)))]
+        svc = SVC(C=self.C, kernel=self.kernel, gamma=self.gamma)
+        self.calibrated_ = CalibratedClassifierCV(svc, cv=cv, ensemble=False).fit(X, y)
+        self.classes_ = self.calibrated_.classes_
+        return self
+
+    def predict_proba(self, X: np.ndarray) -> np.ndarray:
+        return self.calibrated_.predict_proba(X)
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        return self.classes_[np.argmax(self.predict_proba(X), axis=1)]
+
+
+def _svm(seed: int) -> CalibratedSVC:
+    del seed  # deterministic: SVC and the unshuffled calibration folds use no randomness
+    return CalibratedSVC()
+
+
+# Model type name -> factory of the unfitted estimator for a seed.
+MODEL_FACTORIES = {
+    'random_forest': _random_forest,
+    'extra_trees': _extra_trees,
+    'logistic': _logistic,
+    'knn': _knn,
+    'svm': _svm,
+}
+MODEL_TYPES = tuple(MODEL_FACTORIES)
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """Learning material D_t: one row per valid sample, and why every other sample was dropped."""
+
+    X: np.ndarray
+    y: np.ndarray
+    episode_ids: list[str]
+    features: tuple[str, ...] = ()
+    sizes: dict[str, int] = field(default_factory=dict)
+    rejected: dict[str, str] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.episode_ids)
+
+    def class_counts(self) -> dict[str, int]:
+        return dict(sorted(Counter(self.y.tolist()).items()))
+
+
+@dataclass(frozen=True)
+class CVResult:
+    """Stratified cross-validated accuracy and the pooled confusion matrix (true x predicted)."""
+
+    accuracy: float
+    folds: int
+    classes: list[str]
+    confusion: np.ndarray
+    message: str = ''
+
+
+def _check_feature_names(feature_names: Sequence[str]) -> tuple[str, ...]:
+    names = tuple(feature_names)
+    if not names:
+        raise ValueError('no input features given; name at least one feature')
+    if any(not n for n in names):
+        raise ValueError(f'feature names must not be empty: {list(names)}')
+    duplicates = sorted(n for n, c in Counter(names).items() if c > 1)
+    if duplicates:
+        raise ValueError(f'feature(s) {duplicates} named more than once')
+    return names
+
+
+def _expected_sizes(feature_sets: Sequence[FeatureSet],
+                    names: Sequence[str]) -> dict[str, int]:
+    """The most common component count of each name (ties: the first seen)."""
+    sizes: dict[str, int] = {}
+    for name in names:
+        counts = Counter(int(np.asarray(fs.features[name]).size)
+                         for fs in feature_sets if name in fs.features)
+        if counts:
+            sizes[name] = counts.most_common(1)[0][0]
+    return sizes
+
+
+def _sample_problem(fs: FeatureSet, names: Sequence[str], sizes: Mapping[str, int],
+                    require_label: bool) -> str:
+    """Why a sample cannot be used ('' when it can)."""
+    missing = [n for n in names if n not in fs.features]
+    if missing:
+        return f'missing feature(s) {missing}'
+    for name in names:
+        values = np.asarray(fs.features[name], dtype=float).ravel()
+        if name in sizes and values.size != sizes[name]:
+            return f'feature {name!r} has {values.size} component(s), expected {sizes[name]}'
+        if not np.all(np.isfinite(values)):
+            return f'feature {name!r} has non-finite values {values.tolist()}'
+    if require_label and not fs.label:
+        return 'no label'
+    return ''
+
+
+def construct_data(feature_sets: Sequence[FeatureSet], feature_names: Sequence[str],
+                   require_label: bool = True,
+                   sizes: Mapping[str, int] | None = None) -> Dataset:
+    """Build (X, y) from feature sets, concatenating the named features in the given order.
+
+    A sample is dropped, with its reason in ``rejected``, when a named feature is missing, has
+    non-finite values or an unexpected component count (``sizes``, or else the most common count
+    among the samples), when it has no label (if ``require_label``), or when its episode already
+    appeared earlier in ``feature_sets``. Raises ValueError for an empty or repeated feature name.
+    """
+    names = _check_feature_names(feature_names)
+    expected = dict(sizes) if sizes is not None else _expected_sizes(feature_sets, names)
+    rows: list[np.ndarray] = []
+    labels: list[str] = []
+    episode_ids: list[str] = []
+    rejected: dict[str, str] = {}
+    seen: set[str] = set()
+    for fs in feature_sets:
+        if fs.episode_id in seen:
+            rejected.setdefault(fs.episode_id, 'episode appears more than once; first one used')
+            continue
+        seen.add(fs.episode_id)
+        problem = _sample_problem(fs, names, expected, require_label)
+        if problem:
+            rejected[fs.episode_id] = problem
+            continue
+        rows.append(fs.vector(names))
+        labels.append(fs.label)
+        episode_ids.append(fs.episode_id)
+    width = sum(expected.get(n, 0) for n in names)
+    X = np.vstack(rows) if rows else np.zeros((0, width))
+    return Dataset(X=X, y=np.asarray(labels, dtype=str), episode_ids=episode_ids, features=names,
+                   sizes={n: expected[n] for n in names if n in expected}, rejected=rejected)
+
+
+def make_estimator(model_type: str = DEFAULT_MODEL_TYPE, seed: int = 0, **hyper: Any) -> Pipeline:
+    """An unfitted Pipeline(StandardScaler, estimator) of the named type.
+
+    ``hyper`` are estimator parameters. A parameter the chosen estimator does not have but another
+    model type does (e.g. ``n_estimators`` for 'knn') is ignored, so callers may pass one shared
+    set; a parameter no model type has raises ValueError, as does an unknown model type.
+    """
+    if model_type not in MODEL_FACTORIES:
+        raise ValueError(f'unknown model type {model_type!r}; known types: {list(MODEL_TYPES)}')
+    estimator = MODEL_FACTORIES[model_type](int(seed))
+    own = estimator.get_params()
+    known_anywhere = set().union(*(f(0).get_params() for f in MODEL_FACTORIES.values()))
+    unknown = sorted(set(hyper) - known_anywhere)
+    if unknown:
+        raise ValueError(f'unknown hyperparameter(s) {unknown} for the model types '
+                         f'{list(MODEL_TYPES)}')
+    estimator.set_params(**{k: v for k, v in hyper.items() if k in own})
+    return Pipeline([('scale', StandardScaler()), ('model', estimator)])
+
+
+def _fit_to_size(estimator: Pipeline, n_samples: int) -> Pipeline:
+    """Shrink a neighbourhood size that exceeds the available training samples."""
+    params = estimator.get_params()
+    if 'model__n_neighbors' in params and params['model__n_neighbors'] > n_samples:
+        estimator.set_params(model__n_neighbors=max(1, n_samples))
+    return estimator
+
+
+def _one_class_estimator() -> Pipeline:
+    return Pipeline([('scale', StandardScaler()), ('model', DummyClassifier(strategy='prior'))])
+
+
+def cross_validate(dataset: Dataset, folds: int, seed: int = 0,
+                   model_type: str = DEFAULT_MODEL_TYPE, **hyper: Any) -> CVResult:
+    """Stratified k-fold accuracy and confusion matrix (rows: true, columns: predicted).
+
+    ``folds`` is reduced to the smallest class count. With fewer than two classes or fewer than
+    two samples in some class the accuracy is NaN (the result says why).
+    """
+    counts = dataset.class_counts()
+    classes = list(counts)
+    empty = np.zeros((len(classes), len(classes)), dtype=int)
+    if len(classes) < 2:
+        return CVResult(math.nan, 0, classes, empty, 'cross-validation needs two classes')
+    smallest = min(counts.values())
+    if smallest < 2 or folds < 2:
+        return CVResult(math.nan, 0, classes, empty,
+                        f'cross-validation needs >= 2 folds and >= 2 samples per class; '
+                        f'class counts {counts}')
+    k = min(int(folds), smallest)
+    splitter = StratifiedKFold(n_splits=k, shuffle=True, random_state=int(seed))
+    smallest_train = min(len(train) for train, _ in splitter.split(dataset.X, dataset.y))
+    estimator = _fit_to_size(make_estimator(model_type, seed, **hyper), smallest_train)
+    proba = cross_val_predict(estimator, dataset.X, dataset.y, cv=splitter,
+                              method='predict_proba')
+    predicted = np.asarray(classes)[np.argmax(proba, axis=1)]
+    accuracy = float(np.mean(predicted == dataset.y))
+    matrix = confusion_matrix(dataset.y, predicted, labels=classes)
+    return CVResult(accuracy, k, classes, matrix, f'{k}-fold stratified cross-validation')
+
+
+def model_id_for(prefix: str, model_type: str, features: Sequence[str],
+                 episode_ids: Sequence[str], seed: int, hyper: Mapping[str, Any]) -> str:
+    """A deterministic id: the prefix and a short hash of everything that determines the model."""
+    key = json.dumps({'type': model_type, 'features': list(features),
+                      'episodes': list(episode_ids), 'seed': int(seed),
+                      'hyper': {k: hyper[k] for k in sorted(hyper)}},
+                     sort_keys=True, default=str)
+    return f'{prefix or "model"}-{hashlib.sha1(key.encode()).hexdigest()[:10]}'
+
+
+class TrainedModel:
+    """A recognition model M_t: named input features -> labels, with its training figures."""
+
+    def __init__(self, model_id: str, model_type: str = DEFAULT_MODEL_TYPE,
+                 features: Sequence[str] = (), seed: int = 0, **hyper: Any) -> None:
+        self.model_id = model_id
+        self.model_type = model_type
+        self.features = tuple(features)
+        self.seed = seed
+        self.hyper = dict(hyper)
+
+    def fit(self, dataset: Dataset, cv_folds: int = 0) -> TrainedModel:
+        """Fit on the data set (whose features must be this model's); cross-validate if asked."""
+        if tuple(dataset.features) != self.features:
+            raise ValueError(f'data set features {list(dataset.features)} differ from the '
+                             f'model features {list(self.features)}')
+        if len(dataset) == 0:
+            raise ValueError('cannot fit on an empty data set')
+        classes = sorted(set(dataset.y.tolist()))
+        if len(classes) == 1:
+            # One class: the chosen estimator may refuse to fit; the answer is that class anyway.
+            estimator = _one_class_estimator()
+        else:
+            estimator = _fit_to_size(make_estimator(self.model_type, self.seed, **self.hyper),
+                                     len(dataset))
+        estimator.fit(dataset.X, dataset.y)
+        self.estimator_ = estimator
+        self.classes_ = [str(c) for c in estimator.classes_]
+        self.feature_sizes_ = dict(dataset.sizes)
+        self.training_samples_ = len(dataset)
+        self.training_episode_ids_ = list(dataset.episode_ids)
+        self.cv_ = (cross_validate(dataset, cv_folds, self.seed, self.model_type, **self.hyper)
+                    if cv_folds >= 2 else None)
+        self.cv_accuracy_ = self.cv_.accuracy if self.cv_ is not None else math.nan
+        return self
+
+    def predict_matrix(self, X: np.ndarray) -> tuple[list[str], np.ndarray]:
+        """Labels and predicted-class probabilities for rows laid out as the training data."""
+        X = np.asarray(X, dtype=float)
+        if X.shape[0] == 0:
+            return [], np.zeros(0)
+        proba = self.estimator_.predict_proba(X)
+        best = np.argmax(proba, axis=1)
+        return [self.classes_[i] for i in best], proba[np.arange(len(best)), best].astype(float)
+
+    def predict(self, feature_sets: Sequence[FeatureSet]) -> tuple[list[str], np.ndarray]:
+        """Labels and confidences; ValueError naming the episode and feature of a bad sample."""
+        data = construct_data(feature_sets, self.features, require_label=False,
+                              sizes=self.feature_sizes_)
+        if data.rejected:
+            episode, reason = next(iter(data.rejected.items()))
+            raise ValueError(f'model {self.model_id!r} cannot recognise episode {episode!r}: '
+                             f'{reason} (it needs {list(self.features)})')
+        return self.predict_matrix(data.X)
+
+
+def train_model(dataset: Dataset, model_type: str = DEFAULT_MODEL_TYPE, seed: int = 0,
+                prefix: str = '', cv_folds: int = 0, model_id: str = '',
+                **hyper: Any) -> TrainedModel:
+    """Fit a TrainedModel, named ``model_id`` or else deterministically from its inputs."""
+    make_estimator(model_type, seed, **hyper)  # fail early on a bad type or hyperparameter
+    model_id = model_id or model_id_for(prefix, model_type, dataset.features,
+                                        dataset.episode_ids, seed, hyper)
+    return TrainedModel(model_id, model_type, dataset.features, seed, **hyper).fit(
+        dataset, cv_folds=cv_folds)
+
+
+class ModelStore:
+    """Trained models by id, least recently used evicted first (never the active one)."""
+
+    def __init__(self, max_models: int = 20) -> None:
+        if max_models < 1:
+            raise ValueError(f'max_models must be >= 1, got {max_models}')
+        self.max_models = max_models
+        self._models: OrderedDict[str, TrainedModel] = OrderedDict()
+        self.active_id = ''
+
+    def __contains__(self, model_id: str) -> bool:
+        return model_id in self._models
+
+    def __len__(self) -> int:
+        return len(self._models)
+
+    def ids(self) -> list[str]:
+        return list(self._models)
+
+    def add(self, model: TrainedModel) -> list[str]:
+        """Store (or replace) a model; returns the ids evicted to stay within max_models."""
+        self._models[model.model_id] = model
+        self._models.move_to_end(model.model_id)
+        evicted = []
+        for model_id in list(self._models):
+            if len(self._models) <= self.max_models:
+                break
+            if model_id not in (self.active_id, model.model_id):
+                del self._models[model_id]
+                evicted.append(model_id)
+        return evicted
+
+    def get(self, model_id: str = '') -> TrainedModel:
+        """The named model, or the active one for ''; KeyError with a message if there is none."""
+        model_id = model_id or self.active_id
+        if not model_id:
+            raise KeyError('there is no active model yet; learn one or name a model_id')
+        if model_id not in self._models:
+            raise KeyError(f'unknown model id {model_id!r}; stored: {self.ids()}')
+        self._models.move_to_end(model_id)
+        return self._models[model_id]
+
+    def set_active(self, model_id: str) -> None:
+        if model_id not in self._models:
+            raise KeyError(f'unknown model id {model_id!r}; stored: {self.ids()}')
+        self.active_id = model_id

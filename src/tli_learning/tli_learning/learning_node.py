@@ -1,0 +1,291 @@
+"""Learning node: the Learn service (ConstructData + Learn on recalled evidence), the Recognize
+service, and activation of the model O_t names."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+import math
+import time
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+from tli_msgs.msg import CandidateUpdate, LearningObjects, ModelInfo
+from tli_msgs.srv import Learn, Recall, Recognize
+
+from tli_common import ros_async, topics
+from tli_common.conversions import observation_from_msg
+from tli_common.features import FeatureSet
+from tli_common.node_main import run_node
+from tli_common.qos import EVENT_QOS, LATCHED_QOS
+from tli_learning.learner import (construct_data, DEFAULT_MODEL_TYPE, make_estimator, MODEL_TYPES,
+                                  ModelStore, train_model, TrainedModel)
+
+# Pause between Recall attempts while memory catches up with the topics [s].
+_RECALL_RETRY_PERIOD = 0.02
+
+
+def feature_sets_from_recall(response: Recall.Response) -> tuple[list[FeatureSet], dict[str, str]]:
+    """Convert recalled observations with their labels; unconvertible ones come back as rejected.
+
+    Non-finite values are let through so that ConstructData reports them per sample.
+    """
+    sets: list[FeatureSet] = []
+    rejected: dict[str, str] = {}
+    for msg, label in zip(response.observations, response.labels, strict=True):
+        try:
+            sets.append(observation_from_msg(msg, label, allow_nonfinite=True))
+        except ValueError as err:
+            rejected[msg.episode_id] = str(err)
+    return sets, rejected
+
+
+def model_info(model: TrainedModel) -> ModelInfo:
+    return ModelInfo(model_id=model.model_id, model_type=model.model_type,
+                     input_features=list(model.features), classes=list(model.classes_),
+                     validation_score=float(model.cv_accuracy_),
+                     training_samples=model.training_samples_)
+
+
+def _key_error_text(err: KeyError) -> str:
+    return str(err.args[0]) if err.args else str(err)
+
+
+class LearningNode(Node):
+    """Trains candidate models on evidence recalled from memory and recognises observations."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('learning_node', **kwargs)
+        self.declare_parameter('default_model_type', DEFAULT_MODEL_TYPE, ParameterDescriptor(
+            description=f'Model type used when a Learn request names none; one of '
+                        f'{list(MODEL_TYPES)}'))
+        self.declare_parameter('n_estimators', 100, ParameterDescriptor(
+            description='Number of trees of the tree-ensemble model types',
+            integer_range=[IntegerRange(from_value=1, to_value=10_000, step=1)]))
+        self.declare_parameter('max_models', 20, ParameterDescriptor(
+            description='How many trained models are kept (least recently used evicted first)',
+            integer_range=[IntegerRange(from_value=1, to_value=10_000, step=1)],
+            read_only=True))
+        self.declare_parameter('recall_timeout', 2.0, ParameterDescriptor(
+            description='How long to wait for memory to answer and to hold every requested '
+                        'episode [s]',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=600.0, step=0.0)]))
+        self.declare_parameter('seed', 0, ParameterDescriptor(
+            description='Seed for models retrained without a request (e.g. after a restart)',
+            integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
+        default_type = self.get_parameter('default_model_type').value
+        make_estimator(default_type)  # a bad default is a configuration error: fail at startup
+        self.models = ModelStore(max_models=self.get_parameter('max_models').value)
+        self._objects: LearningObjects | None = None
+
+        # Learning awaits memory: its callbacks get their own group so that the Recall client
+        # and the waiting timers (default group) keep running while a Learn request is pending.
+        self._learn_group = MutuallyExclusiveCallbackGroup()
+        self._recall = self.create_client(Recall, topics.RECALL)
+        self._candidates = self.create_publisher(CandidateUpdate, topics.CANDIDATES, EVENT_QOS)
+        self.create_subscription(LearningObjects, topics.LEARNING_OBJECTS, self._on_objects,
+                                 LATCHED_QOS, callback_group=self._learn_group)
+        self.create_service(Learn, topics.LEARN, self._on_learn, callback_group=self._learn_group)
+        self.create_service(Recognize, topics.RECOGNIZE, self._on_recognize)
+        self.get_logger().info(f'learning ready (default model type {default_type!r})')
+
+    # --- parameters ------------------------------------------------------------------------------
+
+    def _hyper(self) -> dict[str, Any]:
+        return {'n_estimators': int(self.get_parameter('n_estimators').value)}
+
+    def _recall_timeout(self) -> float:
+        return float(self.get_parameter('recall_timeout').value)
+
+    # --- memory ----------------------------------------------------------------------------------
+
+    async def _recall_observations(self, episode_ids: Sequence[str], labelled: Sequence[str] = (),
+                                   labelled_only: bool = False) -> Recall.Response:
+        """Recall observations, retrying until memory holds them all (and labels for `labelled`)
+        or recall_timeout passes; raises TimeoutError / RuntimeError when memory fails."""
+        request = Recall.Request(kind=Recall.Request.KIND_OBSERVATIONS,
+                                 episode_ids=list(episode_ids), labelled_only=labelled_only)
+        timeout = self._recall_timeout()
+        deadline = time.monotonic() + timeout
+        wanted_labels = set(labelled)
+        while True:
+            remaining = max(deadline - time.monotonic(), 0.1)
+            response = await ros_async.call(self, self._recall, request, remaining)
+            if response is None or not response.success:
+                message = response.message if response is not None else 'no response'
+                raise RuntimeError(f'memory refused the recall: {message}')
+            labelled_now = {m.episode_id for m, label
+                            in zip(response.observations, response.labels, strict=True) if label}
+            unlabelled = wanted_labels - labelled_now
+            if (not response.missing_episode_ids and not unlabelled) \
+                    or time.monotonic() >= deadline:
+                return response
+            await ros_async.sleep(self, _RECALL_RETRY_PERIOD)
+
+    # --- Learn -----------------------------------------------------------------------------------
+
+    async def _on_learn(self, request: Learn.Request, response: Learn.Response) -> Learn.Response:
+        response.cv_accuracy = math.nan
+        started = time.monotonic()
+        try:
+            await self._learn(request, response)
+        except (ValueError, KeyError, RuntimeError, TimeoutError) as err:
+            text = _key_error_text(err) if isinstance(err, KeyError) else str(err)
+            response.success = False
+            response.message = f'learn failed: {text}'
+        except Exception as err:  # noqa: BLE001 - a bad request must not stop the node
+            self.get_logger().error(f'learn failed unexpectedly: {err!r}')
+            response.success = False
+            response.message = f'learn failed unexpectedly: {err!r}'
+        elapsed = time.monotonic() - started
+        if response.success:
+            self.get_logger().info(f'{response.message} ({elapsed:.3f} s)')
+        else:
+            self.get_logger().warning(f'{response.message} (candidate {request.candidate_id!r})')
+        return response
+
+    async def _learn(self, request: Learn.Request, response: Learn.Response) -> None:
+        model_type = request.model_type or self.get_parameter('default_model_type').value
+        make_estimator(model_type, request.seed, **self._hyper())  # reject a bad type early
+        if not request.features:
+            raise ValueError('no input features given; name at least one feature')
+        train_ids = list(dict.fromkeys(request.train_episode_ids))
+        if not train_ids:
+            raise ValueError('no training episodes given')
+        check_ids = list(dict.fromkeys(request.check_episode_ids))
+        recalled = await self._recall_observations(
+            list(dict.fromkeys(train_ids + check_ids)), labelled=train_ids)
+        sets, unconvertible = feature_sets_from_recall(recalled)
+        by_id = {fs.episode_id: fs for fs in sets}
+        missing = set(recalled.missing_episode_ids)
+
+        train = construct_data([by_id[e] for e in train_ids if e in by_id], request.features)
+        rejected = dict(train.rejected)
+        rejected.update({e: unconvertible.get(e, 'not held by memory')
+                         for e in train_ids if e not in by_id})
+        response.rejected_samples = len(rejected)
+        if len(train) < 2:
+            raise ValueError(f'only {len(train)} usable labelled training sample(s) of '
+                             f'{len(train_ids)} requested; need >= 2 (dropped: '
+                             f'{_summarise(rejected)})')
+
+        model = train_model(train, model_type, int(request.seed), prefix=request.candidate_id,
+                            cv_folds=int(request.cv_folds), **self._hyper())
+        if model.cv_ is not None:
+            response.cv_accuracy = float(model.cv_.accuracy)
+            response.classes = list(model.cv_.classes)
+            response.confusion = [int(v) for v in model.cv_.confusion.ravel()]
+
+        check = construct_data([by_id[e] for e in check_ids if e in by_id], model.features,
+                               require_label=False, sizes=model.feature_sizes_)
+        labels, _ = model.predict_matrix(check.X)
+        response.check_episode_ids = list(check.episode_ids)
+        response.check_predictions = labels
+
+        response.candidate = self._candidate(request, model)
+        evicted = self.models.add(model)
+        if request.publish_candidate:
+            self._candidates.publish(response.candidate)
+        response.success = True
+        parts = [f'learned {model.model_id} ({model.model_type}, {len(model.features)} '
+                 f'feature(s), {model.training_samples_} sample(s), classes {model.classes_}, '
+                 f'cv accuracy {model.cv_accuracy_:.3f})',
+                 f'{len(rejected)} training sample(s) dropped'
+                 + (f' ({_summarise(rejected)})' if rejected else ''),
+                 f'{len(check.episode_ids)} of {len(check_ids)} check episode(s) predicted']
+        if check.rejected or missing & set(check_ids):
+            dropped = dict(check.rejected)
+            dropped.update({e: 'not held by memory' for e in check_ids if e not in by_id})
+            parts[-1] += f' (dropped: {_summarise(dropped)})'
+        if evicted:
+            parts.append(f'evicted {evicted}')
+        response.message = '; '.join(parts)
+
+    def _candidate(self, request: Learn.Request, model: TrainedModel) -> CandidateUpdate:
+        candidate = CandidateUpdate(candidate_id=request.candidate_id, plan_id=request.plan_id,
+                                    operation=request.operation,
+                                    features=list(request.changed_features),
+                                    model=model_info(model),
+                                    evidence_ids=list(request.evidence_ids))
+        candidate.header.stamp = self.get_clock().now().to_msg()
+        if request.operation == CandidateUpdate.OP_ADD_OUTPUTS:
+            known = set(self._objects.outputs) if self._objects is not None else set()
+            candidate.outputs = [c for c in model.classes_ if c not in known]
+        return candidate
+
+    # --- Recognize -------------------------------------------------------------------------------
+
+    def _on_recognize(self, request: Recognize.Request,
+                      response: Recognize.Response) -> Recognize.Response:
+        try:
+            model = self.models.get(request.model_id)
+            sets = [observation_from_msg(msg) for msg in request.observations]
+            labels, confidences = model.predict(sets)
+        except KeyError as err:
+            return self._refuse(response, _key_error_text(err))
+        except ValueError as err:
+            return self._refuse(response, str(err))
+        response.success = True
+        response.model_id = model.model_id
+        response.labels = labels
+        response.confidences = [float(c) for c in confidences]
+        response.message = f'{len(labels)} observation(s) recognised by {model.model_id}'
+        return response
+
+    def _refuse(self, response: Recognize.Response, message: str) -> Recognize.Response:
+        self.get_logger().warning(f'recognize refused: {message}')
+        response.success = False
+        response.message = message
+        return response
+
+    # --- O_t -------------------------------------------------------------------------------------
+
+    async def _on_objects(self, msg: LearningObjects) -> None:
+        self._objects = msg
+        model_id = msg.model.model_id
+        if not model_id or model_id == self.models.active_id:
+            return
+        if model_id in self.models:
+            self.models.set_active(model_id)
+            self.get_logger().info(f'O_t revision {msg.revision}: active model {model_id}')
+            return
+        try:
+            model = await self._retrain(msg.model)
+        except (ValueError, KeyError, RuntimeError, TimeoutError) as err:
+            text = _key_error_text(err) if isinstance(err, KeyError) else str(err)
+            self.get_logger().error(f'O_t revision {msg.revision} names model {model_id} which is '
+                                    f'not stored, and retraining it failed: {text}')
+            return
+        self.models.add(model)
+        self.models.set_active(model_id)
+        self.get_logger().warning(
+            f'O_t revision {msg.revision} names model {model_id} which was not stored: retrained '
+            f'it ({model.model_type}, features {list(model.features)}) from '
+            f'{model.training_samples_} labelled observation(s) in memory')
+
+    async def _retrain(self, info: ModelInfo) -> TrainedModel:
+        """Rebuild a model O_t names from every labelled observation memory holds."""
+        model_type = info.model_type or self.get_parameter('default_model_type').value
+        recalled = await self._recall_observations([], labelled_only=True)
+        sets, _ = feature_sets_from_recall(recalled)
+        data = construct_data(sets, info.input_features)
+        if len(data) < 1:
+            raise ValueError(f'memory holds no usable labelled observation with '
+                             f'{list(info.input_features)}')
+        return train_model(data, model_type, int(self.get_parameter('seed').value),
+                           model_id=info.model_id, **self._hyper())
+
+
+def _summarise(rejected: dict[str, str], limit: int = 3) -> str:
+    items = [f'{e}: {r}' for e, r in list(rejected.items())[:limit]]
+    more = len(rejected) - limit
+    return '; '.join(items) + (f'; and {more} more' if more > 0 else '')
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(LearningNode, args=args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,404 @@
+"""Core (ROS-free) feature extraction: finds the object on its support plane and describes it."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+import math
+
+from matplotlib.colors import rgb_to_hsv
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import ConvexHull, QhullError
+from sklearn.linear_model import LinearRegression, RANSACRegressor
+
+STANDARD_GRAVITY = 9.80665  # [m/s^2]
+
+# Every feature this module can compute, in the order they are returned.
+FEATURE_NAMES = ('shape', 'size', 'colour', 'texture', 'position', 'weight')
+# Features that need the images (the others come from other sensors).
+IMAGE_FEATURES = frozenset(FEATURE_NAMES) - {'weight'}
+
+COMPONENTS: dict[str, tuple[str, ...]] = {
+    'shape': ('elongation', 'solidity', 'rectangularity', 'height_ratio'),
+    'size': ('length', 'width', 'height'),
+    'colour': ('s_cos_h', 's_sin_h', 'saturation', 'value'),
+    'texture': ('grey_cv', 'gradient', 'high_freq_ratio'),
+    'position': ('x', 'y', 'z'),
+    'weight': ('mass',),
+}
+UNITS: dict[str, str] = {
+    'shape': '1', 'size': 'm', 'colour': '1', 'texture': '1', 'position': 'm', 'weight': 'kg',
+}
+
+MIN_PLANE_POINTS = 50         # valid depth pixels needed to fit a support plane
+PLANE_SAMPLES = 3000          # points given to RANSAC (a deterministic, evenly spread subset)
+RANSAC_TRIALS = 100
+RANSAC_SEED = 0
+MAX_STACKED_SUPPORTS = 2      # e.g. a scale on a table: descend at most this many supports
+PARALLEL_TOLERANCE_DEG = 10.0  # a stacked support must be this parallel to the one below it
+EDGE_MARGIN_PX = 2            # erosion before colour and texture, away from mixed edge pixels
+MIN_INNER_PIXELS = 10         # below this the eroded mask is too small; use the whole mask
+MIN_MEAN_GREY = 0.02          # floor of the brightness used to normalise texture (dark objects)
+
+
+class PerceptionError(ValueError):
+    """The sensor data cannot be turned into features; the message says why."""
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics [px] shared by the colour image and the depth registered to it."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    def __post_init__(self) -> None:
+        values = (self.fx, self.fy, self.cx, self.cy)
+        if not all(math.isfinite(float(v)) for v in values):
+            raise PerceptionError(f'camera intrinsics must be finite, got fx={self.fx}, '
+                                  f'fy={self.fy}, cx={self.cx}, cy={self.cy}')
+        if self.fx <= 0.0 or self.fy <= 0.0:
+            raise PerceptionError(f'focal lengths must be positive, got fx={self.fx}, '
+                                  f'fy={self.fy} (is the camera info K matrix filled in?)')
+
+    @classmethod
+    def from_k(cls, k: Sequence[float]) -> Intrinsics:
+        """Build from a row-major 3x3 camera matrix K (skew is ignored)."""
+        k = [float(v) for v in k]
+        if len(k) != 9:
+            raise PerceptionError(f'camera matrix K must have 9 entries, got {len(k)}')
+        return cls(fx=k[0], fy=k[4], cx=k[2], cy=k[5])
+
+
+@dataclass(frozen=True)
+class ExtractedFeature:
+    """One named feature: a 1-D float vector with a label per component and a unit."""
+
+    values: np.ndarray
+    components: tuple[str, ...]
+    unit: str
+
+
+@dataclass(frozen=True)
+class Plane:
+    """A support plane; height(p) = normal . p + offset, positive on the camera's side [m]."""
+
+    normal: np.ndarray
+    offset: float
+
+    def height(self, points: np.ndarray) -> np.ndarray:
+        return points @ self.normal + self.offset
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """The object found in one RGB-D frame."""
+
+    mask: np.ndarray      # (H, W) bool, the object's pixels
+    points: np.ndarray    # (N, 3) the object's points in the camera frame [m]
+    heights: np.ndarray   # (N,) their heights above the support plane [m]
+    plane: Plane          # the plane the object rests on
+
+
+def check_feature_names(names: Iterable[str] | None) -> tuple[str, ...]:
+    """Return the requested feature names in canonical order; None means all of them.
+
+    Raises ValueError listing the known names when a name is unknown.
+    """
+    if names is None:
+        return FEATURE_NAMES
+    wanted = set(names)
+    unknown = sorted(wanted - set(FEATURE_NAMES))
+    if unknown:
+        raise ValueError(f'unknown feature(s) {unknown}; known features are {list(FEATURE_NAMES)}')
+    return tuple(n for n in FEATURE_NAMES if n in wanted)
+
+
+def back_project(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """Camera-frame points (H, W, 3) [m] of a depth image (z along the optical axis) [m]."""
+    h, w = depth.shape
+    u = (np.arange(w, dtype=float) - intrinsics.cx) / intrinsics.fx
+    v = (np.arange(h, dtype=float) - intrinsics.cy) / intrinsics.fy
+    return np.stack([u[None, :] * depth, v[:, None] * depth, depth], axis=-1)
+
+
+def extract_features(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
+                     force_n: float | None = None, offered: Iterable[str] | None = None, *,
+                     plane_threshold: float = 0.01,
+                     min_object_pixels: int = 50) -> dict[str, ExtractedFeature]:
+    """Compute the offered features of the one object lying on the support plane.
+
+    rgb is (H, W, 3), uint8 or float in [0, 1]; depth is (H, W) [m] registered to it, with NaN,
+    inf or values <= 0 for missing pixels; force_n is the scale's load [N] ('weight' is only
+    returned when it is given). Raises PerceptionError when the data hold no usable object and
+    ValueError for an unknown feature name.
+    """
+    names = check_feature_names(offered)
+    out: dict[str, ExtractedFeature] = {}
+    if IMAGE_FEATURES.intersection(names):
+        colour = _check_rgb(rgb)
+        seg = segment_object(colour, depth, intrinsics, plane_threshold=plane_threshold,
+                             min_object_pixels=min_object_pixels)
+        size = _size(seg, intrinsics)
+        computed = {
+            'shape': lambda: _shape(seg.mask, size),
+            'size': lambda: size,
+            'colour': lambda: _colour(colour, seg.mask),
+            'texture': lambda: _texture(colour, seg.mask),
+            'position': lambda: seg.points.mean(axis=0),
+        }
+        for name in names:
+            if name in computed:
+                out[name] = _feature(name, computed[name]())
+    if 'weight' in names and force_n is not None:
+        if not math.isfinite(float(force_n)):
+            raise PerceptionError(f'scale force must be finite, got {force_n}')
+        out['weight'] = _feature('weight', [float(force_n) / STANDARD_GRAVITY])
+    return {n: out[n] for n in names if n in out}
+
+
+def segment_object(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics, *,
+                   plane_threshold: float = 0.01,
+                   min_object_pixels: int = 50) -> Segmentation:
+    """Find the support plane and the largest connected region higher than plane_threshold [m].
+
+    Raises PerceptionError when the images disagree in size, the depth has too few valid pixels,
+    no plane is found, or no region of at least min_object_pixels lies above the plane.
+    """
+    if plane_threshold <= 0.0:
+        raise ValueError(f'plane_threshold must be positive, got {plane_threshold}')
+    depth = _check_depth(depth, np.shape(rgb))
+    valid = np.isfinite(depth)
+    n_valid = int(valid.sum())
+    if n_valid == 0:
+        raise PerceptionError('depth image has no valid pixels (all NaN, inf or <= 0)')
+    if n_valid < MIN_PLANE_POINTS:
+        raise PerceptionError(f'depth image has only {n_valid} valid pixels, '
+                              f'{MIN_PLANE_POINTS} are needed to find the support plane')
+    cloud = back_project(depth, intrinsics)
+    # Plane fit: RANSAC over all valid pixels rather than least squares on the border pixels.
+    # The border assumption breaks when the object reaches the image edge or the view shows
+    # the table around the scale; RANSAC only needs the support to be the dominant plane, and
+    # the stacked-support step below handles a scale that is smaller than the visible table.
+    plane = _fit_plane(cloud[valid], plane_threshold / 2.0)
+    if plane is None:
+        raise PerceptionError('no support plane found in the depth image')
+    heights = _height_image(cloud, valid, plane)
+    mask = _largest_component(heights > plane_threshold)
+    for _ in range(MAX_STACKED_SUPPORTS):
+        stacked = _stacked_support(cloud, valid, mask, plane, plane_threshold, min_object_pixels)
+        if stacked is None:
+            break
+        plane, heights = stacked
+        mask = _largest_component(mask & (heights > plane_threshold))
+    n_object = int(mask.sum())
+    if n_object < max(min_object_pixels, 1):
+        raise PerceptionError(f'no object found: the largest region higher than '
+                              f'{plane_threshold * 1000:.1f} mm above the support plane has '
+                              f'{n_object} pixels, min_object_pixels is {min_object_pixels}')
+    return Segmentation(mask=mask, points=cloud[mask], heights=heights[mask], plane=plane)
+
+
+def _feature(name: str, values: Sequence[float] | np.ndarray) -> ExtractedFeature:
+    return ExtractedFeature(values=np.asarray(values, dtype=float).ravel(),
+                            components=COMPONENTS[name], unit=UNITS[name])
+
+
+def _check_rgb(rgb: np.ndarray) -> np.ndarray:
+    """Return the colour image as float in [0, 1]."""
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise PerceptionError(f'colour image must have shape (H, W, 3), got {rgb.shape}')
+    if rgb.dtype == np.uint8:
+        return rgb.astype(float) / 255.0
+    if not np.issubdtype(rgb.dtype, np.floating):
+        raise PerceptionError(f'colour image must be uint8 or float in [0, 1], got {rgb.dtype}')
+    return np.clip(np.nan_to_num(rgb.astype(float)), 0.0, 1.0)
+
+
+def _check_depth(depth: np.ndarray, rgb_shape: tuple[int, ...]) -> np.ndarray:
+    """Return the depth as float [m] with NaN for every missing pixel."""
+    depth = np.asarray(depth)
+    if depth.ndim != 2:
+        raise PerceptionError(f'depth image must have shape (H, W), got {depth.shape}')
+    if depth.shape != tuple(rgb_shape[:2]):
+        raise PerceptionError(f'colour image is {rgb_shape[1]}x{rgb_shape[0]} but depth is '
+                              f'{depth.shape[1]}x{depth.shape[0]}; depth must be registered '
+                              f'to the colour image')
+    out = depth.astype(float)
+    with np.errstate(invalid='ignore'):
+        out[~np.isfinite(out) | (out <= 0.0)] = np.nan
+    return out
+
+
+def _fit_plane(points: np.ndarray, residual: float) -> Plane | None:
+    """Fit z = a x + b y + c robustly (z is well conditioned for a roughly downward view)."""
+    if len(points) < MIN_PLANE_POINTS:
+        return None
+    if len(points) > PLANE_SAMPLES:
+        points = points[np.linspace(0, len(points) - 1, PLANE_SAMPLES).astype(int)]
+    ransac = RANSACRegressor(LinearRegression(), min_samples=3, residual_threshold=residual,
+                             max_trials=RANSAC_TRIALS, random_state=RANSAC_SEED)
+    try:
+        ransac.fit(points[:, :2], points[:, 2])
+    except ValueError:  # no consensus set
+        return None
+    return _least_squares_plane(points[ransac.inlier_mask_])
+
+
+def _least_squares_plane(points: np.ndarray) -> Plane | None:
+    """Least-squares z = a x + b y + c through points (n >= 3); None if it is behind the camera."""
+    design = np.column_stack([points[:, 0], points[:, 1], np.ones(len(points))])
+    (a, b, c), *_ = np.linalg.lstsq(design, points[:, 2], rcond=None)
+    if c <= 0.0:
+        return None
+    norm = math.sqrt(a * a + b * b + 1.0)
+    return Plane(normal=np.array([a, b, -1.0]) / norm, offset=float(c) / norm)
+
+
+def _height_image(cloud: np.ndarray, valid: np.ndarray, plane: Plane) -> np.ndarray:
+    heights = np.full(valid.shape, np.nan)
+    heights[valid] = plane.height(cloud[valid])
+    return heights
+
+
+def _largest_component(mask: np.ndarray) -> np.ndarray:
+    labels, count = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
+    if count == 0:
+        return np.zeros_like(mask, dtype=bool)
+    sizes = np.bincount(labels.ravel())[1:]
+    return labels == (int(np.argmax(sizes)) + 1)
+
+
+def _stacked_support(cloud: np.ndarray, valid: np.ndarray, mask: np.ndarray, plane: Plane,
+                     threshold: float, min_pixels: int) -> tuple[Plane, np.ndarray] | None:
+    """A support resting on the current one (a scale on a table), if the region is one.
+
+    The region counts as a support with an object on it when most of it lies in one layer of
+    the threshold's thickness parallel to the current support (the histogram mode of its
+    heights: cheaper and more specific than another RANSAC), and a region of at least min_pixels,
+    but under half of the region, rises above the plane fitted to that layer. A flat-topped
+    object fails the second test: nothing rises above its top.
+    """
+    n_region = int(mask.sum())
+    if n_region < 2 * max(min_pixels, 1):
+        return None
+    region = cloud[mask]
+    region_heights = plane.height(region)
+    order = np.argsort(region_heights)
+    ordered = region_heights[order]
+    in_window = np.searchsorted(ordered, ordered + threshold, side='right') - np.arange(n_region)
+    start = int(np.argmax(in_window))
+    if in_window[start] < 0.5 * n_region:
+        return None
+    upper = _least_squares_plane(region[order[start:start + in_window[start]]])
+    if upper is None or abs(float(upper.normal @ plane.normal)) < math.cos(
+            math.radians(PARALLEL_TOLERANCE_DEG)):
+        return None
+    heights = _height_image(cloud, valid, upper)
+    above = int(_largest_component(mask & (heights > threshold)).sum())
+    if above < max(min_pixels, 1) or above > 0.5 * n_region:
+        return None
+    return upper, heights
+
+
+def _in_plane_basis(normal: np.ndarray) -> np.ndarray:
+    """Two orthonormal vectors (as columns) spanning the plane with the given unit normal."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(normal, helper)
+    e1 /= np.linalg.norm(e1)
+    return np.column_stack([e1, np.cross(normal, e1)])
+
+
+def _size(seg: Segmentation, intrinsics: Intrinsics) -> np.ndarray:
+    """[length, width, height] [m]: in-plane PCA extents of the footprint, top height."""
+    footprint = seg.points - np.outer(seg.heights, seg.plane.normal)
+    coords = (footprint - footprint.mean(axis=0)) @ _in_plane_basis(seg.plane.normal)
+    if len(coords) > 1:
+        _, axes = np.linalg.eigh(np.cov(coords.T))
+        coords = coords @ axes[:, ::-1]  # major axis first
+    extents = np.ptp(coords, axis=0)
+    # Point extents run between pixel centres; add one pixel's footprint at the object's depth.
+    pitch = float(np.median(seg.points[:, 2])) * 2.0 / (intrinsics.fx + intrinsics.fy)
+    length, width = extents + pitch
+    return np.array([length, width, float(np.max(seg.heights))])
+
+
+def _shape(mask: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """[elongation, solidity, rectangularity, height_ratio], all scale invariant.
+
+    Solidity and rectangularity use the image silhouette, which for a roughly downward view is
+    the footprint up to scale; the hull is built from pixel corners so a filled rectangle gives 1.
+    """
+    length, width, height = size
+    elongation = width / length if length > 0.0 else 1.0
+    area = float(mask.sum())
+    boundary = mask & ~ndimage.binary_erosion(mask)
+    rows, cols = np.nonzero(boundary)
+    offsets = np.array([[-0.5, -0.5], [-0.5, 0.5], [0.5, -0.5], [0.5, 0.5]])
+    corners = (np.column_stack([cols, rows])[:, None, :] + offsets[None, :, :]).reshape(-1, 2)
+    try:
+        hull = ConvexHull(corners)
+    except QhullError:
+        return np.array([elongation, 1.0, 1.0, height / length if length > 0.0 else 0.0])
+    vertices = corners[hull.vertices]
+    solidity = min(area / hull.volume, 1.0)  # a 2-D hull's volume is its area
+    rectangularity = min(area / _min_area_rectangle(vertices), 1.0)
+    return np.array([elongation, solidity, rectangularity, height / length])
+
+
+def _min_area_rectangle(vertices: np.ndarray) -> float:
+    """Area of the smallest rectangle enclosing a convex polygon (one side lies on an edge)."""
+    edges = np.roll(vertices, -1, axis=0) - vertices
+    angles = np.unique(np.mod(np.arctan2(edges[:, 1], edges[:, 0]), np.pi / 2.0))
+    cos, sin = np.cos(angles), np.sin(angles)
+    rotation = np.stack([np.stack([cos, sin], -1), np.stack([-sin, cos], -1)], -1)  # (A, 2, 2)
+    rotated = np.einsum('nd,ade->ane', vertices, rotation)
+    areas = np.ptp(rotated[..., 0], axis=1) * np.ptp(rotated[..., 1], axis=1)
+    return float(areas.min())
+
+
+def _inner(mask: np.ndarray) -> np.ndarray:
+    inner = ndimage.binary_erosion(mask, iterations=EDGE_MARGIN_PX)
+    return inner if inner.sum() >= MIN_INNER_PIXELS else mask
+
+
+def _colour(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """[s*cos(h), s*sin(h), s, v] averaged over the object's inner pixels.
+
+    HSV separates chromaticity (hue, saturation: unchanged when the light gets brighter or
+    dimmer) from brightness (value). The hue is averaged as a circle, weighted by saturation,
+    by averaging the chroma vectors s*(cos h, sin h): grey pixels, whose hue is noise, weigh
+    nothing and red does not split at 0/360 degrees. The value is kept because it is the only
+    thing that tells white from grey and black; it is the one lighting-dependent component.
+    """
+    hsv = rgb_to_hsv(rgb[_inner(mask)])
+    angle = 2.0 * np.pi * hsv[:, 0]
+    s, v = hsv[:, 1], hsv[:, 2]
+    return np.array([np.mean(s * np.cos(angle)), np.mean(s * np.sin(angle)), s.mean(), v.mean()])
+
+
+def _texture(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """[grey_cv, gradient, high_freq_ratio] inside the eroded mask, independent of brightness.
+
+    grey_cv is the grey standard deviation over its mean, gradient the mean Sobel magnitude per
+    pixel over the mean grey, high_freq_ratio the share of the grey variance left after removing
+    a 3x3 local mean (fine texture near 1, broad patterns near 0, 0 for a plain surface).
+    """
+    rows, cols = np.nonzero(mask)
+    pad = EDGE_MARGIN_PX + 2
+    r0, r1 = max(rows.min() - pad, 0), rows.max() + pad + 1
+    c0, c1 = max(cols.min() - pad, 0), cols.max() + pad + 1
+    grey = rgb[r0:r1, c0:c1].mean(axis=2)  # only the object's neighbourhood, for speed
+    inner = _inner(mask[r0:r1, c0:c1])
+    values = grey[inner]
+    scale = max(float(values.mean()), MIN_MEAN_GREY)
+    # Sobel's kernel weighs a unit step by 8 (1-2-1 smoothing times a two-pixel difference).
+    gradient = np.hypot(ndimage.sobel(grey, axis=0), ndimage.sobel(grey, axis=1)) / 8.0
+    high = grey - ndimage.uniform_filter(grey, size=3)
+    variance = float(values.var())
+    ratio = float(np.mean(high[inner] ** 2)) / variance if variance > 1e-12 else 0.0
+    return np.array([values.std() / scale, gradient[inner].mean() / scale, ratio])

@@ -1,0 +1,224 @@
+"""perception_node: turns colour, depth, camera info and scale data into Observation messages."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import WrenchStamped
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image
+from tli_common import qos, topics
+from tli_common.conversions import observation_to_msg, stamp_to_ns
+from tli_common.features import FeatureSet, validate_features
+from tli_common.node_main import run_node
+from tli_msgs.msg import Episode, Observation
+
+from tli_perception.features import (
+    check_feature_names, extract_features, FEATURE_NAMES, Intrinsics, PerceptionError)
+from tli_perception.sync import StampSynchronizer, SyncedSet
+
+COLOR = 'color'
+DEPTH = 'depth'
+INFO = 'camera_info'
+WEIGHT = 'weight'
+EPISODE = 'episode'
+
+RGB_ENCODINGS = {'rgb8': [0, 1, 2], 'bgr8': [2, 1, 0]}  # channel order that gives RGB
+DEPTH_ENCODINGS = {'32FC1': (np.float32, 1.0), '16UC1': (np.uint16, 0.001)}  # dtype, to metres
+
+
+# Message -> core conversion (the only place here that knows the message layouts).
+
+def _image_array(msg: Image, dtype: type, channels: int) -> np.ndarray:
+    """View an Image's buffer as (H, W[, C]) of dtype, honouring step and endianness."""
+    item = np.dtype(dtype).newbyteorder('>' if msg.is_bigendian else '<')
+    row_bytes = msg.width * channels * item.itemsize
+    if msg.width == 0 or msg.height == 0:
+        raise PerceptionError(f'{msg.encoding} image is empty ({msg.width}x{msg.height})')
+    if msg.step < row_bytes or msg.step % item.itemsize:
+        raise PerceptionError(f'{msg.encoding} image step {msg.step} does not fit width '
+                              f'{msg.width} ({row_bytes} bytes per row needed)')
+    if len(msg.data) < msg.step * msg.height:
+        raise PerceptionError(f'{msg.encoding} image has {len(msg.data)} bytes, '
+                              f'{msg.step * msg.height} expected for {msg.height} rows')
+    flat = np.frombuffer(msg.data, dtype=item, count=msg.step * msg.height // item.itemsize)
+    rows = flat.reshape(msg.height, msg.step // item.itemsize)[:, :msg.width * channels]
+    return rows.reshape(msg.height, msg.width, channels) if channels > 1 else rows
+
+
+def rgb_from_msg(msg: Image) -> np.ndarray:
+    """(H, W, 3) uint8 RGB from an rgb8 or bgr8 Image."""
+    order = RGB_ENCODINGS.get(msg.encoding)
+    if order is None:
+        raise PerceptionError(f'colour image encoding {msg.encoding!r} is not supported; '
+                              f'use one of {sorted(RGB_ENCODINGS)}')
+    return _image_array(msg, np.uint8, 3)[:, :, order]
+
+
+def depth_from_msg(msg: Image) -> np.ndarray:
+    """(H, W) depth [m] from a 32FC1 [m] or 16UC1 [mm] Image; missing pixels become NaN."""
+    spec = DEPTH_ENCODINGS.get(msg.encoding)
+    if spec is None:
+        raise PerceptionError(f'depth image encoding {msg.encoding!r} is not supported; '
+                              f'use one of {sorted(DEPTH_ENCODINGS)}')
+    dtype, to_metres = spec
+    depth = _image_array(msg, dtype, 1).astype(float) * to_metres
+    depth[depth <= 0.0] = np.nan  # 0 marks a missing pixel in both encodings
+    return depth
+
+
+def intrinsics_from_msg(msg: CameraInfo, width: int, height: int) -> Intrinsics:
+    """Pinhole intrinsics from CameraInfo.k, checked against the image size."""
+    if (msg.width, msg.height) != (0, 0) and (msg.width, msg.height) != (width, height):
+        raise PerceptionError(f'camera info is for {msg.width}x{msg.height} images but the '
+                              f'images are {width}x{height}')
+    return Intrinsics.from_k(msg.k)
+
+
+def force_from_msg(msg: WrenchStamped) -> float:
+    """Load on the scale [N]."""
+    return float(msg.wrench.force.z)
+
+
+class PerceptionNode(Node):
+    """Publishes one Observation of candidate features per synchronized set of sensor data."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('perception_node', **kwargs)
+        features = self._declare('features', list(FEATURE_NAMES),
+                                 f'candidate features to compute, any of {list(FEATURE_NAMES)}')
+        use_scale = self._declare('use_scale', True, 'read the scale for the weight feature')
+        self._require_episode = self._declare(
+            'require_episode', True,
+            'take the episode id from the Episode with the same stamp (false: stamp-<ns>)')
+        self._min_object_pixels = self._declare(
+            'min_object_pixels', 50, 'smallest object region accepted [px]',
+            integer_range=[IntegerRange(from_value=1, to_value=10_000_000, step=1)])
+        self._plane_threshold = self._declare(
+            'plane_threshold', 0.01, 'height above the support plane that is object [m]',
+            floating_point_range=[FloatingPointRange(from_value=0.001, to_value=0.5)])
+        max_pending = self._declare(
+            'max_pending', 32, 'stamps buffered while waiting for all streams',
+            integer_range=[IntegerRange(from_value=1, to_value=10_000, step=1)])
+        grace = self._declare(
+            'optional_grace', 10,
+            'messages to wait for the scale or episode of a set before going on without it',
+            integer_range=[IntegerRange(from_value=0, to_value=10_000, step=1)])
+        timeout = self._declare(
+            'optional_timeout', 1.0,
+            'also stop waiting for them after this time, when no messages come [s]; 0: never',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)])
+
+        if not features:
+            raise ValueError('parameter features must name at least one feature')
+        self._features = check_feature_names(features)
+        self._use_scale = bool(use_scale) and 'weight' in self._features
+        optional = ([WEIGHT] if self._use_scale else []) + (
+            [EPISODE] if self._require_episode else [])
+        self._sync = StampSynchronizer(required=(COLOR, DEPTH, INFO), optional=optional,
+                                       max_pending=max_pending, grace_messages=grace)
+        self._waiting_at_last_tick: set[int] = set()
+
+        self._pub = self.create_publisher(Observation, topics.OBSERVATIONS, qos.EVENT_QOS)
+        self.create_subscription(Image, topics.COLOR_IMAGE, self._on_color, qos.SENSOR_QOS)
+        self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, qos.SENSOR_QOS)
+        self.create_subscription(CameraInfo, topics.CAMERA_INFO, self._on_info, qos.SENSOR_QOS)
+        if self._use_scale:
+            self.create_subscription(WrenchStamped, topics.SCALE_WRENCH, self._on_wrench,
+                                     qos.SENSOR_QOS)
+        if self._require_episode:
+            self.create_subscription(Episode, topics.EPISODES, self._on_episode, qos.EVENT_QOS)
+        if timeout > 0.0:
+            # Steady clock: a paused simulation clock must not stall the safety net.
+            self.create_timer(timeout, self._on_timeout,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f'computing {list(self._features)}; waiting for {optional}')
+
+    def _declare(self, name: str, default: Any, description: str, **ranges: Any) -> Any:
+        descriptor = ParameterDescriptor(description=description, read_only=True, **ranges)
+        return self.declare_parameter(name, default, descriptor).value
+
+    def _on_color(self, msg: Image) -> None:
+        self._feed(COLOR, msg.header.stamp, msg)
+
+    def _on_depth(self, msg: Image) -> None:
+        self._feed(DEPTH, msg.header.stamp, msg)
+
+    def _on_info(self, msg: CameraInfo) -> None:
+        self._feed(INFO, msg.header.stamp, msg)
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        self._feed(WEIGHT, msg.header.stamp, msg)
+
+    def _on_episode(self, msg: Episode) -> None:
+        self._feed(EPISODE, msg.header.stamp, msg)
+
+    def _on_timeout(self) -> None:
+        # Sets still waiting since the previous tick have waited at least one period.
+        stale = self._waiting_at_last_tick.intersection(self._sync.waiting())
+        for synced in self._sync.release(stale):
+            self._process(synced)
+        self._waiting_at_last_tick = set(self._sync.waiting())
+
+    def _feed(self, stream: str, stamp: Time, msg: Any) -> None:
+        dropped = self._sync.dropped
+        for synced in self._sync.add(stream, stamp_to_ns(stamp), msg):
+            self._process(synced)
+        if self._sync.dropped > dropped:
+            self.get_logger().warning(
+                f'buffer full: dropped an incomplete set ({self._sync.dropped} so far)')
+
+    def _process(self, synced: SyncedSet) -> None:
+        start = time.perf_counter()
+        try:
+            msg = self._observe(synced)
+        except ValueError as error:  # PerceptionError included
+            self.get_logger().warning(f'stamp {synced.stamp_ns}: set rejected: {error}')
+            return
+        self._pub.publish(msg)
+        self.get_logger().debug(
+            f'stamp {synced.stamp_ns}: episode {msg.episode_id!r}, {len(msg.features)} '
+            f'features in {1000.0 * (time.perf_counter() - start):.1f} ms')
+
+    def _observe(self, synced: SyncedSet) -> Observation:
+        """Convert a synchronized set to an Observation; raises ValueError for bad input."""
+        color = synced.messages[COLOR]
+        episode_id = self._episode_id(synced)
+        rgb = rgb_from_msg(color)
+        depth = depth_from_msg(synced.messages[DEPTH])
+        intrinsics = intrinsics_from_msg(synced.messages[INFO], rgb.shape[1], rgb.shape[0])
+        force = None
+        if WEIGHT in synced.messages:
+            force = force_from_msg(synced.messages[WEIGHT])
+        elif self._use_scale:
+            self.get_logger().warning(
+                f'stamp {synced.stamp_ns}: no scale reading with this stamp; weight left out')
+        extracted = extract_features(rgb, depth, intrinsics, force_n=force,
+                                     offered=self._features,
+                                     plane_threshold=self._plane_threshold,
+                                     min_object_pixels=self._min_object_pixels)
+        values = validate_features(episode_id, [(n, f.values) for n, f in extracted.items()])
+        feature_set = FeatureSet(episode_id=episode_id, stamp_ns=synced.stamp_ns, features=values)
+        return observation_to_msg(
+            feature_set, frame_id=color.header.frame_id,
+            components={n: list(f.components) for n, f in extracted.items()},
+            units={n: f.unit for n, f in extracted.items()})
+
+    def _episode_id(self, synced: SyncedSet) -> str:
+        if not self._require_episode:
+            return f'stamp-{synced.stamp_ns}'
+        episode = synced.messages.get(EPISODE)
+        if episode is None:
+            raise PerceptionError('no Episode message with this stamp (require_episode is true)')
+        if not episode.episode_id:
+            raise PerceptionError('the Episode message with this stamp has an empty episode_id')
+        return episode.episode_id
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(PerceptionNode, args=args)

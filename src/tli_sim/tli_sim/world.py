@@ -1,0 +1,439 @@
+"""The simulated world (pybullet, no ROS): table, scale, arm, top-down camera and one object."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+import math
+import shutil
+import tempfile
+import time
+from typing import Any
+
+import numpy as np
+from PIL import Image
+import pybullet as p
+import pybullet_data
+
+from tli_sim.scenario import ObjectSpec, Scenario
+
+Vec3 = tuple[float, float, float]
+
+TEXTURE_SIZE = 64        # [px] side of a generated texture
+TEXTURE_VARIANTS = 4     # distinct random layouts per noise/stripes setting (bounds texture count)
+CONTRAST_STEP = 0.05     # textures are generated at this contrast resolution
+LIGHT_DIRECTION = (0.4, 0.3, 1.0)
+
+
+@dataclass(frozen=True)
+class ObjectInstance:
+    """The sampled parameters of one presented object."""
+
+    shape: str
+    dimensions: Mapping[str, Any]   # radius/length [m] or half_extents (x, y, z) [m]
+    orientation: str                # name of the sampled orientation choice
+    rpy: Vec3                       # orientation before the placement yaw [deg]
+    mass: float                     # [kg]
+    rgb: Vec3                       # [0..1]
+    texture_pattern: str
+    texture_contrast: float         # [0..1]
+    texture_frequency: int          # cycles per texture side
+    texture_variant: int
+    x: float                        # drop position, offset from the scale centre [m]
+    y: float                        # [m]
+    yaw: float                      # [deg]
+
+
+@dataclass(frozen=True)
+class EpisodeTruth:
+    """Ground truth of an episode; only the evaluator may see it."""
+
+    episode_id: str
+    object_name: str
+    category: str
+    instance: ObjectInstance
+    rest_position: Vec3                             # settled base position [m], world frame
+    rest_orientation: tuple[float, float, float, float]  # settled quaternion (x, y, z, w)
+    sim_time: float                                 # after settling [s]
+
+
+@dataclass(frozen=True)
+class CameraFrame:
+    """Pose of the camera's optical frame (x right, y down, z forward) in the world frame."""
+
+    position: Vec3
+    orientation: tuple[float, float, float, float]  # quaternion (x, y, z, w)
+
+
+def sample_instance(spec: ObjectSpec, rng: np.random.Generator) -> ObjectInstance:
+    """Draw one instance of an object from its scenario ranges."""
+    dims: dict[str, Any] = {}
+    for key, value in spec.dimensions.items():
+        if key == 'half_extents':
+            dims[key] = tuple(float(rng.uniform(*r)) for r in value)
+        else:
+            dims[key] = float(rng.uniform(*value))
+    probabilities = np.array([o.probability for o in spec.orientations])
+    orientation = spec.orientations[int(rng.choice(len(probabilities),
+                                                   p=probabilities / probabilities.sum()))]
+    jitter = rng.normal(0.0, spec.colour.jitter, 3) if spec.colour.jitter > 0 else 0.0
+    rgb = np.clip(np.asarray(spec.colour.rgb, dtype=float) + jitter, 0.0, 1.0)
+    tex = spec.texture
+    contrast = round(float(rng.uniform(*tex.contrast)) / CONTRAST_STEP) * CONTRAST_STEP
+    frequency = int(round(float(rng.uniform(*tex.frequency))))
+    return ObjectInstance(
+        shape=spec.shape, dimensions=dims, orientation=orientation.name,
+        rpy=orientation.rpy, mass=float(rng.uniform(*spec.mass)),
+        rgb=tuple(float(c) for c in rgb),
+        texture_pattern=tex.pattern, texture_contrast=round(contrast, 4),
+        texture_frequency=max(1, frequency), texture_variant=int(rng.integers(TEXTURE_VARIANTS)),
+        x=float(rng.uniform(*spec.placement.x)), y=float(rng.uniform(*spec.placement.y)),
+        yaw=float(rng.uniform(*spec.placement.yaw)))
+
+
+def make_texture(pattern: str, contrast: float, frequency: int, variant: int,
+                 size: int = TEXTURE_SIZE) -> np.ndarray:
+    """A grey RGB uint8 texture: 255 where unmodulated, down to 255 * (1 - contrast)."""
+    u = (np.arange(size) + 0.5) / size
+    rng = np.random.default_rng([variant, frequency, 7])
+    if pattern == 'none' or contrast <= 0.0:
+        level = np.zeros((size, size))
+    elif pattern == 'stripes':
+        phase = rng.uniform(0.0, 1.0)
+        level = np.broadcast_to((np.floor(u * frequency + phase) % 2)[None, :], (size, size))
+    elif pattern == 'checker':
+        cells = np.floor(u * frequency)
+        level = (cells[:, None] + cells[None, :]) % 2
+    elif pattern == 'noise':
+        grid = rng.uniform(0.0, 1.0, (frequency, frequency))
+        index = np.minimum((u * frequency).astype(int), frequency - 1)
+        level = grid[np.ix_(index, index)]
+    else:
+        raise ValueError(f'unknown texture pattern {pattern!r}')
+    grey = np.rint(255.0 * (1.0 - contrast * level)).astype(np.uint8)
+    return np.repeat(grey[:, :, None], 3, axis=2)
+
+
+def metric_depth(buffer: np.ndarray, near: float, far: float) -> np.ndarray:
+    """OpenGL depth buffer values [0..1] -> distance along the optical axis [m]."""
+    d = np.asarray(buffer, dtype=np.float64)
+    return (far * near / (far - (far - near) * d)).astype(np.float32)
+
+
+def optical_frame(eye: Vec3, target: Vec3, up: Vec3) -> CameraFrame:
+    """The optical frame of a camera at eye looking at target with 'up' shown upwards."""
+    z = np.subtract(target, eye).astype(float)
+    z /= np.linalg.norm(z)
+    y = -(np.asarray(up, dtype=float) - np.dot(up, z) * z)
+    y /= np.linalg.norm(y)
+    x = np.cross(y, z)
+    return CameraFrame(position=tuple(float(v) for v in eye),
+                       orientation=_matrix_to_quaternion(np.column_stack([x, y, z])))
+
+
+def _matrix_to_quaternion(m: np.ndarray) -> tuple[float, float, float, float]:
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0:
+        s = 2.0 * math.sqrt(trace + 1.0)
+        q = (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = (m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4, (m[1, 0] - m[0, 1]) / s
+    return tuple(float(v) for v in q)
+
+
+class World:
+    """One pybullet DIRECT client holding the scenario's world; several may coexist."""
+
+    def __init__(self, scenario: Scenario, seed: int | None = None) -> None:
+        self.scenario = scenario
+        self._client = p.connect(p.DIRECT)
+        if self._client < 0:
+            raise RuntimeError('cannot start a pybullet DIRECT client')
+        self._tmpdir = tempfile.mkdtemp(prefix='tli_sim_')
+        self._truths: dict[str, EpisodeTruth] = {}
+        cam = scenario.world.camera
+        self._view = p.computeViewMatrix(cam.eye, cam.target, cam.up)
+        self._projection = p.computeProjectionMatrixFOV(cam.fov, cam.width / cam.height,
+                                                        cam.near, cam.far)
+        self.camera_frame = optical_frame(cam.eye, cam.target, cam.up)
+        self._dt_ns = int(round(scenario.world.physics.time_step * 1e9))
+        self.reset(scenario.seed if seed is None else seed)
+
+    # -- lifecycle ----------------------------------------------------------------------------
+
+    def reset(self, seed: int) -> None:
+        """Rebuild the empty world; afterwards it behaves exactly as a new World(scenario, seed)."""
+        if seed < 0:
+            raise ValueError(f'seed must be >= 0, got {seed}')
+        c = self._client
+        spec = self.scenario.world
+        p.resetSimulation(physicsClientId=c)
+        p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=c)
+        p.setTimeStep(spec.physics.time_step, physicsClientId=c)
+        p.setGravity(0.0, 0.0, -spec.physics.gravity, physicsClientId=c)
+        p.loadURDF('plane.urdf', physicsClientId=c)
+        table = spec.table
+        self._table = self._static_box(table.half_extents,
+                                       (*table.position, table.half_extents[2]), table.rgb)
+        self.table_top = 2.0 * table.half_extents[2]
+        scale = spec.scale
+        self._scale = self._static_box(
+            scale.half_extents, (*scale.position, self.table_top + scale.half_extents[2]),
+            scale.rgb)
+        self.scale_top = self.table_top + 2.0 * scale.half_extents[2]
+        physics = spec.physics
+        p.changeDynamics(self._scale, -1, lateralFriction=physics.lateral_friction,
+                         rollingFriction=physics.rolling_friction,
+                         spinningFriction=physics.spinning_friction, physicsClientId=c)
+        arm = spec.arm
+        self._arm = p.loadURDF(arm.urdf, arm.base_position,
+                               p.getQuaternionFromEuler((0.0, 0.0, math.radians(arm.base_yaw))),
+                               useFixedBase=True, physicsClientId=c)
+        self._arm_joints = [j for j in range(p.getNumJoints(self._arm, physicsClientId=c))
+                            if p.getJointInfo(self._arm, j, physicsClientId=c)[2]
+                            in (p.JOINT_REVOLUTE, p.JOINT_PRISMATIC)]
+        if arm.home_joints and len(arm.home_joints) != len(self._arm_joints):
+            raise ValueError(f'{arm.urdf} has {len(self._arm_joints)} movable joints but '
+                             f'home_joints lists {len(arm.home_joints)}')
+        self._home = list(arm.home_joints) or [0.0] * len(self._arm_joints)
+        self.home()
+        self._textures: dict[tuple, int] = {}
+        self._object: int | None = None
+        self._steps = 0
+        self._seq = 0
+        self.seed = int(seed)
+        self.session = int(np.random.SeedSequence([self.seed, 0x7715]).generate_state(1)[0])
+        self.episode_id = ''
+        self._noise_rng = np.random.default_rng([self.seed, 0, 1])
+
+    def close(self) -> None:
+        """Disconnect the physics client and delete the generated textures (idempotent)."""
+        if self._client >= 0:
+            try:
+                p.disconnect(physicsClientId=self._client)
+            except p.error:
+                pass
+            self._client = -1
+        shutil.rmtree(self._tmpdir, ignore_errors=True)
+
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- time ---------------------------------------------------------------------------------
+
+    @property
+    def sim_time_ns(self) -> int:
+        return self._steps * self._dt_ns
+
+    @property
+    def sim_time(self) -> float:
+        """Simulated time since the last reset [s]."""
+        return self.sim_time_ns / 1e9
+
+    def step(self, steps: int = 1) -> float:
+        """Advance the physics by steps time steps; returns the new sim_time [s]."""
+        for _ in range(steps):
+            p.stepSimulation(physicsClientId=self._client)
+        self._steps += steps
+        return self.sim_time
+
+    # -- episodes -----------------------------------------------------------------------------
+
+    def place_object(self, name: str | None = None) -> EpisodeTruth:
+        """Remove the previous object, drop a sampled one on the scale and let it settle.
+
+        name selects the object (ValueError if the scenario has none of that name); None or ''
+        draws one uniformly.
+        """
+        spec = self.scenario.object(name) if name else None
+        self._seq += 1
+        rng = np.random.default_rng([self.seed, self._seq, 0])
+        if spec is None:
+            spec = self.scenario.objects[int(rng.integers(len(self.scenario.objects)))]
+        self._remove_object()
+        instance = sample_instance(spec, rng)
+        self._object = self._build(instance)
+        self.step(self.scenario.world.physics.settle_steps)
+        self.episode_id = f'{self.session:08x}-{self._seq:05d}'
+        self._noise_rng = np.random.default_rng([self.seed, self._seq, 1])
+        position, orientation = p.getBasePositionAndOrientation(self._object,
+                                                                physicsClientId=self._client)
+        truth = EpisodeTruth(
+            episode_id=self.episode_id, object_name=spec.name, category=spec.category,
+            instance=instance, rest_position=tuple(position),
+            rest_orientation=tuple(orientation), sim_time=self.sim_time)
+        self._truths[self.episode_id] = truth
+        return truth
+
+    def clear(self) -> None:
+        """Remove the object (the scale is empty until the next placement)."""
+        self._remove_object()
+        self.episode_id = ''
+
+    def truth(self, episode_id: str) -> EpisodeTruth:
+        """Ground truth of an episode of this World (any session); ValueError if unknown."""
+        try:
+            return self._truths[episode_id]
+        except KeyError:
+            raise ValueError(f'unknown episode {episode_id!r}') from None
+
+    def home(self) -> None:
+        """Put the arm in its home configuration and hold it there."""
+        for joint, angle in zip(self._arm_joints, self._home):
+            p.resetJointState(self._arm, joint, angle, 0.0, physicsClientId=self._client)
+        p.setJointMotorControlArray(self._arm, self._arm_joints, p.POSITION_CONTROL,
+                                    targetPositions=self._home, physicsClientId=self._client)
+
+    def arm_joint_positions(self) -> list[float]:
+        return [p.getJointState(self._arm, j, physicsClientId=self._client)[0]
+                for j in self._arm_joints]
+
+    def set_arm_joint_positions(self, angles: list[float]) -> None:
+        """Move the arm joints instantly (used to leave the home configuration)."""
+        for joint, angle in zip(self._arm_joints, angles):
+            p.resetJointState(self._arm, joint, angle, 0.0, physicsClientId=self._client)
+
+    # -- sensors ------------------------------------------------------------------------------
+
+    def render(self) -> tuple[np.ndarray, np.ndarray]:
+        """Colour (H x W x 3 uint8) and metric depth (H x W float32 [m]) with sensor noise."""
+        cam = self.scenario.world.camera
+        noise = self.scenario.world.noise
+        _, _, rgba, buffer, _ = p.getCameraImage(
+            cam.width, cam.height, self._view, self._projection, shadow=0,
+            lightDirection=LIGHT_DIRECTION, renderer=p.ER_TINY_RENDERER,
+            flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=self._client)
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3]
+        depth = metric_depth(np.asarray(buffer).reshape(cam.height, cam.width),
+                             cam.near, cam.far)
+        if noise.colour_std > 0:
+            noisy = rgb + self._noise_rng.normal(0.0, noise.colour_std, rgb.shape)
+            rgb = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+        else:
+            rgb = rgb.copy()
+        if noise.depth_std > 0:
+            depth = (depth + self._noise_rng.normal(0.0, noise.depth_std, depth.shape)
+                     ).astype(np.float32)
+        return rgb, depth
+
+    def camera_intrinsics(self) -> tuple[int, int, float, float, float, float]:
+        """(width, height, fx, fy, cx, cy) in pixels of the pinhole model of render()."""
+        cam = self.scenario.world.camera
+        fy = 0.5 * cam.height / math.tan(math.radians(cam.fov) / 2.0)
+        # Square pixels; the principal point is the image centre in pixel-centre coordinates.
+        return (cam.width, cam.height, fy, fy, (cam.width - 1) / 2.0, (cam.height - 1) / 2.0)
+
+    def scale_force(self) -> float:
+        """Load the scale measures [N]: normal forces of the object's contacts with it, + noise."""
+        force = 0.0
+        if self._object is not None:
+            contacts = p.getContactPoints(bodyA=self._object, bodyB=self._scale,
+                                          physicsClientId=self._client)
+            force = float(sum(c[9] for c in contacts))
+        std = self.scenario.world.noise.force_std
+        return force + float(self._noise_rng.normal(0.0, std)) if std > 0 else force
+
+    # -- internals ----------------------------------------------------------------------------
+
+    def _static_box(self, half_extents: Vec3, position: Vec3, rgb: Vec3) -> int:
+        c = self._client
+        collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=half_extents,
+                                           physicsClientId=c)
+        visual = p.createVisualShape(p.GEOM_BOX, halfExtents=half_extents,
+                                     rgbaColor=(*rgb, 1.0), physicsClientId=c)
+        return p.createMultiBody(0.0, collision, visual, position, physicsClientId=c)
+
+    def _remove_object(self) -> None:
+        if self._object is not None:
+            # The collision shape stays registered: pybullet refuses to remove it even then.
+            p.removeBody(self._object, physicsClientId=self._client)
+            self._object = None
+
+    def _build(self, inst: ObjectInstance) -> int:
+        c = self._client
+        dims = inst.dimensions
+        if inst.shape == 'sphere':
+            geometry, col, vis = p.GEOM_SPHERE, {'radius': dims['radius']}, {
+                'radius': dims['radius']}
+        elif inst.shape in ('cylinder', 'capsule'):
+            geometry = p.GEOM_CYLINDER if inst.shape == 'cylinder' else p.GEOM_CAPSULE
+            col = {'radius': dims['radius'], 'height': dims['length']}
+            vis = {'radius': dims['radius'], 'length': dims['length']}
+        else:
+            geometry, col, vis = p.GEOM_BOX, {'halfExtents': dims['half_extents']}, {
+                'halfExtents': dims['half_extents']}
+        collision = p.createCollisionShape(geometry, physicsClientId=c, **col)
+        visual = p.createVisualShape(geometry, rgbaColor=(*inst.rgb, 1.0), physicsClientId=c,
+                                     **vis)
+        lying = p.getQuaternionFromEuler([math.radians(a) for a in inst.rpy])
+        turn = p.getQuaternionFromEuler((0.0, 0.0, math.radians(inst.yaw)))
+        _, orientation = p.multiplyTransforms((0, 0, 0), turn, (0, 0, 0), lying)
+        sx, sy = self.scenario.world.scale.position
+        start = (sx + inst.x, sy + inst.y, self.scale_top + 0.5)
+        body = p.createMultiBody(inst.mass, collision, visual, start, orientation,
+                                 physicsClientId=c)
+        lowest = p.getAABB(body, physicsClientId=c)[0][2]
+        drop = self.scale_top + self.scenario.world.physics.drop_height - lowest
+        p.resetBasePositionAndOrientation(body, (start[0], start[1], start[2] + drop),
+                                          orientation, physicsClientId=c)
+        physics = self.scenario.world.physics
+        p.changeDynamics(body, -1, lateralFriction=physics.lateral_friction,
+                         rollingFriction=physics.rolling_friction,
+                         spinningFriction=physics.spinning_friction, physicsClientId=c)
+        if inst.texture_pattern != 'none' and inst.texture_contrast > 0:
+            p.changeVisualShape(body, -1, textureUniqueId=self._texture(inst),
+                                physicsClientId=c)
+        return body
+
+    def _texture(self, inst: ObjectInstance) -> int:
+        key = (inst.texture_pattern, inst.texture_contrast, inst.texture_frequency,
+               inst.texture_variant)
+        if key not in self._textures:
+            path = (f'{self._tmpdir}/{key[0]}_{int(round(key[1] * 100)):03d}_{key[2]:02d}_'
+                    f'{key[3]}.png')
+            Image.fromarray(make_texture(*key)).save(path)
+            self._textures[key] = p.loadTexture(path, physicsClientId=self._client)
+        return self._textures[key]
+
+
+def benchmark(scenario_name: str = 'feature_adaptation', frames: int = 50,
+              seed: int = 0) -> dict[str, float]:
+    """Mean time of render() and place_object() for a scenario [ms]."""
+    from tli_sim.scenario import load_scenario
+    with World(load_scenario(scenario_name), seed) as world:
+        start = time.perf_counter()
+        for _ in range(10):
+            world.place_object()
+        place_ms = (time.perf_counter() - start) / 10 * 1e3
+        world.render()
+        start = time.perf_counter()
+        for _ in range(frames):
+            world.render()
+        render_ms = (time.perf_counter() - start) / frames * 1e3
+        cam = world.scenario.world.camera
+    return {'width': cam.width, 'height': cam.height, 'render_ms': render_ms,
+            'place_ms': place_ms}
+
+
+def main() -> None:
+    """Print the render time per frame: python -m tli_sim.world [scenario] [frames]."""
+    import sys
+    name = sys.argv[1] if len(sys.argv) > 1 else 'feature_adaptation'
+    frames = int(sys.argv[2]) if len(sys.argv) > 2 else 50
+    r = benchmark(name, frames)
+    print(f'{name}: {r["width"]}x{r["height"]} render {r["render_ms"]:.1f} ms/frame, '
+          f'place_object {r["place_ms"]:.1f} ms')
+
+
+if __name__ == '__main__':
+    main()

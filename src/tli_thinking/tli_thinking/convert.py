@@ -1,0 +1,61 @@
+"""Message <-> core conversion for the thinking node (the one place that touches both)."""
+
+from __future__ import annotations
+
+from tli_msgs.msg import (LearningNeed, LearningObjects, ModelInfo, Relation,
+                          VerificationProtocol, VerificationResult)
+
+from tli_thinking.objects import LearningObjectSet, ModelRecord
+from tli_thinking.reasoning import Need, Protocol, Verdict
+
+
+def model_from_msg(msg: ModelInfo) -> ModelRecord:
+    return ModelRecord(model_id=msg.model_id, model_type=msg.model_type,
+                       input_features=tuple(msg.input_features), classes=tuple(msg.classes),
+                       validation_score=float(msg.validation_score),
+                       training_samples=int(msg.training_samples))
+
+
+def model_to_msg(model: ModelRecord) -> ModelInfo:
+    return ModelInfo(model_id=model.model_id, model_type=model.model_type,
+                     input_features=list(model.input_features), classes=list(model.classes),
+                     validation_score=float(model.validation_score),
+                     training_samples=int(model.training_samples))
+
+
+def objects_to_msg(objects: LearningObjectSet) -> LearningObjects:
+    msg = LearningObjects()
+    msg.revision = objects.revision
+    msg.input_features = list(objects.input_features)
+    msg.candidate_features = list(objects.candidate_features)
+    msg.outputs = list(objects.outputs)
+    msg.model = model_to_msg(objects.model)
+    msg.relations = [Relation(kind=Relation.KIND_RECOGNITION, inputs=list(r.inputs),
+                              model_id=r.model_id, outputs=list(r.outputs),
+                              reliability=float(r.reliability)) for r in objects.relations]
+    msg.last_candidate_id = objects.last_candidate_id
+    return msg
+
+
+def need_to_msg(need: Need | None) -> LearningNeed:
+    if need is None:
+        return LearningNeed(component=LearningNeed.COMPONENT_NONE, kind='sufficient')
+    return LearningNeed(component=need.component, kind=need.kind, description=need.description,
+                        score=float(need.score), threshold=float(need.threshold))
+
+
+def protocol_to_msg(p: Protocol) -> VerificationProtocol:
+    return VerificationProtocol(repeats=p.repeats, holdout_fraction=p.holdout_fraction,
+                                min_improvement=p.min_improvement,
+                                min_win_fraction=p.min_win_fraction, confidence=p.confidence,
+                                use_fresh_holdout=p.use_fresh_holdout)
+
+
+def verdict_to_msg(v: Verdict, candidate_id: str, plan_id: str,
+                   evidence_ids: list[str]) -> VerificationResult:
+    return VerificationResult(
+        candidate_id=candidate_id, plan_id=plan_id, accepted=v.accepted,
+        baseline_scores=list(v.baseline_scores), candidate_scores=list(v.candidate_scores),
+        mean_improvement=v.mean_improvement, lower_bound=v.lower_bound,
+        win_fraction=v.win_fraction, holdout_baseline=v.holdout_baseline,
+        holdout_candidate=v.holdout_candidate, reason=v.reason, evidence_ids=evidence_ids)

@@ -1,0 +1,215 @@
+"""Thinking steps as pure functions: Evaluate, IdentifyNeed, screening, PlanEvidence, Verify.
+
+Nothing here knows any object, category, feature or evidence source by name: names are runtime
+data coming from perception, feedback and memory.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+from scipy import stats
+from sklearn.feature_selection import mutual_info_classif
+from sklearn.model_selection import StratifiedShuffleSplit
+
+from tli_common.features import FeatureSet
+
+COMPONENT_NONE = 0
+COMPONENT_INPUTS = 1
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """q_t: how well the current objects explain the labelled evidence."""
+
+    accuracy: float
+    classes: tuple[str, ...]
+    confusion: np.ndarray  # true x predicted counts
+    samples: int
+
+    def confused_classes(self, mass: float = 0.8) -> tuple[str, ...]:
+        """Classes involved in the largest confusions that together hold `mass` of all errors."""
+        cm = np.asarray(self.confusion, dtype=float)
+        off = cm.copy()
+        np.fill_diagonal(off, 0.0)
+        total = off.sum()
+        if total <= 0:
+            return ()
+        order = np.argsort(off, axis=None)[::-1]
+        chosen: set[int] = set()
+        acc = 0.0
+        for flat in order:
+            value = off.flat[flat]
+            if value <= 0 or acc >= mass * total:
+                break
+            i, j = np.unravel_index(flat, off.shape)
+            chosen.update((int(i), int(j)))
+            acc += value
+        return tuple(self.classes[i] for i in sorted(chosen))
+
+
+@dataclass(frozen=True)
+class Need:
+    """I_t: which component of O_t needs learning and why."""
+
+    component: int
+    kind: str
+    description: str
+    score: float
+    threshold: float
+
+
+def identify_need(evaluation: Evaluation, active: Sequence[str], candidates: Sequence[str],
+                  sufficient_accuracy: float, min_samples: int) -> Need | None:
+    """IdentifyNeed: None when the objects are sufficient (or nothing can be done yet)."""
+    if evaluation.samples < min_samples or not math.isfinite(evaluation.accuracy):
+        return None
+    if evaluation.accuracy >= sufficient_accuracy:
+        return None
+    if not candidates:
+        return None
+    confused = evaluation.confused_classes()
+    return Need(component=COMPONENT_INPUTS, kind='insufficient_inputs',
+                description=(f'cross-validated accuracy {evaluation.accuracy:.3f} with inputs '
+                             f'{list(active)} is below {sufficient_accuracy:.3f}; errors '
+                             f'concentrate on {list(confused)}; {len(candidates)} unused '
+                             f'candidate features are observed'),
+                score=evaluation.accuracy, threshold=sufficient_accuracy)
+
+
+def screen_candidates(samples: Sequence[FeatureSet], candidates: Sequence[str],
+                      focus_classes: Sequence[str], seed: int,
+                      preference: dict[str, float] | None = None,
+                      preference_weight: float = 0.0) -> list[tuple[str, float]]:
+    """Rank candidate features by how much they tell apart the confused classes.
+
+    Score: the largest mutual information (nats) between one component of the candidate and the
+    label, over the samples of the confused classes (all samples if there are none), plus an
+    optional learned preference (Phi_t). Deterministic for a seed.
+    """
+    focus = set(focus_classes)
+    pool = [s for s in samples if s.label and (not focus or s.label in focus)]
+    if len({s.label for s in pool}) < 2:
+        pool = [s for s in samples if s.label]
+    labels = np.array([s.label for s in pool])
+    ranked = []
+    for name in candidates:
+        usable = [(s.features[name], lab) for s, lab in zip(pool, labels)
+                  if name in s.features and np.all(np.isfinite(s.features[name]))]
+        if len(usable) < 4 or len({lab for _, lab in usable}) < 2:
+            score = 0.0
+        else:
+            x = np.vstack([np.asarray(v, dtype=float).ravel() for v, _ in usable])
+            y = np.array([lab for _, lab in usable])
+            mi = mutual_info_classif(x, y, discrete_features=False,
+                                     n_neighbors=min(3, len(y) - 1), random_state=seed)
+            score = float(np.max(mi))
+        if preference:
+            score += preference_weight * (preference.get(name, 0.5) - 0.5)
+        ranked.append((name, score))
+    ranked.sort(key=lambda item: (-item[1], item[0]))
+    return ranked
+
+
+def make_splits(episode_ids: Sequence[str], labels: Sequence[str], repeats: int,
+                holdout_fraction: float, seed: int) -> list[tuple[list[str], list[str]]]:
+    """Repeated stratified train/check splits of labelled episodes (deterministic)."""
+    ids = np.asarray(episode_ids)
+    y = np.asarray(labels)
+    if len(ids) != len(y):
+        raise ValueError(f'{len(ids)} episodes but {len(y)} labels')
+    if repeats < 1:
+        raise ValueError('repeats must be at least 1')
+    counts = {c: int(np.sum(y == c)) for c in set(y.tolist())}
+    n_check = max(len(counts), int(round(holdout_fraction * len(ids))))
+    if min(counts.values(), default=0) >= 2 and n_check < len(ids) - len(counts) + 1:
+        splitter = StratifiedShuffleSplit(n_splits=repeats, test_size=n_check,
+                                          random_state=seed)
+        splits = splitter.split(ids.reshape(-1, 1), y)
+    else:
+        rng = np.random.default_rng(seed)
+        splits = []
+        for _ in range(repeats):
+            perm = rng.permutation(len(ids))
+            splits.append((perm[n_check:], perm[:n_check]))
+    return [(ids[tr].tolist(), ids[te].tolist()) for tr, te in splits]
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """How a candidate update is verified (mirrors tli_msgs/VerificationProtocol)."""
+
+    repeats: int = 5
+    holdout_fraction: float = 0.3
+    min_improvement: float = 0.03
+    min_win_fraction: float = 0.8
+    confidence: float = 0.95
+    use_fresh_holdout: bool = True
+
+
+@dataclass(frozen=True)
+class Verdict:
+    accepted: bool
+    mean_improvement: float
+    lower_bound: float
+    win_fraction: float
+    holdout_baseline: float
+    holdout_candidate: float
+    reason: str
+    baseline_scores: tuple[float, ...] = field(default_factory=tuple)
+    candidate_scores: tuple[float, ...] = field(default_factory=tuple)
+
+
+def accuracy(predicted: Sequence[str], truth: Sequence[str]) -> float:
+    if len(predicted) != len(truth):
+        raise ValueError(f'{len(predicted)} predictions for {len(truth)} labels')
+    if not truth:
+        return float('nan')
+    return float(np.mean([p == t for p, t in zip(predicted, truth)]))
+
+
+def verify(baseline_scores: Sequence[float], candidate_scores: Sequence[float],
+           protocol: Protocol, holdout_baseline: float = float('nan'),
+           holdout_candidate: float = float('nan')) -> Verdict:
+    """Verify: accept only a gain that is large, consistent, significant and holds on fresh data.
+
+    Rules (all must hold): mean gain >= min_improvement; the candidate wins in at least
+    min_win_fraction of the repeats; the one-sided Student-t lower confidence bound of the gain is
+    > 0; and, when a fresh held-out set was used, the gain there is >= min_improvement.
+    """
+    b = np.asarray(baseline_scores, dtype=float)
+    c = np.asarray(candidate_scores, dtype=float)
+    if b.shape != c.shape or b.size == 0:
+        raise ValueError(f'need equally many baseline and candidate scores, got {b.size}/{c.size}')
+    d = c - b
+    mean = float(np.mean(d))
+    wins = float(np.mean(d > 0))
+    if d.size > 1:
+        sd = float(np.std(d, ddof=1))
+        t = float(stats.t.ppf(protocol.confidence, d.size - 1))
+        lower = mean - t * sd / math.sqrt(d.size) if sd > 0 else mean
+    else:
+        lower = mean
+    base = dict(mean_improvement=mean, lower_bound=lower, win_fraction=wins,
+                holdout_baseline=holdout_baseline, holdout_candidate=holdout_candidate,
+                baseline_scores=tuple(b.tolist()), candidate_scores=tuple(c.tolist()))
+    if mean < protocol.min_improvement:
+        return Verdict(False, reason=f'mean gain {mean:+.3f} < {protocol.min_improvement:.3f}',
+                       **base)
+    if wins < protocol.min_win_fraction:
+        return Verdict(False, reason=f'won {wins:.0%} of repeats < '
+                       f'{protocol.min_win_fraction:.0%}', **base)
+    if lower <= 0:
+        return Verdict(False, reason=f'lower confidence bound {lower:+.3f} <= 0', **base)
+    if protocol.use_fresh_holdout:
+        if not (math.isfinite(holdout_baseline) and math.isfinite(holdout_candidate)):
+            return Verdict(False, reason='no fresh held-out result', **base)
+        gain = holdout_candidate - holdout_baseline
+        if gain < protocol.min_improvement:
+            return Verdict(False, reason=f'fresh held-out gain {gain:+.3f} < '
+                           f'{protocol.min_improvement:.3f}', **base)
+    return Verdict(True, reason=f'gain {mean:+.3f} (lower bound {lower:+.3f}, won {wins:.0%}), '
+                   f'held-out {holdout_baseline:.3f} -> {holdout_candidate:.3f}', **base)

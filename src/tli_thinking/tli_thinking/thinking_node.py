@@ -1,0 +1,505 @@
+"""Thinking node: Evaluate -> IdentifyNeed -> PlanEvidence -> Collect -> Verify -> UpdateObject.
+
+Owns O_t (published latched) and the thinking strategy Phi_t. Learning (ConstructData, Learn) is
+requested from the learning node, evidence from the world and the memory node; every plan,
+evidence batch and verification is published so that memory and the recorder keep it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from tli_common import ros_async, topics
+from tli_common.conversions import observation_from_msg
+from tli_common.features import FeatureSet
+from tli_common.node_main import run_node
+from tli_common.qos import EVENT_QOS, LATCHED_QOS
+from tli_msgs.action import Adapt
+from tli_msgs.msg import (CandidateUpdate, Evidence, EvidenceRequest, LearningObjects,
+                          LearningPlan, ThinkingState, VerificationResult)
+from tli_msgs.srv import Learn, PlaceObject, Recall
+
+from tli_thinking.convert import (model_from_msg, need_to_msg, objects_to_msg, protocol_to_msg,
+                                  verdict_to_msg)
+from tli_thinking.objects import LearningObjectSet
+from tli_thinking.policy import CandidateBook, random_expansion, ThinkingPolicy
+from tli_thinking.reasoning import (accuracy, Evaluation, identify_need, make_splits, Need,
+                                    Protocol, screen_candidates, verify)
+
+STRATEGIES = ('proposed', 'fixed', 'random')
+
+
+class CycleError(RuntimeError):
+    """A step of the loop could not be carried out (a service failed or timed out)."""
+
+
+class ThinkingNode(Node):
+    """Runs the thinking-learning loop and owns the learning objects O_t."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('thinking_node', **kwargs)
+        self._declare_parameters()
+        gp = self.get_parameter
+        self._strategy = gp('strategy').value
+        if self._strategy not in STRATEGIES:
+            raise ValueError(f'strategy {self._strategy!r} is not one of {STRATEGIES}')
+        self._seed = int(gp('seed').value)
+        self._rng = np.random.default_rng(self._seed)
+        self._protocol = Protocol(
+            repeats=int(gp('verify_repeats').value),
+            holdout_fraction=float(gp('verify_holdout_fraction').value),
+            min_improvement=float(gp('min_improvement').value),
+            min_win_fraction=float(gp('min_win_fraction').value),
+            confidence=float(gp('confidence').value),
+            use_fresh_holdout=int(gp('holdout_batch').value) > 0)
+        self._objects = LearningObjectSet(input_features=tuple(gp('initial_features').value))
+        self._policy = ThinkingPolicy()
+        self._book = CandidateBook(regrowth=float(gp('reverify_growth').value))
+        self._timeout = float(gp('service_timeout').value)
+        self._phase = ThinkingState.PHASE_IDLE
+        self._need: Need | None = None
+        self._score = float('nan')
+        self._cycles = 0
+        self._accepted = 0
+        self._rejected = 0
+        self._cost = 0.0
+        self._plan_id = ''
+        self._pending: list[str] = []
+        self._busy = False
+        self._labelled_seen = 0
+        self._last_evaluated_size = -1
+
+        self._pub_plan = self.create_publisher(LearningPlan, topics.PLANS, EVENT_QOS)
+        self._pub_evidence = self.create_publisher(Evidence, topics.EVIDENCE, EVENT_QOS)
+        self._pub_verification = self.create_publisher(
+            VerificationResult, topics.VERIFICATIONS, EVENT_QOS)
+        self._pub_objects = self.create_publisher(
+            LearningObjects, topics.LEARNING_OBJECTS, LATCHED_QOS)
+        self._pub_state = self.create_publisher(ThinkingState, topics.THINKING_STATE, LATCHED_QOS)
+        self._learn = self.create_client(Learn, topics.LEARN)
+        self._recall = self.create_client(Recall, topics.RECALL)
+        self._place = self.create_client(PlaceObject, topics.PLACE_OBJECT)
+        self._adapt_server = ActionServer(
+            self, Adapt, topics.ADAPT, execute_callback=self._execute_adapt,
+            goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
+        if gp('autonomous').value:
+            self._timer = self.create_timer(float(gp('autonomous_period').value), self._on_timer)
+        self._publish_objects()
+        self._publish_state()
+        self.get_logger().info(
+            f'thinking with strategy {self._strategy!r}, X_0={list(self._objects.input_features)}')
+
+    # ------------------------------------------------------------------ parameters
+    def _declare_parameters(self) -> None:
+        def d(text: str, read_only: bool = False) -> ParameterDescriptor:
+            return ParameterDescriptor(description=text, read_only=read_only)
+
+        self.declare_parameter('strategy', 'proposed', d(
+            f'thinking strategy: {", ".join(STRATEGIES)} (fixed and random are the paper '
+            'baselines)', read_only=True))
+        self.declare_parameter('initial_features', Parameter.Type.STRING_ARRAY, d(
+            'X_0: the input features active at start', read_only=True))
+        self.declare_parameter('seed', 0, d('seed of every random choice', read_only=True))
+        self.declare_parameter('sufficient_accuracy', 0.9, d(
+            'cross-validated accuracy at which the current objects count as sufficient'))
+        self.declare_parameter('min_samples', 12, d('labelled episodes needed before evaluating'))
+        self.declare_parameter('cv_folds', 5, d('folds of the evaluation cross-validation'))
+        self.declare_parameter('evidence_batch', 40, d('world episodes collected as training '
+                                                      'evidence per plan'))
+        self.declare_parameter('holdout_batch', 20, d('fresh world episodes held out for '
+                                                     'verification per plan (0: none)'))
+        self.declare_parameter('verify_repeats', 5, d('repeated train/check splits in Verify'))
+        self.declare_parameter('verify_holdout_fraction', 0.3, d('check fraction per split'))
+        self.declare_parameter('min_improvement', 0.03, d('minimum accuracy gain to accept'))
+        self.declare_parameter('min_win_fraction', 0.8, d('fraction of repeats a candidate '
+                                                         'must win'))
+        self.declare_parameter('confidence', 0.95, d('one-sided confidence of the gain bound'))
+        self.declare_parameter('reverify_growth', 2.0, d(
+            'a rejected candidate is re-verified once labelled evidence grew by this factor'))
+        self.declare_parameter('preference_weight', 0.05, d(
+            'weight of the learned preference (Phi_t) when candidates are ranked'))
+        self.declare_parameter('max_cycles', 6, d('default cycle limit of one Adapt goal'))
+        self.declare_parameter('service_timeout', 30.0, d('[s] timeout of each service call'))
+        self.declare_parameter('collect_timeout', 10.0, d(
+            '[s] how long to wait for collected episodes to reach memory'))
+        self.declare_parameter('autonomous', False, d(
+            'run a cycle by itself whenever enough new labelled evidence arrived'))
+        self.declare_parameter('autonomous_period', 1.0, d('[s] autonomous check period'))
+        self.declare_parameter('evaluate_every', 20, d(
+            'autonomous mode: new labelled episodes between two evaluations'))
+
+    # ------------------------------------------------------------------ publishing
+    def _stamp(self):
+        return self.get_clock().now().to_msg()
+
+    def _publish_objects(self) -> None:
+        msg = objects_to_msg(self._objects)
+        msg.header.stamp = self._stamp()
+        self._pub_objects.publish(msg)
+
+    def _publish_state(self) -> None:
+        prefs = self._policy.preferences()
+        rejected = sorted(self._book.rejected_)
+        msg = ThinkingState(
+            phase=self._phase, strategy=self._strategy, active_plan_id=self._plan_id,
+            need=need_to_msg(self._need), evaluated_score=self._score, cycles=self._cycles,
+            accepted_updates=self._accepted, rejected_updates=self._rejected,
+            evidence_cost=self._cost, pending_candidates=list(self._pending),
+            rejected_candidates=rejected,
+            rejected_at_evidence=[self._book.rejected_[n] for n in rejected],
+            preference_keys=list(prefs), preference_values=list(prefs.values()))
+        msg.header.stamp = self._stamp()
+        self._pub_state.publish(msg)
+
+    def _set_phase(self, phase: int, goal_handle=None, detail: str = '') -> None:
+        self._phase = phase
+        self._publish_state()
+        if goal_handle is not None:
+            goal_handle.publish_feedback(Adapt.Feedback(phase=phase, plan_id=self._plan_id,
+                                                        detail=detail))
+
+    # ------------------------------------------------------------------ triggers
+    def _on_goal(self, _goal) -> GoalResponse:
+        if self._busy:
+            self.get_logger().warning('Adapt goal rejected: a cycle is already running')
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    async def _execute_adapt(self, goal_handle) -> Adapt.Result:
+        result = Adapt.Result()
+        if self._busy:
+            goal_handle.abort()
+            result.message = 'a cycle is already running'
+            return result
+        max_cycles = goal_handle.request.max_cycles or int(self.get_parameter('max_cycles').value)
+        self._busy = True
+        try:
+            for _ in range(max_cycles):
+                if goal_handle.is_cancel_requested:
+                    goal_handle.canceled()
+                    result.message = 'cancelled'
+                    return self._fill_result(result)
+                if not await self._cycle(goal_handle):
+                    break
+            goal_handle.succeed()
+            result.success = True
+            result.message = 'objects sufficient' if self._need is None else (
+                'stopped with an open need: ' + self._need.description)
+        except (CycleError, TimeoutError, ValueError) as exc:
+            self.get_logger().error(f'adaptation cycle failed: {exc}')
+            goal_handle.abort()
+            result.message = str(exc)
+        finally:
+            self._busy = False
+            self._set_phase(ThinkingState.PHASE_IDLE)
+        return self._fill_result(result)
+
+    def _fill_result(self, result: Adapt.Result) -> Adapt.Result:
+        result.cycles = self._cycles
+        result.accepted_updates = self._accepted
+        result.rejected_updates = self._rejected
+        result.revision = self._objects.revision
+        result.evaluated_score = self._score
+        return result
+
+    async def _on_timer(self) -> None:
+        if self._busy:
+            return
+        every = int(self.get_parameter('evaluate_every').value)
+        try:
+            response = await self._call(self._recall, Recall.Request(
+                kind=Recall.Request.KIND_OBSERVATIONS, labelled_only=True, max_results=1))
+        except (CycleError, TimeoutError):
+            return
+        size = int(response.total_labelled)
+        if size - max(self._last_evaluated_size, 0) < every and self._last_evaluated_size >= 0:
+            return
+        self._busy = True
+        try:
+            while await self._cycle(None):
+                pass
+        except (CycleError, TimeoutError, ValueError) as exc:
+            self.get_logger().error(f'autonomous cycle failed: {exc}')
+        finally:
+            self._busy = False
+            self._set_phase(ThinkingState.PHASE_IDLE)
+
+    # ------------------------------------------------------------------ service helpers
+    async def _call(self, client, request):
+        response = await ros_async.call(self, client, request, self._timeout)
+        if hasattr(response, 'success') and not response.success:
+            raise CycleError(f'{client.srv_name}: {response.message}')
+        return response
+
+    async def _recall_labelled(self) -> list[FeatureSet]:
+        response = await self._call(self._recall, Recall.Request(
+            kind=Recall.Request.KIND_OBSERVATIONS, labelled_only=True))
+        samples = []
+        for msg, label in zip(response.observations, response.labels):
+            try:
+                samples.append(observation_from_msg(msg, label))
+            except ValueError as exc:
+                self.get_logger().warning(f'ignoring a recalled observation: {exc}')
+        return samples
+
+    async def _learn(self, features, train_ids, check_ids=(), cv_folds=0, candidate_id='',
+                     changed=(), operation=CandidateUpdate.OP_REPLACE_MODEL, publish=False,
+                     evidence_ids=(), seed=None) -> Learn.Response:
+        request = Learn.Request(
+            plan_id=self._plan_id, candidate_id=candidate_id, operation=operation,
+            features=list(features), changed_features=list(changed),
+            train_episode_ids=list(train_ids), check_episode_ids=list(check_ids),
+            evidence_ids=list(evidence_ids), cv_folds=cv_folds,
+            seed=self._seed if seed is None else seed, publish_candidate=publish)
+        return await self._call(self._learn, request)
+
+    # ------------------------------------------------------------------ the loop
+    async def _cycle(self, goal_handle) -> bool:
+        """One pass of the loop. Returns True when an update was accepted (evaluate again)."""
+        self._cycles += 1
+        cycle_seed = self._seed * 1000 + self._cycles
+        self._plan_id = ''
+        self._pending = []
+
+        # Evaluate: q_t from cross-validation of the current objects on the labelled evidence.
+        self._set_phase(ThinkingState.PHASE_EVALUATE, goal_handle)
+        samples = await self._recall_labelled()
+        self._last_evaluated_size = len(samples)
+        if not samples:
+            self._need = None
+            return False
+        offered = set.intersection(*(set(s.features) for s in samples))
+        self._objects = self._objects.with_offered(offered)
+        missing = [f for f in self._objects.input_features if f not in offered]
+        if missing:
+            raise CycleError(f'active features {missing} are not in the observations '
+                             f'(observed: {sorted(offered)})')
+        evaluation, model = await self._evaluate(samples, cycle_seed)
+        self._score = evaluation.accuracy
+        self._adopt_model(model, evaluation.accuracy)
+
+        # IdentifyNeed.
+        self._set_phase(ThinkingState.PHASE_IDENTIFY_NEED, goal_handle)
+        candidates = self._book.eligible(sorted(offered - set(self._objects.input_features)),
+                                         len(samples))
+        need = identify_need(evaluation, self._objects.input_features, candidates,
+                             float(self.get_parameter('sufficient_accuracy').value),
+                             int(self.get_parameter('min_samples').value))
+        if self._strategy == 'fixed':
+            need = None  # the fixed-feature baseline never changes its objects
+        self._need = need
+        if need is None:
+            self._publish_state()
+            return False
+
+        # PlanEvidence.
+        self._set_phase(ThinkingState.PHASE_PLAN_EVIDENCE, goal_handle)
+        plan = self._plan(need, samples, evaluation, candidates, cycle_seed)
+        self._pub_plan.publish(plan)
+
+        # Collect.
+        self._set_phase(ThinkingState.PHASE_COLLECT, goal_handle, f'{len(plan.evidence)} batches')
+        batches = []
+        for request in plan.evidence:
+            batches.append(await self._collect(request))
+        train_ids = [s.episode_id for s in samples]
+        evidence_ids = []
+        holdout_ids: list[str] = []
+        for request, (evidence_id, ids) in zip(plan.evidence, batches):
+            evidence_ids.append(evidence_id)
+            if request.purpose == EvidenceRequest.PURPOSE_HOLDOUT:
+                holdout_ids.extend(ids)
+            else:
+                train_ids.extend(ids)
+        everything = await self._recall_labelled()
+        held_out = set(holdout_ids)
+        pool = [s for s in everything if s.episode_id not in held_out]
+        labels = {s.episode_id: s.label for s in everything}
+
+        if self._strategy == 'random':
+            return await self._expand_unverified(list(plan.candidate_features), pool,
+                                                 evidence_ids, goal_handle)
+        return await self._verify_in_order(list(plan.candidate_features), pool, holdout_ids,
+                                           labels, evidence_ids, cycle_seed, goal_handle)
+
+    async def _evaluate(self, samples: list[FeatureSet], seed: int):
+        folds = int(self.get_parameter('cv_folds').value)
+        response = await self._learn(self._objects.input_features,
+                                     [s.episode_id for s in samples], cv_folds=folds,
+                                     candidate_id=f'eval-{self._cycles}', seed=seed)
+        classes = tuple(response.classes)
+        n = len(classes)
+        confusion = (np.asarray(response.confusion, dtype=float).reshape(n, n)
+                     if n and len(response.confusion) == n * n else np.zeros((n, n)))
+        evaluation = Evaluation(accuracy=float(response.cv_accuracy), classes=classes,
+                                confusion=confusion, samples=len(samples))
+        return evaluation, response.candidate.model
+
+    def _adopt_model(self, model_msg, reliability: float) -> None:
+        """Refresh M_t with the model trained on all labelled evidence for the current X_t."""
+        model = model_from_msg(model_msg)
+        if model.model_id and model.model_id != self._objects.model.model_id:
+            self._objects = self._objects.with_model(
+                model, reliability if math.isfinite(reliability) else 0.0)
+            self._publish_objects()
+
+    def _plan(self, need: Need, samples, evaluation: Evaluation, candidates, seed) -> LearningPlan:
+        gp = self.get_parameter
+        self._plan_id = f'plan-{self._seed}-{self._cycles}'
+        plan = LearningPlan(plan_id=self._plan_id, strategy=self._strategy,
+                            need=need_to_msg(need), target=need.component)
+        plan.header.stamp = self._stamp()
+        if self._strategy == 'random':
+            chosen = random_expansion(candidates, self._rng)
+            plan.candidate_features = chosen
+            plan.candidate_scores = [float('nan')] * len(chosen)
+            plan.evidence = [EvidenceRequest(
+                source=EvidenceRequest.SOURCE_WORLD, count=int(gp('evidence_batch').value),
+                purpose=EvidenceRequest.PURPOSE_TRAIN,
+                description='training material for the expanded feature set')]
+            self._pending = list(chosen)
+            return plan
+        ranked = screen_candidates(samples, candidates, evaluation.confused_classes(), seed,
+                                   self._policy.preferences(),
+                                   float(gp('preference_weight').value))
+        plan.candidate_features = [name for name, _ in ranked]
+        plan.candidate_scores = [score for _, score in ranked]
+        plan.evidence = [EvidenceRequest(
+            source=EvidenceRequest.SOURCE_WORLD, count=int(gp('evidence_batch').value),
+            purpose=EvidenceRequest.PURPOSE_TRAIN,
+            description='more labelled episodes, all candidate features observed')]
+        if self._protocol.use_fresh_holdout:
+            plan.evidence.append(EvidenceRequest(
+                source=EvidenceRequest.SOURCE_WORLD, count=int(gp('holdout_batch').value),
+                purpose=EvidenceRequest.PURPOSE_HOLDOUT,
+                description='fresh episodes never used for training, to verify on'))
+        plan.verification = protocol_to_msg(self._protocol)
+        self._pending = list(plan.candidate_features)
+        return plan
+
+    async def _collect(self, request: EvidenceRequest) -> tuple[str, list[str]]:
+        """Collect: new labelled episodes from the world, confirmed to be in memory."""
+        ids = []
+        for _ in range(request.count):
+            response = await ros_async.call(self, self._place,
+                                            PlaceObject.Request(provide_label=True),
+                                            self._timeout)
+            if not response.success:
+                self.get_logger().warning(f'world could not present an object: '
+                                          f'{response.message}')
+                continue
+            ids.append(response.episode_id)
+        wanted = set(ids)
+        present: set[str] = set()
+
+        async def arrived() -> bool:
+            response = await self._call(self._recall, Recall.Request(
+                kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=sorted(wanted - present),
+                labelled_only=True))
+            present.update(m.episode_id for m in response.observations)
+            return present >= wanted
+
+        deadline = self.get_parameter('collect_timeout').value
+        waited = 0.0
+        while not await arrived() and waited < deadline:
+            await ros_async.sleep(self, 0.02)
+            waited += 0.02
+        lost = sorted(wanted - present)
+        if lost:
+            self.get_logger().warning(f'{len(lost)} collected episodes never reached memory '
+                                      f'(rejected by perception?): {lost[:5]}')
+        ids = [i for i in ids if i in present]
+        evidence_id = f'{self._plan_id}-{"holdout" if request.purpose else "train"}'
+        msg = Evidence(evidence_id=evidence_id, plan_id=self._plan_id, source=request.source,
+                       purpose=request.purpose, episode_ids=ids, cost=float(request.count))
+        msg.header.stamp = self._stamp()
+        self._pub_evidence.publish(msg)
+        self._cost += float(request.count)
+        return evidence_id, ids
+
+    async def _verify_in_order(self, ranked: list[str], pool: list[FeatureSet],
+                               holdout_ids: list[str], labels: dict[str, str],
+                               evidence_ids: list[str], seed: int, goal_handle) -> bool:
+        active = list(self._objects.input_features)
+        pool_ids = [s.episode_id for s in pool]
+        pool_labels = [s.label for s in pool]
+        for name in ranked:
+            candidate_id = f'{self._plan_id}-add-{name}'
+            self._set_phase(ThinkingState.PHASE_LEARN, goal_handle, candidate_id)
+            splits = make_splits(pool_ids, pool_labels, self._protocol.repeats,
+                                 self._protocol.holdout_fraction, seed)
+            base_scores, cand_scores = [], []
+            for k, (train, check) in enumerate(splits):
+                for features, scores in ((active, base_scores), (active + [name], cand_scores)):
+                    r = await self._learn(features, train, check, seed=seed + k)
+                    scores.append(accuracy(list(r.check_predictions),
+                                           [labels[e] for e in r.check_episode_ids]))
+            self._set_phase(ThinkingState.PHASE_VERIFY, goal_handle, candidate_id)
+            hb = hc = float('nan')
+            final = None
+            if holdout_ids:
+                rb = await self._learn(active, pool_ids, holdout_ids, seed=seed)
+                hb = accuracy(list(rb.check_predictions), [labels[e] for e in rb.check_episode_ids])
+                final = await self._learn(
+                    active + [name], pool_ids, holdout_ids, candidate_id=candidate_id,
+                    changed=[name], operation=CandidateUpdate.OP_ADD_INPUT_FEATURES,
+                    publish=True, evidence_ids=evidence_ids, seed=seed)
+                hc = accuracy(list(final.check_predictions),
+                              [labels[e] for e in final.check_episode_ids])
+            verdict = verify(base_scores, cand_scores, self._protocol, hb, hc)
+            result = verdict_to_msg(verdict, candidate_id, self._plan_id, evidence_ids)
+            result.header.stamp = self._stamp()
+            self._pub_verification.publish(result)
+            self._policy.update(name, verdict.accepted)
+            self._pending = [p for p in self._pending if p != name]
+            if verdict.accepted:
+                self._accepted += 1
+                self._book.accept(name)
+                self._set_phase(ThinkingState.PHASE_UPDATE, goal_handle, candidate_id)
+                self._objects = self._objects.with_inputs(tuple(active + [name]), candidate_id)
+                if final is not None:
+                    self._objects = self._objects.with_model(
+                        model_from_msg(final.candidate.model), hc, candidate_id)
+                self._publish_objects()
+                self.get_logger().info(f'accepted {candidate_id}: {verdict.reason}')
+                return True
+            self._rejected += 1
+            self._book.reject(name, len(pool_ids))
+            self.get_logger().info(f'rejected {candidate_id}: {verdict.reason}')
+            self._publish_state()
+        return False
+
+    async def _expand_unverified(self, chosen: list[str], pool: list[FeatureSet],
+                                 evidence_ids: list[str], goal_handle) -> bool:
+        """The random-expansion baseline: adopt the chosen features without verification."""
+        if not chosen:
+            return False
+        candidate_id = f'{self._plan_id}-add-{"+".join(chosen)}'
+        self._set_phase(ThinkingState.PHASE_LEARN, goal_handle, candidate_id)
+        features = list(self._objects.input_features) + chosen
+        response = await self._learn(features, [s.episode_id for s in pool], cv_folds=0,
+                                     candidate_id=candidate_id, changed=chosen,
+                                     operation=CandidateUpdate.OP_ADD_INPUT_FEATURES,
+                                     publish=True, evidence_ids=evidence_ids)
+        self._set_phase(ThinkingState.PHASE_UPDATE, goal_handle, candidate_id)
+        self._accepted += len(chosen)
+        self._objects = self._objects.with_inputs(tuple(features), candidate_id)
+        model = model_from_msg(response.candidate.model)
+        self._objects = self._objects.with_model(model, model.validation_score, candidate_id)
+        self._pending = []
+        self._publish_objects()
+        self._need = None
+        return False
+
+
+def main(args=None) -> None:
+    run_node(ThinkingNode, args)
+
+
+if __name__ == '__main__':
+    main()

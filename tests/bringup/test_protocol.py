@@ -1,0 +1,59 @@
+"""The experiment protocol: per-round files with a completion flag, resume, tables and plots."""
+
+import json
+
+import pytest
+from tli_bringup.experiments.protocol import (ExperimentSpec, load_round, Metric, round_path,
+                                              run_rounds, summarise, write_outputs)
+
+SPEC = ExperimentSpec(name='toy', title='Toy experiment', methods=('a', 'b'),
+                      metrics=(Metric('score', 'S'), Metric('cost', 'C', 1)),
+                      paper={'a': {'score': 0.5}}, plots=(('score', 'score'),))
+
+
+class Interrupted(Exception):
+    """Stands for a killed run."""
+
+
+def test_resume_after_interruption_reruns_only_incomplete_rounds(tmp_path):
+    calls = []
+    interrupt = [True]
+
+    def flaky(method, index):
+        calls.append((method, index))
+        if (method, index) == ('a', 2) and interrupt:
+            interrupt.pop()
+            raise Interrupted  # the run is killed in the middle of round 2
+        return {'score': index / 10, 'cost': 1.0, 'seed': index}
+
+    with pytest.raises(Interrupted):
+        run_rounds(SPEC, tmp_path, 4, ['a'], flaky)
+    assert [load_round(round_path(tmp_path, 'a', i)) is not None for i in range(4)] == \
+        [True, True, False, False]
+    # A partial file (no completion flag) from a crash is not taken as done.
+    round_path(tmp_path, 'a', 2).write_text(json.dumps({'score': 99}))
+    calls.clear()
+    results = run_rounds(SPEC, tmp_path, 4, ['a'], flaky)
+    assert calls == [('a', 2), ('a', 3)]
+    assert [r['score'] for r in results['a']] == [0.0, 0.1, 0.2, 0.3]
+    assert all(r['complete'] and r['method'] == 'a' for r in results['a'])
+
+
+def test_unknown_method_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="no method 'c'"):
+        run_rounds(SPEC, tmp_path, 1, ['c'], lambda m, i: {})
+
+
+def test_outputs(tmp_path):
+    results = run_rounds(SPEC, tmp_path, 3, ['a', 'b'],
+                         lambda m, i: {'score': i + (m == 'b'), 'cost': 2.0})
+    summary = summarise(SPEC, results)
+    assert summary['methods']['a']['score'] == pytest.approx(1.0)
+    assert summary['methods']['b']['score'] == pytest.approx(2.0)
+    assert summary['methods']['a']['score_std'] == pytest.approx(1.0)
+    written = {p.name for p in write_outputs(SPEC, tmp_path, summary, results)}
+    assert written == {'summary.json', 'results.csv', 'rounds.csv', 'results.md', 'score.png'}
+    table = (tmp_path / 'results.md').read_text()
+    assert '| a | 1.000 (1.000) | 2.0 (0.0) |' in table and '(paper)' in table
+    assert json.loads((tmp_path / 'summary.json').read_text())['methods']['b']['rounds'] == 3
+    assert (tmp_path / 'score.png').read_bytes()[:4] == b'\x89PNG'

@@ -1,0 +1,131 @@
+"""Graph tests of the memory node over real rclpy (bounded waits)."""
+
+import math
+
+from tli_msgs.msg import (Evidence, Feature, LabelFeedback, LearningObjects, LearningPlan,
+                          Observation)
+from tli_msgs.srv import Recall
+
+from tli_common import topics
+from tli_common.qos import EVENT_QOS, LATCHED_QOS
+from tli_memory.memory_node import fill_recall_response, MemoryNode
+from tli_memory.store import KnowledgeStore
+
+
+def observation(episode_id: str, features: list[tuple[str, list[float]]] | None = None,
+                stamp_sec: int = 1) -> Observation:
+    msg = Observation(episode_id=episode_id)
+    msg.header.stamp.sec = stamp_sec
+    for name, values in features if features is not None else [('f0', [1.0, 2.0]), ('f1', [3.0])]:
+        msg.features.append(Feature(name=name, values=values))
+    return msg
+
+
+class Probe:
+    """Publishers and the Recall client of a test node, matched with the memory node."""
+
+    def __init__(self, graph):
+        self.graph = graph
+        node = graph.node('memory_probe')
+        self.observations = node.create_publisher(Observation, topics.OBSERVATIONS, EVENT_QOS)
+        self.labels = node.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)
+        self.plans = node.create_publisher(LearningPlan, topics.PLANS, EVENT_QOS)
+        self.evidence = node.create_publisher(Evidence, topics.EVIDENCE, EVENT_QOS)
+        self.objects = node.create_publisher(LearningObjects, topics.LEARNING_OBJECTS, LATCHED_QOS)
+        self.recall = node.create_client(Recall, topics.RECALL)
+        publishers = [self.observations, self.labels, self.plans, self.evidence, self.objects]
+        assert graph.spin_until(lambda: all(p.get_subscription_count() > 0 for p in publishers))
+
+    def label(self, episode_id: str, label: str) -> None:
+        self.labels.publish(LabelFeedback(episode_id=episode_id, label=label))
+
+    def ask(self, **fields) -> Recall.Response:
+        return self.graph.call(self.recall, Recall.Request(**fields))
+
+
+def test_memory_ingests_and_recalls(ros_graph):
+    memory = ros_graph.add(MemoryNode)
+    probe = Probe(ros_graph)
+    probe.label('e1', 'x')                                   # label before its observation
+    assert ros_graph.spin_until(lambda: memory.store.totals().pending_labels == 1)
+    for i in (1, 2, 3):
+        probe.observations.publish(observation(f'e{i}', stamp_sec=i))
+    assert ros_graph.spin_until(lambda: memory.store.totals().observations == 3)
+    probe.label('e2', 'y')                                   # label after its observation
+    assert ros_graph.spin_until(lambda: memory.store.totals().labelled == 2)
+
+    answer = probe.ask(kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=['e3', 'e1', 'zz'])
+    assert answer.success, answer.message
+    assert [o.episode_id for o in answer.observations] == ['e1', 'e3']
+    assert answer.labels == ['x', '']
+    assert answer.missing_episode_ids == ['zz']
+    assert answer.observations[1].header.stamp.sec == 3
+    assert list(answer.observations[0].features[0].values) == [1.0, 2.0]
+    assert (answer.total_observations, answer.total_labelled) == (3, 2)
+
+    labelled = probe.ask(kind=Recall.Request.KIND_OBSERVATIONS, labelled_only=True)
+    assert [o.episode_id for o in labelled.observations] == ['e1', 'e2']
+    assert labelled.labels == ['x', 'y']
+    recent = probe.ask(kind=Recall.Request.KIND_OBSERVATIONS, max_results=1)
+    assert [o.episode_id for o in recent.observations] == ['e3']
+
+
+def test_malformed_observations_are_rejected_and_later_ones_stored(ros_graph, capfd):
+    memory = ros_graph.add(MemoryNode)
+    probe = Probe(ros_graph)
+    probe.observations.publish(observation('good1'))
+    probe.observations.publish(observation('dup_names', [('f0', [1.0, 2.0]), ('f0', [1.0, 2.0])]))
+    probe.observations.publish(observation('nan', [('f0', [1.0, math.nan]), ('f1', [3.0])]))
+    probe.observations.publish(observation('count', [('f0', [1.0]), ('f1', [3.0])]))
+    probe.observations.publish(observation('', [('f0', [1.0, 2.0])]))
+    probe.observations.publish(observation('good1', [('f0', [9.0, 9.0])]))   # duplicate episode
+    probe.observations.publish(observation('good2'))
+    assert ros_graph.spin_until(lambda: memory.store.totals().observations == 2)
+    assert ros_graph.spin_until(lambda: memory.store.totals().duplicate_observations == 1)
+
+    totals = memory.store.totals()
+    assert totals.rejected_observations == 4
+    reasons = dict(memory.store.recent_rejections())
+    assert 'appears twice' in reasons['dup_names']
+    assert 'non-finite' in reasons['nan']
+    assert 'earlier observations had 2' in reasons['count']
+    answer = probe.ask(kind=Recall.Request.KIND_OBSERVATIONS)
+    assert [o.episode_id for o in answer.observations] == ['good1', 'good2']
+    assert list(answer.observations[0].features[0].values) == [1.0, 2.0]   # first one kept
+    err = capfd.readouterr().err
+    assert err.count('rejected observation') == 4, err
+    assert 'duplicate observation' in err
+
+
+def test_events_are_recalled_by_plan(ros_graph):
+    memory = ros_graph.add(MemoryNode)
+    probe = Probe(ros_graph)
+    probe.plans.publish(LearningPlan(plan_id='p1', strategy='s'))
+    probe.evidence.publish(Evidence(evidence_id='ev1', plan_id='p1', episode_ids=['e1']))
+    probe.evidence.publish(Evidence(evidence_id='ev2', plan_id='p2'))
+    probe.objects.publish(LearningObjects(revision=3))
+    assert ros_graph.spin_until(lambda: sum(memory.store.totals().events.values()) == 4)
+
+    evidence = probe.ask(kind=Recall.Request.KIND_EVIDENCE, plan_id='p1')
+    assert evidence.success and [e.evidence_id for e in evidence.evidence] == ['ev1']
+    assert list(evidence.evidence[0].episode_ids) == ['e1']
+    assert len(probe.ask(kind=Recall.Request.KIND_EVIDENCE).evidence) == 2
+    plans = probe.ask(kind=Recall.Request.KIND_PLANS)
+    assert [p.plan_id for p in plans.plans] == ['p1']
+    assert probe.ask(kind=Recall.Request.KIND_CANDIDATES).candidates == []
+    assert memory.store.latest_event('learning_objects').record_id == '3'
+
+
+def test_unknown_recall_kind_fails_and_memory_keeps_serving(ros_graph):
+    ros_graph.add(MemoryNode)
+    probe = Probe(ros_graph)
+    bad = probe.ask(kind=77)
+    assert not bad.success and 'unknown recall kind 77' in bad.message
+    assert probe.ask(kind=Recall.Request.KIND_VERIFICATIONS).success
+
+
+def test_fill_recall_response_without_ros_graph():
+    store = KnowledgeStore()
+    response = fill_recall_response(store, Recall.Request(kind=Recall.Request.KIND_OBSERVATIONS,
+                                                          episode_ids=['a']), Recall.Response())
+    assert response.success and response.missing_episode_ids == ['a']

@@ -1,0 +1,114 @@
+"""Core tests of the knowledge store K_t (no rclpy)."""
+
+import numpy as np
+import pytest
+
+from tli_common.features import FeatureSet
+from tli_memory.store import EventKind, KnowledgeStore
+
+
+def _fs(episode_id: str, stamp_ns: int = 0, **features: list[float]) -> FeatureSet:
+    feats = features or {'f0': [1.0], 'f1': [0.0, 1.0]}
+    return FeatureSet(episode_id, stamp_ns, {k: np.asarray(v, float) for k, v in feats.items()})
+
+
+def test_labels_join_before_and_after_observation():
+    store = KnowledgeStore()
+    store.add_label('e1', 'x')                      # label first
+    assert store.add_observation(_fs('e1'), payload='m1')
+    assert store.add_observation(_fs('e2'), payload='m2')
+    store.add_label('e2', 'y')                      # label after
+    assert store.add_observation(_fs('e3'), payload='m3')
+    store.add_label('e9', 'z')                      # label of an episode not (yet) observed
+
+    query = store.observations()
+    assert [r.episode_id for r in query.records] == ['e1', 'e2', 'e3']
+    assert query.labels == ['x', 'y', '']
+    assert [r.payload for r in query.records] == ['m1', 'm2', 'm3']
+    totals = store.totals()
+    assert (totals.observations, totals.labelled, totals.pending_labels) == (3, 2, 1)
+
+
+def test_duplicate_observation_keeps_first_and_is_counted():
+    store = KnowledgeStore()
+    assert store.add_observation(_fs('e1', f0=[1.0]), payload='first')
+    assert not store.add_observation(_fs('e1', f0=[2.0]), payload='second')
+    records = store.observations(['e1']).records
+    assert [r.payload for r in records] == ['first']
+    assert store.totals().duplicate_observations == 1
+
+
+def test_conflicting_label_keeps_latest_and_is_counted():
+    store = KnowledgeStore()
+    store.add_observation(_fs('e1'))
+    assert not store.add_label('e1', 'x')
+    assert not store.add_label('e1', 'x')           # the same label again is no conflict
+    assert store.add_label('e1', 'y')
+    assert store.label('e1') == 'y'
+    assert store.totals().label_conflicts == 1
+
+
+@pytest.mark.parametrize('episode_id, label', [('', 'x'), ('e1', '')])
+def test_empty_label_feedback_is_rejected(episode_id, label):
+    with pytest.raises(ValueError):
+        KnowledgeStore().add_label(episode_id, label)
+
+
+def test_component_count_mismatch_is_rejected_without_learning_from_it():
+    store = KnowledgeStore()
+    store.add_observation(_fs('e1', f0=[1.0, 2.0]))
+    with pytest.raises(ValueError, match='f0'):
+        store.add_observation(_fs('e2', f0=[1.0], g=[1.0, 2.0, 3.0]))
+    # 'g' was only in the rejected observation, so any size is still accepted for it.
+    assert store.add_observation(_fs('e3', f0=[0.0, 0.0], g=[1.0]))
+    assert store.feature_sizes() == {'f0': 2, 'g': 1}
+    assert [r.episode_id for r in store.observations().records] == ['e1', 'e3']
+
+
+def test_observation_queries():
+    store = KnowledgeStore()
+    for i in range(6):
+        store.add_observation(_fs(f'e{i}'))
+    for i in (1, 3, 4):
+        store.add_label(f'e{i}', 'x')
+
+    query = store.observations(['e4', 'e0', 'missing', 'e4'])
+    assert [r.episode_id for r in query.records] == ['e0', 'e4']   # arrival order
+    assert query.missing_episode_ids == ['missing']
+    assert query.labels == ['', 'x']
+
+    assert [r.episode_id for r in store.observations(labelled_only=True).records] == \
+        ['e1', 'e3', 'e4']
+    assert [r.episode_id for r in store.observations(['e0', 'e1'], labelled_only=True).records] \
+        == ['e1']
+    assert [r.episode_id for r in store.recent_observations(2).records] == ['e4', 'e5']
+    assert [r.episode_id for r in store.observations(labelled_only=True, max_results=2).records] \
+        == ['e3', 'e4']
+
+
+def test_events_by_kind_and_plan():
+    store = KnowledgeStore()
+    store.add_event(EventKind.PLAN, 'p1', 'p1', payload='plan1')
+    store.add_event('evidence', 'ev1', 'p1', payload='ev1')
+    store.add_event('evidence', 'ev2', 'p2', payload='ev2')
+    store.add_event('evidence', 'ev3', 'p1', payload='ev3')
+    store.add_event(EventKind.LEARNING_OBJECTS, '4', payload='o4')
+
+    assert [r.payload for r in store.events('evidence')] == ['ev1', 'ev2', 'ev3']
+    assert [r.payload for r in store.events('evidence', plan_id='p1')] == ['ev1', 'ev3']
+    assert [r.payload for r in store.events('evidence', max_results=1)] == ['ev3']
+    assert store.events(EventKind.CANDIDATE) == []
+    assert store.latest_event(EventKind.LEARNING_OBJECTS).record_id == '4'
+    seqs = [r.seq for r in store.events('evidence')]
+    assert seqs == sorted(seqs)
+    assert store.totals().events['evidence'] == 3
+    with pytest.raises(ValueError):
+        store.add_event('no_such_kind', 'x')
+
+
+def test_rejections_are_counted_and_bounded():
+    store = KnowledgeStore(max_rejections_kept=2)
+    for i in range(3):
+        store.note_rejected(f'e{i}', 'bad')
+    assert store.totals().rejected_observations == 3
+    assert store.recent_rejections() == [('e1', 'bad'), ('e2', 'bad')]

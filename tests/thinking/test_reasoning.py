@@ -1,0 +1,136 @@
+"""Thinking core without ROS: Evaluate/IdentifyNeed, screening, splits, Verify, O_t, Phi_t."""
+
+import numpy as np
+import pytest
+from tli_common.features import FeatureSet
+from tli_thinking.objects import LearningObjectSet, ModelRecord
+from tli_thinking.policy import CandidateBook, random_expansion, ThinkingPolicy
+from tli_thinking.reasoning import (COMPONENT_INPUTS, Evaluation, identify_need, make_splits,
+                                    Protocol, screen_candidates, verify)
+
+
+def _samples(n=80, seed=0):
+    """Four classes; 'a' separates two pairs, 'b' separates all four, 'c' and 'd' are noise."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        k = i % 4
+        feats = {
+            'a': np.array([float(k // 2) + rng.normal(0, 0.2)]),
+            'b': np.array([float(k) + rng.normal(0, 0.1), rng.normal(0, 1)]),
+            'c': rng.normal(0, 1, 3),
+            'd': np.array([rng.uniform()]),
+        }
+        out.append(FeatureSet(episode_id=f'e{i:03d}', stamp_ns=i, features=feats,
+                              label=f'class{k}'))
+    return out
+
+
+def test_confused_classes_follow_the_confusion_mass():
+    cm = np.array([[10, 8, 0, 0], [7, 11, 0, 0], [0, 0, 18, 0], [0, 0, 1, 17]])
+    ev = Evaluation(accuracy=0.78, classes=('w', 'x', 'y', 'z'), confusion=cm, samples=72)
+    assert ev.confused_classes(mass=0.8) == ('w', 'x')
+    assert set(ev.confused_classes(mass=1.0)) == {'w', 'x', 'y', 'z'}
+    perfect = Evaluation(1.0, ('w', 'x'), np.diag([5, 5]), 10)
+    assert perfect.confused_classes() == ()
+
+
+@pytest.mark.parametrize('acc,samples,cands,expected', [
+    (0.5, 40, ['c'], COMPONENT_INPUTS),
+    (0.95, 40, ['c'], None),        # sufficient
+    (0.5, 5, ['c'], None),          # not enough evidence to judge
+    (0.5, 40, [], None),            # nothing left to try
+    (float('nan'), 40, ['c'], None),
+])
+def test_identify_need(acc, samples, cands, expected):
+    ev = Evaluation(acc, ('p', 'q'), np.array([[5, 5], [5, 5]]), samples)
+    need = identify_need(ev, ['a'], cands, sufficient_accuracy=0.9, min_samples=12)
+    assert (need.component if need else None) == expected
+
+
+def test_screening_ranks_the_informative_candidate_first_and_is_deterministic():
+    samples = _samples()
+    ranked = screen_candidates(samples, ['c', 'd', 'b'], (), seed=3)
+    assert ranked[0][0] == 'b'
+    assert ranked[0][1] > 2 * max(score for name, score in ranked[1:])
+    assert ranked == screen_candidates(samples, ['c', 'd', 'b'], (), seed=3)
+
+
+def test_screening_focuses_on_confused_classes():
+    # 'a' separates the pairs {0,1} vs {2,3}; within the confused pair (0,1) it tells nothing.
+    samples = _samples()
+    focused = dict(screen_candidates(samples, ['a', 'b'], ('class0', 'class1'), seed=0))
+    assert focused['b'] > focused['a']
+
+
+def test_learned_preference_breaks_ties_but_does_not_override_evidence():
+    samples = _samples()
+    prefs = {'c': 1.0, 'b': 0.0}
+    ranked = screen_candidates(samples, ['b', 'c'], (), 0, prefs, preference_weight=0.05)
+    assert ranked[0][0] == 'b'
+
+
+def test_splits_are_stratified_disjoint_and_deterministic():
+    ids = [f'e{i}' for i in range(40)]
+    labels = [f'k{i % 4}' for i in range(40)]
+    splits = make_splits(ids, labels, repeats=5, holdout_fraction=0.25, seed=1)
+    assert len(splits) == 5
+    for train, check in splits:
+        assert not set(train) & set(check)
+        assert set(train) | set(check) == set(ids)
+        assert sorted({labels[ids.index(e)] for e in check}) == ['k0', 'k1', 'k2', 'k3']
+    assert splits == make_splits(ids, labels, 5, 0.25, 1)
+    assert splits != make_splits(ids, labels, 5, 0.25, 2)
+    with pytest.raises(ValueError):
+        make_splits(ids, labels[:-1], 5, 0.25, 1)
+
+
+def test_verify_accepts_a_consistent_gain_and_rejects_noise():
+    p = Protocol(repeats=5, min_improvement=0.03, min_win_fraction=0.8, confidence=0.95)
+    good = verify([0.45, 0.5, 0.42, 0.48, 0.5], [0.95, 0.97, 0.9, 1.0, 0.96], p, 0.47, 0.95)
+    assert good.accepted and good.lower_bound > 0.4
+    noise = verify([0.45, 0.5, 0.42, 0.48, 0.5], [0.47, 0.48, 0.45, 0.47, 0.52], p, 0.47, 0.48)
+    assert not noise.accepted and 'gain' in noise.reason
+    lucky = verify([0.4, 0.4, 0.4, 0.4, 0.4], [0.9, 0.4, 0.4, 0.4, 0.41], p, 0.4, 0.6)
+    assert not lucky.accepted  # one big win does not make a consistent gain
+    no_holdout = verify([0.4] * 5, [0.9] * 5, p)
+    assert not no_holdout.accepted and 'held-out' in no_holdout.reason
+    fails_fresh = verify([0.4] * 5, [0.9] * 5, p, 0.5, 0.5)
+    assert not fails_fresh.accepted and 'fresh' in fails_fresh.reason
+    with pytest.raises(ValueError):
+        verify([0.1, 0.2], [0.3], p)
+
+
+def test_learning_objects_revisions():
+    o = LearningObjectSet(input_features=('a',)).with_offered({'a', 'b', 'c'})
+    assert o.revision == 0 and o.candidate_features == ('b', 'c')
+    o2 = o.with_inputs(('a', 'b'), 'cand-1')
+    assert o2.revision == 1 and o2.candidate_features == ('c',) and o.input_features == ('a',)
+    m = ModelRecord(model_id='m1', input_features=('a', 'b'), classes=('p', 'q'))
+    o3 = o2.with_model(m, 0.9)
+    assert o3.revision == 2 and o3.outputs == ('p', 'q')
+    assert o3.relations[0].inputs == ('a', 'b') and o3.relations[0].reliability == 0.9
+
+
+def test_policy_and_candidate_book():
+    phi = ThinkingPolicy()
+    assert phi.preference('x') == 0.5
+    phi.update('x', True)
+    phi.update('y', False)
+    assert phi.preference('x') > 0.5 > phi.preference('y')
+    book = CandidateBook(regrowth=2.0)
+    book.reject('y', 40)
+    assert book.eligible(['x', 'y'], 60) == ['x']
+    assert book.eligible(['x', 'y'], 80) == ['x', 'y']  # enough new evidence: try again
+    book.accept('y')
+    assert book.eligible(['y'], 41) == ['y']
+
+
+def test_random_expansion_is_seeded_and_in_range():
+    cands = ['w', 'x', 'y', 'z']
+    picks = [random_expansion(cands, np.random.default_rng(s)) for s in range(200)]
+    sizes = [len(p) for p in picks]
+    assert min(sizes) == 1 and max(sizes) == 4
+    assert all(set(p) <= set(cands) for p in picks)
+    assert picks[:5] == [random_expansion(cands, np.random.default_rng(s)) for s in range(5)]
+    assert random_expansion([], np.random.default_rng(0)) == []
