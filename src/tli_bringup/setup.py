@@ -14,7 +14,9 @@ setup(
     zip_safe=True,
     maintainer='TLI developers',
     maintainer_email='dev@tli-robotics.org',
-    description='Runs the TLI graph (separate processes or composed), records the bag, demo and experiments.',
+    description=(
+        'Runs the TLI graph (separate processes or composed), records the bag, demo and '
+        'experiments.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -14,7 +14,7 @@ setup(
     zip_safe=True,
     maintainer='TLI developers',
     maintainer_email='dev@tli-robotics.org',
-    description='Shared plain-Python helpers of TLI: QoS profiles, message <-> core conversion, rosbag2 recording.',
+    description=package_name + ': see package.xml',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

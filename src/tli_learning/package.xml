@@ -11,6 +11,7 @@
   <exec_depend>tli_msgs</exec_depend>
   <exec_depend>tli_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-sklearn</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

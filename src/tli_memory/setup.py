@@ -14,7 +14,9 @@ setup(
     zip_safe=True,
     maintainer='TLI developers',
     maintainer_email='dev@tli-robotics.org',
-    description='Memory node: the knowledge K_t (observations, evidence, results, verifications) and recall.',
+    description=(
+        'Memory node: the knowledge K_t (observations, evidence, results, verifications) '
+        'and recall.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='TLI developers',
     maintainer_email='dev@tli-robotics.org',
-    description='Perception node: turns camera, depth and scale data into named candidate features.',
+    description=(
+        'Perception node: turns camera, depth and scale data into named candidate features.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -17,7 +17,9 @@ setup(
     zip_safe=True,
     maintainer='TLI developers',
     maintainer_email='dev@tli-robotics.org',
-    description='pybullet-backed simulated robot world for TLI: table, scale, arm, camera, scenario objects.',
+    description=(
+        'pybullet-backed simulated robot world for TLI: table, scale, arm, camera, '
+        'scenario objects.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

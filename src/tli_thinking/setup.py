@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='TLI developers',
     maintainer_email='dev@tli-robotics.org',
-    description='Thinking node: Evaluate, IdentifyNeed, PlanEvidence, Verify, UpdateObject; owns O_t.',
+    description=(
+        'Thinking node: Evaluate, IdentifyNeed, PlanEvidence, Verify, UpdateObject; owns O_t.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
