@@ -20,8 +20,8 @@ def fix(venv: pathlib.Path) -> int:
     python_include = sysconfig.get_paths()['include']
     numpy_include = numpy.get_include()
     replacements = [
-        (re.compile(_CONTAINER_PYTHON.pattern + r'/lib/python3\.\d+/site-packages/numpy/_core/include'),
-         numpy_include),
+        (re.compile(_CONTAINER_PYTHON.pattern
+                    + r'/lib/python3\.\d+/site-packages/numpy/_core/include'), numpy_include),
         (re.compile(_CONTAINER_PYTHON.pattern + r'/include/python3\.\d+'), python_include),
     ]
     changed = 0
@@ -41,7 +41,8 @@ def main() -> None:
         sys.exit('usage: fix_wheel_cmake.py VENV')
     venv = pathlib.Path(sys.argv[1]).resolve()
     if not (venv / 'share').is_dir():
-        sys.exit(f'fix_wheel_cmake: {venv}/share does not exist; is {venv} a venv with the ROS wheels?')
+        sys.exit(f'fix_wheel_cmake: {venv}/share does not exist; '
+                 f'is {venv} a venv with the ROS wheels?')
     print(f'setup: repaired build-container paths in {fix(venv)} CMake export files')
 
 

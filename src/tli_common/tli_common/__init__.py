@@ -1,1 +1,2 @@
-"""Shared plain-Python helpers of TLI: QoS profiles, message <-> core conversion, rosbag2 recording."""
+"""Shared plain-Python helpers of TLI: QoS profiles, message <-> core conversion, rosbag2
+recording."""

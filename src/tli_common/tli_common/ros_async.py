@@ -7,6 +7,7 @@ import time
 from typing import Any
 
 from rclpy.client import Client
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 
@@ -22,8 +23,8 @@ async def sleep(node: Node, seconds: float) -> None:
             future.set_result(None)
 
     # A wall-clock timer, so that waiting works also while simulated time stands still.
-    from rclpy.clock import Clock, ClockType
-    timer = node.create_timer(max(seconds, 1e-4), _done, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    timer = node.create_timer(max(seconds, 1e-4), _done,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
     try:
         await future
     finally:

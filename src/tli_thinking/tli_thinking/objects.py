@@ -42,7 +42,9 @@ class LearningObjectSet:
     def with_offered(self, offered: set[str]) -> LearningObjectSet:
         """Record the features perception offers that are not active (no revision change)."""
         cands = tuple(sorted(set(offered) - set(self.input_features)))
-        return self if cands == self.candidate_features else replace(self, candidate_features=cands)
+        if cands == self.candidate_features:
+            return self
+        return replace(self, candidate_features=cands)
 
     def with_inputs(self, features: tuple[str, ...], candidate_id: str) -> LearningObjectSet:
         cands = tuple(sorted(set(self.candidate_features) - set(features)))

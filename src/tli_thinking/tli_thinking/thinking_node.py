@@ -122,7 +122,7 @@ class ThinkingNode(Node):
         self.declare_parameter('reverify_growth', 2.0, d(
             'a rejected candidate is re-verified once labelled evidence grew by this factor'))
         self.declare_parameter('preference_weight', 0.05, d(
-            'weight of the learned preference (Phi_t) when candidates are ranked'))
+            'influence of the learned preference (Phi_t) when candidates are ranked'))
         self.declare_parameter('max_cycles', 6, d('default cycle limit of one Adapt goal'))
         self.declare_parameter('service_timeout', 30.0, d('[s] timeout of each service call'))
         self.declare_parameter('collect_timeout', 10.0, d(
@@ -444,7 +444,8 @@ class ThinkingNode(Node):
             final = None
             if holdout_ids:
                 rb = await self._learn(active, pool_ids, holdout_ids, seed=seed)
-                hb = accuracy(list(rb.check_predictions), [labels[e] for e in rb.check_episode_ids])
+                hb = accuracy(list(rb.check_predictions),
+                              [labels[e] for e in rb.check_episode_ids])
                 final = await self._learn(
                     active + [name], pool_ids, holdout_ids, candidate_id=candidate_id,
                     changed=[name], operation=CandidateUpdate.OP_ADD_INPUT_FEATURES,

@@ -75,7 +75,8 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
         return {
             'seed': seed,
             'scenario': scenario,
-            'accuracy_after_adaptation': float(np.mean([p == t for p, t in zip(predicted, truth)])),
+            'accuracy_after_adaptation': float(np.mean([p == t
+                                                        for p, t in zip(predicted, truth)])),
             'useful_feature_discovery_rate': float(all(u in added for u in useful)),
             'false_feature_acceptances': float(sum(f not in useful for f in added)),
             'adaptation_steps': float(result.accepted_updates + result.rejected_updates),

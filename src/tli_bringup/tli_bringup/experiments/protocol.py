@@ -129,16 +129,17 @@ def write_outputs(spec: ExperimentSpec, out: pathlib.Path, summary: Mapping[str,
                                 + [row.get(m.key) for m in spec.metrics])
     written.append(path)
 
+    rounds = max((e['rounds'] for e in summary['methods'].values()), default=0)
     lines = [f'# {spec.title}', '',
-             f'Rounds per method: {max((e["rounds"] for e in summary["methods"].values()), default=0)}'
-             ' (mean, with the standard deviation over rounds in parentheses).', '',
+             f'Rounds per method: {rounds} (mean, with the standard deviation over rounds in '
+             'parentheses).', '',
              '| Method | ' + ' | '.join(m.column for m in spec.metrics) + ' |',
              '|---|' + '---|' * len(spec.metrics)]
     for method, entry in summary['methods'].items():
         cells = [f'{entry[m.key]:.{m.digits}f} ({entry[m.key + "_std"]:.{m.digits}f})'
                  for m in spec.metrics]
         lines.append(f'| {method} | ' + ' | '.join(cells) + ' |')
-    lines += ['', 'The paper\'s table, for comparison:', '',
+    lines += ['', "The paper's table, for comparison:", '',
               '| Method | ' + ' | '.join(m.column for m in spec.metrics) + ' |',
               '|---|' + '---|' * len(spec.metrics)]
     for method, figures in spec.paper.items():
