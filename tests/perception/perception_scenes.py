@@ -59,17 +59,21 @@ class Scene:
     intrinsics: Intrinsics
 
 
-def intrinsics_for(width: int, height: int) -> Intrinsics:
-    """About 58 degrees of horizontal field of view, principal point at the image centre."""
-    f = 0.9 * width
+def intrinsics_for(width: int, height: int, focal: float = 0.0) -> Intrinsics:
+    """Focal length `focal` [px] (default: about 58 degrees of horizontal field of view)."""
+    f = focal if focal > 0.0 else 0.9 * width
     return Intrinsics(fx=f, fy=f, cx=(width - 1) / 2.0, cy=(height - 1) / 2.0)
 
 
 def render(shapes: list, width: int = 160, height: int = 120, distance: float = 0.6,
            tilt_deg: float = 0.0, plane_colour: tuple[float, float, float] = GREY,
-           brightness: float = 1.0) -> Scene:
-    """Ray cast the plane (at `distance` [m] along the optical axis) and the shapes on it."""
-    intr = intrinsics_for(width, height)
+           brightness: float = 1.0, focal: float = 0.0, depth_noise: float = 0.0,
+           colour_noise: float = 0.0, seed: int = 0) -> Scene:
+    """Ray cast the plane (at `distance` [m] along the optical axis) and the shapes on it.
+
+    depth_noise [m] and colour_noise [0..255 levels] are standard deviations of Gaussian noise.
+    """
+    intr = intrinsics_for(width, height, focal)
     u, v = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
     rays = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], -1)
     rays = rays.reshape(-1, 3)
@@ -88,7 +92,10 @@ def render(shapes: list, width: int = 160, height: int = 120, distance: float = 
         closer = hit_t < depth
         depth[closer] = hit_t[closer]
         colour[closer] = hit_colour[closer]
-    rgb = np.round(np.clip(colour * brightness, 0.0, 1.0) * 255.0).astype(np.uint8)
+    rng = np.random.default_rng(seed)
+    levels = colour * brightness * 255.0 + rng.normal(0.0, 1.0, colour.shape) * colour_noise
+    depth = depth + rng.normal(0.0, 1.0, depth.shape) * depth_noise
+    rgb = np.round(np.clip(levels, 0.0, 255.0)).astype(np.uint8)
     return Scene(rgb=rgb.reshape(height, width, 3),
                  depth=depth.reshape(height, width).astype(np.float32), intrinsics=intr)
 

@@ -155,6 +155,25 @@ def test_object_on_a_scale_smaller_than_the_visible_table():
     assert 100.0 < hue_deg(feats['colour'].values) < 160.0
 
 
+@pytest.mark.parametrize('seed', range(4))
+@pytest.mark.parametrize('obj, truth', [
+    (Box(0.03, -0.02, 0.045, 0.045, 0.045, BLUE, yaw=0.4, base=0.03), (0.045, 0.045, 0.045)),
+    (Box(-0.05, 0.04, 0.14, 0.06, 0.06, GREEN, yaw=2.0, base=0.03), (0.14, 0.06, 0.06)),
+])
+def test_noisy_scene_with_scale_and_table(obj, truth, seed):
+    # Narrower view from 0.5 m above the scale; 2 mm depth noise, 4 levels of colour noise.
+    scene = render([Box(0.0, 0.0, 0.30, 0.30, 0.03, (0.35, 0.35, 0.38)), obj], 160, 120,
+                   distance=0.53, focal=174.0, plane_colour=(0.55, 0.42, 0.30),
+                   depth_noise=0.002, colour_noise=4.0, seed=seed)
+    feats = extract_features(scene.rgb, scene.depth, scene.intrinsics)
+    np.testing.assert_allclose(feats['size'].values, truth, rtol=0.10)
+
+
+def test_square_footprint_is_measured_along_its_sides():
+    cube = features_of([Box(0.0, 0.0, 0.06, 0.06, 0.06, RED, yaw=0.3)], 320, 240)
+    np.testing.assert_allclose(cube['size'].values, [0.06, 0.06, 0.06], rtol=0.06)
+
+
 def test_flat_topped_object_is_not_taken_for_a_support():
     book = Box(0.0, 0.0, 0.20, 0.15, 0.03, BLUE)
     feats = features_of([book], 320, 240)

@@ -10,6 +10,7 @@ from matplotlib.colors import rgb_to_hsv
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import ConvexHull, QhullError
+from sklearn import config_context
 from sklearn.linear_model import LinearRegression, RANSACRegressor
 
 STANDARD_GRAVITY = 9.80665  # [m/s^2]
@@ -186,10 +187,10 @@ def segment_object(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics, *
     plane = _fit_plane(cloud[valid], plane_threshold / 2.0)
     if plane is None:
         raise PerceptionError('no support plane found in the depth image')
-    heights = _height_image(cloud, valid, plane)
+    heights = plane.height(cloud)  # NaN where the depth is missing
     mask = _largest_component(heights > plane_threshold)
     for _ in range(MAX_STACKED_SUPPORTS):
-        stacked = _stacked_support(cloud, valid, mask, plane, plane_threshold, min_object_pixels)
+        stacked = _stacked_support(cloud, mask, plane, plane_threshold, min_object_pixels)
         if stacked is None:
             break
         plane, heights = stacked
@@ -243,7 +244,9 @@ def _fit_plane(points: np.ndarray, residual: float) -> Plane | None:
     ransac = RANSACRegressor(LinearRegression(), min_samples=3, residual_threshold=residual,
                              max_trials=RANSAC_TRIALS, random_state=RANSAC_SEED)
     try:
-        ransac.fit(points[:, :2], points[:, 2])
+        # The points are finite by construction: skip sklearn's per-trial input checks (speed).
+        with config_context(assume_finite=True, skip_parameter_validation=True):
+            ransac.fit(points[:, :2], points[:, 2])
     except ValueError:  # no consensus set
         return None
     return _least_squares_plane(points[ransac.inlier_mask_])
@@ -259,12 +262,6 @@ def _least_squares_plane(points: np.ndarray) -> Plane | None:
     return Plane(normal=np.array([a, b, -1.0]) / norm, offset=float(c) / norm)
 
 
-def _height_image(cloud: np.ndarray, valid: np.ndarray, plane: Plane) -> np.ndarray:
-    heights = np.full(valid.shape, np.nan)
-    heights[valid] = plane.height(cloud[valid])
-    return heights
-
-
 def _largest_component(mask: np.ndarray) -> np.ndarray:
     labels, count = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
     if count == 0:
@@ -273,9 +270,9 @@ def _largest_component(mask: np.ndarray) -> np.ndarray:
     return labels == (int(np.argmax(sizes)) + 1)
 
 
-def _stacked_support(cloud: np.ndarray, valid: np.ndarray, mask: np.ndarray, plane: Plane,
-                     threshold: float, min_pixels: int) -> tuple[Plane, np.ndarray] | None:
-    """A support resting on the current one (a scale on a table), if the region is one.
+def _stacked_support(cloud: np.ndarray, mask: np.ndarray, plane: Plane, threshold: float,
+                     min_pixels: int) -> tuple[Plane, np.ndarray] | None:
+    """Return the support resting on the current one (a scale on a table), if there is one.
 
     The region counts as a support with an object on it when most of it lies in one layer of
     the threshold's thickness parallel to the current support (the histogram mode of its
@@ -298,7 +295,7 @@ def _stacked_support(cloud: np.ndarray, valid: np.ndarray, mask: np.ndarray, pla
     if upper is None or abs(float(upper.normal @ plane.normal)) < math.cos(
             math.radians(PARALLEL_TOLERANCE_DEG)):
         return None
-    heights = _height_image(cloud, valid, upper)
+    heights = upper.height(cloud)
     above = int(_largest_component(mask & (heights > threshold)).sum())
     if above < max(min_pixels, 1) or above > 0.5 * n_region:
         return None
@@ -314,22 +311,35 @@ def _in_plane_basis(normal: np.ndarray) -> np.ndarray:
 
 
 def _size(seg: Segmentation, intrinsics: Intrinsics) -> np.ndarray:
-    """[length, width, height] [m]: in-plane PCA extents of the footprint, top height."""
+    """[length, width, height] [m]: sides of the footprint's smallest rectangle, top height.
+
+    The footprint is the object's points projected onto the support plane. Its smallest
+    enclosing rectangle gives the same axes as in-plane PCA for elongated objects, and the right
+    extents for square ones, whose PCA axes are arbitrary (a diagonal would read 41 % long).
+    The height is the maximum of the 3x3 median-filtered heights: a plain maximum would grow
+    with the depth noise (about +3 sigma over a thousand pixels).
+    """
     footprint = seg.points - np.outer(seg.heights, seg.plane.normal)
-    coords = (footprint - footprint.mean(axis=0)) @ _in_plane_basis(seg.plane.normal)
-    if len(coords) > 1:
-        _, axes = np.linalg.eigh(np.cov(coords.T))
-        coords = coords @ axes[:, ::-1]  # major axis first
-    extents = np.ptp(coords, axis=0)
+    coords = footprint @ _in_plane_basis(seg.plane.normal)
+    vertices = _hull_vertices(coords)
+    if vertices is None:
+        extents = np.sort(np.ptp(coords, axis=0))[::-1]
+    else:
+        extents = np.array(_min_area_rectangle(vertices)[1:])
     # Point extents run between pixel centres; add one pixel's footprint at the object's depth.
     pitch = float(np.median(seg.points[:, 2])) * 2.0 / (intrinsics.fx + intrinsics.fy)
     length, width = extents + pitch
-    return np.array([length, width, float(np.max(seg.heights))])
+    rows, cols = np.nonzero(seg.mask)
+    heights = np.zeros((rows.max() - rows.min() + 1, cols.max() - cols.min() + 1))
+    heights[rows - rows.min(), cols - cols.min()] = seg.heights
+    top = float(np.max(ndimage.median_filter(heights, size=3)))
+    return np.array([length, width, top if top > 0.0 else float(np.max(seg.heights))])
 
 
 def _shape(mask: np.ndarray, size: np.ndarray) -> np.ndarray:
     """[elongation, solidity, rectangularity, height_ratio], all scale invariant.
 
+    Elongation is width / length and height_ratio is height / length of the metric size.
     Solidity and rectangularity use the image silhouette, which for a roughly downward view is
     the footprint up to scale; the hull is built from pixel corners so a filled rectangle gives 1.
     """
@@ -340,25 +350,34 @@ def _shape(mask: np.ndarray, size: np.ndarray) -> np.ndarray:
     rows, cols = np.nonzero(boundary)
     offsets = np.array([[-0.5, -0.5], [-0.5, 0.5], [0.5, -0.5], [0.5, 0.5]])
     corners = (np.column_stack([cols, rows])[:, None, :] + offsets[None, :, :]).reshape(-1, 2)
-    try:
-        hull = ConvexHull(corners)
-    except QhullError:
-        return np.array([elongation, 1.0, 1.0, height / length if length > 0.0 else 0.0])
+    hull = ConvexHull(corners)  # the corners of even one pixel span an area
     vertices = corners[hull.vertices]
     solidity = min(area / hull.volume, 1.0)  # a 2-D hull's volume is its area
-    rectangularity = min(area / _min_area_rectangle(vertices), 1.0)
+    rectangularity = min(area / _min_area_rectangle(vertices)[0], 1.0)
     return np.array([elongation, solidity, rectangularity, height / length])
 
 
-def _min_area_rectangle(vertices: np.ndarray) -> float:
-    """Area of the smallest rectangle enclosing a convex polygon (one side lies on an edge)."""
+def _hull_vertices(points: np.ndarray) -> np.ndarray | None:
+    """Vertices of the 2-D convex hull of points, or None when they are (nearly) collinear."""
+    try:
+        return points[ConvexHull(points).vertices]
+    except (QhullError, ValueError):
+        return None
+
+
+def _min_area_rectangle(vertices: np.ndarray) -> tuple[float, float, float]:
+    """(area, long side, short side) of the smallest rectangle enclosing a convex polygon.
+
+    One side of that rectangle lies on an edge of the polygon, so only edge directions are tried.
+    """
     edges = np.roll(vertices, -1, axis=0) - vertices
     angles = np.unique(np.mod(np.arctan2(edges[:, 1], edges[:, 0]), np.pi / 2.0))
     cos, sin = np.cos(angles), np.sin(angles)
     rotation = np.stack([np.stack([cos, sin], -1), np.stack([-sin, cos], -1)], -1)  # (A, 2, 2)
     rotated = np.einsum('nd,ade->ane', vertices, rotation)
-    areas = np.ptp(rotated[..., 0], axis=1) * np.ptp(rotated[..., 1], axis=1)
-    return float(areas.min())
+    sides = np.stack([np.ptp(rotated[..., 0], axis=1), np.ptp(rotated[..., 1], axis=1)], -1)
+    a, b = sides[int(np.argmin(sides[:, 0] * sides[:, 1]))]
+    return float(a * b), float(max(a, b)), float(min(a, b))
 
 
 def _inner(mask: np.ndarray) -> np.ndarray:

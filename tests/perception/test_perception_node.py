@@ -1,0 +1,209 @@
+"""perception_node over real rclpy, and its message -> core conversion."""
+
+from geometry_msgs.msg import WrenchStamped
+import numpy as np
+from perception_scenes import Box, render
+import pytest
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
+from tli_common import qos, topics
+from tli_common.conversions import ns_to_stamp, stamp_to_ns
+from tli_msgs.msg import Episode, Observation
+
+from tli_perception.features import COMPONENTS, FEATURE_NAMES, PerceptionError, UNITS
+from tli_perception.perception_node import (
+    depth_from_msg, intrinsics_from_msg, PerceptionNode, rgb_from_msg)
+
+FRAME = 'camera_color_optical_frame'
+SCENE = render([Box(0.01, 0.0, 0.10, 0.05, 0.04, (0.8, 0.1, 0.1))], 160, 120)
+
+
+def header(stamp_ns: int) -> Header:
+    return Header(stamp=ns_to_stamp(stamp_ns), frame_id=FRAME)
+
+
+def rgb_msg(rgb: np.ndarray, stamp_ns: int = 0, encoding: str = 'rgb8') -> Image:
+    data = rgb[:, :, ::-1] if encoding == 'bgr8' else rgb
+    h, w = rgb.shape[:2]
+    return Image(header=header(stamp_ns), height=h, width=w, encoding=encoding, step=w * 3,
+                 data=np.ascontiguousarray(data, dtype=np.uint8).tobytes())
+
+
+def depth_msg(depth: np.ndarray, stamp_ns: int = 0, encoding: str = '32FC1') -> Image:
+    h, w = depth.shape
+    if encoding == '16UC1':
+        array = np.nan_to_num(depth * 1000.0).round().astype('<u2')
+    else:
+        array = depth.astype('<f4')
+    return Image(header=header(stamp_ns), height=h, width=w, encoding=encoding,
+                 step=w * array.itemsize, data=array.tobytes())
+
+
+def info_msg(intr, width: int, height: int, stamp_ns: int = 0) -> CameraInfo:
+    return CameraInfo(header=header(stamp_ns), width=width, height=height,
+                      k=[intr.fx, 0.0, intr.cx, 0.0, intr.fy, intr.cy, 0.0, 0.0, 1.0])
+
+
+# Conversion, no ROS graph needed.
+
+def test_rgb_from_msg_handles_bgr_and_row_padding():
+    rgb = SCENE.rgb
+    np.testing.assert_array_equal(rgb_from_msg(rgb_msg(rgb, encoding='bgr8')), rgb)
+    h, w = rgb.shape[:2]
+    padded = np.zeros((h, w * 3 + 4), dtype=np.uint8)
+    padded[:, :w * 3] = rgb.reshape(h, -1)
+    msg = Image(height=h, width=w, encoding='rgb8', step=w * 3 + 4, data=padded.tobytes())
+    np.testing.assert_array_equal(rgb_from_msg(msg), rgb)
+
+
+def test_depth_from_msg_converts_millimetres_and_marks_zero_missing():
+    depth = SCENE.depth.copy()
+    depth[0, 0] = np.nan
+    metres = depth_from_msg(depth_msg(depth, encoding='16UC1'))
+    assert np.isnan(metres[0, 0])
+    np.testing.assert_allclose(metres[1:], SCENE.depth[1:], atol=0.0006)
+    np.testing.assert_allclose(depth_from_msg(depth_msg(SCENE.depth)), SCENE.depth)
+
+
+def test_depth_from_msg_honours_big_endian():
+    array = SCENE.depth.astype('>f4')
+    h, w = array.shape
+    msg = Image(height=h, width=w, encoding='32FC1', is_bigendian=1, step=w * 4,
+                data=array.tobytes())
+    np.testing.assert_allclose(depth_from_msg(msg), SCENE.depth)
+
+
+@pytest.mark.parametrize('make, message', [
+    (lambda: rgb_from_msg(rgb_msg(SCENE.rgb, encoding='mono8')), 'not supported'),
+    (lambda: depth_from_msg(Image(height=2, width=2, encoding='8UC1', step=2, data=bytes(4))),
+     'not supported'),
+    (lambda: rgb_from_msg(Image(height=2, width=2, encoding='rgb8', step=6, data=bytes(6))),
+     'bytes'),
+    (lambda: rgb_from_msg(Image(height=2, width=2, encoding='rgb8', step=3, data=bytes(12))),
+     'step'),
+    (lambda: rgb_from_msg(Image(encoding='rgb8')), 'empty'),
+    (lambda: intrinsics_from_msg(CameraInfo(width=160, height=120), 160, 120), 'focal'),
+    (lambda: intrinsics_from_msg(info_msg(SCENE.intrinsics, 320, 240), 160, 120), '320x240'),
+])
+def test_bad_messages_raise(make, message):
+    with pytest.raises(PerceptionError, match=message):
+        make()
+
+
+# Graph tests.
+
+class Robot:
+    """Publishes the sensor topics of one robot and collects the observations."""
+
+    def __init__(self, graph) -> None:
+        self.graph = graph
+        node = graph.node('perception_test_robot')
+        self.color = node.create_publisher(Image, topics.COLOR_IMAGE, qos.SENSOR_QOS)
+        self.depth = node.create_publisher(Image, topics.DEPTH_IMAGE, qos.SENSOR_QOS)
+        self.info = node.create_publisher(CameraInfo, topics.CAMERA_INFO, qos.SENSOR_QOS)
+        self.wrench = node.create_publisher(WrenchStamped, topics.SCALE_WRENCH, qos.SENSOR_QOS)
+        self.episode = node.create_publisher(Episode, topics.EPISODES, qos.EVENT_QOS)
+        self.node = node
+        self.observations: list[Observation] = []
+        node.create_subscription(Observation, topics.OBSERVATIONS, self.observations.append,
+                                 qos.EVENT_QOS)
+
+    def wait_connected(self, publishers) -> None:
+        assert self.graph.spin_until(
+            lambda: all(p.get_subscription_count() > 0 for p in publishers)
+            and self.node.count_publishers(topics.OBSERVATIONS) > 0), 'not connected'
+
+    def publish(self, stamp_ns: int, episode_id: str | None = None, rgb=None, depth=None,
+                encoding: str = 'rgb8', depth_encoding: str = '32FC1',
+                force_n: float | None = 3.0) -> None:
+        rgb = SCENE.rgb if rgb is None else rgb
+        depth = SCENE.depth if depth is None else depth
+        if episode_id is not None:
+            self.episode.publish(Episode(header=header(stamp_ns), episode_id=episode_id))
+        self.color.publish(rgb_msg(rgb, stamp_ns, encoding))
+        self.depth.publish(depth_msg(depth, stamp_ns, depth_encoding))
+        self.info.publish(info_msg(SCENE.intrinsics, rgb.shape[1], rgb.shape[0], stamp_ns))
+        if force_n is not None:
+            wrench = WrenchStamped(header=header(stamp_ns))
+            wrench.wrench.force.z = force_n
+            self.wrench.publish(wrench)
+
+    def wait_for(self, count: int, timeout: float = 10.0) -> bool:
+        return self.graph.spin_until(lambda: len(self.observations) >= count, timeout)
+
+
+@pytest.fixture
+def robot(ros_graph):
+    ros_graph.add(PerceptionNode)
+    robot = Robot(ros_graph)
+    robot.wait_connected([robot.color, robot.depth, robot.info, robot.wrench, robot.episode])
+    return robot
+
+
+def test_one_observation_per_stamp_with_all_features(robot):
+    stamp = 1_700_000_000_123_456_789
+    robot.publish(stamp, episode_id='episode-7', force_n=4.903325)
+    assert robot.wait_for(1)
+    robot.graph.spin_for(0.3)
+    assert len(robot.observations) == 1
+    obs = robot.observations[0]
+    assert obs.episode_id == 'episode-7'
+    assert stamp_to_ns(obs.header.stamp) == stamp and obs.header.frame_id == FRAME
+    features = {f.name: f for f in obs.features}
+    assert set(features) == set(FEATURE_NAMES)
+    for name, f in features.items():
+        assert list(f.components) == list(COMPONENTS[name]) and f.unit == UNITS[name]
+        assert len(f.values) == len(f.components)
+    assert features['weight'].values[0] == pytest.approx(0.5)
+    np.testing.assert_allclose(features['size'].values, [0.10, 0.05, 0.04], rtol=0.1)
+
+
+@pytest.mark.parametrize('bad', ['encoding', 'size'])
+def test_malformed_set_is_rejected_and_the_next_one_processed(robot, capfd, bad):
+    if bad == 'encoding':
+        robot.publish(2_000, episode_id='bad', encoding='mono8')
+    else:
+        robot.publish(2_000, episode_id='bad', depth=SCENE.depth[:, :-8])
+    robot.graph.spin_for(1.0)
+    assert robot.observations == []
+    robot.publish(3_000, episode_id='good', depth_encoding='16UC1')
+    assert robot.wait_for(1)
+    assert [o.episode_id for o in robot.observations] == ['good']
+    err = capfd.readouterr().err
+    warnings = [line for line in err.splitlines() if 'stamp 2000' in line]
+    assert warnings and 'rejected' in warnings[0], err
+
+
+def test_no_object_is_rejected(robot, capfd):
+    flat = render([], 160, 120)
+    robot.publish(4_000, episode_id='empty', rgb=flat.rgb, depth=flat.depth)
+    robot.graph.spin_for(1.0)
+    assert robot.observations == []
+    assert 'no object found' in capfd.readouterr().err
+
+
+def test_stamp_id_without_episodes_and_no_scale(ros_graph):
+    ros_graph.add(PerceptionNode, require_episode=False, use_scale=False,
+                  features=['size', 'colour', 'weight'])
+    robot = Robot(ros_graph)
+    robot.wait_connected([robot.color, robot.depth, robot.info])
+    robot.publish(5_000, force_n=None)
+    assert robot.wait_for(1)
+    obs = robot.observations[0]
+    assert obs.episode_id == 'stamp-5000'
+    assert sorted(f.name for f in obs.features) == ['colour', 'size']
+
+
+def test_missing_scale_reading_times_out_without_weight(ros_graph):
+    ros_graph.add(PerceptionNode, optional_timeout=0.2)
+    robot = Robot(ros_graph)
+    robot.wait_connected([robot.color, robot.depth, robot.info, robot.episode])
+    robot.publish(6_000, episode_id='no-scale', force_n=None)
+    assert robot.wait_for(1, timeout=5.0)
+    names = {f.name for f in robot.observations[0].features}
+    assert names == set(FEATURE_NAMES) - {'weight'}
+
+
+def test_unknown_feature_parameter_fails_at_start(ros_graph):
+    with pytest.raises(ValueError, match='known features'):
+        ros_graph.add(PerceptionNode, features=['size', 'smell'])
