@@ -38,10 +38,13 @@ def test_learn_latency_200_by_10(ros_graph):
     assert ros_graph.spin_until(lambda: observations.get_subscription_count() > 0
                                 and labels.get_subscription_count() > 0)
     train, check = _sets('t', N_TRAIN, 1), _sets('c', N_CHECK, 2)
-    for fs in train + check:
+    for i, fs in enumerate(train + check):
         observations.publish(observation_to_msg(fs))
-    for fs in train:
-        labels.publish(LabelFeedback(episode_id=fs.episode_id, label=fs.label))
+        if fs.label and fs.episode_id.startswith('t'):
+            labels.publish(LabelFeedback(episode_id=fs.episode_id, label=fs.label))
+        if i % 50 == 49:
+            # EVENT_QOS keeps the last 200 samples per reader: let memory take them in between.
+            ros_graph.spin_for(0.05)
     assert ros_graph.spin_until(lambda: memory.store.totals().labelled == N_TRAIN
                                 and memory.store.totals().observations == N_TRAIN + N_CHECK)
 

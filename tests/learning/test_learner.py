@@ -39,7 +39,7 @@ def _with(fs: FeatureSet, **changes) -> FeatureSet:
     return FeatureSet(fs.episode_id, fs.stamp_ns, features, label)
 
 
-# --- construct_data -------------------------------------------------------------------------------
+# --- construct_data ------------------------------------------------------------------------------
 
 def test_construct_data_orders_columns_by_feature_names():
     sets = _sets(4)
@@ -87,7 +87,7 @@ def test_construct_data_refuses_bad_feature_names(names):
         construct_data(_sets(2), names)
 
 
-# --- estimators -----------------------------------------------------------------------------------
+# --- estimators ----------------------------------------------------------------------------------
 
 def test_unknown_model_type_lists_the_known_ones():
     with pytest.raises(ValueError, match='random_forest'):
@@ -178,7 +178,7 @@ def test_model_id_depends_on_data_features_and_seed():
     assert train_model(data, 'knn', model_id='given').model_id == 'given'
 
 
-# --- cross-validation -----------------------------------------------------------------------------
+# --- cross-validation ----------------------------------------------------------------------------
 
 def test_cross_validation_separable_vs_random():
     separable = cross_validate(construct_data(_sets(60), NAMES), folds=5, seed=0,
@@ -201,23 +201,39 @@ def test_cross_validation_reduces_folds_and_reports_nan_when_impossible():
     assert math.isnan(cross_validate(construct_data(_sets(4, classes='a'), NAMES), 3).accuracy)
 
 
-# --- model store ----------------------------------------------------------------------------------
+# --- model store ---------------------------------------------------------------------------------
 
 def test_model_store_is_a_bounded_lru_that_keeps_the_active_model():
     data = construct_data(_sets(6), NAMES)
-    models = [train_model(data, 'knn', seed=s) for s in range(4)]
+    models = [train_model(data, 'knn', seed=s) for s in range(5)]
+    ids = [m.model_id for m in models]
     store = ModelStore(max_models=2)
     store.add(models[0])
-    store.set_active(models[0].model_id)
+    store.set_active(ids[0])
     store.add(models[1])
-    evicted = store.add(models[2])
-    assert evicted == [models[1].model_id]          # the active one survives
-    store.get(models[2].model_id)
-    assert store.add(models[3]) == [models[2].model_id]
-    assert store.get().model_id == models[0].model_id
+    assert store.add(models[2]) == [ids[1]]          # the active one survives
+    store.get(ids[2])
+    assert store.add(models[3]) == [ids[2]]
+    assert store.get().model_id == ids[0]
     with pytest.raises(KeyError, match='unknown model id'):
         store.get('nope')
     with pytest.raises(KeyError, match='no active model'):
         ModelStore().get()
     with pytest.raises(ValueError):
         ModelStore(max_models=0)
+
+
+def test_model_store_keeps_formerly_active_models_longer():
+    data = construct_data(_sets(6), NAMES)
+    models = [train_model(data, 'knn', seed=s) for s in range(6)]
+    ids = [m.model_id for m in models]
+    store = ModelStore(max_models=3)
+    for model in models[:2]:
+        store.add(model)
+        store.set_active(model.model_id)              # ids[0] was active, ids[1] is
+    store.add(models[2])
+    assert store.add(models[3]) == [ids[2]]           # unpinned ones go first
+    assert store.add(models[4]) == [ids[3]]
+    store.set_active(ids[4])                          # now three pinned models
+    assert store.add(models[5]) == [ids[0]]           # then the least recently used pinned one
+    assert store.ids() == [ids[1], ids[4], ids[5]]

@@ -4,14 +4,16 @@ import math
 
 import numpy as np
 import pytest
+from rclpy.parameter import Parameter
 from tli_msgs.msg import CandidateUpdate, LabelFeedback, LearningObjects, ModelInfo, Observation
-from tli_msgs.srv import Learn, Recognize
+from tli_msgs.srv import Learn, Recall, Recognize
 
 from tli_common import topics
 from tli_common.conversions import observation_to_msg
 from tli_common.features import FeatureSet
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
-from tli_learning.learning_node import LearningNode
+from tli_learning.learner import construct_data, train_model
+from tli_learning.learning_node import feature_sets_from_recall, LearningNode, model_info
 from tli_memory.memory_node import MemoryNode
 
 FEATURES = ['f0', 'f1']
@@ -81,6 +83,25 @@ def good_request(train, check=(), **overrides) -> dict:
                   cv_folds=3, seed=1, model_type='', publish_candidate=True)
     fields.update(overrides)
     return fields
+
+
+def test_conversions_without_ros_graph():
+    sets = make_sets('t', 6, 1)
+    response = Recall.Response(observations=[observation_to_msg(fs) for fs in sets],
+                               labels=[fs.label for fs in sets])
+    response.observations[0].features[0].components = ['x', 'y']   # 2 labels for 1 value
+    response.observations[1].features[0].values[0] = math.nan       # left to ConstructData
+    converted, rejected = feature_sets_from_recall(response)
+    assert [fs.episode_id for fs in converted] == ['t1', 't2', 't3', 't4', 't5']
+    assert list(rejected) == ['t0'] and 'component labels' in rejected['t0']
+    assert [fs.label for fs in converted] == ['b', 'a', 'b', 'a', 'b']
+    assert 'non-finite' in construct_data(converted, FEATURES).rejected['t1']
+
+    model = train_model(construct_data(converted, FEATURES), 'knn', cv_folds=2)
+    info = model_info(model)
+    assert info.model_id == model.model_id and info.model_type == 'knn'
+    assert list(info.input_features) == FEATURES and list(info.classes) == ['a', 'b']
+    assert info.training_samples == 4 and info.validation_score == model.cv_accuracy_
 
 
 def test_learn_recognize_and_activate(graph):
@@ -220,3 +241,11 @@ def test_learn_waits_for_memory_to_catch_up(graph):
     answer = future.result()
     assert answer.success, answer.message
     assert answer.candidate.model.training_samples == len(train)
+
+
+def test_default_model_type_parameter_is_validated(ros_graph):
+    learning = ros_graph.add(LearningNode, default_model_type='knn')
+    refused = learning.set_parameters([Parameter('default_model_type', value='no_such_model')])
+    assert not refused[0].successful and 'random_forest' in refused[0].reason
+    assert learning.get_parameter('default_model_type').value == 'knn'
+    assert learning.set_parameters([Parameter('default_model_type', value='svm')])[0].successful

@@ -2,13 +2,14 @@
 
 import math
 
-from tli_msgs.msg import (Evidence, Feature, LabelFeedback, LearningObjects, LearningPlan,
-                          Observation)
+import pytest
+from tli_msgs.msg import (CandidateUpdate, Evidence, Feature, LabelFeedback, LearningObjects,
+                          LearningPlan, Observation, VerificationResult)
 from tli_msgs.srv import Recall
 
 from tli_common import topics
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
-from tli_memory.memory_node import fill_recall_response, MemoryNode
+from tli_memory.memory_node import event_from_msg, fill_recall_response, MemoryNode
 from tli_memory.store import KnowledgeStore
 
 
@@ -129,3 +130,21 @@ def test_fill_recall_response_without_ros_graph():
     response = fill_recall_response(store, Recall.Request(kind=Recall.Request.KIND_OBSERVATIONS,
                                                           episode_ids=['a']), Recall.Response())
     assert response.success and response.missing_episode_ids == ['a']
+
+
+@pytest.mark.parametrize('msg, expected', [
+    (LearningPlan(plan_id='p'), ('plan', 'p', 'p')),
+    (Evidence(evidence_id='ev', plan_id='p'), ('evidence', 'ev', 'p')),
+    (CandidateUpdate(candidate_id='c', plan_id='p'), ('candidate', 'c', 'p')),
+    (VerificationResult(candidate_id='c', plan_id='p'), ('verification', 'c', 'p')),
+    (LearningObjects(revision=2), ('learning_objects', '2', '')),
+])
+def test_event_from_msg(msg, expected):
+    msg.header.stamp.sec = 2
+    kind, record_id, plan_id, stamp = event_from_msg(msg)
+    assert (kind.value, record_id, plan_id) == expected and stamp == 2_000_000_000
+
+
+def test_event_from_msg_refuses_other_types():
+    with pytest.raises(TypeError):
+        event_from_msg(Observation())

@@ -129,7 +129,8 @@ class CVResult:
     message: str = ''
 
 
-def _check_feature_names(feature_names: Sequence[str]) -> tuple[str, ...]:
+def check_feature_names(feature_names: Sequence[str]) -> tuple[str, ...]:
+    """The names as a tuple; ValueError for none, an empty one or a repeated one."""
     names = tuple(feature_names)
     if not names:
         raise ValueError('no input features given; name at least one feature')
@@ -180,7 +181,7 @@ def construct_data(feature_sets: Sequence[FeatureSet], feature_names: Sequence[s
     among the samples), when it has no label (if ``require_label``), or when its episode already
     appeared earlier in ``feature_sets``. Raises ValueError for an empty or repeated feature name.
     """
-    names = _check_feature_names(feature_names)
+    names = check_feature_names(feature_names)
     expected = dict(sizes) if sizes is not None else _expected_sizes(feature_sets, names)
     rows: list[np.ndarray] = []
     labels: list[str] = []
@@ -344,13 +345,18 @@ def train_model(dataset: Dataset, model_type: str = DEFAULT_MODEL_TYPE, seed: in
 
 
 class ModelStore:
-    """Trained models by id, least recently used evicted first (never the active one)."""
+    """Trained models by id, bounded, least recently used evicted first.
+
+    Models that have been active (named by O_t) are the history of M_t and are kept longer: they
+    are evicted only when no other model is left to evict, and the active model never is.
+    """
 
     def __init__(self, max_models: int = 20) -> None:
         if max_models < 1:
             raise ValueError(f'max_models must be >= 1, got {max_models}')
         self.max_models = max_models
         self._models: OrderedDict[str, TrainedModel] = OrderedDict()
+        self._pinned: set[str] = set()
         self.active_id = ''
 
     def __contains__(self, model_id: str) -> bool:
@@ -360,6 +366,7 @@ class ModelStore:
         return len(self._models)
 
     def ids(self) -> list[str]:
+        """Stored ids, least recently used first."""
         return list(self._models)
 
     def add(self, model: TrainedModel) -> list[str]:
@@ -367,12 +374,15 @@ class ModelStore:
         self._models[model.model_id] = model
         self._models.move_to_end(model.model_id)
         evicted = []
-        for model_id in list(self._models):
-            if len(self._models) <= self.max_models:
+        while len(self._models) > self.max_models:
+            keep = {self.active_id, model.model_id}
+            victims = ([i for i in self._models if i not in keep and i not in self._pinned]
+                       or [i for i in self._models if i not in keep])
+            if not victims:
                 break
-            if model_id not in (self.active_id, model.model_id):
-                del self._models[model_id]
-                evicted.append(model_id)
+            del self._models[victims[0]]
+            self._pinned.discard(victims[0])
+            evicted.append(victims[0])
         return evicted
 
     def get(self, model_id: str = '') -> TrainedModel:
@@ -389,3 +399,4 @@ class ModelStore:
         if model_id not in self._models:
             raise KeyError(f'unknown model id {model_id!r}; stored: {self.ids()}')
         self.active_id = model_id
+        self._pinned.add(model_id)

@@ -8,9 +8,11 @@ import math
 import time
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from tli_msgs.msg import CandidateUpdate, LearningObjects, ModelInfo
 from tli_msgs.srv import Learn, Recall, Recognize
 
@@ -19,8 +21,9 @@ from tli_common.conversions import observation_from_msg
 from tli_common.features import FeatureSet
 from tli_common.node_main import run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
-from tli_learning.learner import (construct_data, DEFAULT_MODEL_TYPE, make_estimator, MODEL_TYPES,
-                                  ModelStore, train_model, TrainedModel)
+from tli_learning.learner import (check_feature_names, construct_data, DEFAULT_MODEL_TYPE,
+                                  make_estimator, MODEL_TYPES, ModelStore, train_model,
+                                  TrainedModel)
 
 # Pause between Recall attempts while memory catches up with the topics [s].
 _RECALL_RETRY_PERIOD = 0.02
@@ -42,6 +45,7 @@ def feature_sets_from_recall(response: Recall.Response) -> tuple[list[FeatureSet
 
 
 def model_info(model: TrainedModel) -> ModelInfo:
+    """ModelInfo of a trained model (validation_score is NaN when it was not cross-validated)."""
     return ModelInfo(model_id=model.model_id, model_type=model.model_type,
                      input_features=list(model.features), classes=list(model.classes_),
                      validation_score=float(model.cv_accuracy_),
@@ -49,6 +53,7 @@ def model_info(model: TrainedModel) -> ModelInfo:
 
 
 def _key_error_text(err: KeyError) -> str:
+    """The message of a KeyError without the quotes str() adds."""
     return str(err.args[0]) if err.args else str(err)
 
 
@@ -63,7 +68,7 @@ class LearningNode(Node):
         self.declare_parameter('n_estimators', 100, ParameterDescriptor(
             description='Number of trees of the tree-ensemble model types',
             integer_range=[IntegerRange(from_value=1, to_value=10_000, step=1)]))
-        self.declare_parameter('max_models', 20, ParameterDescriptor(
+        self.declare_parameter('max_models', 50, ParameterDescriptor(
             description='How many trained models are kept (least recently used evicted first)',
             integer_range=[IntegerRange(from_value=1, to_value=10_000, step=1)],
             read_only=True))
@@ -76,6 +81,7 @@ class LearningNode(Node):
             integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
         default_type = self.get_parameter('default_model_type').value
         make_estimator(default_type)  # a bad default is a configuration error: fail at startup
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.models = ModelStore(max_models=self.get_parameter('max_models').value)
         self._objects: LearningObjects | None = None
 
@@ -91,6 +97,14 @@ class LearningNode(Node):
         self.get_logger().info(f'learning ready (default model type {default_type!r})')
 
     # --- parameters ------------------------------------------------------------------------------
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name == 'default_model_type' and parameter.value not in MODEL_TYPES:
+                return SetParametersResult(
+                    successful=False, reason=f'unknown model type {parameter.value!r}; known '
+                                             f'types: {list(MODEL_TYPES)}')
+        return SetParametersResult(successful=True)
 
     def _hyper(self) -> dict[str, Any]:
         return {'n_estimators': int(self.get_parameter('n_estimators').value)}
@@ -148,8 +162,7 @@ class LearningNode(Node):
     async def _learn(self, request: Learn.Request, response: Learn.Response) -> None:
         model_type = request.model_type or self.get_parameter('default_model_type').value
         make_estimator(model_type, request.seed, **self._hyper())  # reject a bad type early
-        if not request.features:
-            raise ValueError('no input features given; name at least one feature')
+        check_feature_names(request.features)
         train_ids = list(dict.fromkeys(request.train_episode_ids))
         if not train_ids:
             raise ValueError('no training episodes given')
@@ -158,49 +171,37 @@ class LearningNode(Node):
             list(dict.fromkeys(train_ids + check_ids)), labelled=train_ids)
         sets, unconvertible = feature_sets_from_recall(recalled)
         by_id = {fs.episode_id: fs for fs in sets}
-        missing = set(recalled.missing_episode_ids)
 
+        # ConstructData: every requested episode is either a row or has a reason in `rejected`.
         train = construct_data([by_id[e] for e in train_ids if e in by_id], request.features)
-        rejected = dict(train.rejected)
-        rejected.update({e: unconvertible.get(e, 'not held by memory')
-                         for e in train_ids if e not in by_id})
+        rejected = {**train.rejected, **{e: unconvertible.get(e, 'not held by memory')
+                                         for e in train_ids if e not in by_id}}
         response.rejected_samples = len(rejected)
         if len(train) < 2:
             raise ValueError(f'only {len(train)} usable labelled training sample(s) of '
                              f'{len(train_ids)} requested; need >= 2 (dropped: '
                              f'{_summarise(rejected)})')
 
+        # Learn, then predict the check episodes (their labels are not used).
         model = train_model(train, model_type, int(request.seed), prefix=request.candidate_id,
                             cv_folds=int(request.cv_folds), **self._hyper())
+        check = construct_data([by_id[e] for e in check_ids if e in by_id], model.features,
+                               require_label=False, sizes=model.feature_sizes_)
+        check_dropped = {**check.rejected, **{e: unconvertible.get(e, 'not held by memory')
+                                              for e in check_ids if e not in by_id}}
+        response.check_episode_ids = list(check.episode_ids)
+        response.check_predictions = model.predict_matrix(check.X)[0]
         if model.cv_ is not None:
             response.cv_accuracy = float(model.cv_.accuracy)
             response.classes = list(model.cv_.classes)
             response.confusion = [int(v) for v in model.cv_.confusion.ravel()]
-
-        check = construct_data([by_id[e] for e in check_ids if e in by_id], model.features,
-                               require_label=False, sizes=model.feature_sizes_)
-        labels, _ = model.predict_matrix(check.X)
-        response.check_episode_ids = list(check.episode_ids)
-        response.check_predictions = labels
 
         response.candidate = self._candidate(request, model)
         evicted = self.models.add(model)
         if request.publish_candidate:
             self._candidates.publish(response.candidate)
         response.success = True
-        parts = [f'learned {model.model_id} ({model.model_type}, {len(model.features)} '
-                 f'feature(s), {model.training_samples_} sample(s), classes {model.classes_}, '
-                 f'cv accuracy {model.cv_accuracy_:.3f})',
-                 f'{len(rejected)} training sample(s) dropped'
-                 + (f' ({_summarise(rejected)})' if rejected else ''),
-                 f'{len(check.episode_ids)} of {len(check_ids)} check episode(s) predicted']
-        if check.rejected or missing & set(check_ids):
-            dropped = dict(check.rejected)
-            dropped.update({e: 'not held by memory' for e in check_ids if e not in by_id})
-            parts[-1] += f' (dropped: {_summarise(dropped)})'
-        if evicted:
-            parts.append(f'evicted {evicted}')
-        response.message = '; '.join(parts)
+        response.message = _learn_summary(model, rejected, len(check_ids), check_dropped, evicted)
 
     def _candidate(self, request: Learn.Request, model: TrainedModel) -> CandidateUpdate:
         candidate = CandidateUpdate(candidate_id=request.candidate_id, plan_id=request.plan_id,
@@ -275,6 +276,20 @@ class LearningNode(Node):
                              f'{list(info.input_features)}')
         return train_model(data, model_type, int(self.get_parameter('seed').value),
                            model_id=info.model_id, **self._hyper())
+
+
+def _learn_summary(model: TrainedModel, rejected: dict[str, str], n_check: int,
+                   check_dropped: dict[str, str], evicted: list[str]) -> str:
+    parts = [f'learned {model.model_id} ({model.model_type}, {len(model.features)} feature(s), '
+             f'{model.training_samples_} sample(s), classes {model.classes_}, cv accuracy '
+             f'{model.cv_accuracy_:.3f})',
+             f'{len(rejected)} training sample(s) dropped'
+             + (f' ({_summarise(rejected)})' if rejected else ''),
+             f'{n_check - len(check_dropped)} of {n_check} check episode(s) predicted'
+             + (f' (dropped: {_summarise(check_dropped)})' if check_dropped else '')]
+    if evicted:
+        parts.append(f'evicted {evicted}')
+    return '; '.join(parts)
 
 
 def _summarise(rejected: dict[str, str], limit: int = 3) -> str:
