@@ -79,13 +79,30 @@ class WorldDriver(Node):
             self.spin_until(client.service_is_ready, timeout, f'service {client.srv_name}')
         self.spin_until(self._adapt.server_is_ready, timeout, 'the Adapt action server')
         self.spin_until(lambda: bool(self.objects), timeout, 'the latched learning objects')
+        # Episodes published before perception and memory listen would be lost.
+        for topic, minimum in ((topics.COLOR_IMAGE, 1), (topics.EPISODES, 1),
+                               (topics.LABELS, 1), (topics.OBSERVATIONS, 2)):
+            self.spin_until(lambda: self.count_subscribers(topic) >= minimum, timeout,
+                            f'{minimum} subscriber(s) of {topic}')
+        self.spin_until(lambda: self.count_publishers(topics.OBSERVATIONS) >= 1, timeout,
+                        'the perception node')
+        # Discovery shows an endpoint slightly before the publishers have matched it.
+        deadline = time.monotonic() + 1.0
+        self.spin_until(lambda: time.monotonic() > deadline, 5.0, 'endpoint matching')
 
     # ------------------------------------------------------------------ protocol steps
     def present(self, count: int, labelled: bool,
-                progress: Callable[[int], None] | None = None) -> list[str]:
-        """Present `count` new episodes; returns their ids once perception observed them all."""
+                progress: Callable[[int], None] | None = None,
+                max_outstanding: int = 8) -> list[str]:
+        """Present `count` new episodes; returns their ids once perception observed them all.
+
+        At most `max_outstanding` episodes wait for perception at any time (flow control).
+        """
         ids = []
         for _ in range(count):
+            self.spin_until(
+                lambda: sum(i not in self.observations for i in ids) < max_outstanding, 60.0,
+                'perception to catch up')
             response = self.call(self._place, PlaceObject.Request(provide_label=labelled))
             ids.append(response.episode_id)
             if progress:

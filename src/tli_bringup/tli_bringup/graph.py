@@ -58,7 +58,6 @@ def node_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
         'initial_features': list(perception.initial_features),
         'seed': int(config.seed),
         'evidence_batch': int(protocol.evidence_batch),
-        'holdout_batch': int(protocol.holdout_batch),
         **sim_time,
     }
     thinking.update(dict(config.thinking_overrides or {}))
@@ -66,7 +65,8 @@ def node_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
         'sim_node': {'scenario': str(scenario.path), 'seed': int(config.seed)},
         'perception_node': {'features': list(perception.offered_features), **sim_time},
         'memory_node': dict(sim_time),
-        'learning_node': {'seed': int(config.seed), **sim_time},
+        # Keep every model of a run: the demo compares the first model with the last.
+        'learning_node': {'seed': int(config.seed), 'max_models': 500, **sim_time},
         'thinking_node': thinking,
     }
     if config.bag:

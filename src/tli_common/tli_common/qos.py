@@ -3,9 +3,10 @@
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
 # Sensor streams. Each episode is a single frame set, so a dropped frame would lose evidence:
-# reliable, but best-effort subscribers (viewers) can still connect to these publishers.
+# reliable, but best-effort subscribers (viewers) can still connect to these publishers. The
+# depth covers a burst of episodes collected faster than perception processes them.
 SENSOR_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10,
+    history=HistoryPolicy.KEEP_LAST, depth=64,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 # Events (observations, plans, evidence, candidates, verifications): reliable with a deep queue.

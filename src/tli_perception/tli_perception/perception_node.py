@@ -118,9 +118,11 @@ class PerceptionNode(Node):
             raise ValueError('parameter features must name at least one feature')
         self._features = check_feature_names(features)
         self._use_scale = bool(use_scale) and 'weight' in self._features
-        optional = ([WEIGHT] if self._use_scale else []) + (
-            [EPISODE] if self._require_episode else [])
-        self._sync = StampSynchronizer(required=(COLOR, DEPTH, INFO), optional=optional,
+        # The episode id is not optional when it is required: a set waits for its Episode
+        # (bounded by max_pending), whatever order the executor takes the topics in.
+        optional = [WEIGHT] if self._use_scale else []
+        required = (COLOR, DEPTH, INFO) + ((EPISODE,) if self._require_episode else ())
+        self._sync = StampSynchronizer(required=required, optional=optional,
                                        max_pending=max_pending, grace_messages=grace)
         self._waiting_at_last_tick: set[int] = set()
 

@@ -21,7 +21,7 @@ from tli_common.node_main import run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_msgs.action import Adapt
 from tli_msgs.msg import (CandidateUpdate, Evidence, EvidenceRequest, LearningObjects,
-                          LearningPlan, ThinkingState, VerificationResult)
+                          LearningPlan, Observation, ThinkingState, VerificationResult)
 from tli_msgs.srv import Learn, PlaceObject, Recall
 
 from tli_thinking.convert import (model_from_msg, need_to_msg, objects_to_msg, protocol_to_msg,
@@ -71,8 +71,8 @@ class ThinkingNode(Node):
         self._plan_id = ''
         self._pending: list[str] = []
         self._busy = False
-        self._labelled_seen = 0
         self._last_evaluated_size = -1
+        self._observed: set[str] = set()   # episode ids perception has published
 
         self._pub_plan = self.create_publisher(LearningPlan, topics.PLANS, EVENT_QOS)
         self._pub_evidence = self.create_publisher(Evidence, topics.EVIDENCE, EVENT_QOS)
@@ -81,7 +81,9 @@ class ThinkingNode(Node):
         self._pub_objects = self.create_publisher(
             LearningObjects, topics.LEARNING_OBJECTS, LATCHED_QOS)
         self._pub_state = self.create_publisher(ThinkingState, topics.THINKING_STATE, LATCHED_QOS)
-        self._learn = self.create_client(Learn, topics.LEARN)
+        self.create_subscription(Observation, topics.OBSERVATIONS,
+                                 lambda m: self._observed.add(m.episode_id), EVENT_QOS)
+        self._learn_client = self.create_client(Learn, topics.LEARN)
         self._recall = self.create_client(Recall, topics.RECALL)
         self._place = self.create_client(PlaceObject, topics.PLACE_OBJECT)
         self._adapt_server = ActionServer(
@@ -127,6 +129,8 @@ class ThinkingNode(Node):
         self.declare_parameter('service_timeout', 30.0, d('[s] timeout of each service call'))
         self.declare_parameter('collect_timeout', 10.0, d(
             '[s] how long to wait for collected episodes to reach memory'))
+        self.declare_parameter('max_outstanding', 8, d(
+            'flow control: episodes requested from the world but not yet observed'))
         self.declare_parameter('autonomous', False, d(
             'run a cycle by itself whenever enough new labelled evidence arrived'))
         self.declare_parameter('autonomous_period', 1.0, d('[s] autonomous check period'))
@@ -256,7 +260,7 @@ class ThinkingNode(Node):
             train_episode_ids=list(train_ids), check_episode_ids=list(check_ids),
             evidence_ids=list(evidence_ids), cv_folds=cv_folds,
             seed=self._seed if seed is None else seed, publish_candidate=publish)
-        return await self._call(self._learn, request)
+        return await self._call(self._learn_client, request)
 
     # ------------------------------------------------------------------ the loop
     async def _cycle(self, goal_handle) -> bool:
@@ -384,8 +388,12 @@ class ThinkingNode(Node):
 
     async def _collect(self, request: EvidenceRequest) -> tuple[str, list[str]]:
         """Collect: new labelled episodes from the world, confirmed to be in memory."""
-        ids = []
+        ids: list[str] = []
+        limit = int(self.get_parameter('max_outstanding').value)
+        timeout = float(self.get_parameter('collect_timeout').value)
         for _ in range(request.count):
+            await ros_async.wait_until(
+                self, lambda: sum(i not in self._observed for i in ids) < limit, timeout)
             response = await ros_async.call(self, self._place,
                                             PlaceObject.Request(provide_label=True),
                                             self._timeout)

@@ -1,0 +1,149 @@
+"""The whole TLI graph over real rclpy: composed in one executor, and as separate processes.
+
+Both run the feature-adaptation loop on a small protocol and check what a user would check: the
+useful feature is adopted, nothing else is, O_t is republished, every event is in the bag (read
+back with rosbags), and bad input is answered with a clear error while the graph keeps working.
+"""
+
+import math
+import os
+import pathlib
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rosbags.rosbag2 import Reader
+from tli_bringup.driver import DriverError, WorldDriver
+from tli_bringup.graph import (compose, destroy, GraphConfig, node_parameters, start_processes,
+                               stop_processes)
+from tli_common import topics
+from tli_common.bag import build_typestore
+from tli_msgs.msg import Feature, Observation
+from tli_msgs.srv import Learn, PlaceObject, Recognize
+from tli_sim.scenario import load_scenario
+
+SMALL = {'evidence_batch': 24, 'holdout_batch': 16, 'verify_repeats': 4}
+TRAIN = 32
+
+
+def _check_adaptation(driver: WorldDriver, result, useful: set[str]) -> None:
+    initial = [o for o in driver.objects if o.revision == 0][0]
+    final = driver.objects[-1]
+    added = set(final.input_features) - set(initial.input_features)
+    assert useful <= added, f'useful {useful} not adopted; added {added}'
+    assert not added - useful, f'false acceptances {added - useful}'
+    assert result.accepted_updates == len(useful)
+    assert final.revision > initial.revision and final.model.model_id
+    assert set(final.model.input_features) == set(final.input_features)
+    assert final.relations and final.relations[0].model_id == final.model.model_id
+    accepted = [v for v in driver.verifications if v.accepted]
+    assert len(accepted) == len(useful)
+    for v in accepted:
+        assert v.mean_improvement >= 0.03 and v.lower_bound > 0
+        assert v.holdout_candidate > v.holdout_baseline
+    assert driver.state.evidence_cost == SMALL['evidence_batch'] + SMALL['holdout_batch']
+
+
+def _check_bag(bag: pathlib.Path) -> None:
+    store = build_typestore()
+    with Reader(bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        for topic in topics.RECORDED_EVENTS:
+            assert counts.get(topic, 0) > 0, f'no {topic} in the bag: {counts}'
+        last_objects = None
+        for conn, _, raw in reader.messages():
+            if conn.topic == topics.LEARNING_OBJECTS:
+                last_objects = store.deserialize_cdr(raw, conn.msgtype)
+    assert last_objects is not None and last_objects.revision >= 2
+
+
+@pytest.fixture
+def composed_graph(tmp_path):
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    bag = tmp_path / 'bag'
+    params = node_parameters(GraphConfig(seed=11, bag=str(bag), thinking_overrides=SMALL))
+    nodes = compose(context, executor, params)
+    driver = WorldDriver(spin_once=lambda t: executor.spin_once(timeout_sec=t), context=context)
+    executor.add_node(driver)
+    nodes.append(driver)
+    closed = []
+
+    def close():
+        if not closed:
+            destroy(executor, nodes)
+            executor.shutdown()
+            rclpy.try_shutdown(context=context)
+            closed.append(True)
+    try:
+        yield driver, bag, close
+    finally:
+        close()
+
+
+def test_composed_graph_adapts_records_and_survives_bad_input(composed_graph):
+    driver, bag, close = composed_graph
+    world = load_scenario('feature_adaptation')
+    driver.wait_for_graph()
+    train = driver.present(TRAIN, labelled=True)
+    driver.wait_in_memory(train, labelled=True)
+
+    # Bad input on the way: malformed observations, bad service requests.
+    bad = driver.create_publisher(Observation, topics.OBSERVATIONS, 10)
+    bad.publish(Observation(episode_id='bad-1', features=[
+        Feature(name='x', values=[1.0]), Feature(name='x', values=[2.0])]))
+    bad.publish(Observation(episode_id='bad-2', features=[Feature(name='x', values=[math.nan])]))
+    bad.publish(Observation(episode_id='', features=[Feature(name='x', values=[1.0])]))
+    with pytest.raises(DriverError, match='object'):
+        driver.call(driver._place, PlaceObject.Request(object_name='no-such-object'))
+    learn = driver.create_client(Learn, topics.LEARN)
+    with pytest.raises(DriverError):
+        driver.call(learn, Learn.Request(features=['no-such-feature'], train_episode_ids=train))
+    with pytest.raises(DriverError):
+        driver.call(driver._recognize, Recognize.Request(model_id='no-such-model'))
+
+    result = driver.adapt()
+    _check_adaptation(driver, result, set(world.evaluation.useful_features))
+
+    test = driver.present(30, labelled=False)
+    final = driver.objects[-1]
+    accuracy = np.mean([p == t for p, t in zip(driver.recognize(test, final.model.model_id),
+                                                driver.truth(test))])
+    assert accuracy >= 0.85
+    close()
+    _check_bag(bag)
+
+
+def test_graph_as_separate_processes(tmp_path):
+    bag = tmp_path / 'bag'
+    params = node_parameters(GraphConfig(seed=12, bag=str(bag), thinking_overrides=SMALL))
+    # A domain of its own, so that nothing of an earlier test in this process is discovered.
+    domain = (int(os.environ['ROS_DOMAIN_ID']) + 1) % 230
+    processes = start_processes(params, tmp_path / 'logs',
+                                env={**os.environ, 'ROS_DOMAIN_ID': str(domain)})
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    executor = SingleThreadedExecutor(context=context)
+    driver = WorldDriver(spin_once=lambda t: executor.spin_once(timeout_sec=t), context=context)
+    executor.add_node(driver)
+    try:
+        driver.wait_for_graph(timeout=60.0)
+        assert len({p.pid for p in processes.values()}) == len(params)
+        train = driver.present(TRAIN, labelled=True)
+        driver.wait_in_memory(train, labelled=True)
+        result = driver.adapt()
+        world = load_scenario('feature_adaptation')
+        _check_adaptation(driver, result, set(world.evaluation.useful_features))
+        assert all(p.poll() is None for p in processes.values()), 'a node process died'
+    finally:
+        executor.remove_node(driver)
+        driver.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
+        stop_processes(processes)
+    for name, proc in processes.items():
+        assert proc.returncode in (0, -2, 130), f'{name} exited with {proc.returncode}'
+    _check_bag(bag)
