@@ -45,12 +45,14 @@ def test_size_within_ten_percent(shape, truth, tilt, resolution):
     np.testing.assert_allclose(feats['size'].values, truth, rtol=0.10)
 
 
-def test_position_is_the_object_centroid():
+def test_position_is_the_footprint_centroid_on_the_plane():
     box = Box(0.05, -0.03, 0.10, 0.06, 0.04, BLUE)
     position = features_of([box], 320, 240)['position'].values
-    # Plane at 0.6 m, no tilt: the plane frame is the camera frame shifted along z.
-    np.testing.assert_allclose(position[:2], [0.05, -0.03], atol=0.005)
-    assert 0.56 <= position[2] <= 0.6
+    # Plane at 0.6 m, no tilt: the footprint lies on the plane, whatever the object's height.
+    np.testing.assert_allclose(position, [0.05, -0.03, 0.6], atol=0.005)
+    tall = Box(0.05, -0.03, 0.10, 0.06, 0.09, BLUE)
+    np.testing.assert_allclose(features_of([tall], 320, 240)['position'].values, position,
+                               atol=0.005)
 
 
 def test_all_features_have_labels_and_units():

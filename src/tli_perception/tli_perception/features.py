@@ -118,6 +118,16 @@ def check_feature_names(names: Iterable[str] | None) -> tuple[str, ...]:
     return tuple(n for n in FEATURE_NAMES if n in wanted)
 
 
+def _position(seg: Segmentation) -> np.ndarray:
+    """Where the object stands: the centroid of its footprint on the support plane [m].
+
+    The object's points are projected onto the plane first, so that the position does not also
+    carry the object's height (that is what `size` describes).
+    """
+    foot = seg.points - seg.heights[:, None] * seg.plane.normal[None, :]
+    return foot.mean(axis=0)
+
+
 def back_project(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     """Camera-frame points (H, W, 3) [m] of a depth image (z along the optical axis) [m]."""
     h, w = depth.shape
@@ -149,7 +159,7 @@ def extract_features(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
             'size': lambda: size,
             'colour': lambda: _colour(colour, seg.mask),
             'texture': lambda: _texture(colour, seg.mask),
-            'position': lambda: seg.points.mean(axis=0),
+            'position': lambda: _position(seg),
         }
         for name in names:
             if name in computed:

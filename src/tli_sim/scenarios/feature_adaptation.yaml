@@ -1,13 +1,14 @@
 # Experiment 1 (adaptive input feature discovery): banana, apple, cup, bottle on a scale.
-# Shape and size (X_0) are only partly informative from the top-down camera; colour is the
-# useful feature; texture, position and weight have the same distribution for every category.
+# Shape and size (X_0) are only partly informative (scripts/scenario_check.py: about 0.45
+# accuracy with 40 training episodes); colour is the useful feature; texture, position and weight
+# have the same distribution for every category.
 # Units and every key: see ../SCENARIOS.md.
 name: feature_adaptation
 description: >-
-  Four household objects seen from above on a kitchen scale. Apple (sphere) and cup (short
-  cylinder, mostly upright) look alike from above, and so do banana (capsule) and bottle
-  (cylinder, mostly on its side); cups on their side and upright bottles blur the two groups.
-  Colour tells them apart; texture, position and weight do not.
+  Four toy objects moulded in two shapes, seen from above on a kitchen scale: apples and cups
+  are balls, bananas and bottles are capsules lying on their side whose length overlaps the
+  balls' diameter, all with the same size range. Shape and size (X_0) cannot tell the four
+  apart; colour can; texture, position and weight have the same distribution for every object.
 seed: 1
 
 world:
@@ -43,7 +44,7 @@ world:
     rolling_friction: 0.002
     spinning_friction: 0.002
   noise:
-    depth_std: 0.002
+    depth_std: 0.003
     colour_std: 4.0
     force_std: 0.05
 
@@ -55,41 +56,37 @@ objects:
   - name: banana
     category: banana
     shape: capsule
-    dimensions: {radius: [0.017, 0.024], length: [0.11, 0.16]}
+    dimensions: {radius: [0.033, 0.045], length: [0.002, 0.022]}
     orientations:
       - {name: on_side, probability: 1.0, rpy: [90.0, 0.0, 0.0]}
     mass: [0.1, 0.4]
-    colour: {rgb: [0.92, 0.80, 0.15], jitter: 0.05}
+    colour: {rgb: [0.80, 0.70, 0.05], jitter: 0.08}
     texture: {pattern: noise, contrast: [0.0, 0.3], frequency: [2, 8]}
     placement: {x: [-0.07, 0.07], y: [-0.07, 0.07], yaw: [-180.0, 180.0]}
   - name: apple
     category: apple
     shape: sphere
-    dimensions: {radius: [0.032, 0.045]}
+    dimensions: {radius: [0.033, 0.045]}
     mass: [0.1, 0.4]
-    colour: {rgb: [0.80, 0.12, 0.10], jitter: 0.05}
+    colour: {rgb: [0.90, 0.35, 0.25], jitter: 0.08}
     texture: {pattern: noise, contrast: [0.0, 0.3], frequency: [2, 8]}
     placement: {x: [-0.07, 0.07], y: [-0.07, 0.07], yaw: [-180.0, 180.0]}
   - name: cup
     category: cup
-    shape: cylinder
-    dimensions: {radius: [0.032, 0.045], length: [0.065, 0.095]}
-    orientations:
-      - {name: upright, probability: 0.7, rpy: [0.0, 0.0, 0.0]}
-      - {name: on_side, probability: 0.3, rpy: [90.0, 0.0, 0.0]}
+    shape: sphere
+    dimensions: {radius: [0.033, 0.045]}
     mass: [0.1, 0.4]
-    colour: {rgb: [0.55, 0.70, 0.95], jitter: 0.05}
+    colour: {rgb: [0.35, 0.50, 0.75], jitter: 0.08}
     texture: {pattern: noise, contrast: [0.0, 0.3], frequency: [2, 8]}
     placement: {x: [-0.07, 0.07], y: [-0.07, 0.07], yaw: [-180.0, 180.0]}
   - name: bottle
     category: bottle
-    shape: cylinder
-    dimensions: {radius: [0.022, 0.035], length: [0.13, 0.19]}
+    shape: capsule
+    dimensions: {radius: [0.033, 0.045], length: [0.002, 0.022]}
     orientations:
-      - {name: on_side, probability: 0.7, rpy: [90.0, 0.0, 0.0]}
-      - {name: upright, probability: 0.3, rpy: [0.0, 0.0, 0.0]}
+      - {name: on_side, probability: 1.0, rpy: [90.0, 0.0, 0.0]}
     mass: [0.1, 0.4]
-    colour: {rgb: [0.15, 0.60, 0.25], jitter: 0.05}
+    colour: {rgb: [0.30, 0.80, 0.40], jitter: 0.08}
     texture: {pattern: noise, contrast: [0.0, 0.3], frequency: [2, 8]}
     placement: {x: [-0.07, 0.07], y: [-0.07, 0.07], yaw: [-180.0, 180.0]}
 

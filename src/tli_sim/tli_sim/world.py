@@ -19,10 +19,16 @@ from tli_sim.scenario import ObjectSpec, Scenario
 
 Vec3 = tuple[float, float, float]
 
-TEXTURE_SIZE = 64        # [px] side of a generated texture
+TEXTURE_SIZE = 128       # [px] side of a generated texture
+# pybullet's box mesh maps a quarter of the texture's width and height onto each face, so box
+# textures repeat four times as often; other shapes wrap the texture once around.
+UV_REPEAT = {'box': 4}
 TEXTURE_VARIANTS = 4     # distinct random layouts per noise/stripes setting (bounds texture count)
 CONTRAST_STEP = 0.05     # textures are generated at this contrast resolution
-LIGHT_DIRECTION = (0.4, 0.3, 1.0)
+# Soft, mostly ambient light: shading then says little about shape, so that the colour and
+# texture a perception node measures depend on the object's surface rather than its geometry.
+LIGHT = {'lightDirection': (0.4, 0.3, 1.0), 'lightAmbientCoeff': 0.8, 'lightDiffuseCoeff': 0.2,
+         'lightSpecularCoeff': 0.0}
 
 
 @dataclass(frozen=True)
@@ -92,9 +98,13 @@ def sample_instance(spec: ObjectSpec, rng: np.random.Generator) -> ObjectInstanc
 
 
 def make_texture(pattern: str, contrast: float, frequency: int, variant: int,
-                 size: int = TEXTURE_SIZE) -> np.ndarray:
-    """A grey RGB uint8 texture: 255 where unmodulated, down to 255 * (1 - contrast)."""
+                 repeat: int = 1, size: int = TEXTURE_SIZE) -> np.ndarray:
+    """A grey RGB uint8 texture: 255 where unmodulated, down to 255 * (1 - contrast).
+
+    frequency cycles (stripes, checker cells, noise cells) span 1/repeat of the texture side.
+    """
     u = (np.arange(size) + 0.5) / size
+    frequency *= repeat
     rng = np.random.default_rng([variant, frequency, 7])
     if pattern == 'none' or contrast <= 0.0:
         level = np.zeros((size, size))
@@ -178,7 +188,10 @@ class World:
         p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=c)
         p.setTimeStep(spec.physics.time_step, physicsClientId=c)
         p.setGravity(0.0, 0.0, -spec.physics.gravity, physicsClientId=c)
-        p.loadURDF('plane.urdf', physicsClientId=c)
+        floor = p.loadURDF('plane.urdf', physicsClientId=c)
+        # The table hides the floor from the camera, but TinyRenderer would still rasterise it
+        # under the whole image (about 5 ms a frame); alpha 0 makes the renderer skip it.
+        p.changeVisualShape(floor, -1, rgbaColor=(1.0, 1.0, 1.0, 0.0), physicsClientId=c)
         table = spec.table
         self._table = self._static_box(table.half_extents,
                                        (*table.position, table.half_extents[2]), table.rgb)
@@ -204,7 +217,7 @@ class World:
                              f'home_joints lists {len(arm.home_joints)}')
         self._home = list(arm.home_joints) or [0.0] * len(self._arm_joints)
         self.home()
-        self._textures: dict[tuple, int] = {}
+        self._textures: dict[tuple, tuple[int, float]] = {}
         self._object: int | None = None
         self._steps = 0
         self._seq = 0
@@ -311,8 +324,8 @@ class World:
         noise = self.scenario.world.noise
         _, _, rgba, buffer, _ = p.getCameraImage(
             cam.width, cam.height, self._view, self._projection, shadow=0,
-            lightDirection=LIGHT_DIRECTION, renderer=p.ER_TINY_RENDERER,
-            flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=self._client)
+            renderer=p.ER_TINY_RENDERER,
+            flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=self._client, **LIGHT)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3]
         depth = metric_depth(np.asarray(buffer).reshape(cam.height, cam.width),
                              cam.near, cam.far)
@@ -391,18 +404,25 @@ class World:
                          rollingFriction=physics.rolling_friction,
                          spinningFriction=physics.spinning_friction, physicsClientId=c)
         if inst.texture_pattern != 'none' and inst.texture_contrast > 0:
-            p.changeVisualShape(body, -1, textureUniqueId=self._texture(inst),
+            texture, mean_level = self._texture(inst)
+            # The texture multiplies the colour; brightening the colour by the texture's mean
+            # keeps the surface's mean colour at inst.rgb, so that texture does not leak into
+            # colour (a colour above 1 - contrast / 2 saturates and keeps a little of it).
+            rgba = (*np.clip(np.asarray(inst.rgb) / mean_level, 0.0, 1.0), 1.0)
+            p.changeVisualShape(body, -1, textureUniqueId=texture, rgbaColor=rgba,
                                 physicsClientId=c)
         return body
 
-    def _texture(self, inst: ObjectInstance) -> int:
+    def _texture(self, inst: ObjectInstance) -> tuple[int, float]:
         key = (inst.texture_pattern, inst.texture_contrast, inst.texture_frequency,
-               inst.texture_variant)
+               inst.texture_variant, UV_REPEAT.get(inst.shape, 1))
         if key not in self._textures:
             path = (f'{self._tmpdir}/{key[0]}_{int(round(key[1] * 100)):03d}_{key[2]:02d}_'
-                    f'{key[3]}.png')
-            Image.fromarray(make_texture(*key)).save(path)
-            self._textures[key] = p.loadTexture(path, physicsClientId=self._client)
+                    f'{key[3]}_{key[4]}.png')
+            image = make_texture(*key)
+            Image.fromarray(image).save(path)
+            self._textures[key] = (p.loadTexture(path, physicsClientId=self._client),
+                                   float(image[:, :, 0].mean()) / 255.0)
         return self._textures[key]
 
 

@@ -57,27 +57,61 @@ def write_round(path: pathlib.Path, result: Mapping[str, Any]) -> None:
     os.replace(tmp, path)
 
 
+def _init_worker(domain_ids) -> None:
+    """Give every worker process a ROS domain of its own (set before rclpy starts there)."""
+    import multiprocessing
+
+    index = multiprocessing.current_process()._identity[0] - 1
+    os.environ['ROS_DOMAIN_ID'] = str(domain_ids[index % len(domain_ids)])
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+
 def run_rounds(spec: ExperimentSpec, out: pathlib.Path, rounds: int, methods: Sequence[str],
                run_one: Callable[[str, int], Mapping[str, Any]],
-               progress: Callable[[str, int, bool], None] | None = None) -> dict[str, list]:
-    """Run every missing round; return all complete results per method (round order)."""
-    results: dict[str, list] = {}
+               progress: Callable[[str, int, bool], None] | None = None,
+               jobs: int = 1) -> dict[str, list]:
+    """Run every missing round; return all complete results per method (round order).
+
+    With jobs > 1 the missing rounds run in that many worker processes, each on its own ROS
+    domain; every round is independent and seeded, so the results do not depend on `jobs`.
+    """
     for method in methods:
         if method not in spec.methods:
             raise ValueError(f'{spec.name} has no method {method!r}; it has {spec.methods}')
-        results[method] = []
+    todo = []
+    for method in methods:
         for index in range(rounds):
-            path = round_path(out, method, index)
-            done = load_round(path)
-            if done is None:
-                done = {**run_one(method, index), 'round': index, 'method': method}
-                write_round(path, done)
-                done = load_round(path)
-                if progress:
-                    progress(method, index, False)
+            if load_round(round_path(out, method, index)) is None:
+                todo.append((method, index))
             elif progress:
                 progress(method, index, True)
-            results[method].append(done)
+
+    def finish(method: str, index: int, result: Mapping[str, Any]) -> None:
+        write_round(round_path(out, method, index),
+                    {**result, 'round': index, 'method': method})
+        if progress:
+            progress(method, index, False)
+
+    if jobs <= 1 or len(todo) <= 1:
+        for method, index in todo:
+            finish(method, index, run_one(method, index))
+    else:
+        import concurrent.futures
+        import multiprocessing
+
+        base = int(os.environ.get('ROS_DOMAIN_ID', '42'))
+        domains = [(base + 1 + k) % 230 for k in range(jobs)]
+        with concurrent.futures.ProcessPoolExecutor(
+                max_workers=jobs, mp_context=multiprocessing.get_context('spawn'),
+                initializer=_init_worker, initargs=(domains,)) as pool:
+            futures = {pool.submit(run_one, method, index): (method, index)
+                       for method, index in todo}
+            for future in concurrent.futures.as_completed(futures):
+                method, index = futures[future]
+                finish(method, index, future.result())
+    results: dict[str, list] = {}
+    for method in methods:
+        results[method] = [load_round(round_path(out, method, i)) for i in range(rounds)]
     return results
 
 
@@ -165,7 +199,7 @@ def write_outputs(spec: ExperimentSpec, out: pathlib.Path, summary: Mapping[str,
         ax.scatter(names, paper, marker='D', color='#DD8452', zorder=3, label='paper')
         ax.set_ylabel(metric.column)
         ax.set_title(f'{spec.title}: {metric.column}')
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc='upper left')
         fig.tight_layout()
         path = out / f'{stem}.png'
         fig.savefig(path)

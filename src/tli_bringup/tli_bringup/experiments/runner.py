@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import functools
 import pathlib
 import sys
@@ -26,6 +27,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--output', default='output', help='parent folder of the results')
     parser.add_argument('--scenario', default='', help='another scenario file for the world')
     parser.add_argument('--seed', type=int, default=1000, help='base seed (round i: seed+i)')
+    parser.add_argument('--jobs', type=int, default=min(2, os.cpu_count() or 1),
+                        help='rounds run in parallel worker processes (own ROS domain each)')
     args = parser.parse_args(argv)
     for name in args.experiments:
         if name not in EXPERIMENTS:
@@ -43,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
                                 + (' (done earlier)' if resumed else ''))
             bar.update(1)
 
-        results = run_rounds(spec, out, args.rounds, methods, run_one, progress)
+        results = run_rounds(spec, out, args.rounds, methods, run_one, progress, jobs=args.jobs)
         bar.close()
         summary = summarise(spec, results)
         for path in write_outputs(spec, out, summary, results):
