@@ -242,9 +242,11 @@ def resolve_scenario(path_or_name: str | os.PathLike) -> Path:
                or text.endswith(('.yaml', '.yml')))
     if is_path:
         path = Path(text).expanduser()
-        if not path.is_file():
+        if path.is_file():
+            return path
+        if os.sep in text or '/' in text:
             raise ScenarioError(f'{text}: scenario file does not exist')
-        return path
+        text = path.stem  # 'name.yaml' that is not in the working directory: look the name up
     searched = scenario_dirs()
     for directory in searched:
         candidate = directory / f'{text}.yaml'

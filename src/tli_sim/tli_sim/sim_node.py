@@ -7,18 +7,25 @@ ExecuteActions goals. The teacher's label feedback is published only when a requ
 
 from __future__ import annotations
 
-import numpy as np
+import sys
+import time
+
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
-from rcl_interfaces.msg import ParameterDescriptor
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action.server import ServerGoalHandle
+from rclpy.clock import Clock as RclpyClock, ClockType
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 from tli_common import topics
 from tli_common.conversions import ns_to_stamp
 from tli_common.node_main import run_node
 from tli_common.qos import EVENT_QOS, SENSOR_QOS
+from tli_common.ros_async import sleep
 from tli_msgs.action import ExecuteActions
 from tli_msgs.msg import Episode, LabelFeedback
 from tli_msgs.srv import EpisodeTruth, PlaceObject, ResetWorld
@@ -27,6 +34,62 @@ from tli_sim.scenario import load_scenario, ScenarioError
 from tli_sim.world import World
 
 ACTIONS = ('place_object', 'observe', 'home')
+SCALE_FRAME = 'scale_link'
+CLOCK_TOPIC = '/clock'
+# Reliable publisher: compatible with rclpy's best-effort /clock subscription and with reliable
+# recorders alike.
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+_BIG_ENDIAN = int(sys.byteorder == 'big')
+
+
+# -- core -> message conversion (the only place of this package that builds messages) --------
+
+def color_msg(rgb: np.ndarray, stamp: Time, frame_id: str) -> Image:
+    """H x W x 3 uint8 RGB -> sensor_msgs/Image rgb8."""
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise ValueError(f'expected an H x W x 3 uint8 image, got {rgb.dtype} {rgb.shape}')
+    height, width = rgb.shape[:2]
+    msg = Image(height=height, width=width, encoding='rgb8', is_bigendian=_BIG_ENDIAN,
+                step=width * 3, data=np.ascontiguousarray(rgb).tobytes())
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    return msg
+
+
+def depth_msg(depth: np.ndarray, stamp: Time, frame_id: str) -> Image:
+    """H x W depth [m] -> sensor_msgs/Image 32FC1 (native byte order, flagged in is_bigendian)."""
+    if depth.ndim != 2:
+        raise ValueError(f'expected an H x W depth image, got shape {depth.shape}')
+    height, width = depth.shape
+    msg = Image(height=height, width=width, encoding='32FC1', is_bigendian=_BIG_ENDIAN,
+                step=width * 4, data=np.ascontiguousarray(depth, dtype=np.float32).tobytes())
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    return msg
+
+
+def camera_info_msg(intrinsics: tuple[int, int, float, float, float, float], stamp: Time,
+                    frame_id: str) -> CameraInfo:
+    """(width, height, fx, fy, cx, cy) of an undistorted pinhole camera -> CameraInfo."""
+    width, height, fx, fy, cx, cy = intrinsics
+    msg = CameraInfo(height=int(height), width=int(width), distortion_model='plumb_bob',
+                     d=[0.0] * 5, k=[fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+                     r=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                     p=[fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0])
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    return msg
+
+
+def wrench_msg(force_n: float, stamp: Time) -> WrenchStamped:
+    """The scale's measured load [N] as force.z in the scale frame."""
+    msg = WrenchStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = SCALE_FRAME
+    msg.wrench.force.z = float(force_n)
+    return msg
 
 
 class SimNode(Node):
@@ -35,25 +98,39 @@ class SimNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('sim_node', **kwargs)
         self.declare_parameter('scenario', 'feature_adaptation', ParameterDescriptor(
-            description='scenario file path or name in share/tli_sim/scenarios', read_only=True))
-        self.declare_parameter('seed', 0, ParameterDescriptor(
-            description='world seed (episodes, instances and sensor noise)', read_only=True))
+            description='scenario file path, or a name in share/tli_sim/scenarios',
+            read_only=True))
+        self.declare_parameter('seed', -1, ParameterDescriptor(
+            description='world seed (episodes, instances and sensor noise); -1: the scenario seed',
+            integer_range=[IntegerRange(from_value=-1, to_value=2**31 - 1, step=1)],
+            read_only=True))
         self.declare_parameter('frame_id', 'camera_color_optical_frame', ParameterDescriptor(
-            description='frame of the camera images', read_only=True))
+            description='frame of the camera images and the Episode header', read_only=True))
         self.declare_parameter('clock_period', 0.1, ParameterDescriptor(
-            description='[s] wall period of /clock republishing', read_only=True))
+            description='[s] wall period of republishing the current sim time on /clock',
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=10.0)],
+            read_only=True))
+        self.declare_parameter('step_timeout', 10.0, ParameterDescriptor(
+            description='[s] default time limit of one ExecuteActions step',
+            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=600.0)]))
+
+        name = self.get_parameter('scenario').value
         try:
-            scenario = load_scenario(self.get_parameter('scenario').value)
-        except (ScenarioError, OSError) as exc:
-            raise ScenarioError(f'sim_node cannot load its scenario: {exc}') from exc
-        self._frame = self.get_parameter('frame_id').value
-        self.world = World(scenario, seed=int(self.get_parameter('seed').value))
+            scenario = load_scenario(name)
+        except ScenarioError as exc:
+            self.get_logger().fatal(str(exc))
+            raise
+        seed = int(self.get_parameter('seed').value)
+        self._frame = str(self.get_parameter('frame_id').value)
+        self.world = World(scenario, seed=None if seed < 0 else seed)
+        # Offset keeping the published time monotonic across resets (the world restarts at 0).
+        self._time_offset_ns = 0
 
         self._pub_color = self.create_publisher(Image, topics.COLOR_IMAGE, SENSOR_QOS)
         self._pub_depth = self.create_publisher(Image, topics.DEPTH_IMAGE, SENSOR_QOS)
         self._pub_info = self.create_publisher(CameraInfo, topics.CAMERA_INFO, SENSOR_QOS)
         self._pub_wrench = self.create_publisher(WrenchStamped, topics.SCALE_WRENCH, SENSOR_QOS)
-        self._pub_clock = self.create_publisher(Clock, '/clock', 10)
+        self._pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
         self._pub_episode = self.create_publisher(Episode, topics.EPISODES, EVENT_QOS)
         self._pub_label = self.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)
         self.create_service(PlaceObject, topics.PLACE_OBJECT, self._on_place)
@@ -63,130 +140,163 @@ class SimNode(Node):
             self, ExecuteActions, topics.EXECUTE_ACTIONS, execute_callback=self._execute,
             goal_callback=lambda _: GoalResponse.ACCEPT,
             cancel_callback=lambda _: CancelResponse.ACCEPT)
-        self.create_timer(float(self.get_parameter('clock_period').value), self._publish_clock)
+        # A wall timer: simulated time only moves when the world is stepped.
+        self._clock_timer = self.create_timer(
+            float(self.get_parameter('clock_period').value), self._publish_clock,
+            clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
         self._publish_clock()
-        self.get_logger().info(f'world {scenario.name!r} ready (seed '
-                               f'{self.get_parameter("seed").value})')
+        self.get_logger().info(f'world {scenario.name!r} ready (seed {self.world.seed}, '
+                               f'{len(scenario.objects)} objects)')
 
-    # ------------------------------------------------------------------ publishing
+    # -- publishing -------------------------------------------------------------------------
+
+    def _stamp(self) -> Time:
+        return ns_to_stamp(self._time_offset_ns + self.world.sim_time_ns)
+
     def _publish_clock(self) -> Time:
-        stamp = ns_to_stamp(self.world.sim_time_ns)
+        stamp = self._stamp()
         self._pub_clock.publish(Clock(clock=stamp))
         return stamp
 
     def _publish_frame(self, labelled: bool, category: str) -> Time:
-        """One frame set: Episode, colour, depth, camera info and wrench with one stamp."""
+        """One frame set with one stamp: Episode, colour, depth, camera info, wrench (+ label)."""
         stamp = self._publish_clock()
-        rgb, depth = self.world.render()
-        width, height, fx, fy, cx, cy = self.world.camera_intrinsics()
         episode = Episode(episode_id=self.world.episode_id, labelled=labelled)
         episode.header.stamp = stamp
         episode.header.frame_id = self._frame
         self._pub_episode.publish(episode)
-        color = Image(height=height, width=width, encoding='rgb8', is_bigendian=0,
-                      step=width * 3, data=np.ascontiguousarray(rgb, dtype=np.uint8).tobytes())
-        depth_msg = Image(height=height, width=width, encoding='32FC1', is_bigendian=0,
-                          step=width * 4,
-                          data=np.ascontiguousarray(depth, dtype=np.float32).tobytes())
-        info = CameraInfo(height=height, width=width, distortion_model='plumb_bob',
-                          d=[0.0] * 5, k=[fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
-                          r=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                          p=[fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0])
-        for msg in (color, depth_msg, info):
-            msg.header.stamp = stamp
-            msg.header.frame_id = self._frame
-        wrench = WrenchStamped()
-        wrench.header.stamp = stamp
-        wrench.header.frame_id = 'scale_link'
-        wrench.wrench.force.z = float(self.world.scale_force())
-        self._pub_color.publish(color)
-        self._pub_depth.publish(depth_msg)
-        self._pub_info.publish(info)
-        self._pub_wrench.publish(wrench)
+        rgb, depth = self.world.render()
+        self._pub_color.publish(color_msg(rgb, stamp, self._frame))
+        self._pub_depth.publish(depth_msg(depth, stamp, self._frame))
+        self._pub_info.publish(camera_info_msg(self.world.camera_intrinsics(), stamp,
+                                               self._frame))
+        self._pub_wrench.publish(wrench_msg(self.world.scale_force(), stamp))
         if labelled:
             label = LabelFeedback(episode_id=self.world.episode_id, label=category)
             label.header.stamp = stamp
             self._pub_label.publish(label)
         return stamp
 
-    # ------------------------------------------------------------------ services
     def _place(self, name: str, labelled: bool) -> tuple[str, Time]:
+        """Present an object (ValueError for an unknown name) and publish its frame set."""
         truth = self.world.place_object(name or None)
         return truth.episode_id, self._publish_frame(labelled, truth.category)
 
-    def _on_place(self, request: PlaceObject.Request, response: PlaceObject.Response):
+    def _observe(self) -> str:
+        if not self.world.episode_id:
+            return 'nothing to observe: no object has been placed yet'
+        self.world.step(self.world.scenario.world.physics.observe_steps)
+        self._publish_frame(False, '')
+        return f'observed episode {self.world.episode_id}'
+
+    # -- services ---------------------------------------------------------------------------
+
+    def _on_place(self, request: PlaceObject.Request,
+                  response: PlaceObject.Response) -> PlaceObject.Response:
         try:
             response.episode_id, response.stamp = self._place(request.object_name,
                                                               request.provide_label)
-            response.success = True
         except ValueError as exc:
             response.success = False
             response.message = str(exc)
             self.get_logger().warning(f'place_object refused: {exc}')
+            return response
+        response.success = True
+        response.message = f'episode {response.episode_id} presented'
         return response
 
-    def _on_reset(self, request: ResetWorld.Request, response: ResetWorld.Response):
+    def _on_reset(self, request: ResetWorld.Request,
+                  response: ResetWorld.Response) -> ResetWorld.Response:
         try:
+            restart_ns = self._time_offset_ns + self.world.sim_time_ns + self.world.time_step_ns
             self.world.reset(int(request.seed))
-            self._publish_clock()
-            response.success = True
-            response.message = f'world reset with seed {request.seed}'
+        except (ValueError, RuntimeError) as exc:
+            response.success = False
+            response.message = f'reset failed: {exc}'
+            self.get_logger().error(response.message)
+            return response
+        self._time_offset_ns = restart_ns
+        self._publish_clock()
+        response.success = True
+        response.message = f'world reset with seed {request.seed}'
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_truth(self, request: EpisodeTruth.Request,
+                  response: EpisodeTruth.Response) -> EpisodeTruth.Response:
+        try:
+            truth = self.world.truth(request.episode_id)
         except ValueError as exc:
             response.success = False
             response.message = str(exc)
-        return response
-
-    def _on_truth(self, request: EpisodeTruth.Request, response: EpisodeTruth.Response):
-        try:
-            truth = self.world.truth(request.episode_id)
-        except KeyError:
-            response.success = False
-            response.message = f'unknown episode {request.episode_id!r}'
             return response
         response.success = True
         response.object_name = truth.object_name
         response.category = truth.category
         return response
 
-    # ------------------------------------------------------------------ actions
-    def _execute(self, goal_handle) -> ExecuteActions.Result:
+    # -- actions ----------------------------------------------------------------------------
+
+    def _run_action(self, action: str) -> str:
+        if action == 'place_object':
+            episode_id, _ = self._place('', True)
+            return f'presented episode {episode_id}'
+        if action == 'observe':
+            return self._observe()
+        self.world.home()
+        return 'arm at home'
+
+    async def _execute(self, goal_handle: ServerGoalHandle) -> ExecuteActions.Result:
+        request = goal_handle.request
         result = ExecuteActions.Result()
-        unknown = [a for a in goal_handle.request.actions if a not in ACTIONS]
+        unknown = [a for a in request.actions if a not in ACTIONS]
         if unknown:
-            goal_handle.abort()
-            result.message = f'unknown action(s) {unknown}; supported: {list(ACTIONS)}'
+            result.message = (f'routine {request.routine_name!r}: unknown action(s) {unknown}; '
+                              f'supported: {list(ACTIONS)}')
             self.get_logger().warning(result.message)
+            goal_handle.abort()
             return result
-        for index, action in enumerate(goal_handle.request.actions):
+        timeout = request.step_timeout or float(self.get_parameter('step_timeout').value)
+        for index, action in enumerate(request.actions):
+            # Yield to the executor between steps, so cancel requests and services get through.
+            await sleep(self, 0.0)
             if goal_handle.is_cancel_requested:
+                result.message = f'cancelled after {index} of {len(request.actions)} steps'
                 goal_handle.canceled()
-                result.message = f'cancelled after {index} steps'
                 return result
-            if action == 'place_object':
-                episode_id, _ = self._place('', True)
-                outcome = f'presented episode {episode_id}'
-            elif action == 'observe':
-                self.world.step(self.world.scenario.world.physics.observe_steps)
-                self._publish_frame(False, '')
-                outcome = f'observed episode {self.world.episode_id or "(empty scene)"}'
-            else:
-                self.world.home()
-                outcome = 'arm at home'
+            started = time.monotonic()
+            try:
+                outcome = self._run_action(action)
+            except (ValueError, RuntimeError) as exc:
+                result.message = f'step {index} ({action}) failed: {exc}'
+                self.get_logger().error(result.message)
+                goal_handle.abort()
+                return result
             result.outcomes.append(outcome)
             result.executed_steps = index + 1
             goal_handle.publish_feedback(ExecuteActions.Feedback(step=index, action=action,
                                                                  outcome=outcome))
-        goal_handle.succeed()
+            elapsed = time.monotonic() - started
+            if elapsed > timeout:
+                result.message = (f'step {index} ({action}) took {elapsed:.2f} s, over its '
+                                  f'{timeout:.2f} s limit')
+                self.get_logger().error(result.message)
+                goal_handle.abort()
+                return result
         result.success = True
-        result.message = f'{result.executed_steps} actions executed'
+        result.message = f'{result.executed_steps} action(s) executed'
+        goal_handle.succeed()
         return result
 
     def destroy_node(self) -> None:
+        if self._actions is not None:
+            self._actions.destroy()
+            self._actions = None
         self.world.close()
         super().destroy_node()
 
 
-def main(args=None) -> None:
+def main(args: list[str] | None = None) -> None:
     run_node(SimNode, args)
 
 

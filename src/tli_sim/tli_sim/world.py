@@ -43,7 +43,7 @@ class ObjectInstance:
     rgb: Vec3                       # [0..1]
     texture_pattern: str
     texture_contrast: float         # [0..1]
-    texture_frequency: int          # cycles per texture side
+    texture_frequency: int          # cycles around the body, or per box face
     texture_variant: int
     x: float                        # drop position, offset from the scale centre [m]
     y: float                        # [m]
@@ -155,7 +155,7 @@ def _matrix_to_quaternion(m: np.ndarray) -> tuple[float, float, float, float]:
     else:
         s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
         q = (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4, (m[1, 0] - m[0, 1]) / s
-    return tuple(float(v) for v in q)
+    return tuple(float(v) + 0.0 for v in q)  # + 0.0 turns -0.0 into 0.0
 
 
 class World:
@@ -174,12 +174,16 @@ class World:
                                                         cam.near, cam.far)
         self.camera_frame = optical_frame(cam.eye, cam.target, cam.up)
         self._dt_ns = int(round(scenario.world.physics.time_step * 1e9))
-        self.reset(scenario.seed if seed is None else seed)
+        try:
+            self.reset(scenario.seed if seed is None else seed)
+        except BaseException:
+            self.close()
+            raise
 
     # -- lifecycle ----------------------------------------------------------------------------
 
     def reset(self, seed: int) -> None:
-        """Rebuild the empty world; afterwards it behaves exactly as a new World(scenario, seed)."""
+        """Rebuild the empty world; it then behaves exactly as a new World(scenario, seed)."""
         if seed < 0:
             raise ValueError(f'seed must be >= 0, got {seed}')
         c = self._client
@@ -206,9 +210,14 @@ class World:
                          rollingFriction=physics.rolling_friction,
                          spinningFriction=physics.spinning_friction, physicsClientId=c)
         arm = spec.arm
-        self._arm = p.loadURDF(arm.urdf, arm.base_position,
-                               p.getQuaternionFromEuler((0.0, 0.0, math.radians(arm.base_yaw))),
-                               useFixedBase=True, physicsClientId=c)
+        try:
+            self._arm = p.loadURDF(
+                arm.urdf, arm.base_position,
+                p.getQuaternionFromEuler((0.0, 0.0, math.radians(arm.base_yaw))),
+                useFixedBase=True, physicsClientId=c)
+        except p.error as exc:
+            raise ValueError(f'cannot load the arm {arm.urdf!r} from pybullet_data '
+                             f'({pybullet_data.getDataPath()}): {exc}') from None
         self._arm_joints = [j for j in range(p.getNumJoints(self._arm, physicsClientId=c))
                             if p.getJointInfo(self._arm, j, physicsClientId=c)[2]
                             in (p.JOINT_REVOLUTE, p.JOINT_PRISMATIC)]
@@ -247,6 +256,10 @@ class World:
     @property
     def sim_time_ns(self) -> int:
         return self._steps * self._dt_ns
+
+    @property
+    def time_step_ns(self) -> int:
+        return self._dt_ns
 
     @property
     def sim_time(self) -> float:
@@ -343,8 +356,10 @@ class World:
         """(width, height, fx, fy, cx, cy) in pixels of the pinhole model of render()."""
         cam = self.scenario.world.camera
         fy = 0.5 * cam.height / math.tan(math.radians(cam.fov) / 2.0)
-        # Square pixels; the principal point is the image centre in pixel-centre coordinates.
-        return (cam.width, cam.height, fy, fy, (cam.width - 1) / 2.0, (cam.height - 1) / 2.0)
+        # Square pixels. TinyRenderer samples each pixel at its integer corner, counting rows
+        # from the bottom before flipping the image, so the optical axis passes through column
+        # width / 2 and row height / 2 - 1 (measured on the scale's edges, see tests/sim).
+        return (cam.width, cam.height, fy, fy, cam.width / 2.0, cam.height / 2.0 - 1.0)
 
     def scale_force(self) -> float:
         """Load the scale measures [N]: normal forces of the object's contacts with it, + noise."""
@@ -428,21 +443,27 @@ class World:
 
 def benchmark(scenario_name: str = 'feature_adaptation', frames: int = 50,
               seed: int = 0) -> dict[str, float]:
-    """Mean time of render() and place_object() for a scenario [ms]."""
+    """Mean wall and CPU time of render() and place_object() for a scenario [ms].
+
+    CPU time (this process only) is the figure to compare across machines: wall time also
+    counts whatever else shares the cores.
+    """
     from tli_sim.scenario import load_scenario
+
+    def timed(action, count: int) -> tuple[float, float]:
+        wall, cpu = time.perf_counter(), time.process_time()
+        for _ in range(count):
+            action()
+        return ((time.perf_counter() - wall) / count * 1e3,
+                (time.process_time() - cpu) / count * 1e3)
+
     with World(load_scenario(scenario_name), seed) as world:
-        start = time.perf_counter()
-        for _ in range(10):
-            world.place_object()
-        place_ms = (time.perf_counter() - start) / 10 * 1e3
+        place_wall, place_cpu = timed(world.place_object, 10)
         world.render()
-        start = time.perf_counter()
-        for _ in range(frames):
-            world.render()
-        render_ms = (time.perf_counter() - start) / frames * 1e3
+        render_wall, render_cpu = timed(world.render, frames)
         cam = world.scenario.world.camera
-    return {'width': cam.width, 'height': cam.height, 'render_ms': render_ms,
-            'place_ms': place_ms}
+    return {'width': cam.width, 'height': cam.height, 'render_ms': render_wall,
+            'render_cpu_ms': render_cpu, 'place_ms': place_wall, 'place_cpu_ms': place_cpu}
 
 
 def main() -> None:
@@ -451,8 +472,9 @@ def main() -> None:
     name = sys.argv[1] if len(sys.argv) > 1 else 'feature_adaptation'
     frames = int(sys.argv[2]) if len(sys.argv) > 2 else 50
     r = benchmark(name, frames)
-    print(f'{name}: {r["width"]}x{r["height"]} render {r["render_ms"]:.1f} ms/frame, '
-          f'place_object {r["place_ms"]:.1f} ms')
+    print(f'{name}: {r["width"]}x{r["height"]} render {r["render_ms"]:.1f} ms/frame '
+          f'(cpu {r["render_cpu_ms"]:.1f} ms), place_object {r["place_ms"]:.1f} ms '
+          f'(cpu {r["place_cpu_ms"]:.1f} ms)')
 
 
 if __name__ == '__main__':
