@@ -147,3 +147,31 @@ def test_graph_as_separate_processes(tmp_path):
     for name, proc in processes.items():
         assert proc.returncode in (0, -2, 130), f'{name} exited with {proc.returncode}'
     _check_bag(bag)
+
+
+def test_autonomous_thinking_adapts_without_a_goal():
+    """With autonomous=true thinking starts the loop itself once enough labelled evidence came."""
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    overrides = {**SMALL, 'autonomous': True, 'autonomous_period': 0.5, 'evaluate_every': 30}
+    nodes = compose(context, executor,
+                    node_parameters(GraphConfig(seed=13, thinking_overrides=overrides)))
+    driver = WorldDriver(spin_once=lambda t: executor.spin_once(timeout_sec=t), context=context)
+    executor.add_node(driver)
+    nodes.append(driver)
+    try:
+        driver.wait_for_graph()
+        driver.present(TRAIN, labelled=True)
+        world = load_scenario('feature_adaptation')
+        useful = set(world.evaluation.useful_features)
+        driver.spin_until(lambda: useful <= set(driver.objects[-1].input_features), 120.0,
+                          'thinking to adopt the useful feature by itself')
+        driver.spin_until(lambda: driver.state.phase == 0 and driver.state.cycles >= 2, 60.0,
+                          'thinking to settle')
+        assert set(driver.objects[-1].input_features) - useful == \
+            set(world.perception.initial_features)
+    finally:
+        destroy(executor, nodes)
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)

@@ -211,27 +211,31 @@ class ThinkingNode(Node):
         result.evaluated_score = self._score
         return result
 
-    async def _on_timer(self) -> None:
-        if self._busy:
-            return
-        every = int(self.get_parameter('evaluate_every').value)
+    def _on_timer(self) -> None:
+        # The check awaits services, so it runs as an executor task: a coroutine callback would
+        # hold this node's callback group, and with it the service responses it waits for.
+        if not self._busy:
+            self._busy = True
+            self.executor.create_task(self._autonomous_check())
+
+    async def _autonomous_check(self) -> None:
+        ran = False
         try:
+            every = int(self.get_parameter('evaluate_every').value)
             response = await self._call(self._recall, Recall.Request(
                 kind=Recall.Request.KIND_OBSERVATIONS, labelled_only=True, max_results=1))
-        except (CycleError, TimeoutError):
-            return
-        size = int(response.total_labelled)
-        if size - max(self._last_evaluated_size, 0) < every and self._last_evaluated_size >= 0:
-            return
-        self._busy = True
-        try:
+            grown = int(response.total_labelled) - max(self._last_evaluated_size, 0)
+            if grown < every:
+                return
+            ran = True
             while await self._cycle(None):
                 pass
         except (CycleError, TimeoutError, ValueError) as exc:
             self.get_logger().error(f'autonomous cycle failed: {exc}')
         finally:
             self._busy = False
-            self._set_phase(ThinkingState.PHASE_IDLE)
+            if ran:
+                self._set_phase(ThinkingState.PHASE_IDLE)
 
     # ------------------------------------------------------------------ service helpers
     async def _call(self, client, request):

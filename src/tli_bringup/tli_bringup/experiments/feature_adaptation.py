@@ -15,6 +15,7 @@ import numpy as np
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.logging import LoggingSeverity
 
 from tli_bringup.driver import WorldDriver
 from tli_bringup.experiments.protocol import ExperimentSpec, Metric
@@ -57,6 +58,8 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
     try:
         params = node_parameters(GraphConfig(scenario=scenario, seed=seed, strategy=method))
         nodes = compose(context, executor, params)
+        for node in nodes:  # rounds run by the dozen: keep only warnings and errors
+            node.get_logger().set_level(LoggingSeverity.WARN)
         driver = WorldDriver(spin_once=lambda t: executor.spin_once(timeout_sec=t),
                              context=context)
         executor.add_node(driver)
