@@ -17,6 +17,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-pil</exec_depend>
+  <!-- pybullet has no rosdep key: it comes from PyPI (requirements-common.txt). -->
 
   <test_depend>python3-pytest</test_depend>
 

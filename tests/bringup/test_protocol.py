@@ -8,7 +8,7 @@ from tli_bringup.experiments.protocol import (ExperimentSpec, load_round, Metric
 
 SPEC = ExperimentSpec(name='toy', title='Toy experiment', methods=('a', 'b'),
                       metrics=(Metric('score', 'S'), Metric('cost', 'C', 1)),
-                      paper={'a': {'score': 0.5}}, plots=(('score', 'score'),))
+                      paper={'a': {'score': 0.5}}, plots=(('score', 'score'), ('cost', 'cost')))
 
 
 class Interrupted(Exception):
@@ -52,7 +52,8 @@ def test_outputs(tmp_path):
     assert summary['methods']['b']['score'] == pytest.approx(2.0)
     assert summary['methods']['a']['score_std'] == pytest.approx(1.0)
     written = {p.name for p in write_outputs(SPEC, tmp_path, summary, results)}
-    assert written == {'summary.json', 'results.csv', 'rounds.csv', 'results.md', 'score.png'}
+    assert written == {'summary.json', 'results.csv', 'rounds.csv', 'results.md', 'score.png',
+                       'cost.png'}  # cost has no paper figure: the plot must still work
     table = (tmp_path / 'results.md').read_text()
     assert '| a | 1.000 (1.000) | 2.0 (0.0) |' in table and '(paper)' in table
     assert json.loads((tmp_path / 'summary.json').read_text())['methods']['b']['rounds'] == 3

@@ -16,7 +16,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rosbags.rosbag2 import Reader
 from tli_bringup.driver import DriverError, WorldDriver
-from tli_bringup.graph import (compose, destroy, GraphConfig, node_parameters, start_processes,
+from tli_bringup.graph import (composed_graph, GraphConfig, node_parameters, start_processes,
                                stop_processes)
 from tli_common import topics
 from tli_common.bag import build_typestore
@@ -59,61 +59,37 @@ def _check_bag(bag: pathlib.Path) -> None:
     assert last_objects is not None and last_objects.revision >= 2
 
 
-@pytest.fixture
-def composed_graph(tmp_path):
-    context = Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    bag = tmp_path / 'bag'
-    params = node_parameters(GraphConfig(seed=11, bag=str(bag), thinking_overrides=SMALL))
-    nodes = compose(context, executor, params)
-    driver = WorldDriver(spin_once=lambda t: executor.spin_once(timeout_sec=t), context=context)
-    executor.add_node(driver)
-    nodes.append(driver)
-    closed = []
-
-    def close():
-        if not closed:
-            destroy(executor, nodes)
-            executor.shutdown()
-            rclpy.try_shutdown(context=context)
-            closed.append(True)
-    try:
-        yield driver, bag, close
-    finally:
-        close()
-
-
-def test_composed_graph_adapts_records_and_survives_bad_input(composed_graph):
-    driver, bag, close = composed_graph
+def test_composed_graph_adapts_records_and_survives_bad_input(tmp_path):
     world = load_scenario('feature_adaptation')
-    driver.wait_for_graph()
-    train = driver.present(TRAIN, labelled=True)
-    driver.wait_in_memory(train, labelled=True)
+    bag = tmp_path / 'bag'
+    with composed_graph(GraphConfig(seed=11, bag=str(bag), thinking_overrides=SMALL)) as driver:
+        driver.wait_for_graph()
+        train = driver.present(TRAIN, labelled=True)
+        driver.wait_in_memory(train, labelled=True)
 
-    # Bad input on the way: malformed observations, bad service requests.
-    bad = driver.create_publisher(Observation, topics.OBSERVATIONS, 10)
-    bad.publish(Observation(episode_id='bad-1', features=[
-        Feature(name='x', values=[1.0]), Feature(name='x', values=[2.0])]))
-    bad.publish(Observation(episode_id='bad-2', features=[Feature(name='x', values=[math.nan])]))
-    bad.publish(Observation(episode_id='', features=[Feature(name='x', values=[1.0])]))
-    with pytest.raises(DriverError, match='object'):
-        driver.call(driver._place, PlaceObject.Request(object_name='no-such-object'))
-    learn = driver.create_client(Learn, topics.LEARN)
-    with pytest.raises(DriverError):
-        driver.call(learn, Learn.Request(features=['no-such-feature'], train_episode_ids=train))
-    with pytest.raises(DriverError):
-        driver.call(driver._recognize, Recognize.Request(model_id='no-such-model'))
+        # Bad input on the way: malformed observations, bad service requests.
+        bad = driver.create_publisher(Observation, topics.OBSERVATIONS, 10)
+        bad.publish(Observation(episode_id='bad-1', features=[
+            Feature(name='x', values=[1.0]), Feature(name='x', values=[2.0])]))
+        bad.publish(Observation(episode_id='bad-2',
+                                features=[Feature(name='x', values=[math.nan])]))
+        bad.publish(Observation(episode_id='', features=[Feature(name='x', values=[1.0])]))
+        with pytest.raises(DriverError, match='object'):
+            driver.call(driver._place, PlaceObject.Request(object_name='no-such-object'))
+        learn = driver.create_client(Learn, topics.LEARN)
+        with pytest.raises(DriverError):
+            driver.call(learn, Learn.Request(features=['no-such-feature'],
+                                             train_episode_ids=train))
+        with pytest.raises(DriverError):
+            driver.call(driver._recognize, Recognize.Request(model_id='no-such-model'))
 
-    result = driver.adapt()
-    _check_adaptation(driver, result, set(world.evaluation.useful_features))
+        result = driver.adapt()
+        _check_adaptation(driver, result, set(world.evaluation.useful_features))
 
-    test = driver.present(30, labelled=False)
-    final = driver.objects[-1]
-    accuracy = np.mean([p == t for p, t in zip(driver.recognize(test, final.model.model_id),
-                                                driver.truth(test))])
-    assert accuracy >= 0.85
-    close()
+        test = driver.present(30, labelled=False)
+        final = driver.objects[-1]
+        predicted = driver.recognize(test, final.model.model_id)
+        assert np.mean([p == t for p, t in zip(predicted, driver.truth(test))]) >= 0.85
     _check_bag(bag)
 
 
@@ -151,16 +127,8 @@ def test_graph_as_separate_processes(tmp_path):
 
 def test_autonomous_thinking_adapts_without_a_goal():
     """With autonomous=true thinking starts the loop itself once enough labelled evidence came."""
-    context = Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
     overrides = {**SMALL, 'autonomous': True, 'autonomous_period': 0.5, 'evaluate_every': 30}
-    nodes = compose(context, executor,
-                    node_parameters(GraphConfig(seed=13, thinking_overrides=overrides)))
-    driver = WorldDriver(spin_once=lambda t: executor.spin_once(timeout_sec=t), context=context)
-    executor.add_node(driver)
-    nodes.append(driver)
-    try:
+    with composed_graph(GraphConfig(seed=13, thinking_overrides=overrides)) as driver:
         driver.wait_for_graph()
         driver.present(TRAIN, labelled=True)
         world = load_scenario('feature_adaptation')
@@ -171,7 +139,3 @@ def test_autonomous_thinking_adapts_without_a_goal():
                           'thinking to settle')
         assert set(driver.objects[-1].input_features) - useful == \
             set(world.perception.initial_features)
-    finally:
-        destroy(executor, nodes)
-        executor.shutdown()
-        rclpy.try_shutdown(context=context)

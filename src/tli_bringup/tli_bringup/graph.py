@@ -8,6 +8,7 @@ nodes themselves never read it; thinking gets X_0 and the protocol sizes as para
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import pathlib
 import signal
@@ -106,6 +107,40 @@ def destroy(executor, nodes) -> None:
     for node in reversed(nodes):
         executor.remove_node(node)
         node.destroy_node()
+
+
+@contextlib.contextmanager
+def composed_graph(config: GraphConfig, quiet: bool = False):
+    """The whole graph plus a WorldDriver in one process, own context and executor.
+
+    Yields the driver; every node is destroyed (the bag closed) and the context shut down on
+    exit. quiet keeps the nodes' logs to warnings and errors.
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.logging import LoggingSeverity
+
+    from tli_bringup.driver import WorldDriver
+
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    nodes = []
+    try:
+        nodes = compose(context, executor, node_parameters(config))
+        if quiet:
+            for node in nodes:
+                node.get_logger().set_level(LoggingSeverity.WARN)
+        driver = WorldDriver(spin_once=lambda t: executor.spin_once(timeout_sec=t),
+                             context=context)
+        executor.add_node(driver)
+        nodes.append(driver)
+        yield driver
+    finally:
+        destroy(executor, nodes)
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
 
 
 def executable(package: str, name: str) -> pathlib.Path:

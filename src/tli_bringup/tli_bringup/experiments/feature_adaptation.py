@@ -12,14 +12,9 @@ import time
 from typing import Any
 
 import numpy as np
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.logging import LoggingSeverity
 
-from tli_bringup.driver import WorldDriver
 from tli_bringup.experiments.protocol import ExperimentSpec, Metric
-from tli_bringup.graph import compose, destroy, GraphConfig, node_parameters
+from tli_bringup.graph import composed_graph, GraphConfig
 
 SPEC = ExperimentSpec(
     name='feature_adaptation',
@@ -51,19 +46,8 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
     world = load_scenario(scenario)
     seed = base_seed + index
     started = time.monotonic()
-    context = Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    nodes = []
-    try:
-        params = node_parameters(GraphConfig(scenario=scenario, seed=seed, strategy=method))
-        nodes = compose(context, executor, params)
-        for node in nodes:  # rounds run by the dozen: keep only warnings and errors
-            node.get_logger().set_level(LoggingSeverity.WARN)
-        driver = WorldDriver(spin_once=lambda t: executor.spin_once(timeout_sec=t),
-                             context=context)
-        executor.add_node(driver)
-        nodes.append(driver)
+    config = GraphConfig(scenario=scenario, seed=seed, strategy=method)
+    with composed_graph(config, quiet=True) as driver:
         driver.wait_for_graph()
         initial = list(driver.objects[-1].input_features)
         train = driver.present(world.protocol.train_per_round, labelled=True)
@@ -95,7 +79,3 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
                       'validation_score': final.model.validation_score},
             'elapsed_s': round(time.monotonic() - started, 2),
         }
-    finally:
-        destroy(executor, nodes)
-        executor.shutdown()
-        rclpy.try_shutdown(context=context)

@@ -195,8 +195,10 @@ def write_outputs(spec: ExperimentSpec, out: pathlib.Path, summary: Mapping[str,
         means = [summary['methods'][n][key] for n in names]
         stds = [summary['methods'][n][key + '_std'] for n in names]
         ax.bar(names, means, yerr=stds, capsize=4, color='#4C72B0', label='this run')
-        paper = [spec.paper.get(n, {}).get(key, float('nan')) for n in names]
-        ax.scatter(names, paper, marker='D', color='#DD8452', zorder=3, label='paper')
+        paper = [(n, spec.paper[n][key]) for n in names if key in spec.paper.get(n, {})]
+        if paper:
+            ax.scatter([n for n, _ in paper], [v for _, v in paper], marker='D',
+                       color='#DD8452', zorder=3, label='paper')
         ax.set_ylabel(metric.column)
         ax.set_title(f'{spec.title}: {metric.column}')
         ax.legend(fontsize=8, loc='upper left')
