@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
-
 from builtin_interfaces.msg import Time
 import numpy as np
 from tli_msgs.msg import Feature, Observation
@@ -48,7 +46,3 @@ def observation_to_msg(fs: FeatureSet, frame_id: str = '',
             components=list((components or {}).get(name, [])),
             unit=(units or {}).get(name, '')))
     return msg
-
-
-def observations_from_msgs(msgs: Iterable[Observation], labels: Iterable[str]) -> list[FeatureSet]:
-    return [observation_from_msg(m, label) for m, label in zip(msgs, labels)]

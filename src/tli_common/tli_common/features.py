@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-import math
 
 import numpy as np
 
@@ -74,7 +73,3 @@ class FeatureSchema:
             if known != size:
                 raise ValueError(f'episode {fs.episode_id!r}: feature {name!r} has {size} values, '
                                  f'earlier observations had {known}')
-
-
-def is_finite_number(x: float) -> bool:
-    return isinstance(x, (int, float)) and math.isfinite(x)
