@@ -81,6 +81,8 @@ def main(argv: list[str] | None = None) -> int:
         executor.add_node(driver)
         nodes.append(driver)
         driver.wait_for_graph(timeout=60.0)
+        if not args.composed:
+            driver.probe_pipeline()
         protocol = world.protocol
         total = protocol.train_per_round + protocol.test_per_round
         with tqdm(total=total, desc='episodes', unit='ep') as bar:

@@ -90,6 +90,24 @@ class WorldDriver(Node):
         deadline = time.monotonic() + 1.0
         self.spin_until(lambda: time.monotonic() > deadline, 5.0, 'endpoint matching')
 
+    def probe_pipeline(self, timeout: float = 60.0) -> None:
+        """Present unlabelled probe episodes until perception observes one.
+
+        Across processes, discovery can show an endpoint before the publishers have matched it,
+        and episodes published in that window are lost; a probe that comes through shows the
+        world -> perception pipeline is live. (Composed graphs do not need this, and skipping it
+        keeps their world's random stream untouched.)
+        """
+        deadline = time.monotonic() + timeout
+        while True:
+            episode = self.call(self._place, PlaceObject.Request(provide_label=False)).episode_id
+            try:
+                self.spin_until(lambda: episode in self.observations, 3.0, 'a probe episode')
+                return
+            except DriverError:
+                if time.monotonic() > deadline:
+                    raise
+
     # ------------------------------------------------------------------ protocol steps
     def present(self, count: int, labelled: bool,
                 progress: Callable[[int], None] | None = None,
