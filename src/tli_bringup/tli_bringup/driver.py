@@ -91,7 +91,7 @@ class WorldDriver(Node):
         self.spin_until(lambda: time.monotonic() > deadline, 5.0, 'endpoint matching')
 
     def probe_pipeline(self, timeout: float = 60.0) -> None:
-        """Present unlabelled probe episodes until perception observes one.
+        """Present labelled probe episodes until one reaches memory with its label.
 
         Across processes, discovery can show an endpoint before the publishers have matched it,
         and episodes published in that window are lost; a probe that comes through shows the
@@ -100,9 +100,10 @@ class WorldDriver(Node):
         """
         deadline = time.monotonic() + timeout
         while True:
-            episode = self.call(self._place, PlaceObject.Request(provide_label=False)).episode_id
+            episode = self.call(self._place, PlaceObject.Request(provide_label=True)).episode_id
             try:
-                self.spin_until(lambda: episode in self.observations, 3.0, 'a probe episode')
+                # Observed here and stored with its label in memory: every path is matched.
+                self.wait_in_memory([episode], labelled=True, timeout=3.0)
                 return
             except DriverError:
                 if time.monotonic() > deadline:
