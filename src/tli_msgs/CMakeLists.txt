@@ -23,6 +23,7 @@ set(msg_files
   "msg/Relation.msg"
   "msg/LearningObjects.msg"
   "msg/ThinkingState.msg"
+  "msg/OpenSetCheck.msg"
 )
 set(srv_files
   "srv/Recognize.srv"

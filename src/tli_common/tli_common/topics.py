@@ -14,6 +14,7 @@ CANDIDATES = '/tli/learning/candidate'
 VERIFICATIONS = '/tli/thinking/verification'
 LEARNING_OBJECTS = '/tli/learning_objects'
 THINKING_STATE = '/tli/thinking/state'
+OPEN_SET_CHECKS = '/tli/thinking/open_set'
 
 PLACE_OBJECT = '/tli/world/place_object'
 RESET_WORLD = '/tli/world/reset'
@@ -35,6 +36,7 @@ RECORDED_EVENTS = {
     VERIFICATIONS: 'tli_msgs/msg/VerificationResult',
     LEARNING_OBJECTS: 'tli_msgs/msg/LearningObjects',
     THINKING_STATE: 'tli_msgs/msg/ThinkingState',
+    OPEN_SET_CHECKS: 'tli_msgs/msg/OpenSetCheck',
 }
 RECORDED_SENSORS = {
     COLOR_IMAGE: 'sensor_msgs/msg/Image',

@@ -12,5 +12,6 @@ string plan_id
 uint8 operation           # one of OP_*
 string[] features         # features added or removed (OP_*_INPUT_FEATURES)
 string[] outputs          # categories added (OP_ADD_OUTPUTS)
+string[] episode_ids      # OP_ADD_OUTPUTS: the episodes the new category is formed from
 ModelInfo model           # the model trained for the candidate objects
 string[] evidence_ids     # evidence the candidate was learned from

@@ -5,5 +5,7 @@ string evidence_id
 string plan_id
 string source             # EvidenceRequest.SOURCE_*
 uint8 purpose             # EvidenceRequest.PURPOSE_*
-string[] episode_ids      # the episodes (observations with feedback) this evidence consists of
+string[] episode_ids      # the episodes (observations, with feedback when asked) of this evidence
+string[] revisit_of       # other views: per episode, the episode whose object it shows again
+                          # (same length as episode_ids, or empty for new episodes only)
 float64 cost              # cost of collecting it [episodes; recalled records cost 0.1 each]

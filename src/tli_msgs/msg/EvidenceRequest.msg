@@ -10,3 +10,6 @@ string source           # one of SOURCE_* (other sources may be added by later s
 uint32 count            # number of episodes / records wanted
 uint8 purpose           # one of PURPOSE_*
 string description      # why this evidence is wanted
+string[] episode_ids     # SOURCE_WORLD: present the objects of these episodes again (other views);
+                         # empty: new episodes
+bool labelled           # SOURCE_WORLD: ask the teacher for labels

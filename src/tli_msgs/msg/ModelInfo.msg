@@ -6,3 +6,4 @@ string[] input_features     # feature names, in the order the model consumes the
 string[] classes            # output categories the model can return
 float64 validation_score    # cross-validated accuracy on its training data [0..1]
 uint32 training_samples
+float64 novelty_threshold   # open-set: novelty scores above it are unexplained
