@@ -22,8 +22,9 @@ def _write(tmp_path: pathlib.Path, data: dict | str) -> pathlib.Path:
     return path
 
 
-def test_both_experiment_scenarios_are_shipped():
-    assert {'feature_adaptation', 'feature_adaptation_texture'} <= set(SHIPPED)
+def test_the_experiment_scenarios_are_shipped():
+    assert {'feature_adaptation', 'feature_adaptation_texture', 'output_adaptation'} <= \
+        set(SHIPPED)
     assert set(SHIPPED) <= set(available_scenarios())
 
 
@@ -36,10 +37,12 @@ def test_shipped_scenario_loads_by_name_and_by_path(name):
     assert set(by_name.perception.initial_features) <= set(by_name.perception.offered_features)
     assert set(by_name.evaluation.useful_features) <= set(by_name.perception.offered_features)
     assert not set(by_name.evaluation.useful_features) & set(by_name.perception.initial_features)
-    assert len(by_name.categories) == 4 and by_name.protocol.rounds == 30
-    protocol = by_name.protocol
-    assert (protocol.train_per_round, protocol.test_per_round, protocol.evidence_batch) == \
-        (40, 60, 40)
+    assert by_name.protocol.rounds == 30
+    if name.startswith('feature_adaptation'):  # experiment 1; experiment 2: test_open_world.py
+        assert len(by_name.categories) == 4
+        protocol = by_name.protocol
+        assert (protocol.train_per_round, protocol.test_per_round, protocol.evidence_batch) == \
+            (40, 60, 40)
 
 
 def test_experiment_one_is_the_colour_world_and_the_variant_the_texture_world():

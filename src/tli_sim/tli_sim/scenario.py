@@ -87,6 +87,17 @@ class NoiseSpec:
 
 
 @dataclass(frozen=True)
+class AnomalySpec:
+    """Transient sensor anomalies of an episode's first frame set (none by default)."""
+
+    probability: float      # per episode, that its first frame set has an anomaly [0..1]
+    colour_gain: Range      # 'colour_cast': per-channel gain of the first colour image [1]
+
+
+NO_ANOMALIES = AnomalySpec(probability=0.0, colour_gain=(1.0, 1.0))
+
+
+@dataclass(frozen=True)
 class WorldSpec:
     """Everything static in the world."""
 
@@ -96,6 +107,7 @@ class WorldSpec:
     arm: ArmSpec
     physics: PhysicsSpec
     noise: NoiseSpec
+    anomalies: AnomalySpec = NO_ANOMALIES
 
 
 @dataclass(frozen=True)
@@ -154,6 +166,9 @@ class ObjectSpec:
     colour: ColourSpec
     texture: TextureSpec
     placement: PlacementSpec
+    appears_after: int = 0   # random draws offer it once this many episodes were presented
+    weight: float = 1.0      # relative probability of a random draw among the objects offered
+    labelled: bool = True    # the teacher knows it (LabelFeedback on request); False: never
 
 
 @dataclass(frozen=True)
@@ -171,6 +186,8 @@ class EvaluationSpec:
     """Ground truth for the evaluator only."""
 
     useful_features: tuple[str, ...]
+    new_categories: tuple[str, ...] = ()   # appear only later and are never named by a teacher
+    distractors: tuple[str, ...] = ()      # object names that are noise, not a category
 
 
 @dataclass(frozen=True)
@@ -322,6 +339,11 @@ class _Reader:
             raise self.fail(path, f'must be >= {minimum}, got {value}')
         return int(value)
 
+    def boolean(self, value: Any, path: str) -> bool:
+        if not isinstance(value, bool):
+            raise self.fail(path, f'expected true or false, got {_kind(value)}')
+        return value
+
     def string(self, value: Any, path: str, choices: tuple[str, ...] = ()) -> str:
         if not isinstance(value, str) or not value:
             raise self.fail(path, f'expected a non-empty string, got {_kind(value)}')
@@ -367,7 +389,7 @@ class _Reader:
         world = self.world(top['world'], 'world')
         perception = self.perception(top['perception'], 'perception')
         objects = self.objects(top['objects'], 'objects', world.scale)
-        evaluation = self.evaluation(top['evaluation'], 'evaluation', perception)
+        evaluation = self.evaluation(top['evaluation'], 'evaluation', perception, objects)
         return Scenario(
             name=self.string(top['name'], 'name'),
             description=description,
@@ -377,14 +399,18 @@ class _Reader:
             evaluation=evaluation)
 
     def world(self, value: Any, path: str) -> WorldSpec:
-        m = self.mapping(value, path, ('camera', 'table', 'scale', 'arm', 'physics', 'noise'))
+        m = self.mapping(value, path, ('camera', 'table', 'scale', 'arm', 'physics', 'noise'),
+                         ('anomalies',))
+        anomalies = m.get('anomalies')
         return WorldSpec(
             camera=self.camera(m['camera'], _join(path, 'camera')),
             table=self.box(m['table'], _join(path, 'table')),
             scale=self.box(m['scale'], _join(path, 'scale')),
             arm=self.arm(m['arm'], _join(path, 'arm')),
             physics=self.physics(m['physics'], _join(path, 'physics')),
-            noise=self.noise(m['noise'], _join(path, 'noise')))
+            noise=self.noise(m['noise'], _join(path, 'noise')),
+            anomalies=(NO_ANOMALIES if anomalies is None
+                       else self.anomalies(anomalies, _join(path, 'anomalies'))))
 
     def camera(self, value: Any, path: str) -> CameraSpec:
         m = self.mapping(value, path, ('width', 'height', 'fov', 'eye', 'target', 'near', 'far'),
@@ -457,6 +483,13 @@ class _Reader:
             colour_std=self.number(m['colour_std'], _join(path, 'colour_std'), minimum=0.0),
             force_std=self.number(m['force_std'], _join(path, 'force_std'), minimum=0.0))
 
+    def anomalies(self, value: Any, path: str) -> AnomalySpec:
+        m = self.mapping(value, path, ('probability', 'colour_gain'))
+        return AnomalySpec(
+            probability=self.number(m['probability'], _join(path, 'probability'), minimum=0.0,
+                                    maximum=1.0),
+            colour_gain=self.range(m['colour_gain'], _join(path, 'colour_gain'), minimum=0.0))
+
     def perception(self, value: Any, path: str) -> PerceptionSpec:
         m = self.mapping(value, path, ('offered_features', 'initial_features'))
         offered = self.names(m['offered_features'], _join(path, 'offered_features'))
@@ -477,11 +510,15 @@ class _Reader:
         duplicates = sorted({n for n in names if names.count(n) > 1})
         if duplicates:
             raise self.fail(path, f'duplicate object names {duplicates}')
+        if all(o.appears_after > 0 for o in objects):
+            raise self.fail(path, 'no object has appears_after 0: a random draw would have '
+                            'nothing to present at the start of a session')
         return objects
 
     def object(self, value: Any, path: str, scale: BoxSpec) -> ObjectSpec:
         m = self.mapping(value, path, ('name', 'category', 'shape', 'dimensions', 'mass',
-                                       'colour', 'placement'), ('orientations', 'texture'))
+                                       'colour', 'placement'),
+                         ('orientations', 'texture', 'appears_after', 'weight', 'labelled'))
         shape = self.string(m['shape'], _join(path, 'shape'), SHAPES)
         return ObjectSpec(
             name=self.string(m['name'], _join(path, 'name')),
@@ -492,7 +529,11 @@ class _Reader:
             mass=self.range(m['mass'], _join(path, 'mass'), positive=True),
             colour=self.colour(m['colour'], _join(path, 'colour')),
             texture=self.texture(m.get('texture'), _join(path, 'texture')),
-            placement=self.placement(m['placement'], _join(path, 'placement'), scale))
+            placement=self.placement(m['placement'], _join(path, 'placement'), scale),
+            appears_after=self.integer(m.get('appears_after', 0), _join(path, 'appears_after'),
+                                       minimum=0),
+            weight=self.number(m.get('weight', 1.0), _join(path, 'weight'), positive=True),
+            labelled=self.boolean(m.get('labelled', True), _join(path, 'labelled')))
 
     def dimensions(self, value: Any, path: str, shape: str) -> dict[str, Any]:
         keys = SHAPE_DIMENSIONS[shape]
@@ -565,15 +606,38 @@ class _Reader:
                                for k in ('train_per_round', 'test_per_round', 'evidence_batch',
                                          'rounds')})
 
-    def evaluation(self, value: Any, path: str, perception: PerceptionSpec) -> EvaluationSpec:
-        m = self.mapping(value, path, ('useful_features',))
+    def evaluation(self, value: Any, path: str, perception: PerceptionSpec,
+                   objects: tuple[ObjectSpec, ...]) -> EvaluationSpec:
+        m = self.mapping(value, path, ('useful_features',), ('new_categories', 'distractors'))
         useful = self.names(m['useful_features'], _join(path, 'useful_features'),
                             allow_empty=True)
         unknown = [f for f in useful if f not in perception.offered_features]
         if unknown:
             raise self.fail(_join(path, 'useful_features'),
                             f'{unknown} not in perception.offered_features')
-        return EvaluationSpec(useful_features=useful)
+        new_path, distractor_path = _join(path, 'new_categories'), _join(path, 'distractors')
+        new = self.names(m.get('new_categories', []), new_path, allow_empty=True)
+        categories = sorted({o.category for o in objects})
+        for i, category in enumerate(new):
+            if category not in categories:
+                raise self.fail(f'{new_path}[{i}]', f'unknown category {category!r}; the '
+                                f'objects have {categories}')
+            named = [o.name for o in objects if o.category == category and o.labelled]
+            if named:
+                raise self.fail(f'{new_path}[{i}]', f'category {category!r} is never named by '
+                                f'the teacher, but objects {named} have labelled true')
+        distractors = self.names(m.get('distractors', []), distractor_path, allow_empty=True)
+        names = [o.name for o in objects]
+        for i, name in enumerate(distractors):
+            if name not in names:
+                raise self.fail(f'{distractor_path}[{i}]', f'unknown object {name!r}; the '
+                                f'objects are {names}')
+            category = objects[names.index(name)].category
+            if category in new:
+                raise self.fail(f'{distractor_path}[{i}]', f'object {name!r} is noise, but its '
+                                f'category {category!r} is listed in new_categories')
+        return EvaluationSpec(useful_features=useful, new_categories=new,
+                              distractors=distractors)
 
 
 def _join(path: str, key: str) -> str:

@@ -1,8 +1,9 @@
 """Simulated robot node: the pybullet world behind standard ROS sensor topics and TLI services.
 
 Publishes colour and depth images, camera info, the scale's measured load and /clock; presents
-objects on request (PlaceObject), resets, answers the evaluator's ground-truth queries and runs
-ExecuteActions goals. The teacher's label feedback is published only when a request asks for it.
+objects on request (PlaceObject, also again: revisits), resets, answers the evaluator's
+ground-truth queries and runs ExecuteActions goals. The teacher's label feedback is published only
+when a request asks for it and the teacher knows the object (the scenario's `labelled`).
 """
 
 from __future__ import annotations
@@ -158,10 +159,13 @@ class SimNode(Node):
         self._pub_clock.publish(Clock(clock=stamp))
         return stamp
 
-    def _publish_frame(self, labelled: bool, category: str) -> Time:
-        """One frame set with one stamp: Episode, colour, depth, camera info, wrench (+ label)."""
+    def _publish_frame(self, label: str) -> Time:
+        """One frame set with one stamp: Episode, colour, depth, camera info, wrench (+ label).
+
+        label: the teacher's label to publish with it ('' none).
+        """
         stamp = self._publish_clock()
-        episode = Episode(episode_id=self.world.episode_id, labelled=labelled)
+        episode = Episode(episode_id=self.world.episode_id, labelled=bool(label))
         episode.header.stamp = stamp
         episode.header.frame_id = self._frame
         self._pub_episode.publish(episode)
@@ -171,22 +175,28 @@ class SimNode(Node):
         self._pub_info.publish(camera_info_msg(self.world.camera_intrinsics(), stamp,
                                                self._frame))
         self._pub_wrench.publish(wrench_msg(self.world.scale_force(), stamp))
-        if labelled:
-            label = LabelFeedback(episode_id=self.world.episode_id, label=category)
-            label.header.stamp = stamp
-            self._pub_label.publish(label)
+        if label:
+            feedback = LabelFeedback(episode_id=self.world.episode_id, label=label,
+                                     source=LabelFeedback.SOURCE_TEACHER)
+            feedback.header.stamp = stamp
+            self._pub_label.publish(feedback)
         return stamp
 
-    def _place(self, name: str, labelled: bool) -> tuple[str, Time]:
-        """Present an object (ValueError for an unknown name) and publish its frame set."""
-        truth = self.world.place_object(name or None)
-        return truth.episode_id, self._publish_frame(labelled, truth.category)
+    def _place(self, name: str, provide_label: bool, revisit: str = '') -> tuple[str, Time, bool]:
+        """Present an object and publish its frame set: (episode id, stamp, labelled).
+
+        revisit: an earlier episode whose object is presented again. ValueError for an unknown
+        name or episode. The label is published when asked for and the teacher knows the object.
+        """
+        truth = self.world.place_object(name or None, revisit or None)
+        label = self.world.label(truth.episode_id) if provide_label else ''
+        return truth.episode_id, self._publish_frame(label), bool(label)
 
     def _observe(self) -> str:
         if not self.world.episode_id:
             return 'nothing to observe: no object has been placed yet'
         self.world.step(self.world.scenario.world.physics.observe_steps)
-        self._publish_frame(False, '')
+        self._publish_frame('')
         return f'observed episode {self.world.episode_id}'
 
     # -- services ---------------------------------------------------------------------------
@@ -194,15 +204,16 @@ class SimNode(Node):
     def _on_place(self, request: PlaceObject.Request,
                   response: PlaceObject.Response) -> PlaceObject.Response:
         try:
-            response.episode_id, response.stamp = self._place(request.object_name,
-                                                              request.provide_label)
+            response.episode_id, response.stamp, response.labelled = self._place(
+                request.object_name, request.provide_label, request.revisit_episode_id)
         except ValueError as exc:
             response.success = False
             response.message = str(exc)
             self.get_logger().warning(f'place_object refused: {exc}')
             return response
         response.success = True
-        response.message = f'episode {response.episode_id} presented'
+        response.message = f'episode {response.episode_id} presented' + (
+            f' (revisit of {request.revisit_episode_id})' if request.revisit_episode_id else '')
         return response
 
     def _on_reset(self, request: ResetWorld.Request,
@@ -233,13 +244,15 @@ class SimNode(Node):
         response.success = True
         response.object_name = truth.object_name
         response.category = truth.category
+        response.revisit_of = truth.revisit_of
+        response.anomaly = truth.anomaly
         return response
 
     # -- actions ----------------------------------------------------------------------------
 
     def _run_action(self, action: str) -> str:
         if action == 'place_object':
-            episode_id, _ = self._place('', True)
+            episode_id, _, _ = self._place('', True)
             return f'presented episode {episode_id}'
         if action == 'observe':
             return self._observe()

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 import shutil
 import tempfile
@@ -29,6 +29,7 @@ CONTRAST_STEP = 0.05     # textures are generated at this contrast resolution
 # texture a perception node measures depend on the object's surface rather than its geometry.
 LIGHT = {'lightDirection': (0.4, 0.3, 1.0), 'lightAmbientCoeff': 0.8, 'lightDiffuseCoeff': 0.2,
          'lightSpecularCoeff': 0.0}
+COLOUR_CAST = 'colour_cast'   # anomaly: per-channel gain on the first colour image of an episode
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,9 @@ class EpisodeTruth:
     rest_position: Vec3                             # settled base position [m], world frame
     rest_orientation: tuple[float, float, float, float]  # settled quaternion (x, y, z, w)
     sim_time: float                                 # after settling [s]
+    revisit_of: str = ''                            # episode whose object this one presents again
+    anomaly: str = ''                               # anomaly of the first frame ('' none)
+    colour_gain: Vec3 = (1.0, 1.0, 1.0)             # per-channel gain of a colour_cast
 
 
 @dataclass(frozen=True)
@@ -95,6 +99,35 @@ def sample_instance(spec: ObjectSpec, rng: np.random.Generator) -> ObjectInstanc
         texture_frequency=max(1, frequency), texture_variant=int(rng.integers(TEXTURE_VARIANTS)),
         x=float(rng.uniform(*spec.placement.x)), y=float(rng.uniform(*spec.placement.y)),
         yaw=float(rng.uniform(*spec.placement.yaw)))
+
+
+def redraw_pose(instance: ObjectInstance, spec: ObjectSpec,
+                rng: np.random.Generator) -> ObjectInstance:
+    """The same instance (dimensions, mass, colour, texture) lying anew: orientation, x, y, yaw."""
+    probabilities = np.array([o.probability for o in spec.orientations])
+    orientation = spec.orientations[int(rng.choice(len(probabilities),
+                                                   p=probabilities / probabilities.sum()))]
+    return replace(instance, orientation=orientation.name, rpy=orientation.rpy,
+                   x=float(rng.uniform(*spec.placement.x)),
+                   y=float(rng.uniform(*spec.placement.y)),
+                   yaw=float(rng.uniform(*spec.placement.yaw)))
+
+
+def draw_object(objects: tuple[ObjectSpec, ...], presented: int,
+                rng: np.random.Generator) -> ObjectSpec:
+    """Draw an object at random among those offered once presented episodes were presented.
+
+    An object is offered when its appears_after <= presented, with probability proportional to
+    its weight. Equal weights draw with rng.integers (the draw of the scenarios without weights);
+    ValueError if nothing is offered yet.
+    """
+    offered = [o for o in objects if o.appears_after <= presented]
+    if not offered:
+        raise ValueError(f'no object appears after {presented} episodes')
+    weights = np.array([o.weight for o in offered])
+    if np.all(weights == weights[0]):
+        return offered[int(rng.integers(len(offered)))]
+    return offered[int(rng.choice(len(offered), p=weights / weights.sum()))]
 
 
 def make_texture(pattern: str, contrast: float, frequency: int, variant: int,
@@ -234,6 +267,7 @@ class World:
         self.session = int(np.random.SeedSequence([self.seed, 0x7715]).generate_state(1)[0])
         self.episode_id = ''
         self._noise_rng = np.random.default_rng([self.seed, 0, 1])
+        self._colour_gain: np.ndarray | None = None  # anomaly pending for the next render
 
     def close(self) -> None:
         """Disconnect the physics client and delete the generated textures (idempotent)."""
@@ -275,29 +309,50 @@ class World:
 
     # -- episodes -----------------------------------------------------------------------------
 
-    def place_object(self, name: str | None = None) -> EpisodeTruth:
+    def place_object(self, name: str | None = None,
+                     revisit: str | None = None) -> EpisodeTruth:
         """Remove the previous object, drop a sampled one on the scale and let it settle.
 
         name selects the object (ValueError if the scenario has none of that name); None or ''
-        draws one uniformly.
+        draws one at random among the objects whose appears_after is at most the number of
+        episodes presented in this session, weighted by their weight. revisit (an episode id of
+        this World; ValueError if unknown) presents that episode's object instance again with a
+        new drop pose; a name given with it must be that object's. Raises before anything
+        changes.
         """
         spec = self.scenario.object(name) if name else None
+        previous = self.truth(revisit) if revisit else None
+        if previous is not None:
+            if spec is not None and spec.name != previous.object_name:
+                raise ValueError(f'episode {revisit!r} presented {previous.object_name!r}, '
+                                 f'not {spec.name!r}')
+            spec = self.scenario.object(previous.object_name)
         self._seq += 1
         rng = np.random.default_rng([self.seed, self._seq, 0])
-        if spec is None:
-            spec = self.scenario.objects[int(rng.integers(len(self.scenario.objects)))]
+        if previous is not None:
+            instance = redraw_pose(previous.instance, spec, rng)
+        else:
+            if spec is None:
+                try:
+                    spec = draw_object(self.scenario.objects, self._seq - 1, rng)
+                except ValueError:
+                    self._seq -= 1
+                    raise
+            instance = sample_instance(spec, rng)
+        anomaly, gain = self._draw_anomaly()
         self._remove_object()
-        instance = sample_instance(spec, rng)
         self._object = self._build(instance)
         self.step(self.scenario.world.physics.settle_steps)
         self.episode_id = f'{self.session:08x}-{self._seq:05d}'
         self._noise_rng = np.random.default_rng([self.seed, self._seq, 1])
+        self._colour_gain = np.asarray(gain) if anomaly else None
         position, orientation = p.getBasePositionAndOrientation(self._object,
                                                                 physicsClientId=self._client)
         truth = EpisodeTruth(
             episode_id=self.episode_id, object_name=spec.name, category=spec.category,
             instance=instance, rest_position=tuple(position),
-            rest_orientation=tuple(orientation), sim_time=self.sim_time)
+            rest_orientation=tuple(orientation), sim_time=self.sim_time,
+            revisit_of=revisit or '', anomaly=anomaly, colour_gain=gain)
         self._truths[self.episode_id] = truth
         return truth
 
@@ -305,6 +360,15 @@ class World:
         """Remove the object (the scale is empty until the next placement)."""
         self._remove_object()
         self.episode_id = ''
+        self._colour_gain = None
+
+    def label(self, episode_id: str) -> str:
+        """The teacher's label of an episode: its category, or '' when its object is unlabelled.
+
+        ValueError if the episode is unknown.
+        """
+        truth = self.truth(episode_id)
+        return truth.category if self.scenario.object(truth.object_name).labelled else ''
 
     def truth(self, episode_id: str) -> EpisodeTruth:
         """Ground truth of an episode of this World (any session); ValueError if unknown."""
@@ -332,7 +396,11 @@ class World:
     # -- sensors ------------------------------------------------------------------------------
 
     def render(self) -> tuple[np.ndarray, np.ndarray]:
-        """Colour (H x W x 3 uint8) and metric depth (H x W float32 [m]) with sensor noise."""
+        """Colour (H x W x 3 uint8) and metric depth (H x W float32 [m]) with sensor noise.
+
+        The first render after a placement with a colour_cast anomaly multiplies each colour
+        channel by the episode's gain (before the noise); later renders are normal.
+        """
         cam = self.scenario.world.camera
         noise = self.scenario.world.noise
         _, _, rgba, buffer, _ = p.getCameraImage(
@@ -342,9 +410,14 @@ class World:
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3]
         depth = metric_depth(np.asarray(buffer).reshape(cam.height, cam.width),
                              cam.near, cam.far)
+        gain, self._colour_gain = self._colour_gain, None
+        if gain is not None:
+            rgb = rgb * gain
         if noise.colour_std > 0:
             noisy = rgb + self._noise_rng.normal(0.0, noise.colour_std, rgb.shape)
             rgb = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+        elif gain is not None:
+            rgb = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
         else:
             rgb = rgb.copy()
         if noise.depth_std > 0:
@@ -372,6 +445,16 @@ class World:
         return force + float(self._noise_rng.normal(0.0, std)) if std > 0 else force
 
     # -- internals ----------------------------------------------------------------------------
+
+    def _draw_anomaly(self) -> tuple[str, Vec3]:
+        """The anomaly of the episode being placed, from its own generator (seed, seq, 2)."""
+        spec = self.scenario.world.anomalies
+        if spec.probability <= 0.0:
+            return '', (1.0, 1.0, 1.0)
+        rng = np.random.default_rng([self.seed, self._seq, 2])
+        if rng.random() >= spec.probability:
+            return '', (1.0, 1.0, 1.0)
+        return COLOUR_CAST, tuple(float(g) for g in rng.uniform(*spec.colour_gain, 3))
 
     def _static_box(self, half_extents: Vec3, position: Vec3, rgb: Vec3) -> int:
         c = self._client

@@ -1,0 +1,381 @@
+"""Open world (experiment 2): late and weighted objects, unlabelled ones, revisits, anomalies."""
+
+import collections
+import dataclasses
+import pathlib
+
+import numpy as np
+import pytest
+import yaml
+
+from tli_common.conversions import stamp_to_ns
+from tli_msgs.msg import LabelFeedback
+from tli_msgs.srv import EpisodeTruth, PlaceObject
+from tli_sim.scenario import load_scenario, Scenario, ScenarioError
+from tli_sim.sim_node import SimNode
+from tli_sim.world import COLOUR_CAST, draw_object, World
+
+from test_sim_node import Probe, SENSORS
+
+SCENARIO_DIR = pathlib.Path(__file__).resolve().parents[2] / 'src' / 'tli_sim' / 'scenarios'
+LATE = ('orange', 'clutter')
+
+
+def _base() -> dict:
+    return yaml.safe_load((SCENARIO_DIR / 'output_adaptation.yaml').read_text())
+
+
+def _write(tmp_path: pathlib.Path, data: dict) -> pathlib.Path:
+    path = tmp_path / 'broken.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _quiet(scenario: Scenario, **anomalies) -> Scenario:
+    """The same world without sensor noise (and with other anomaly settings, if given)."""
+    world = scenario.world
+    noise = dataclasses.replace(world.noise, depth_std=0.0, colour_std=0.0, force_std=0.0)
+    world = dataclasses.replace(
+        world, noise=noise, anomalies=dataclasses.replace(world.anomalies, **anomalies))
+    return dataclasses.replace(scenario, world=world)
+
+
+def _late_after(scenario: Scenario, episodes: int) -> Scenario:
+    """The scenario with the late objects appearing after episodes instead."""
+    objects = tuple(dataclasses.replace(o, appears_after=episodes) if o.appears_after else o
+                    for o in scenario.objects)
+    return dataclasses.replace(scenario, objects=objects)
+
+
+@pytest.fixture(scope='module')
+def scenario() -> Scenario:
+    return load_scenario('output_adaptation')
+
+
+# -- scenario format -----------------------------------------------------------------------------
+
+
+def test_output_adaptation_is_the_open_world(scenario):
+    known = [o for o in scenario.objects if o.labelled]
+    assert [o.name for o in known] == ['apple', 'banana', 'cup']
+    assert all(o.appears_after == 0 and o.weight == 1.0 for o in known)
+    late = {o.name: o for o in scenario.objects if not o.labelled}
+    assert sorted(late) == sorted(LATE)
+    assert {o.appears_after for o in late.values()} == {scenario.protocol.train_per_round} == {45}
+    assert late['clutter'].weight == 0.35 and late['orange'].weight == 1.0
+    assert scenario.evaluation.new_categories == ('orange',)
+    assert scenario.evaluation.distractors == ('clutter',)
+    assert scenario.evaluation.useful_features == ()
+    assert scenario.perception.initial_features == ('shape', 'size', 'colour')
+    assert scenario.world.anomalies.probability == 0.08
+    assert scenario.world.anomalies.colour_gain == (0.55, 1.45)
+    protocol = scenario.protocol
+    assert (protocol.train_per_round, protocol.test_per_round, protocol.evidence_batch,
+            protocol.rounds) == (45, 60, 40, 30)
+    # The static scene is experiment 1's.
+    assert dataclasses.replace(scenario.world, anomalies=None) == dataclasses.replace(
+        load_scenario('feature_adaptation').world, anomalies=None)
+
+
+@pytest.mark.parametrize('name', ['feature_adaptation', 'feature_adaptation_texture'])
+def test_new_keys_default_to_the_closed_world(name):
+    loaded = load_scenario(name)
+    assert all(o.appears_after == 0 and o.weight == 1.0 and o.labelled for o in loaded.objects)
+    assert loaded.world.anomalies.probability == 0.0
+    assert loaded.evaluation.new_categories == () and loaded.evaluation.distractors == ()
+
+
+def _set(data: dict, path: tuple, value) -> dict:
+    node = data
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = value
+    return data
+
+
+BAD = [
+    # (what is wrong, key path to change, new value, expected text in the message)
+    ('negative appears_after', ('objects', 3, 'appears_after'), -1,
+     'objects[3].appears_after: must be >= 0'),
+    ('fractional appears_after', ('objects', 3, 'appears_after'), 4.5,
+     'objects[3].appears_after: expected an integer'),
+    ('zero weight', ('objects', 4, 'weight'), 0, 'objects[4].weight: must be > 0'),
+    ('weight not a number', ('objects', 4, 'weight'), 'rare',
+     'objects[4].weight: expected a number'),
+    ('labelled not a bool', ('objects', 3, 'labelled'), 'no',
+     'objects[3].labelled: expected true or false'),
+    ('probability above 1', ('world', 'anomalies', 'probability'), 1.5,
+     'world.anomalies.probability: must be <= 1.0'),
+    ('gain min > max', ('world', 'anomalies', 'colour_gain'), [1.4, 0.6],
+     'world.anomalies.colour_gain: min 1.4 > max 0.6'),
+    ('negative gain', ('world', 'anomalies', 'colour_gain'), [-0.1, 1.0],
+     'world.anomalies.colour_gain[0]: must be >= 0'),
+    ('anomaly without gain', ('world', 'anomalies'), {'probability': 0.1},
+     'world.anomalies.colour_gain: missing required key'),
+    ('unknown anomaly key', ('world', 'anomalies', 'blur'), 2,
+     'world.anomalies.blur: unknown key'),
+    ('unknown new category', ('evaluation', 'new_categories'), ['pear'],
+     "evaluation.new_categories[0]: unknown category 'pear'"),
+    ('new category the teacher names', ('evaluation', 'new_categories'), ['orange', 'apple'],
+     "evaluation.new_categories[1]: category 'apple' is never named by the teacher"),
+    ('unknown distractor', ('evaluation', 'distractors'), ['rock'],
+     "evaluation.distractors[0]: unknown object 'rock'"),
+    ('distractor of a new category', ('evaluation', 'distractors'), ['orange'],
+     "evaluation.distractors[0]: object 'orange' is noise"),
+    ('duplicate distractors', ('evaluation', 'distractors'), ['clutter', 'clutter'],
+     "evaluation.distractors: duplicate names ['clutter']"),
+    ('unknown evaluation key', ('evaluation', 'novel'), [], 'evaluation.novel: unknown key'),
+]
+
+
+@pytest.mark.parametrize('problem, path, value, expected', BAD, ids=[b[0] for b in BAD])
+def test_bad_open_world_keys_name_file_and_key(tmp_path, problem, path, value, expected):
+    broken = _write(tmp_path, _set(_base(), path, value))
+    with pytest.raises(ScenarioError) as error:
+        load_scenario(broken)
+    message = str(error.value)
+    assert str(broken) in message, message
+    assert expected in message, message
+
+
+def test_a_world_with_nothing_to_draw_at_the_start_is_refused(tmp_path):
+    data = _base()
+    for item in data['objects']:
+        item['appears_after'] = 3
+    with pytest.raises(ScenarioError, match='objects: no object has appears_after 0'):
+        load_scenario(_write(tmp_path, data))
+
+
+def test_anomalies_and_evaluation_lists_are_optional(tmp_path):
+    data = _base()
+    del data['world']['anomalies'], data['evaluation']['new_categories']
+    del data['evaluation']['distractors']
+    loaded = load_scenario(_write(tmp_path, data))
+    assert loaded.world.anomalies.probability == 0.0
+    assert loaded.evaluation.new_categories == loaded.evaluation.distractors == ()
+
+
+# -- random draws --------------------------------------------------------------------------------
+
+
+def test_existing_scenarios_draw_the_same_objects_as_before():
+    """Recorded with the world before the open-world keys existed: results must not change."""
+    expected = {
+        ('feature_adaptation', 1): (
+            ['cup', 'cup', 'apple', 'cup', 'bottle', 'cup', 'bottle', 'banana', 'apple',
+             'banana', 'bottle', 'bottle'],
+            0.1090538351286058, (0.20109806620321374, 0.7398857386436474, 0.48949897792284924)),
+        ('feature_adaptation', 7): (
+            ['bottle', 'apple', 'cup', 'cup', 'cup', 'bottle', 'banana', 'bottle', 'bottle',
+             'bottle', 'bottle', 'bottle'],
+            0.3763429306736892, (0.3224150911799242, 0.6967981014591316, 0.34748949538957014)),
+        ('feature_adaptation_texture', 3): (
+            ['soap', 'soap', 'placemat', 'tile', 'tile', 'placemat', 'sponge', 'tile',
+             'placemat', 'tile', 'placemat', 'placemat'],
+            0.13538346746360808, (0.47268824830647543, 0.5402265148931064, 0.3951887842523689)),
+    }
+    for (name, seed), (names, mass, rgb) in expected.items():
+        with World(load_scenario(name), seed) as world:
+            truths = [world.place_object() for _ in range(len(names))]
+        assert [t.object_name for t in truths] == names, (name, seed)
+        assert truths[-1].instance.mass == mass and truths[-1].instance.rgb == rgb
+        assert all(t.anomaly == '' and t.revisit_of == '' for t in truths)
+
+
+def test_equal_weights_draw_like_the_uniform_draw(scenario):
+    known = tuple(o for o in scenario.objects if not o.appears_after)
+    for seed in range(20):
+        drawn = draw_object(known, 0, np.random.default_rng([seed, 1, 0]))
+        index = int(np.random.default_rng([seed, 1, 0]).integers(len(known)))
+        assert drawn is known[index]
+
+
+def test_weights_set_the_draw_frequencies(scenario):
+    rng = np.random.default_rng(0)
+    counts = collections.Counter(draw_object(scenario.objects, 45, rng).name
+                                 for _ in range(8000))
+    total = sum(o.weight for o in scenario.objects)
+    for spec in scenario.objects:
+        assert counts[spec.name] / 8000 == pytest.approx(spec.weight / total, abs=0.02)
+    assert counts['clutter'] < 0.5 * counts['orange']
+    early = collections.Counter(draw_object(scenario.objects, 44, rng).name
+                                for _ in range(3000))
+    assert set(early) == {'apple', 'banana', 'cup'}
+    with pytest.raises(ValueError, match='no object'):
+        draw_object(tuple(o for o in scenario.objects if o.appears_after), 0, rng)
+
+
+def test_late_objects_appear_only_after_their_episode_count(scenario):
+    spec = _late_after(scenario, 6)
+    with World(spec, 11) as world:
+        early = [world.place_object().object_name for _ in range(6)]
+        assert not set(early) & set(LATE)
+        late = [world.place_object().object_name for _ in range(40)]
+        assert {'orange', 'clutter'} <= set(late)
+        # A reset starts a new session: the count starts again.
+        world.reset(12)
+        assert not {world.place_object().object_name for _ in range(6)} & set(LATE)
+        world.reset(13)
+        # Named placements ignore appears_after, but count as presented episodes.
+        assert world.place_object('orange').object_name == 'orange'
+        for _ in range(5):
+            world.place_object('apple')
+        assert {'orange', 'clutter'} & {world.place_object().object_name for _ in range(30)}
+
+
+# -- labels, revisits, anomalies ---------------------------------------------------------------
+
+
+def test_the_teacher_does_not_label_unlabelled_objects(scenario):
+    with World(scenario, 2) as world:
+        for name in scenario.object_names:
+            truth = world.place_object(name)
+            assert truth.category == name
+            assert world.label(truth.episode_id) == ('' if name in LATE else name)
+        with pytest.raises(ValueError, match='unknown episode'):
+            world.label('nope')
+
+
+def test_a_revisit_presents_the_same_instance_in_a_new_pose(scenario):
+    with World(_quiet(scenario, probability=0.0), 4) as world:
+        first = world.place_object('clutter')
+        first_rgb, _ = world.render()
+        world.place_object('banana')
+        again = world.place_object(revisit=first.episode_id)
+        rgb, _ = world.render()
+        twice = world.place_object('clutter', revisit=again.episode_id)
+        with pytest.raises(ValueError, match='unknown episode'):
+            world.place_object(revisit='nope')
+        with pytest.raises(ValueError, match="not 'apple'"):
+            world.place_object('apple', revisit=first.episode_id)
+        assert world.episode_id == twice.episode_id
+        after = world.place_object()
+    assert again.object_name == first.object_name and again.category == first.category
+    assert again.revisit_of == first.episode_id and first.revisit_of == ''
+    assert twice.revisit_of == again.episode_id
+    assert len({first.episode_id, again.episode_id, twice.episode_id}) == 3
+    for field in ('shape', 'dimensions', 'mass', 'rgb', 'texture_pattern', 'texture_contrast',
+                  'texture_frequency', 'texture_variant'):
+        assert getattr(again.instance, field) == getattr(first.instance, field), field
+        assert getattr(twice.instance, field) == getattr(first.instance, field), field
+    for field in ('x', 'y', 'yaw'):
+        assert getattr(again.instance, field) != getattr(first.instance, field), field
+    assert again.rest_position != first.rest_position
+    assert not np.array_equal(rgb, first_rgb)
+    # Refused revisits do not use up an episode.
+    assert int(after.episode_id[-5:]) == int(twice.episode_id[-5:]) + 1
+
+
+def test_a_revisit_redraws_the_orientation(scenario):
+    spec = scenario.object('cup')
+    tipped = dataclasses.replace(spec, orientations=(
+        dataclasses.replace(spec.orientations[0], probability=0.5),
+        dataclasses.replace(spec.orientations[0], name='on_side', probability=0.5,
+                            rpy=(90.0, 0.0, 0.0))))
+    objects = tuple(tipped if o.name == 'cup' else o for o in scenario.objects)
+    with World(dataclasses.replace(scenario, objects=objects), 5) as world:
+        first = world.place_object('cup')
+        seen = {world.place_object(revisit=first.episode_id).instance.orientation
+                for _ in range(12)}
+    assert seen == {'upright', 'on_side'}
+
+
+def test_colour_cast_on_the_first_render_only(scenario):
+    cast = _quiet(scenario, probability=1.0)
+    clean = _quiet(scenario, probability=0.0)
+    with World(cast, 6) as world, World(clean, 6) as reference, World(cast, 6) as twin:
+        for _ in range(3):
+            truth = world.place_object()
+            other = reference.place_object()
+            assert twin.place_object() == truth  # deterministic per seed
+            # The anomaly has its own random stream: the episodes are the same as without.
+            assert truth.instance == other.instance and other.anomaly == ''
+            assert truth.anomaly == COLOUR_CAST
+            low, high = cast.world.anomalies.colour_gain
+            assert all(low <= g <= high for g in truth.colour_gain)
+            assert truth.colour_gain != (1.0, 1.0, 1.0)
+            first, second = world.render()[0], world.render()[0]
+            normal = reference.render()[0]
+            expected = np.clip(np.rint(normal * np.asarray(truth.colour_gain)), 0, 255)
+            assert np.array_equal(first, expected.astype(np.uint8))
+            assert not np.array_equal(first, normal)
+            assert np.array_equal(second, normal)
+            for each in (world, reference, twin):  # a re-observation is normal too
+                each.step(cast.world.physics.observe_steps)
+            assert np.array_equal(world.render()[0], reference.render()[0])
+            assert world.truth(truth.episode_id).anomaly == COLOUR_CAST
+
+
+def test_anomalies_are_rare_and_reproducible(scenario):
+    with World(scenario, 8) as one, World(scenario, 8) as two:
+        a = [one.place_object('apple').anomaly for _ in range(40)]
+        b = [two.place_object('apple').anomaly for _ in range(40)]
+    assert a == b and set(a) <= {'', COLOUR_CAST}
+    assert a.count(COLOUR_CAST) <= 10
+
+
+# -- sim_node ------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def open_sim(ros_graph):
+    node = ros_graph.add(SimNode, scenario='output_adaptation', seed=3)
+    probe = Probe(ros_graph)
+    probe.wait_connected(node)
+    return node, probe
+
+
+def _place(probe: Probe, ros_graph, **request) -> PlaceObject.Response:
+    """Call PlaceObject and wait for the frame set (and the label, if the response says so)."""
+    counts = {k: len(v) for k, v in probe.got.items()}
+    response = ros_graph.call(probe.place, PlaceObject.Request(**request))
+    assert response.success, response.message
+    keys = [*SENSORS, 'episode'] + (['label'] if response.labelled else [])
+    assert ros_graph.spin_until(lambda: all(len(probe.got[k]) > counts[k] for k in keys),
+                                10.0), 'frame missing'
+    return response
+
+
+def test_node_labels_known_objects_only_and_answers_revisits(open_sim, ros_graph):
+    node, probe = open_sim
+    apple = _place(probe, ros_graph, object_name='apple', provide_label=True)
+    assert apple.labelled and probe.got['episode'][-1].labelled
+    label = probe.got['label'][-1]
+    assert (label.episode_id, label.label) == (apple.episode_id, 'apple')
+    assert label.source == LabelFeedback.SOURCE_TEACHER
+    assert stamp_to_ns(label.header.stamp) == stamp_to_ns(apple.stamp)
+
+    labels = len(probe.got['label'])
+    orange = _place(probe, ros_graph, object_name='orange', provide_label=True)
+    unasked = _place(probe, ros_graph, object_name='apple', provide_label=False)
+    assert not orange.labelled and not unasked.labelled
+    assert probe.got['episode'][-1].episode_id == unasked.episode_id
+    assert not probe.got['episode'][-1].labelled
+    ros_graph.spin_for(0.3)
+    assert len(probe.got['label']) == labels
+
+    again = _place(probe, ros_graph, revisit_episode_id=orange.episode_id, provide_label=True)
+    assert not again.labelled and again.episode_id not in (orange.episode_id, '')
+    assert orange.episode_id in again.message
+    truth = ros_graph.call(probe.truth, EpisodeTruth.Request(episode_id=again.episode_id))
+    assert truth.success and truth.object_name == 'orange' and truth.category == 'orange'
+    assert truth.revisit_of == orange.episode_id
+    assert truth.anomaly == node.world.truth(again.episode_id).anomaly
+    first = ros_graph.call(probe.truth, EpisodeTruth.Request(episode_id=apple.episode_id))
+    assert first.revisit_of == ''
+
+    bad = ros_graph.call(probe.place, PlaceObject.Request(revisit_episode_id='nope'))
+    assert not bad.success and 'nope' in bad.message and not bad.labelled
+    assert node.world.episode_id == again.episode_id
+
+
+def test_node_reports_the_anomaly_of_an_episode(ros_graph):
+    node = ros_graph.add(SimNode, scenario='output_adaptation', seed=3)
+    probe = Probe(ros_graph)
+    probe.wait_connected(node)
+    world = node.world
+    # Force an anomaly on every episode of this node's world (a test-only shortcut).
+    world.scenario = _quiet(world.scenario, probability=1.0)
+    placed = _place(probe, ros_graph, object_name='cup')
+    truth = ros_graph.call(probe.truth, EpisodeTruth.Request(episode_id=placed.episode_id))
+    assert truth.success and truth.anomaly == COLOUR_CAST and truth.revisit_of == ''
