@@ -28,6 +28,7 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
 from tli_common.features import FeatureSet
+from tli_learning.novelty import ClassNovelty, NoveltyResult
 
 DEFAULT_MODEL_TYPE = 'random_forest'
 
@@ -281,11 +282,13 @@ class TrainedModel:
     """A recognition model M_t: named input features -> labels, with its training figures."""
 
     def __init__(self, model_id: str, model_type: str = DEFAULT_MODEL_TYPE,
-                 features: Sequence[str] = (), seed: int = 0, **hyper: Any) -> None:
+                 features: Sequence[str] = (), seed: int = 0,
+                 novelty: Mapping[str, float] | None = None, **hyper: Any) -> None:
         self.model_id = model_id
         self.model_type = model_type
         self.features = tuple(features)
         self.seed = seed
+        self.novelty = dict(novelty or {})   # ClassNovelty parameters (quantile, margin)
         self.hyper = dict(hyper)
 
     def fit(self, dataset: Dataset, cv_folds: int = 0) -> TrainedModel:
@@ -311,7 +314,13 @@ class TrainedModel:
         self.cv_ = (cross_validate(dataset, cv_folds, self.seed, self.model_type, **self.hyper)
                     if cv_folds >= 2 else None)
         self.cv_accuracy_ = self.cv_.accuracy if self.cv_ is not None else math.nan
+        # The open-set criterion: how far an input may lie from the known classes' statistics.
+        self.novelty_ = ClassNovelty(seed=self.seed, **self.novelty).fit(dataset.X, dataset.y)
         return self
+
+    @property
+    def novelty_threshold_(self) -> float:
+        return float(self.novelty_.threshold_)
 
     def predict_matrix(self, X: np.ndarray) -> tuple[list[str], np.ndarray]:
         """Labels and predicted-class probabilities for rows laid out as the training data."""
@@ -322,26 +331,58 @@ class TrainedModel:
         best = np.argmax(proba, axis=1)
         return [self.classes_[i] for i in best], proba[np.arange(len(best)), best].astype(float)
 
-    def predict(self, feature_sets: Sequence[FeatureSet]) -> tuple[list[str], np.ndarray]:
-        """Labels and confidences; ValueError naming the episode and feature of a bad sample."""
+    def judge_matrix(self, X: np.ndarray) -> NoveltyResult:
+        """Open-set judgement of rows laid out as the training data."""
+        return self.novelty_.judge(np.asarray(X, dtype=float))
+
+    def _matrix(self, feature_sets: Sequence[FeatureSet]) -> np.ndarray:
         data = construct_data(feature_sets, self.features, require_label=False,
                               sizes=self.feature_sizes_)
         if data.rejected:
             episode, reason = next(iter(data.rejected.items()))
             raise ValueError(f'model {self.model_id!r} cannot recognise episode {episode!r}: '
                              f'{reason} (it needs {list(self.features)})')
-        return self.predict_matrix(data.X)
+        return data.X
+
+    def predict(self, feature_sets: Sequence[FeatureSet]) -> tuple[list[str], np.ndarray]:
+        """Labels and confidences; ValueError naming the episode and feature of a bad sample."""
+        return self.predict_matrix(self._matrix(feature_sets))
+
+    def predict_open(self, feature_sets: Sequence[FeatureSet]
+                     ) -> tuple[list[str], np.ndarray, NoveltyResult]:
+        """Closed-set labels and confidences, and whether the known classes explain each input."""
+        X = self._matrix(feature_sets)
+        labels, confidences = self.predict_matrix(X)
+        return labels, confidences, self.judge_matrix(X)
 
 
 def train_model(dataset: Dataset, model_type: str = DEFAULT_MODEL_TYPE, seed: int = 0,
                 prefix: str = '', cv_folds: int = 0, model_id: str = '',
-                **hyper: Any) -> TrainedModel:
+                novelty: Mapping[str, float] | None = None, **hyper: Any) -> TrainedModel:
     """Fit a TrainedModel, named ``model_id`` or else deterministically from its inputs."""
     make_estimator(model_type, seed, **hyper)  # fail early on a bad type or hyperparameter
     model_id = model_id or model_id_for(prefix, model_type, dataset.features,
-                                        dataset.episode_ids, seed, hyper)
-    return TrainedModel(model_id, model_type, dataset.features, seed, **hyper).fit(
-        dataset, cv_folds=cv_folds)
+                                        list(zip(dataset.episode_ids, dataset.y.tolist())),
+                                        seed, hyper)
+    return TrainedModel(model_id, model_type, dataset.features, seed, novelty=novelty,
+                        **hyper).fit(dataset, cv_folds=cv_folds)
+
+
+def select_model_type(dataset: Dataset, folds: int, seed: int = 0,
+                      model_types: Sequence[str] = MODEL_TYPES,
+                      **hyper: Any) -> tuple[str, dict[str, float]]:
+    """Model selection by validation: the type with the best stratified cross-validated accuracy.
+
+    Ties go to the type listed first (the default type is first). Returns the chosen type and
+    every type's accuracy; ValueError when no type can be cross-validated on the data.
+    """
+    scores = {t: cross_validate(dataset, folds, seed, t, **hyper).accuracy for t in model_types}
+    valid = {t: a for t, a in scores.items() if math.isfinite(a)}
+    if not valid:
+        raise ValueError(f'cannot cross-validate any model type on {len(dataset)} samples with '
+                         f'class counts {dataset.class_counts()}')
+    best = max(valid.values())
+    return next(t for t in model_types if valid.get(t) == best), scores
 
 
 class ModelStore:

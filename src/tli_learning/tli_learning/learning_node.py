@@ -4,6 +4,7 @@ service, and activation of the model O_t names."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+import dataclasses
 import math
 import time
 from typing import Any
@@ -22,8 +23,8 @@ from tli_common.features import FeatureSet
 from tli_common.node_main import run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_learning.learner import (check_feature_names, construct_data, DEFAULT_MODEL_TYPE,
-                                  make_estimator, MODEL_TYPES, ModelStore, train_model,
-                                  TrainedModel)
+                                  make_estimator, MODEL_TYPES, ModelStore, select_model_type,
+                                  train_model, TrainedModel)
 
 # Pause between Recall attempts while memory catches up with the topics [s].
 _RECALL_RETRY_PERIOD = 0.02
@@ -49,7 +50,8 @@ def model_info(model: TrainedModel) -> ModelInfo:
     return ModelInfo(model_id=model.model_id, model_type=model.model_type,
                      input_features=list(model.features), classes=list(model.classes_),
                      validation_score=float(model.cv_accuracy_),
-                     training_samples=model.training_samples_)
+                     training_samples=model.training_samples_,
+                     novelty_threshold=model.novelty_threshold_)
 
 
 def _key_error_text(err: KeyError) -> str:
@@ -79,6 +81,14 @@ class LearningNode(Node):
         self.declare_parameter('seed', 0, ParameterDescriptor(
             description='Seed for models retrained without a request (e.g. after a restart)',
             integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
+        self.declare_parameter('novelty_quantile', 0.9999, ParameterDescriptor(
+            description='Open set: quantile of the chi distribution, scaled to the median '
+                        'out-of-fold novelty score of known data, that sets the threshold',
+            floating_point_range=[FloatingPointRange(from_value=0.5, to_value=0.999999,
+                                                     step=0.0)]))
+        self.declare_parameter('novelty_margin', 1.0, ParameterDescriptor(
+            description='Open set: the threshold is multiplied by this margin',
+            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=10.0, step=0.0)]))
         default_type = self.get_parameter('default_model_type').value
         make_estimator(default_type)  # a bad default is a configuration error: fail at startup
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -108,6 +118,10 @@ class LearningNode(Node):
 
     def _hyper(self) -> dict[str, Any]:
         return {'n_estimators': int(self.get_parameter('n_estimators').value)}
+
+    def _novelty(self) -> dict[str, float]:
+        return {'quantile': float(self.get_parameter('novelty_quantile').value),
+                'margin': float(self.get_parameter('novelty_margin').value)}
 
     def _recall_timeout(self) -> float:
         return float(self.get_parameter('recall_timeout').value)
@@ -167,10 +181,14 @@ class LearningNode(Node):
         if not train_ids:
             raise ValueError('no training episodes given')
         check_ids = list(dict.fromkeys(request.check_episode_ids))
+        assigned = _assigned_labels(request)
         recalled = await self._recall_observations(
-            list(dict.fromkeys(train_ids + check_ids)), labelled=train_ids)
+            list(dict.fromkeys(train_ids + check_ids)),
+            labelled=[e for e in train_ids if e not in assigned])
         sets, unconvertible = feature_sets_from_recall(recalled)
-        by_id = {fs.episode_id: fs for fs in sets}
+        # Labels thinking assigns for this candidate (a category it is forming) override memory's.
+        by_id = {fs.episode_id: (dataclasses.replace(fs, label=assigned[fs.episode_id])
+                                 if fs.episode_id in assigned else fs) for fs in sets}
 
         # ConstructData: every requested episode is either a row or has a reason in `rejected`.
         train = construct_data([by_id[e] for e in train_ids if e in by_id], request.features)
@@ -182,15 +200,29 @@ class LearningNode(Node):
                              f'{len(train_ids)} requested; need >= 2 (dropped: '
                              f'{_summarise(rejected)})')
 
+        # Model selection by validation when asked (the learning object changed enough).
+        if request.select_model_type:
+            if request.cv_folds < 2:
+                raise ValueError('select_model_type needs cv_folds >= 2')
+            model_type, scores = select_model_type(train, int(request.cv_folds),
+                                                   int(request.seed), **self._hyper())
+            response.model_types_tried = list(scores)
+            response.model_type_scores = [float(v) for v in scores.values()]
+
         # Learn, then predict the check episodes (their labels are not used).
         model = train_model(train, model_type, int(request.seed), prefix=request.candidate_id,
-                            cv_folds=int(request.cv_folds), **self._hyper())
+                            cv_folds=int(request.cv_folds), novelty=self._novelty(),
+                            **self._hyper())
         check = construct_data([by_id[e] for e in check_ids if e in by_id], model.features,
                                require_label=False, sizes=model.feature_sizes_)
         check_dropped = {**check.rejected, **{e: unconvertible.get(e, 'not held by memory')
                                               for e in check_ids if e not in by_id}}
         response.check_episode_ids = list(check.episode_ids)
         response.check_predictions = model.predict_matrix(check.X)[0]
+        judged = model.judge_matrix(check.X)
+        response.check_explained = [bool(v) for v in judged.explained]
+        response.check_novelty_scores = [float(v) for v in judged.scores]
+        response.novelty_threshold = float(judged.threshold)
         if model.cv_ is not None:
             response.cv_accuracy = float(model.cv_.accuracy)
             response.classes = list(model.cv_.classes)
@@ -213,6 +245,9 @@ class LearningNode(Node):
         if request.operation == CandidateUpdate.OP_ADD_OUTPUTS:
             known = set(self._objects.outputs) if self._objects is not None else set()
             candidate.outputs = [c for c in model.classes_ if c not in known]
+            candidate.episode_ids = [e for e, label in zip(request.assigned_episode_ids,
+                                                           request.assigned_labels)
+                                     if label in candidate.outputs]
         return candidate
 
     # --- Recognize -------------------------------------------------------------------------------
@@ -222,7 +257,7 @@ class LearningNode(Node):
         try:
             model = self.models.get(request.model_id)
             sets = [observation_from_msg(msg) for msg in request.observations]
-            labels, confidences = model.predict(sets)
+            labels, confidences, judged = model.predict_open(sets)
         except KeyError as err:
             return self._refuse(response, _key_error_text(err))
         except ValueError as err:
@@ -231,6 +266,14 @@ class LearningNode(Node):
         response.model_id = model.model_id
         response.labels = labels
         response.confidences = [float(c) for c in confidences]
+        if request.open_set:
+            response.explained = [bool(v) for v in judged.explained]
+            response.novelty_scores = [float(v) for v in judged.scores]
+            response.novelty_threshold = float(judged.threshold)
+        else:  # closed set: every observation is forced into a known class
+            response.explained = [True] * len(labels)
+            response.novelty_scores = [math.nan] * len(labels)
+            response.novelty_threshold = math.nan
         response.message = f'{len(labels)} observation(s) recognised by {model.model_id}'
         return response
 
@@ -275,7 +318,17 @@ class LearningNode(Node):
             raise ValueError(f'memory holds no usable labelled observation with '
                              f'{list(info.input_features)}')
         return train_model(data, model_type, int(self.get_parameter('seed').value),
-                           model_id=info.model_id, **self._hyper())
+                           model_id=info.model_id, novelty=self._novelty(), **self._hyper())
+
+
+def _assigned_labels(request: Learn.Request) -> dict[str, str]:
+    """episode id -> label thinking assigns; ValueError for misaligned or empty entries."""
+    ids, labels = list(request.assigned_episode_ids), list(request.assigned_labels)
+    if len(ids) != len(labels):
+        raise ValueError(f'{len(ids)} assigned episode ids but {len(labels)} assigned labels')
+    if any(not e or not label for e, label in zip(ids, labels)):
+        raise ValueError('assigned episode ids and labels must not be empty')
+    return dict(zip(ids, labels))
 
 
 def _learn_summary(model: TrainedModel, rejected: dict[str, str], n_check: int,

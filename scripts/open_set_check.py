@@ -1,0 +1,63 @@
+"""Offline check of an open-world scenario: how well the open-set criterion separates the new
+categories, the distractors and the anomalies from the known categories (no ROS).
+
+Trains the learning core's model (with its novelty detector) on `train` labelled episodes of the
+known objects, as the experiment does, then judges fresh episodes of every object by name.
+
+    python scripts/open_set_check.py output_adaptation --seeds 5
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import defaultdict
+import time
+
+import numpy as np
+from tli_common.features import FeatureSet
+from tli_learning.learner import construct_data, train_model
+from tli_perception.features import extract_features, Intrinsics
+from tli_sim.scenario import load_scenario
+from tli_sim.world import World
+
+
+def episode(world: World, name: str | None = None) -> tuple[FeatureSet, str]:
+    _, _, fx, fy, cx, cy = world.camera_intrinsics()
+    truth = world.place_object(name)
+    rgb, depth = world.render()
+    feats = extract_features(rgb, depth, Intrinsics(fx=fx, fy=fy, cx=cx, cy=cy),
+                             force_n=world.scale_force())
+    fs = FeatureSet(truth.episode_id, 0, {k: np.asarray(v.values) for k, v in feats.items()},
+                    world.label(truth.episode_id))
+    return fs, ('anomaly' if truth.anomaly else truth.object_name)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('scenario')
+    parser.add_argument('--seeds', type=int, default=5)
+    parser.add_argument('--test', type=int, default=40, help='fresh episodes per object')
+    args = parser.parse_args()
+    scenario = load_scenario(args.scenario)
+    features = list(scenario.perception.initial_features)
+    flagged: dict[str, list[float]] = defaultdict(list)
+    started = time.monotonic()
+    for seed in range(args.seeds):
+        with World(scenario, seed=1000 + seed) as world:
+            train = [episode(world)[0] for _ in range(scenario.protocol.train_per_round)]
+            model = train_model(construct_data(train, features), seed=seed)
+            for spec in scenario.objects:
+                for _ in range(args.test):
+                    fs, kind = episode(world, spec.name)
+                    judged = model.judge_matrix(construct_data([fs], features,
+                                                               require_label=False).X)
+                    flagged[kind].append(float(not judged.explained[0]))
+    print(f'{scenario.name}: model on {scenario.protocol.train_per_round} labelled episodes, '
+          f'{args.test} fresh episodes per object, {args.seeds} seeds, '
+          f'{time.monotonic() - started:.0f} s; share judged unexplained:')
+    for kind, values in sorted(flagged.items()):
+        print(f'  {kind:12s} {np.mean(values):.3f}  (n={len(values)})')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,158 @@
+"""Open-set criterion (ROS-free): is an observation explained by the known output categories?
+
+A classifier alone cannot say so: a random forest answers with its training classes however far
+an input lies from them, often with high confidence, because trees extrapolate a constant. The
+criterion here is the distance to the class statistics instead, as in the class-conditional
+Gaussian detectors of open-set recognition (Mahalanobis distance with a shared covariance):
+
+* the features are standardised by their pooled within-class spread;
+* every class has its mean; the classes share one within-class covariance estimated with
+  Ledoit-Wolf shrinkage (scikit-learn), which stays well conditioned with a few dozen samples
+  in ten or more dimensions, where per-class covariances would not (tried: per-class and
+  blended covariances gave no better separation and more false alarms);
+* training samples far from their class (a correctly labelled episode with a sensor glitch)
+  would inflate that covariance: the statistics are refitted without the samples beyond the
+  chi 0.99 point (relative to the median distance of the kept ones) until the kept set is
+  stable, at most 5 times (a reweighted estimator; scikit-learn's MinCovDet was tried and is
+  unstable with 15 samples a class in 11 dimensions);
+* the novelty score of x is its smallest Mahalanobis distance to a class mean;
+* the threshold is calibrated on data, not assumed: the training data is split into stratified
+  folds, each fold is scored by statistics fitted without it, and the out-of-fold scores are
+  what unseen members of known classes look like. Their median, robust to the glitched
+  samples, sets the scale; the chi distribution with as many degrees of freedom as features
+  sets the shape: threshold = margin * median * sqrt(chi2(quantile) / chi2(0.5)).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+from sklearn.covariance import LedoitWolf
+from sklearn.model_selection import StratifiedKFold
+from sklearn.preprocessing import StandardScaler
+
+
+@dataclass(frozen=True)
+class NoveltyResult:
+    """Per-observation novelty scores and whether the known classes explain each observation."""
+
+    scores: np.ndarray     # smallest Mahalanobis distance to a known class mean [sigma]
+    explained: np.ndarray  # bool, scores <= threshold
+    nearest: list[str]     # the class whose mean is nearest
+    threshold: float
+
+
+class ClassNovelty:
+    """Distance-to-class-statistics novelty detector with an out-of-fold calibrated threshold."""
+
+    def __init__(self, quantile: float = 0.9999, margin: float = 1.0, folds: int = 5,
+                 seed: int = 0) -> None:
+        if not 0.5 <= quantile < 1.0:
+            raise ValueError(f'quantile must be in [0.5, 1), got {quantile}')
+        if margin < 1.0:
+            raise ValueError(f'margin must be >= 1, got {margin}')
+        self.quantile = quantile
+        self.margin = margin
+        self.folds = folds
+        self.seed = seed
+
+    # -- fitting ------------------------------------------------------------------------------
+
+    @staticmethod
+    def _chi_ratio(quantile: float, dims: int) -> float:
+        """How far the `quantile` of a chi distribution lies beyond its median."""
+        return float(np.sqrt(stats.chi2.ppf(quantile, dims) / stats.chi2.ppf(0.5, dims)))
+
+    @classmethod
+    def _fit_once(cls, X: np.ndarray, y: np.ndarray, keep: np.ndarray):
+        classes = sorted(set(y.tolist()))
+        index = np.array([classes.index(c) for c in y])
+        raw_means = np.vstack([X[(index == c) & keep].mean(axis=0)
+                               for c in range(len(classes))])
+        # Standardise by the pooled within-class spread, not the global one: features that tell
+        # the classes apart have a large global spread, and shrinking towards the identity would
+        # then inflate exactly their within-class variance.
+        scaler = StandardScaler().fit((X - raw_means[index])[keep])
+        Z = scaler.transform(X)
+        means = scaler.transform(raw_means)
+        centred = (Z - means[index])[keep]
+        if len(centred) > len(classes):
+            precision = LedoitWolf(assume_centered=True).fit(centred).precision_
+        else:  # one sample per class: no within-class spread to estimate
+            precision = np.eye(Z.shape[1])
+        return scaler, classes, means, precision
+
+    @classmethod
+    def _statistics(cls, X: np.ndarray, y: np.ndarray, iterations: int = 5):
+        """Class means and shared precision, refitted without far samples until stable."""
+        classes = sorted(set(y.tolist()))
+        index = np.array([classes.index(c) for c in y])
+        keep = np.ones(len(X), dtype=bool)
+        fitted = cls._fit_once(X, y, keep)
+        for _ in range(iterations):
+            scaler, _, means, precision = fitted
+            d = cls._distances(scaler.transform(X), means, precision)
+            own = d[np.arange(len(X)), index]
+            new = own <= np.median(own[keep]) * cls._chi_ratio(0.99, X.shape[1])
+            for c in range(len(classes)):  # never drop a whole class
+                if not np.any(new & (index == c)):
+                    new |= index == c
+            if np.array_equal(new, keep):
+                break
+            keep = new
+            fitted = cls._fit_once(X, y, keep)
+        return fitted
+
+    @staticmethod
+    def _distances(Z: np.ndarray, means: np.ndarray, precision: np.ndarray) -> np.ndarray:
+        diff = Z[:, None, :] - means[None, :, :]
+        d2 = np.einsum('nkd,de,nke->nk', diff, precision, diff)
+        return np.sqrt(np.maximum(d2, 0.0))
+
+    def fit(self, X: np.ndarray, y: np.ndarray) -> ClassNovelty:
+        X = np.asarray(X, dtype=float)
+        y = np.asarray(y)
+        if X.ndim != 2 or len(X) != len(y) or len(X) == 0:
+            raise ValueError(f'need a non-empty 2-D X with one label per row, got {X.shape} '
+                             f'and {len(y)} labels')
+        self.scaler_, self.classes_, self.means_, self.precision_ = self._statistics(X, y)
+        self.oof_scores_ = self._out_of_fold(X, y)
+        # Too little data for folds: the in-sample distances, which are optimistic.
+        scores = self.oof_scores_ if self.oof_scores_.size else self.score(X)
+        self.threshold_ = (self.margin * float(np.median(scores))
+                           * self._chi_ratio(self.quantile, X.shape[1]))
+        return self
+
+    def _out_of_fold(self, X: np.ndarray, y: np.ndarray) -> np.ndarray:
+        counts = Counter(y.tolist())
+        k = min(self.folds, min(counts.values()))
+        if k < 2 or len(counts) < 1:
+            return np.zeros(0)
+        splitter = StratifiedKFold(n_splits=k, shuffle=True, random_state=self.seed)
+        scores = np.zeros(len(X))
+        # A single class cannot be stratified; plain folds split it just as well.
+        split_y = y if len(counts) > 1 else np.zeros(len(y))
+        for train, test in splitter.split(X, split_y):
+            scaler, _, means, precision = self._statistics(X[train], y[train])
+            scores[test] = self._distances(scaler.transform(X[test]), means, precision).min(1)
+        return scores
+
+    # -- scoring ------------------------------------------------------------------------------
+
+    def score(self, X: np.ndarray) -> np.ndarray:
+        X = np.asarray(X, dtype=float)
+        if X.shape[0] == 0:
+            return np.zeros(0)
+        return self._distances(self.scaler_.transform(X), self.means_, self.precision_).min(1)
+
+    def judge(self, X: np.ndarray) -> NoveltyResult:
+        X = np.asarray(X, dtype=float)
+        if X.shape[0] == 0:
+            return NoveltyResult(np.zeros(0), np.zeros(0, dtype=bool), [], self.threshold_)
+        d = self._distances(self.scaler_.transform(X), self.means_, self.precision_)
+        scores = d.min(axis=1)
+        nearest = [self.classes_[i] for i in d.argmin(axis=1)]
+        return NoveltyResult(scores, scores <= self.threshold_, nearest, self.threshold_)

@@ -1,0 +1,102 @@
+"""The open-set criterion and model selection of the learning core (no ROS)."""
+
+import numpy as np
+import pytest
+from scipy import stats
+from sklearn.datasets import make_circles
+
+from tli_learning.learner import (construct_data, MODEL_TYPES, select_model_type, train_model)
+from tli_learning.novelty import ClassNovelty
+from tli_common.features import FeatureSet
+
+
+def blobs(rng, centres, n, spread=1.0):
+    X = np.vstack([rng.normal(c, spread, size=(n, len(c))) for c in centres])
+    y = np.repeat([f'k{i}' for i in range(len(centres))], n)
+    return X, y
+
+
+CENTRES = [np.zeros(6), np.r_[8.0, np.zeros(5)], np.r_[0.0, 8.0, np.zeros(4)]]
+
+
+def test_unknown_blob_is_unexplained_and_known_data_is_explained():
+    rng = np.random.default_rng(0)
+    X, y = blobs(rng, CENTRES, 15)
+    detector = ClassNovelty(seed=0).fit(X, y)
+    fresh, _ = blobs(rng, CENTRES, 200)
+    novel = rng.normal(np.r_[0.0, 0.0, 8.0, 0.0, 0.0, 0.0], 1.0, size=(200, 6))
+    known_alarm = 1.0 - detector.judge(fresh).explained.mean()
+    detected = 1.0 - detector.judge(novel).explained.mean()
+    assert detected >= 0.99
+    assert known_alarm <= 0.05
+    assert detector.judge(novel[:3]).nearest[0] in {'k0', 'k1', 'k2'}
+
+
+def test_threshold_comes_from_out_of_fold_scores():
+    rng = np.random.default_rng(1)
+    X, y = blobs(rng, CENTRES, 20)
+    loose = ClassNovelty(quantile=0.999, margin=1.5).fit(X, y)
+    tight = ClassNovelty(quantile=0.6, margin=1.0).fit(X, y)
+    assert tight.threshold_ < loose.threshold_
+    # Out-of-fold scores are larger than in-sample ones: the calibration is not optimistic.
+    assert np.median(loose.oof_scores_) > np.median(loose.score(X))
+    chi = np.sqrt(stats.chi2.ppf(0.999, 6) / stats.chi2.ppf(0.5, 6))
+    assert loose.threshold_ == pytest.approx(1.5 * np.median(loose.oof_scores_) * chi)
+
+
+def test_mislabelled_looking_outliers_do_not_inflate_the_statistics():
+    rng = np.random.default_rng(7)
+    X, y = blobs(rng, CENTRES, 20, spread=0.3)
+    glitched = X.copy()
+    glitched[::10] += rng.normal(0.0, 6.0, size=glitched[::10].shape)  # 10 % sensor glitches
+    clean = ClassNovelty().fit(X, y)
+    robust = ClassNovelty().fit(glitched, y)
+    novel = rng.normal(np.r_[2.0, 2.0, 0.0, 0.0, 0.0, 0.0], 0.3, size=(100, 6))
+    assert np.mean(~robust.judge(novel).explained) >= 0.99
+    assert robust.threshold_ < 1.5 * clean.threshold_
+
+
+@pytest.mark.parametrize('kwargs', [{'quantile': 0.2}, {'quantile': 1.0}, {'margin': 0.5}])
+def test_bad_parameters_are_refused(kwargs):
+    with pytest.raises(ValueError):
+        ClassNovelty(**kwargs)
+
+
+def test_bad_data_is_refused():
+    with pytest.raises(ValueError, match='non-empty'):
+        ClassNovelty().fit(np.zeros((0, 3)), np.zeros(0))
+    with pytest.raises(ValueError, match='one label per row'):
+        ClassNovelty().fit(np.zeros((4, 3)), np.array(['a', 'b']))
+
+
+def _sets(X, y, prefix='e'):
+    return [FeatureSet(f'{prefix}{i}', i, {'f': row}, str(label))
+            for i, (row, label) in enumerate(zip(X, y))]
+
+
+def test_trained_model_reports_open_set_judgement():
+    rng = np.random.default_rng(2)
+    X, y = blobs(rng, CENTRES, 15)
+    model = train_model(construct_data(_sets(X, y), ['f']), seed=0)
+    novel = rng.normal(np.r_[0.0, 0.0, 8.0, 0.0, 0.0, 0.0], 1.0, size=(5, 6))
+    labels, confidences, judged = model.predict_open(_sets(novel, ['?'] * 5, 'n'))
+    assert len(labels) == 5 and set(labels) <= {'k0', 'k1', 'k2'}  # closed set forces a class
+    assert not judged.explained.any()
+    assert model.novelty_threshold_ == pytest.approx(judged.threshold)
+
+
+def test_model_selection_picks_the_type_that_validates_best():
+    X, y = make_circles(n_samples=120, noise=0.05, factor=0.4, random_state=0)
+    data = construct_data(_sets(X, np.where(y == 1, 'inner', 'outer')), ['f'])
+    best, scores = select_model_type(data, 5, seed=0, model_types=('logistic', 'knn'))
+    assert best == 'knn'
+    assert scores['knn'] > 0.95 > 0.7 > scores['logistic']
+    best_all, all_scores = select_model_type(data, 5, seed=0)
+    assert set(all_scores) == set(MODEL_TYPES)
+    assert all_scores[best_all] == max(all_scores.values())
+
+
+def test_model_selection_refuses_data_it_cannot_validate():
+    data = construct_data(_sets(np.zeros((3, 2)), ['a', 'a', 'a']), ['f'])
+    with pytest.raises(ValueError, match='cannot cross-validate'):
+        select_model_type(data, 5)
