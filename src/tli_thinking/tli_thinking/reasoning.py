@@ -19,6 +19,7 @@ from tli_common.features import FeatureSet
 
 COMPONENT_NONE = 0
 COMPONENT_INPUTS = 1
+COMPONENT_OUTPUTS = 2
 
 
 @dataclass(frozen=True)
@@ -78,6 +79,23 @@ def identify_need(evaluation: Evaluation, active: Sequence[str], candidates: Seq
                              f'concentrate on {list(confused)}; {len(candidates)} unused '
                              f'candidate features are observed'),
                 score=evaluation.accuracy, threshold=sufficient_accuracy)
+
+
+def identify_output_need(unexplained: int, fresh: int, checked: int, outputs: Sequence[str],
+                         min_unexplained: int) -> Need | None:
+    """IdentifyNeed for Y_t: enough observations the outputs do not explain, not yet examined.
+
+    One odd observation is never a need: at least `min_unexplained` unexamined unexplained
+    observations are required before evidence is planned.
+    """
+    if fresh < max(1, min_unexplained):
+        return None
+    share = unexplained / checked if checked else 0.0
+    return Need(component=COMPONENT_OUTPUTS, kind='unexplained_observations',
+                description=(f'{unexplained} of {checked} unlabelled observations are not '
+                             f'explained by the outputs {list(outputs)} ({fresh} not examined '
+                             f'yet); they may be a category of their own'),
+                score=1.0 - share, threshold=float(min_unexplained))
 
 
 def screen_candidates(samples: Sequence[FeatureSet], candidates: Sequence[str],

@@ -2,7 +2,13 @@
 
 Owns O_t (published latched) and the thinking strategy Phi_t. Learning (ConstructData, Learn) is
 requested from the learning node, evidence from the world and the memory node; every plan,
-evidence batch and verification is published so that memory and the recorder keep it.
+evidence batch, open-set check and verification is published so that memory and the recorder
+keep it.
+
+Two kinds of need are handled: the inputs X_t (accuracy on labelled evidence too low: verify
+candidate features) and the outputs Y_t (unlabelled observations the current categories do not
+explain: look again, collect more, group, verify, and add a generated category with a model
+reselected by validation).
 """
 
 from __future__ import annotations
@@ -20,16 +26,21 @@ from tli_common.features import FeatureSet
 from tli_common.node_main import run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_msgs.action import Adapt
-from tli_msgs.msg import (CandidateUpdate, Evidence, EvidenceRequest, LearningObjects,
-                          LearningPlan, Observation, ThinkingState, VerificationResult)
-from tli_msgs.srv import Learn, PlaceObject, Recall
+from tli_msgs.msg import (CandidateUpdate, Evidence, EvidenceRequest, LabelFeedback,
+                          LearningNeed, LearningObjects, LearningPlan, Observation, OpenSetCheck,
+                          ThinkingState, VerificationResult)
+from tli_msgs.srv import Learn, PlaceObject, Recall, Recognize
+
+from tli_thinking.categories import (category_name, category_verdict, CategoryCriteria,
+                                     find_groups, instance_keys, instance_splits, random_groups,
+                                     screen_group, split_persistent)
 
 from tli_thinking.convert import (model_from_msg, need_to_msg, objects_to_msg, protocol_to_msg,
                                   verdict_to_msg)
 from tli_thinking.objects import LearningObjectSet
 from tli_thinking.policy import CandidateBook, random_expansion, ThinkingPolicy
-from tli_thinking.reasoning import (accuracy, Evaluation, identify_need, make_splits, Need,
-                                    Protocol, screen_candidates, verify)
+from tli_thinking.reasoning import (accuracy, Evaluation, identify_need, identify_output_need,
+                                    make_splits, Need, Protocol, screen_candidates, verify)
 
 STRATEGIES = ('proposed', 'fixed', 'random')
 
@@ -72,7 +83,22 @@ class ThinkingNode(Node):
         self._pending: list[str] = []
         self._busy = False
         self._last_evaluated_size = -1
+        self._last_total = -1
         self._observed: set[str] = set()   # episode ids perception has published
+        self._open_set = bool(gp('open_set').value)
+        self._criteria = CategoryCriteria(
+            min_instances=int(gp('category_min_instances').value),
+            min_view_consistency=float(gp('category_min_view_consistency').value),
+            min_sources=int(gp('category_min_sources').value),
+            min_stability=float(gp('category_min_stability').value),
+            max_spread_ratio=float(gp('category_max_spread_ratio').value),
+            min_new_recall=float(gp('category_min_recall').value),
+            max_forgetting=float(gp('category_max_forgetting').value))
+        self._views: dict[str, str] = {}     # other-view episode -> the episode it shows again
+        self._source_of: dict[str, str] = {}  # episode -> evidence it was collected as
+        self._examined: set[str] = set()     # unexplained episodes already judged
+        self._rejected_groups: dict[str, int] = {}  # rejected group -> pool size at rejection
+        self._unexplained: set[str] = set()
 
         self._pub_plan = self.create_publisher(LearningPlan, topics.PLANS, EVENT_QOS)
         self._pub_evidence = self.create_publisher(Evidence, topics.EVIDENCE, EVENT_QOS)
@@ -83,8 +109,12 @@ class ThinkingNode(Node):
         self._pub_state = self.create_publisher(ThinkingState, topics.THINKING_STATE, LATCHED_QOS)
         self.create_subscription(Observation, topics.OBSERVATIONS,
                                  lambda m: self._observed.add(m.episode_id), EVENT_QOS)
+        self._pub_open_set = self.create_publisher(OpenSetCheck, topics.OPEN_SET_CHECKS,
+                                                   EVENT_QOS)
+        self._pub_label = self.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)
         self._learn_client = self.create_client(Learn, topics.LEARN)
         self._recall = self.create_client(Recall, topics.RECALL)
+        self._recognize = self.create_client(Recognize, topics.RECOGNIZE)
         self._place = self.create_client(PlaceObject, topics.PLACE_OBJECT)
         self._adapt_server = ActionServer(
             self, Adapt, topics.ADAPT, execute_callback=self._execute_adapt,
@@ -135,7 +165,29 @@ class ThinkingNode(Node):
             'run a cycle by itself whenever enough new labelled evidence arrived'))
         self.declare_parameter('autonomous_period', 1.0, d('[s] autonomous check period'))
         self.declare_parameter('evaluate_every', 20, d(
-            'autonomous mode: new labelled episodes between two evaluations'))
+            'autonomous mode: new episodes between two evaluations'))
+        self.declare_parameter('open_set', True, d(
+            'judge whether unlabelled observations are explained by Y_t (false: closed set)',
+            read_only=True))
+        self.declare_parameter('min_unexplained', 3, d(
+            'unexamined unexplained observations needed before a new category is considered'))
+        self.declare_parameter('review_limit', 60, d(
+            'most other views requested per plan (one per unexplained observation)'))
+        self.declare_parameter('category_min_instances', 6, d(
+            'distinct object instances a new category needs', read_only=True))
+        self.declare_parameter('category_min_view_consistency', 0.8, d(
+            'share of instances whose views all fall into the group', read_only=True))
+        self.declare_parameter('category_min_sources', 2, d(
+            "evidence sources (before the plan, the plan's new episodes) a category must "
+            'recur in', read_only=True))
+        self.declare_parameter('category_min_stability', 0.75, d(
+            'mean best Jaccard of the group over subsampled re-clusterings', read_only=True))
+        self.declare_parameter('category_max_spread_ratio', 2.0, d(
+            'group spread over the median spread of the known categories', read_only=True))
+        self.declare_parameter('category_min_recall', 0.9, d(
+            'held-out members the candidate model must call the new category', read_only=True))
+        self.declare_parameter('category_max_forgetting', 0.02, d(
+            'allowed loss of held-out accuracy on the known categories', read_only=True))
 
     # ------------------------------------------------------------------ publishing
     def _stamp(self):
@@ -148,14 +200,15 @@ class ThinkingNode(Node):
 
     def _publish_state(self) -> None:
         prefs = self._policy.preferences()
-        rejected = sorted(self._book.rejected_)
+        rejected_at = {**self._book.rejected_, **self._rejected_groups}
+        rejected = sorted(rejected_at)
         msg = ThinkingState(
             phase=self._phase, strategy=self._strategy, active_plan_id=self._plan_id,
             need=need_to_msg(self._need), evaluated_score=self._score, cycles=self._cycles,
             accepted_updates=self._accepted, rejected_updates=self._rejected,
             evidence_cost=self._cost, pending_candidates=list(self._pending),
             rejected_candidates=rejected,
-            rejected_at_evidence=[self._book.rejected_[n] for n in rejected],
+            rejected_at_evidence=[rejected_at[n] for n in rejected],
             preference_keys=list(prefs), preference_values=list(prefs.values()))
         msg.header.stamp = self._stamp()
         self._pub_state.publish(msg)
@@ -224,9 +277,10 @@ class ThinkingNode(Node):
             every = int(self.get_parameter('evaluate_every').value)
             response = await self._call(self._recall, Recall.Request(
                 kind=Recall.Request.KIND_OBSERVATIONS, labelled_only=True, max_results=1))
-            grown = int(response.total_labelled) - max(self._last_evaluated_size, 0)
+            grown = int(response.total_observations) - max(self._last_total, 0)
             if grown < every:
                 return
+            self._last_total = int(response.total_observations)
             ran = True
             while await self._cycle(None):
                 pass
@@ -257,13 +311,18 @@ class ThinkingNode(Node):
 
     async def _learn(self, features, train_ids, check_ids=(), cv_folds=0, candidate_id='',
                      changed=(), operation=CandidateUpdate.OP_REPLACE_MODEL, publish=False,
-                     evidence_ids=(), seed=None) -> Learn.Response:
+                     evidence_ids=(), seed=None, model_type=None, select_model_type=False,
+                     assigned: dict[str, str] | None = None) -> Learn.Response:
+        assigned = assigned or {}
         request = Learn.Request(
             plan_id=self._plan_id, candidate_id=candidate_id, operation=operation,
             features=list(features), changed_features=list(changed),
             train_episode_ids=list(train_ids), check_episode_ids=list(check_ids),
             evidence_ids=list(evidence_ids), cv_folds=cv_folds,
-            seed=self._seed if seed is None else seed, publish_candidate=publish)
+            seed=self._seed if seed is None else seed, publish_candidate=publish,
+            model_type=self._objects.model.model_type if model_type is None else model_type,
+            select_model_type=select_model_type,
+            assigned_episode_ids=list(assigned), assigned_labels=list(assigned.values()))
         return await self._call(self._learn_client, request)
 
     # ------------------------------------------------------------------ the loop
@@ -299,7 +358,16 @@ class ThinkingNode(Node):
                              float(self.get_parameter('sufficient_accuracy').value),
                              int(self.get_parameter('min_samples').value))
         if self._strategy == 'fixed':
-            need = None  # the fixed-feature baseline never changes its objects
+            need = None  # the fixed baseline never changes its inputs
+        if need is None and self._open_set and self._objects.model.model_id:
+            need = await self._identify_output_need()
+            if need is not None:
+                self._need = need
+                if self._strategy == 'fixed':
+                    # Open-set detection only: the need is reported, the objects stay.
+                    self._publish_state()
+                    return False
+                return await self._adapt_outputs(need, samples, cycle_seed, goal_handle)
         self._need = need
         if need is None:
             self._publish_state()
@@ -328,6 +396,8 @@ class ThinkingNode(Node):
         held_out = set(holdout_ids)
         pool = [s for s in everything if s.episode_id not in held_out]
         labels = {s.episode_id: s.label for s in everything}
+        # Only labelled episodes can verify an input change (the teacher may not know some).
+        holdout_ids = [i for i in holdout_ids if i in labels]
 
         if self._strategy == 'random':
             return await self._expand_unverified(list(plan.candidate_features), pool,
@@ -368,7 +438,7 @@ class ThinkingNode(Node):
             plan.candidate_scores = [float('nan')] * len(chosen)
             plan.evidence = [EvidenceRequest(
                 source=EvidenceRequest.SOURCE_WORLD, count=int(gp('evidence_batch').value),
-                purpose=EvidenceRequest.PURPOSE_TRAIN,
+                purpose=EvidenceRequest.PURPOSE_TRAIN, labelled=True,
                 description='training material for the expanded feature set')]
             self._pending = list(chosen)
             return plan
@@ -379,41 +449,51 @@ class ThinkingNode(Node):
         plan.candidate_scores = [score for _, score in ranked]
         plan.evidence = [EvidenceRequest(
             source=EvidenceRequest.SOURCE_WORLD, count=int(gp('evidence_batch').value),
-            purpose=EvidenceRequest.PURPOSE_TRAIN,
+            purpose=EvidenceRequest.PURPOSE_TRAIN, labelled=True,
             description='more labelled episodes, all candidate features observed')]
         if self._protocol.use_fresh_holdout:
             plan.evidence.append(EvidenceRequest(
                 source=EvidenceRequest.SOURCE_WORLD, count=int(gp('holdout_batch').value),
-                purpose=EvidenceRequest.PURPOSE_HOLDOUT,
+                purpose=EvidenceRequest.PURPOSE_HOLDOUT, labelled=True,
                 description='fresh episodes never used for training, to verify on'))
         plan.verification = protocol_to_msg(self._protocol)
         self._pending = list(plan.candidate_features)
         return plan
 
     async def _collect(self, request: EvidenceRequest) -> tuple[str, list[str]]:
-        """Collect: new labelled episodes from the world, confirmed to be in memory."""
+        """Collect: episodes from the world (new ones, or other views of earlier ones),
+        confirmed to be in memory (with their label when the world said one follows)."""
         ids: list[str] = []
+        labelled: set[str] = set()
+        revisit_of: dict[str, str] = {}
         limit = int(self.get_parameter('max_outstanding').value)
         timeout = float(self.get_parameter('collect_timeout').value)
-        for _ in range(request.count):
+        targets = list(request.episode_ids) or [''] * request.count
+        for target in targets:
             await ros_async.wait_until(
                 self, lambda: sum(i not in self._observed for i in ids) < limit, timeout)
-            response = await ros_async.call(self, self._place,
-                                            PlaceObject.Request(provide_label=True),
-                                            self._timeout)
+            response = await ros_async.call(
+                self, self._place, PlaceObject.Request(provide_label=request.labelled,
+                                                       revisit_episode_id=target),
+                self._timeout)
             if not response.success:
                 self.get_logger().warning(f'world could not present an object: '
                                           f'{response.message}')
                 continue
             ids.append(response.episode_id)
+            if response.labelled:
+                labelled.add(response.episode_id)
+            if target:
+                revisit_of[response.episode_id] = target
         wanted = set(ids)
         present: set[str] = set()
 
         async def arrived() -> bool:
             response = await self._call(self._recall, Recall.Request(
-                kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=sorted(wanted - present),
-                labelled_only=True))
-            present.update(m.episode_id for m in response.observations)
+                kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=sorted(wanted - present)))
+            present.update(m.episode_id for m, label in zip(response.observations,
+                                                            response.labels)
+                           if label or m.episode_id not in labelled)
             return present >= wanted
 
         deadline = self.get_parameter('collect_timeout').value
@@ -426,12 +506,17 @@ class ThinkingNode(Node):
             self.get_logger().warning(f'{len(lost)} collected episodes never reached memory '
                                       f'(rejected by perception?): {lost[:5]}')
         ids = [i for i in ids if i in present]
-        evidence_id = f'{self._plan_id}-{"holdout" if request.purpose else "train"}'
+        kind = 'views' if request.episode_ids else ('holdout' if request.purpose else 'train')
+        evidence_id = f'{self._plan_id}-{kind}'
         msg = Evidence(evidence_id=evidence_id, plan_id=self._plan_id, source=request.source,
-                       purpose=request.purpose, episode_ids=ids, cost=float(request.count))
+                       purpose=request.purpose, episode_ids=ids, cost=float(len(targets)),
+                       revisit_of=[revisit_of[i] for i in ids] if revisit_of else [])
         msg.header.stamp = self._stamp()
         self._pub_evidence.publish(msg)
-        self._cost += float(request.count)
+        self._cost += float(len(targets))
+        self._views.update({i: revisit_of[i] for i in ids if i in revisit_of})
+        for i in ids:
+            self._source_of.setdefault(i, evidence_id)
         return evidence_id, ids
 
     async def _verify_in_order(self, ranked: list[str], pool: list[FeatureSet],
@@ -507,6 +592,255 @@ class ThinkingNode(Node):
         self._pending = []
         self._publish_objects()
         self._need = None
+        return False
+
+    # ------------------------------------------------------------------ outputs Y_t
+    async def _open_set_check(self) -> tuple[set[str], dict[str, FeatureSet]]:
+        """Open-set evaluation of every unlabelled observation in memory with M_t.
+
+        Returns the unexplained episode ids and the checked observations; the check is
+        published (and so recorded). Observations M_t cannot read (a missing feature, NaN) are
+        logged and left out.
+        """
+        response = await self._call(self._recall, Recall.Request(
+            kind=Recall.Request.KIND_OBSERVATIONS))
+        msgs, sets = [], {}
+        needed = set(self._objects.model.input_features)
+        for msg, label in zip(response.observations, response.labels):
+            if label:
+                continue
+            try:
+                fs = observation_from_msg(msg)
+            except ValueError as exc:
+                self.get_logger().warning(f'open-set check skips an observation: {exc}')
+                continue
+            if not needed <= set(fs.features):
+                self.get_logger().warning(
+                    f'open-set check skips {fs.episode_id}: it lacks '
+                    f'{sorted(needed - set(fs.features))}')
+                continue
+            msgs.append(msg)
+            sets[fs.episode_id] = fs
+        if not msgs:
+            return set(), {}
+        answer = await self._call(self._recognize, Recognize.Request(
+            observations=msgs, model_id=self._objects.model.model_id, open_set=True))
+        ids = [m.episode_id for m in msgs]
+        report = OpenSetCheck(model_id=answer.model_id, outputs=list(self._objects.outputs),
+                              episode_ids=ids, novelty_scores=list(answer.novelty_scores),
+                              explained=list(answer.explained),
+                              threshold=float(answer.novelty_threshold))
+        report.header.stamp = self._stamp()
+        self._pub_open_set.publish(report)
+        unexplained = {e for e, ok in zip(ids, answer.explained) if not ok}
+        self._unexplained = unexplained
+        return unexplained, sets
+
+    async def _identify_output_need(self) -> Need | None:
+        unexplained, checked = await self._open_set_check()
+        fresh = unexplained - self._examined
+        return identify_output_need(len(unexplained), len(fresh), len(checked),
+                                    self._objects.outputs,
+                                    int(self.get_parameter('min_unexplained').value))
+
+    def _output_plan(self, need: Need, views: list[str]) -> LearningPlan:
+        self._plan_id = f'plan-{self._seed}-{self._cycles}'
+        plan = LearningPlan(plan_id=self._plan_id, strategy=self._strategy,
+                            need=need_to_msg(need), target=LearningNeed.COMPONENT_OUTPUTS)
+        plan.header.stamp = self._stamp()
+        world, memory = EvidenceRequest.SOURCE_WORLD, EvidenceRequest.SOURCE_MEMORY
+        train = EvidenceRequest.PURPOSE_TRAIN
+        plan.evidence = [
+            EvidenceRequest(source=world, purpose=train, labelled=False,
+                            count=int(self.get_parameter('evidence_batch').value),
+                            description='more unlabelled episodes: does the unexplained kind '
+                                        'recur, and in how many instances?'),
+            EvidenceRequest(source=world, purpose=train, count=len(views), episode_ids=views,
+                            labelled=False,
+                            description='another view of every unexplained observation: a '
+                                        'transient anomaly does not persist (the list grows '
+                                        'with the unexplained episodes of the new batch)'),
+            EvidenceRequest(source=memory, purpose=train, count=0,
+                            description='the labelled known categories, to compare the groups '
+                                        'with and to check for forgetting')]
+        plan.verification = protocol_to_msg(self._protocol)
+        return plan
+
+    def _needs_view(self, unexplained: set[str]) -> list[str]:
+        seen = set(self._views.values()) | set(self._views)
+        limit = int(self.get_parameter('review_limit').value)
+        return sorted(e for e in unexplained if e not in seen)[:limit]
+
+    async def _adapt_outputs(self, need: Need, samples: list[FeatureSet], seed: int,
+                             goal_handle) -> bool:
+        """PlanEvidence -> Collect -> group -> Verify -> UpdateObject for a new category."""
+        self._set_phase(ThinkingState.PHASE_PLAN_EVIDENCE, goal_handle)
+        if self._strategy == 'random':
+            return await self._expand_outputs_unverified(samples, goal_handle)
+        plan = self._output_plan(need, self._needs_view(self._unexplained))
+        self._pub_plan.publish(plan)
+        before = {e for e in self._unexplained if e not in self._source_of}
+        for e in before:
+            self._source_of[e] = 'before-plan'
+
+        # Collect: new episodes, then other views of every unexplained episode without one.
+        self._set_phase(ThinkingState.PHASE_COLLECT, goal_handle, 'new episodes')
+        evidence_ids = [(await self._collect(plan.evidence[0]))[0]]
+        unexplained, _ = await self._open_set_check()
+        views = self._needs_view(unexplained)
+        self._set_phase(ThinkingState.PHASE_COLLECT, goal_handle, f'{len(views)} other views')
+        request = plan.evidence[1]
+        request.episode_ids = views
+        request.count = len(views)
+        if views:
+            evidence_ids.append((await self._collect(request))[0])
+        unexplained, checked = await self._open_set_check()
+
+        # ConstructData: persistent unexplained views against the known labelled categories.
+        self._set_phase(ThinkingState.PHASE_LEARN, goal_handle, 'grouping')
+        persistent, transient = split_persistent(
+            unexplained, {a: b for a, b in self._views.items() if a in checked and b in checked})
+        features = list(self._objects.model.input_features)
+        known = [s for s in samples if s.label]
+        reference = np.vstack([s.vector(features) for s in known])
+        pool = {e: checked[e].vector(features) for e in persistent}
+        keys = instance_keys(persistent, self._views)
+        source_of = {k: self._source_of.get(k, 'before-plan') for k in set(keys.values())}
+        groups = find_groups(pool, reference, [s.label for s in known], self._views, source_of,
+                             self._criteria, seed, prefix=f'{self._plan_id}-group')
+        self.get_logger().info(
+            f'{len(unexplained)} unexplained, {len(transient)} transient, {len(persistent)} '
+            f'persistent views in {len(groups)} group(s)')
+        grouped = {e for g in groups for e in g.members}
+        # Judged now: transient episodes, and persistent ones that belong to no group (noise).
+        self._examined |= set(transient) | (unexplained - grouped)
+        groups.sort(key=lambda g: (-len(g.instances), g.group_id))
+        for group in groups:
+            accepted = await self._verify_group(group, known, features, evidence_ids, seed,
+                                                goal_handle)
+            self._examined |= set(group.members)
+            if accepted:
+                return True
+        self._examined |= set(persistent)
+        self._publish_state()
+        return False
+
+    async def _verify_group(self, group, known: list[FeatureSet], features: list[str],
+                            evidence_ids: list[str], seed: int, goal_handle) -> bool:
+        candidate_id = f'{group.group_id}-add-output'
+        name = category_name(self._objects.outputs)
+        screen = screen_group(group, self._criteria)
+        recalls, base, cand = [], [], []
+        self._set_phase(ThinkingState.PHASE_VERIFY, goal_handle, candidate_id)
+        if all(c.passed for c in screen):
+            keys = instance_keys(group.members, self._views)
+            by_instance: dict[str, list[str]] = {}
+            for e in group.members:
+                by_instance.setdefault(keys[e], []).append(e)
+            assigned = {e: name for e in group.members}
+            labels = {s.episode_id: s.label for s in known}
+            splits = instance_splits([s.episode_id for s in known], [s.label for s in known],
+                                     by_instance, self._protocol.repeats,
+                                     self._protocol.holdout_fraction, seed)
+            members = set(group.members)
+            for k, (train, check) in enumerate(splits):
+                known_train = [e for e in train if e not in members]
+                known_check = [e for e in check if e not in members]
+                rb = await self._learn(features, known_train, known_check, seed=seed + k)
+                rc = await self._learn(features, train, check, seed=seed + k, assigned=assigned)
+                base.append(accuracy(list(rb.check_predictions),
+                                     [labels[e] for e in rb.check_episode_ids]))
+                predicted = dict(zip(rc.check_episode_ids, rc.check_predictions))
+                cand.append(accuracy([predicted[e] for e in known_check if e in predicted],
+                                     [labels[e] for e in known_check if e in predicted]))
+                held = [e for e in check if e in members and e in predicted]
+                recalls.append(float(np.mean([predicted[e] == name for e in held]))
+                               if held else 0.0)
+        verdict = category_verdict(screen, recalls, base, cand, self._criteria)
+        result = VerificationResult(
+            candidate_id=candidate_id, plan_id=self._plan_id, accepted=verdict.accepted,
+            baseline_scores=base, candidate_scores=cand,
+            mean_improvement=float(np.mean(np.subtract(cand, base))) if base else math.nan,
+            lower_bound=math.nan, win_fraction=math.nan, holdout_baseline=math.nan,
+            holdout_candidate=float(np.mean(recalls)) if recalls else math.nan,
+            reason=verdict.reason, evidence_ids=evidence_ids,
+            criteria=[c.name for c in verdict.criteria],
+            criterion_values=[float(c.value) for c in verdict.criteria],
+            criterion_thresholds=[float(c.threshold) for c in verdict.criteria],
+            criterion_passed=[bool(c.passed) for c in verdict.criteria])
+        result.header.stamp = self._stamp()
+        self._pub_verification.publish(result)
+        self._pending = []
+        if not verdict.accepted:
+            self._rejected += 1
+            self._rejected_groups[group.group_id] = len(group.members)
+            self.get_logger().info(f'rejected {candidate_id}: {verdict.reason}')
+            self._publish_state()
+            return False
+        self._accepted += 1
+        self.get_logger().info(f'accepted {candidate_id} as {name!r}: {verdict.reason}')
+        await self._add_category(name, list(group.members), [s.episode_id for s in known],
+                                 features, candidate_id, evidence_ids,
+                                 float(np.mean(recalls)), goal_handle)
+        return True
+
+    async def _add_category(self, name: str, members: list[str], known_ids: list[str],
+                            features: list[str], candidate_id: str, evidence_ids: list[str],
+                            reliability: float, goal_handle) -> None:
+        """UpdateObject: Y_t + {name}, M_t retrained with the model type reselected by
+        validation, R_t rebuilt; the members' labels go to memory as thinking's feedback."""
+        self._set_phase(ThinkingState.PHASE_UPDATE, goal_handle, candidate_id)
+        assigned = {e: name for e in members}
+        response = await self._learn(
+            features, known_ids + members, cv_folds=int(self.get_parameter('cv_folds').value),
+            candidate_id=candidate_id, operation=CandidateUpdate.OP_ADD_OUTPUTS, publish=True,
+            evidence_ids=evidence_ids, model_type='', select_model_type=True, assigned=assigned)
+        for e in members:
+            label = LabelFeedback(episode_id=e, label=name, source=LabelFeedback.SOURCE_THINKING)
+            label.header.stamp = self._stamp()
+            self._pub_label.publish(label)
+        model = model_from_msg(response.candidate.model)
+        self._objects = self._objects.with_model(
+            model, model.validation_score if math.isfinite(model.validation_score)
+            else reliability, candidate_id)
+        self._publish_objects()
+        wanted = set(members)
+
+        async def stored() -> bool:
+            r = await self._call(self._recall, Recall.Request(
+                kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=sorted(wanted),
+                labelled_only=True))
+            return {m.episode_id for m in r.observations} >= wanted
+
+        waited, deadline = 0.0, float(self.get_parameter('collect_timeout').value)
+        while not await stored() and waited < deadline:
+            await ros_async.sleep(self, 0.02)
+            waited += 0.02
+        tried = ', '.join(f'{t} {a:.3f}' for t, a in zip(response.model_types_tried,
+                                                          response.model_type_scores))
+        self.get_logger().info(f'Y_t now {list(self._objects.outputs)}; model type '
+                               f'{model.model_type!r} selected by validation ({tried})')
+
+    async def _expand_outputs_unverified(self, samples: list[FeatureSet], goal_handle) -> bool:
+        """The random-expansion baseline: decide at random how many categories to create from
+        the unexplained observations, without more evidence and without verification."""
+        self._plan_id = f'plan-{self._seed}-{self._cycles}'
+        unexplained, checked = await self._open_set_check()
+        features = list(self._objects.model.input_features)
+        pool = {e: checked[e].vector(features) for e in unexplained}
+        groups = random_groups(sorted(unexplained), pool, self._rng,
+                               size=2 * self._criteria.min_instances)
+        known = [s.episode_id for s in samples if s.label]
+        self._examined |= unexplained
+        self._need = None
+        for index, members in enumerate(groups):
+            name = category_name(self._objects.outputs)
+            candidate_id = f'{self._plan_id}-random-{index}-add-output'
+            self._accepted += 1
+            await self._add_category(name, members, known + [m for g in groups[:index]
+                                                             for m in g],
+                                     features, candidate_id, [], math.nan, goal_handle)
+        self._publish_state()
         return False
 
 

@@ -1,0 +1,291 @@
+"""Candidate output categories (ROS-free): from unexplained observations to a verified Y_t change.
+
+A new category is never created from one odd observation. The steps, all on runtime data:
+
+1. Persistence over views: every unexplained episode is looked at again (the world presents the
+   same object once more). An episode whose other view is explained was a transient anomaly
+   (a sensor glitch) and leaves the pool; only instances unexplained in both views stay.
+2. Grouping: agglomerative clustering (scikit-learn, average linkage) of the pooled views,
+   standardised on the known labelled data, cut at a distance of `link_ratio` times the spread
+   of a typical known category: a group is as tight as the categories the robot already knows.
+   Groups smaller than `min_instances` are noise, which is what unrelated odd objects are. (HDBSCAN
+   was tried first; on a few dozen points it keeps only the densest core of a group.)
+3. Verification of each group (`CategoryCriteria`): enough distinct instances; both views of an
+   instance in the same group; seen in at least two evidence sources (before the plan and in the
+   plan's new episodes: it recurs); clusterwise stability under subsampling (mean best Jaccard,
+   Hennig 2007); compactness relative to the known categories; and, through learning, separable
+   from the known categories without forgetting them on held-out splits (`category_verdict`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from sklearn.cluster import AgglomerativeClustering
+from sklearn.preprocessing import StandardScaler
+
+from tli_thinking.reasoning import make_splits
+
+
+@dataclass(frozen=True)
+class CategoryCriteria:
+    """What a group of unexplained observations must show before it becomes a category."""
+
+    min_instances: int = 6            # distinct object instances (an instance has >= 1 views)
+    min_view_consistency: float = 0.8  # instances whose views all fall into the group
+    min_sources: int = 2              # evidence sources the instances come from
+    min_stability: float = 0.75       # mean best Jaccard over subsampled re-clusterings
+    max_spread_ratio: float = 2.0     # group spread / median spread of the known categories
+    link_ratio: float = 2.0           # grouping distance / median spread of the known categories
+    min_new_recall: float = 0.9       # held-out members recognised as the new category
+    max_forgetting: float = 0.02      # allowed loss of known-category accuracy on held-out data
+    resamples: int = 20
+    subsample: float = 0.8
+
+
+@dataclass(frozen=True)
+class Group:
+    """A candidate category: a dense group of persistently unexplained observations."""
+
+    group_id: str
+    members: tuple[str, ...]           # episode ids, every view
+    instances: tuple[str, ...]         # instance keys (the first view's episode id)
+    view_consistency: float
+    sources: int
+    stability: float
+    spread_ratio: float
+
+
+@dataclass(frozen=True)
+class Criterion:
+    name: str
+    value: float
+    threshold: float
+    passed: bool
+
+
+@dataclass(frozen=True)
+class CategoryVerdict:
+    accepted: bool
+    reason: str
+    criteria: tuple[Criterion, ...] = field(default_factory=tuple)
+
+
+def split_persistent(unexplained: set[str], views: Mapping[str, str]
+                     ) -> tuple[list[str], list[str]]:
+    """(persistent, transient) episodes from the open-set result and the other views.
+
+    ``views`` maps an other-view episode to the episode whose object it shows again. An episode
+    is persistent when it and its other view are unexplained, transient when it is unexplained but
+    its other view is explained (or the other way round). Episodes without another view are in
+    neither list. The persistent list holds both views.
+    """
+    persistent, transient = [], []
+    for again, first in sorted(views.items()):
+        a, b = first in unexplained, again in unexplained
+        if a and b:
+            persistent.extend((first, again))
+        elif a or b:
+            transient.append(first if a else again)
+    return sorted(set(persistent)), sorted(set(transient))
+
+
+def instance_keys(episode_ids: Sequence[str], views: Mapping[str, str]) -> dict[str, str]:
+    """episode id -> its instance key: the first view's id (following chains of views)."""
+    keys = {}
+    for e in episode_ids:
+        k, seen = e, set()
+        while k in views and k not in seen:
+            seen.add(k)
+            k = views[k]
+        keys[e] = k
+    return keys
+
+
+def spread(Z: np.ndarray) -> float:
+    """Root mean square distance of the rows to their centroid."""
+    if len(Z) < 2:
+        return 0.0
+    return float(np.sqrt(np.mean(np.sum((Z - Z.mean(axis=0)) ** 2, axis=1))))
+
+
+def known_spread(Z: np.ndarray, labels: Sequence[str]) -> float:
+    """Median spread of the known categories (each with >= 2 samples)."""
+    labels = np.asarray(labels)
+    values = [spread(Z[labels == c]) for c in sorted(set(labels.tolist()))
+              if np.sum(labels == c) >= 2]
+    return float(np.median(values)) if values else float('nan')
+
+
+def _cluster(Z: np.ndarray, min_size: int, distance: float) -> np.ndarray:
+    """Cluster labels; members of clusters smaller than min_size are noise (-1)."""
+    if len(Z) < max(2, min_size):
+        return np.full(len(Z), -1)
+    labels = AgglomerativeClustering(n_clusters=None, distance_threshold=distance,
+                                     linkage='average').fit(Z).labels_
+    sizes = np.bincount(labels)
+    out = np.full(len(Z), -1)
+    for new, c in enumerate(c for c in np.argsort(-sizes, kind='stable') if sizes[c] >= min_size):
+        out[labels == c] = new
+    return out
+
+
+def stability(Z: np.ndarray, members: np.ndarray, min_cluster_size: int, distance: float,
+              resamples: int, fraction: float, seed: int) -> float:
+    """Clusterwise stability: mean over subsamples of the best Jaccard match of the group."""
+    rng = np.random.default_rng(seed)
+    n = len(Z)
+    size = max(min_cluster_size, int(round(fraction * n)))
+    if size >= n:
+        return 1.0
+    values = []
+    for _ in range(resamples):
+        idx = np.sort(rng.choice(n, size=size, replace=False))
+        labels = _cluster(Z[idx], min_cluster_size, distance)
+        target = members[idx]
+        if not target.any():
+            continue
+        best = 0.0
+        for c in set(labels.tolist()) - {-1}:
+            found = labels == c
+            best = max(best, float(np.sum(found & target) / np.sum(found | target)))
+        values.append(best)
+    return float(np.mean(values)) if values else 0.0
+
+
+def find_groups(pool: Mapping[str, np.ndarray], reference: np.ndarray,
+                reference_labels: Sequence[str], views: Mapping[str, str],
+                source_of: Mapping[str, str], criteria: CategoryCriteria, seed: int,
+                prefix: str = 'group') -> list[Group]:
+    """Group the pooled unexplained views; every cluster becomes a candidate Group.
+
+    ``pool`` maps episode ids to feature vectors laid out like ``reference`` (the known labelled
+    data, which also sets the standardisation and the known spread). ``source_of`` names the
+    evidence each episode came from.
+    """
+    ids = sorted(pool)
+    if not ids:
+        return []
+    scaler = StandardScaler().fit(reference)
+    Z = scaler.transform(np.vstack([pool[e] for e in ids]))
+    typical = known_spread(scaler.transform(reference), reference_labels)
+    if not (np.isfinite(typical) and typical > 0):
+        return []
+    distance = criteria.link_ratio * typical
+    labels = _cluster(Z, criteria.min_instances, distance)
+    keys = instance_keys(ids, views)
+    groups = []
+    for index, c in enumerate(sorted(set(labels.tolist()) - {-1})):
+        inside = labels == c
+        members = [e for e, m in zip(ids, inside) if m]
+        instances = sorted({keys[e] for e in members})
+        # An instance is consistent when every view of it that is in the pool is in the group.
+        views_of = {k: [e for e in ids if keys[e] == k] for k in instances}
+        consistent = sum(all(e in members for e in v) for v in views_of.values())
+        sources = len({source_of.get(k, '') for k in instances})
+        groups.append(Group(
+            group_id=f'{prefix}-{index}', members=tuple(members), instances=tuple(instances),
+            view_consistency=consistent / len(instances), sources=sources,
+            stability=stability(Z, inside, criteria.min_instances, distance,
+                                criteria.resamples, criteria.subsample, seed + index),
+            spread_ratio=spread(Z[inside]) / typical))
+    return groups
+
+
+def screen_group(group: Group, criteria: CategoryCriteria) -> list[Criterion]:
+    """The checks that need no learning."""
+    c = criteria
+    return [
+        Criterion('instances', len(group.instances), c.min_instances,
+                  len(group.instances) >= c.min_instances),
+        Criterion('view_consistency', group.view_consistency, c.min_view_consistency,
+                  group.view_consistency >= c.min_view_consistency),
+        Criterion('evidence_sources', group.sources, c.min_sources,
+                  group.sources >= c.min_sources),
+        Criterion('stability', group.stability, c.min_stability,
+                  group.stability >= c.min_stability),
+        Criterion('spread_ratio', group.spread_ratio, c.max_spread_ratio,
+                  group.spread_ratio <= c.max_spread_ratio),
+    ]
+
+
+def instance_splits(known_ids: Sequence[str], known_labels: Sequence[str],
+                    group_instances: Mapping[str, Sequence[str]], repeats: int,
+                    holdout_fraction: float, seed: int) -> list[tuple[list[str], list[str]]]:
+    """Train/check splits of known episodes (stratified) and group members (by instance).
+
+    All views of one instance go to the same side, so a check member never has a twin in
+    training. Deterministic for a seed.
+    """
+    known = make_splits(known_ids, known_labels, repeats, holdout_fraction, seed)
+    keys = sorted(group_instances)
+    rng = np.random.default_rng(seed)
+    n_check = min(max(1, int(round(holdout_fraction * len(keys)))), max(len(keys) - 1, 1))
+    out = []
+    for train, check in known:
+        order = rng.permutation(len(keys))
+        held = {keys[i] for i in order[:n_check]}
+        out.append((train + [e for k in keys if k not in held for e in group_instances[k]],
+                    check + [e for k in keys if k in held for e in group_instances[k]]))
+    return out
+
+
+def category_verdict(screen: Sequence[Criterion], new_recalls: Sequence[float],
+                     known_baseline: Sequence[float], known_candidate: Sequence[float],
+                     criteria: CategoryCriteria) -> CategoryVerdict:
+    """Accept only when every screening check passed and learning confirms the group.
+
+    new_recalls: per split, the share of held-out members the candidate model calls the new
+    category; known_baseline / known_candidate: per split, the accuracy on held-out known
+    episodes of the current objects and of the candidate (forgetting = the mean loss).
+    """
+    checks = list(screen)
+    if len(new_recalls):
+        recall = float(np.mean(new_recalls))
+        forgetting = float(np.mean(np.asarray(known_baseline) - np.asarray(known_candidate)))
+        checks.append(Criterion('new_recall', recall, criteria.min_new_recall,
+                                recall >= criteria.min_new_recall))
+        checks.append(Criterion('forgetting', forgetting, criteria.max_forgetting,
+                                forgetting <= criteria.max_forgetting))
+    failed = [c for c in checks if not c.passed]
+    if not len(new_recalls) and not failed:
+        failed = [Criterion('held_out_splits', 0.0, 1.0, False)]
+        checks += failed
+    if failed:
+        reason = '; '.join(f'{c.name} {c.value:.3f} vs {c.threshold:.3f}' for c in failed)
+        return CategoryVerdict(False, f'rejected: {reason}', tuple(checks))
+    summary = ', '.join(f'{c.name} {c.value:.3f}' for c in checks)
+    return CategoryVerdict(True, f'stable new category ({summary})', tuple(checks))
+
+
+def category_name(existing: Sequence[str]) -> str:
+    """A generated name for a new category that no existing output has."""
+    taken = set(existing)
+    k = len(taken) + 1
+    while f'category_{k}' in taken:
+        k += 1
+    return f'category_{k}'
+
+
+def random_groups(unexplained: Sequence[str], pool: Mapping[str, np.ndarray],
+                  rng: np.random.Generator, size: int, max_groups: int = 2) -> list[list[str]]:
+    """The random-expansion baseline: decide at random how many categories (0..max_groups) to
+    create, each from a random unexplained seed and its nearest unexplained neighbours."""
+    ids = sorted(unexplained)
+    if not ids:
+        return []
+    Z = np.vstack([pool[e] for e in ids])
+    Z = (Z - Z.mean(axis=0)) / np.where(Z.std(axis=0) > 0, Z.std(axis=0), 1.0)
+    free = set(range(len(ids)))
+    out = []
+    for _ in range(int(rng.integers(0, max_groups + 1))):
+        if not free:
+            break
+        seed = int(rng.choice(sorted(free)))
+        order = [i for i in np.argsort(np.linalg.norm(Z - Z[seed], axis=1)) if i in free]
+        chosen = order[:size]
+        free -= set(chosen)
+        out.append([ids[i] for i in chosen])
+    return out

@@ -1,0 +1,138 @@
+"""Category formation in the thinking core (no ROS): persistence, grouping, verification."""
+
+import numpy as np
+import pytest
+
+from tli_thinking.categories import (category_name, category_verdict, CategoryCriteria,
+                                     Criterion, find_groups, instance_keys, instance_splits,
+                                     random_groups, screen_group, split_persistent)
+from tli_thinking.reasoning import COMPONENT_OUTPUTS, identify_output_need
+
+KNOWN = {'k0': np.zeros(4), 'k1': np.r_[6.0, 0, 0, 0], 'k2': np.r_[0, 6.0, 0, 0]}
+
+
+def reference(rng, n=15):
+    X = np.vstack([rng.normal(c, 0.5, size=(n, 4)) for c in KNOWN.values()])
+    return X, np.repeat(list(KNOWN), n).tolist()
+
+
+def pool_with_views(rng, centre, count, spread, prefix, jitter=0.1):
+    """count instances, each seen twice (the second view close to the first)."""
+    pool, views = {}, {}
+    for i in range(count):
+        x = rng.normal(centre, spread)
+        first, again = f'{prefix}{i}', f'{prefix}{i}-view'
+        pool[first] = x
+        pool[again] = x + rng.normal(0.0, jitter, size=x.shape)
+        views[again] = first
+    return pool, views
+
+
+def test_split_persistent_drops_transient_episodes():
+    views = {'a2': 'a1', 'b2': 'b1', 'c2': 'c1'}
+    unexplained = {'a1', 'a2', 'b1', 'c2', 'd1'}
+    persistent, transient = split_persistent(unexplained, views)
+    assert persistent == ['a1', 'a2']
+    assert transient == ['b1', 'c2']   # d1 has no other view yet: undecided
+
+
+def test_instance_keys_follow_chains_of_views():
+    keys = instance_keys(['a', 'b', 'c', 'x'], {'b': 'a', 'c': 'b'})
+    assert keys == {'a': 'a', 'b': 'a', 'c': 'a', 'x': 'x'}
+
+
+def test_a_compact_recurring_group_is_found_and_distractors_are_not():
+    rng = np.random.default_rng(3)
+    X, y = reference(rng)
+    novel, views = pool_with_views(rng, np.r_[0, 0, 6.0, 0], 10, 0.5, 'n')
+    clutter, clutter_views = pool_with_views(rng, np.zeros(4), 6, 8.0, 'd')
+    pool = {**novel, **clutter}
+    views = {**views, **clutter_views}
+    source = {f'n{i}': ('before' if i < 5 else 'batch') for i in range(10)}
+    source.update({f'd{i}': 'before' for i in range(6)})
+    criteria = CategoryCriteria()
+    groups = find_groups(pool, X, y, views, source, criteria, seed=0)
+    passing = [g for g in groups if all(c.passed for c in screen_group(g, criteria))]
+    assert len(passing) == 1
+    group = passing[0]
+    assert set(group.members) == set(novel)
+    assert group.view_consistency == 1.0 and group.sources == 2
+    assert group.stability >= 0.9
+
+
+def test_a_group_seen_in_one_evidence_source_only_fails_screening():
+    rng = np.random.default_rng(4)
+    X, y = reference(rng)
+    novel, views = pool_with_views(rng, np.r_[0, 0, 6.0, 0], 10, 0.5, 'n')
+    groups = find_groups(novel, X, y, views, {f'n{i}': 'before' for i in range(10)},
+                         CategoryCriteria(), seed=0)
+    assert len(groups) == 1
+    failed = {c.name for c in screen_group(groups[0], CategoryCriteria()) if not c.passed}
+    assert failed == {'evidence_sources'}
+
+
+def test_scattered_noise_never_passes_screening():
+    rng = np.random.default_rng(5)
+    X, y = reference(rng)
+    for seed in range(5):
+        clutter, views = pool_with_views(np.random.default_rng(seed), np.zeros(4), 12, 8.0, 'd')
+        source = {f'd{i}': ('before' if i % 2 else 'batch') for i in range(12)}
+        groups = find_groups(clutter, X, y, views, source, CategoryCriteria(), seed=seed)
+        assert not [g for g in groups
+                    if all(c.passed for c in screen_group(g, CategoryCriteria()))]
+
+
+def test_instance_splits_keep_the_views_of_an_instance_together():
+    known_ids = [f'k{i}' for i in range(30)]
+    known_labels = ['a', 'b', 'c'] * 10
+    instances = {f'n{i}': [f'n{i}', f'n{i}-view'] for i in range(10)}
+    splits = instance_splits(known_ids, known_labels, instances, 5, 0.3, seed=0)
+    assert len(splits) == 5
+    for train, check in splits:
+        assert not set(train) & set(check)
+        for views in instances.values():
+            assert set(views) <= set(train) or set(views) <= set(check)
+        assert any(e.startswith('n') for e in check) and any(e.startswith('n') for e in train)
+    assert splits == instance_splits(known_ids, known_labels, instances, 5, 0.3, seed=0)
+
+
+def test_verdict_rejects_forgetting_and_poor_recall():
+    criteria = CategoryCriteria()
+    ok = [Criterion('instances', 8, 6, True)]
+    good = category_verdict(ok, [1.0, 0.95], [0.98, 1.0], [0.98, 1.0], criteria)
+    assert good.accepted
+    forgets = category_verdict(ok, [1.0, 1.0], [1.0, 1.0], [0.9, 0.95], criteria)
+    assert not forgets.accepted and 'forgetting' in forgets.reason
+    poor = category_verdict(ok, [0.5, 0.6], [1.0, 1.0], [1.0, 1.0], criteria)
+    assert not poor.accepted and 'new_recall' in poor.reason
+    unscreened = category_verdict([Criterion('stability', 0.3, 0.75, False)], [], [], [],
+                                  criteria)
+    assert not unscreened.accepted and 'stability' in unscreened.reason
+    assert not category_verdict(ok, [], [], [], criteria).accepted
+
+
+def test_generated_names_are_new():
+    assert category_name(['a', 'b', 'c']) == 'category_4'
+    assert category_name(['a', 'category_2']) == 'category_3'
+    assert category_name(['category_2', 'category_3']) == 'category_4'
+
+
+def test_random_groups_are_seeded_and_unverified():
+    rng = np.random.default_rng(0)
+    pool = {f'e{i}': rng.normal(size=3) for i in range(20)}
+    a = [random_groups(list(pool), pool, np.random.default_rng(s), size=5) for s in range(20)]
+    b = [random_groups(list(pool), pool, np.random.default_rng(s), size=5) for s in range(20)]
+    assert a == b
+    counts = {len(g) for g in a}
+    assert counts == {0, 1, 2}   # the number of categories itself is random
+    for groups in a:
+        members = [m for g in groups for m in g]
+        assert len(members) == len(set(members)) and all(len(g) == 5 for g in groups)
+
+
+def test_output_need_needs_more_than_one_odd_observation():
+    assert identify_output_need(1, 1, 50, ['a'], 3) is None
+    assert identify_output_need(9, 2, 50, ['a'], 3) is None    # the rest was examined
+    need = identify_output_need(9, 5, 50, ['a', 'b'], 3)
+    assert need.component == COMPONENT_OUTPUTS and 'not explained' in need.description
+    assert need.score == pytest.approx(1 - 9 / 50)
