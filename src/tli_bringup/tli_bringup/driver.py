@@ -14,8 +14,8 @@ from rclpy.node import Node
 from tli_common import topics
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_msgs.action import Adapt
-from tli_msgs.msg import (Evidence, LearningObjects, LearningPlan, Observation, ThinkingState,
-                          VerificationResult)
+from tli_msgs.msg import (CandidateUpdate, Evidence, LearningObjects, LearningPlan, Observation,
+                          OpenSetCheck, ThinkingState, VerificationResult)
 from tli_msgs.srv import EpisodeTruth, PlaceObject, Recall, Recognize
 
 
@@ -35,6 +35,8 @@ class WorldDriver(Node):
         self.plans: list[LearningPlan] = []
         self.evidence: list[Evidence] = []
         self.verifications: list[VerificationResult] = []
+        self.open_set_checks: list[OpenSetCheck] = []
+        self.candidates: list[CandidateUpdate] = []
         self.create_subscription(Observation, topics.OBSERVATIONS, self._on_observation,
                                  EVENT_QOS)
         self.create_subscription(LearningObjects, topics.LEARNING_OBJECTS, self.objects.append,
@@ -45,6 +47,10 @@ class WorldDriver(Node):
         self.create_subscription(Evidence, topics.EVIDENCE, self.evidence.append, EVENT_QOS)
         self.create_subscription(VerificationResult, topics.VERIFICATIONS,
                                  self.verifications.append, EVENT_QOS)
+        self.create_subscription(OpenSetCheck, topics.OPEN_SET_CHECKS,
+                                 self.open_set_checks.append, EVENT_QOS)
+        self.create_subscription(CandidateUpdate, topics.CANDIDATES, self.candidates.append,
+                                 EVENT_QOS)
         self._place = self.create_client(PlaceObject, topics.PLACE_OBJECT)
         self._truth = self.create_client(EpisodeTruth, topics.EPISODE_TRUTH)
         self._recognize = self.create_client(Recognize, topics.RECOGNIZE)
@@ -112,17 +118,19 @@ class WorldDriver(Node):
     # ------------------------------------------------------------------ protocol steps
     def present(self, count: int, labelled: bool,
                 progress: Callable[[int], None] | None = None,
-                max_outstanding: int = 8) -> list[str]:
+                max_outstanding: int = 8, object_name: str = '') -> list[str]:
         """Present `count` new episodes; returns their ids once perception observed them all.
 
         At most `max_outstanding` episodes wait for perception at any time (flow control).
+        object_name asks the world for that object ('' : the world chooses).
         """
         ids = []
         for _ in range(count):
             self.spin_until(
                 lambda: sum(i not in self.observations for i in ids) < max_outstanding, 60.0,
                 'perception to catch up')
-            response = self.call(self._place, PlaceObject.Request(provide_label=labelled))
+            response = self.call(self._place, PlaceObject.Request(provide_label=labelled,
+                                                                  object_name=object_name))
             ids.append(response.episode_id)
             if progress:
                 progress(1)
@@ -159,9 +167,15 @@ class WorldDriver(Node):
         return result
 
     def recognize(self, ids: Sequence[str], model_id: str = '') -> list[str]:
+        return self.recognize_open(ids, model_id, open_set=False)[0]
+
+    def recognize_open(self, ids: Sequence[str], model_id: str = '',
+                       open_set: bool = True) -> tuple[list[str], list[bool]]:
+        """Labels and, with open_set, whether the model's outputs explain each episode."""
         request = Recognize.Request(observations=[self.observations[i] for i in ids],
-                                    model_id=model_id)
-        return list(self.call(self._recognize, request).labels)
+                                    model_id=model_id, open_set=open_set)
+        response = self.call(self._recognize, request)
+        return list(response.labels), [bool(v) for v in response.explained]
 
     def truth(self, ids: Sequence[str]) -> list[str]:
         return [self.call(self._truth, EpisodeTruth.Request(episode_id=i)).category for i in ids]

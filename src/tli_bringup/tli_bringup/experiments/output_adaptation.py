@@ -1,0 +1,199 @@
+"""Experiment 2 (output category and model adaptation) through the composed TLI graph.
+
+Per round, with a fresh graph and the round's seed:
+
+1. the world presents `train_per_round` labelled episodes (only known objects exist yet: the
+   scenario's later objects have `appears_after` >= this count) and thinking adapts: M_0;
+2. deployment: the world presents `evidence_batch` unlabelled episodes, now with the new
+   category, distractors and transient anomalies mixed in, and thinking adapts again (what it
+   does is the method);
+3. test: `test_per_round` unlabelled episodes, equally many of every known object and of every
+   new-category object (by name), recognised by M_0 (open set as the method does it) and by the
+   final model. The evaluator compares with the world's ground truth and the scenario's
+   `evaluation.new_categories`.
+
+Metrics (per round; the tables average them):
+* unknown_detection_rate: new-category test episodes that M_0 with the method's open-set
+  judgement calls unexplained;
+* new_category_formation_accuracy: share of the true new categories that some created category
+  matches (it receives >= `MATCH` of their test episodes, and >= `MATCH` of the test episodes it
+  receives are theirs);
+* false_category_creation_rate: 1 when a category was created that matches no new category;
+* model_update_success_rate: 1 when the new category was formed and the final model recognises
+  old and new categories (accuracy >= `UPDATE_ACCURACY` on the whole test set, new episodes
+  counted right when given the matched name) without forgetting more than `UPDATE_FORGETTING`;
+* forgetting_rate: max(0, accuracy of M_0 - accuracy of the final model) on the known-category
+  test episodes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+import time
+from typing import Any
+
+import numpy as np
+
+from tli_bringup.experiments.protocol import ExperimentSpec, Metric
+from tli_bringup.graph import composed_graph, GraphConfig
+
+# method -> (thinking strategy, open-set evaluation)
+METHODS = {
+    'closed_set': ('fixed', False),
+    'open_set': ('fixed', True),
+    'random': ('random', True),
+    'proposed': ('proposed', True),
+}
+MATCH = 0.9
+UPDATE_ACCURACY = 0.9
+UPDATE_FORGETTING = 0.05
+
+SPEC = ExperimentSpec(
+    name='output_adaptation',
+    title='Experiment 2: output category and model adaptation',
+    methods=tuple(METHODS),
+    metrics=(Metric('unknown_detection_rate', 'Unk.'),
+             Metric('new_category_formation_accuracy', 'New'),
+             Metric('false_category_creation_rate', 'False'),
+             Metric('model_update_success_rate', 'Model'),
+             Metric('forgetting_rate', 'Forget')),
+    paper={'closed_set': {'unknown_detection_rate': 0.0, 'new_category_formation_accuracy': 0.0,
+                          'false_category_creation_rate': 0.0, 'model_update_success_rate': 0.0,
+                          'forgetting_rate': 0.0},
+           'open_set': {'unknown_detection_rate': 0.997, 'new_category_formation_accuracy': 0.0,
+                        'false_category_creation_rate': 0.0, 'model_update_success_rate': 0.0,
+                        'forgetting_rate': 0.0},
+           'random': {'unknown_detection_rate': 0.997,
+                      'new_category_formation_accuracy': 0.167,
+                      'false_category_creation_rate': 0.367,
+                      'model_update_success_rate': 0.167, 'forgetting_rate': 0.001},
+           'proposed': {'unknown_detection_rate': 0.997,
+                        'new_category_formation_accuracy': 1.0,
+                        'false_category_creation_rate': 0.0, 'model_update_success_rate': 1.0,
+                        'forgetting_rate': 0.003}},
+    plots=(('unknown_detection_rate', 'unknown_detection'),
+           ('model_update_success_rate', 'model_update_success')),
+)
+DEFAULT_SCENARIO = 'output_adaptation'
+
+
+def match_categories(created: Sequence[str], predicted: Sequence[str], truth: Sequence[str],
+                     new_categories: Sequence[str]) -> dict[str, str]:
+    """true new category -> the created category that matches it (see the module doc)."""
+    predicted, truth = np.asarray(predicted), np.asarray(truth)
+    matches = {}
+    for true in new_categories:
+        ours = truth == true
+        if not ours.any():
+            continue
+        for name in created:
+            given = predicted == name
+            if given.any() and np.mean(given[ours]) >= MATCH and np.mean(ours[given]) >= MATCH:
+                matches[true] = name
+    return matches
+
+
+def forgetting(before: Sequence[str], after: Sequence[str], truth: Sequence[str]) -> float:
+    """Loss of accuracy on the same (known-category) episodes, never negative."""
+    truth = np.asarray(truth)
+    if truth.size == 0:
+        return 0.0
+    acc_before = float(np.mean(np.asarray(before) == truth))
+    acc_after = float(np.mean(np.asarray(after) == truth))
+    return max(0.0, acc_before - acc_after)
+
+
+def round_metrics(created: Sequence[str], new_categories: Sequence[str], truth: Sequence[str],
+                  initial_labels: Sequence[str], initial_explained: Sequence[bool],
+                  final_labels: Sequence[str]) -> dict[str, Any]:
+    """Every metric of one round from the test episodes' truth and the two models' answers."""
+    truth = np.asarray(truth)
+    novel = np.isin(truth, list(new_categories))
+    explained = np.asarray(initial_explained, dtype=bool)
+    matches = match_categories(created, final_labels, truth, new_categories)
+    false_created = [c for c in created if c not in matches.values()]
+    renamed = np.array([matches.get(t, t) for t in truth])
+    final = np.asarray(final_labels)
+    forget = forgetting(np.asarray(initial_labels)[~novel], final[~novel], truth[~novel])
+    formed = len(matches) / len(new_categories) if len(new_categories) else 0.0
+    overall = float(np.mean(final == renamed)) if truth.size else 0.0
+    success = bool(matches) and overall >= UPDATE_ACCURACY and forget <= UPDATE_FORGETTING
+    return {
+        'unknown_detection_rate': float(np.mean(~explained[novel])) if novel.any() else 0.0,
+        'known_false_alarm_rate': float(np.mean(~explained[~novel])) if (~novel).any() else 0.0,
+        'new_category_formation_accuracy': float(formed),
+        'false_category_creation_rate': float(bool(false_created)),
+        'false_categories': len(false_created),
+        'model_update_success_rate': float(success),
+        'forgetting_rate': float(forget),
+        'final_accuracy': overall,
+        'matches': matches,
+    }
+
+
+def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
+              base_seed: int = 1000) -> dict[str, Any]:
+    """One round of one method; every method of a round sees the same world seed."""
+    from tli_sim.scenario import load_scenario
+
+    world = load_scenario(scenario)
+    new_categories = list(world.evaluation.new_categories)
+    distractors = set(world.evaluation.distractors)
+    known_objects = [o.name for o in world.objects
+                     if o.category not in new_categories and o.name not in distractors]
+    novel_objects = [o.name for o in world.objects if o.category in new_categories]
+    strategy, open_set = METHODS[method]
+    seed = base_seed + index
+    started = time.monotonic()
+    config = GraphConfig(scenario=scenario, seed=seed, strategy=strategy,
+                         thinking_overrides={'open_set': open_set})
+    with composed_graph(config, quiet=True) as driver:
+        driver.wait_for_graph()
+        protocol = world.protocol
+        train = driver.present(protocol.train_per_round, labelled=True)
+        driver.wait_in_memory(train, labelled=True)
+        driver.adapt()
+        initial = driver.objects[-1]
+        checks_before = len(driver.open_set_checks)
+        stream = driver.present(protocol.evidence_batch, labelled=False)
+        driver.wait_in_memory(stream, labelled=False)
+        result = driver.adapt()
+        final = driver.objects[-1]
+        per_object = max(1, protocol.test_per_round // (len(known_objects) + len(novel_objects)))
+        test = [e for name in known_objects + novel_objects
+                for e in driver.present(per_object, labelled=False, object_name=name)]
+        truth = driver.truth(test)
+        initial_labels, initial_explained = driver.recognize_open(
+            test, initial.model.model_id, open_set=open_set)
+        final_labels = driver.recognize(test, final.model.model_id)
+        created = [c for c in final.outputs if c not in initial.outputs]
+        metrics = round_metrics(created, new_categories, truth, initial_labels,
+                                initial_explained, final_labels)
+        # What the first open-set check of the deployment flagged, by true category.
+        flagged: dict[str, int] = {}
+        for check in driver.open_set_checks[checks_before:checks_before + 1]:
+            for e, ok in zip(check.episode_ids, check.explained):
+                if not ok:
+                    category = driver.truth([e])[0]
+                    flagged[category] = flagged.get(category, 0) + 1
+        return {
+            'seed': seed,
+            'scenario': scenario,
+            **metrics,
+            'initial_outputs': list(initial.outputs),
+            'final_outputs': list(final.outputs),
+            'created_categories': created,
+            'initial_model': {'model_id': initial.model.model_id,
+                              'model_type': initial.model.model_type},
+            'final_model': {'model_id': final.model.model_id,
+                            'model_type': final.model.model_type,
+                            'validation_score': final.model.validation_score},
+            'stream_flagged_by_truth': flagged,
+            'cycles': int(result.cycles),
+            'accepted_updates': int(result.accepted_updates),
+            'rejected_updates': int(result.rejected_updates),
+            'evidence_cost': float(driver.state.evidence_cost),
+            'verifications': [{'candidate_id': v.candidate_id, 'accepted': bool(v.accepted),
+                               'reason': v.reason} for v in driver.verifications],
+            'elapsed_s': round(time.monotonic() - started, 2),
+        }
