@@ -31,3 +31,17 @@ def test_an_unseen_world_in_the_same_format_works_too():
     result = feature_adaptation.run_round('proposed', 0, scenario='feature_adaptation_texture')
     assert set(result['added_features']) == set(world.evaluation.useful_features)
     assert result['accuracy_after_adaptation'] >= 0.8
+
+
+def test_an_experiment_2_round_is_deterministic_in_an_unseen_open_world():
+    """Experiment 2 on a world where the new category differs in shape, not colour."""
+    from tli_bringup.experiments import output_adaptation
+
+    first = output_adaptation.run_round('proposed', 0, scenario='output_adaptation_shapes')
+    second = output_adaptation.run_round('proposed', 0, scenario='output_adaptation_shapes')
+    assert _strip(first) == _strip(second)
+    assert first['new_category_formation_accuracy'] == 1.0
+    assert first['false_category_creation_rate'] == 0.0
+    assert first['model_update_success_rate'] == 1.0
+    assert first['unknown_detection_rate'] >= 0.9
+    assert first['forgetting_rate'] <= 0.05

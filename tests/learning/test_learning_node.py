@@ -249,3 +249,55 @@ def test_default_model_type_parameter_is_validated(ros_graph):
     assert not refused[0].successful and 'random_forest' in refused[0].reason
     assert learning.get_parameter('default_model_type').value == 'knn'
     assert learning.set_parameters([Parameter('default_model_type', value='svm')])[0].successful
+
+
+def test_assigned_labels_open_set_and_model_selection(graph):
+    """A category thinking forms: its members are unlabelled in memory, their labels come with
+    the request; the open-set judgement separates them until a model knows them."""
+    ros_graph, learning, probe = graph
+    train = make_sets('t', 30, 1)
+    rng = np.random.default_rng(9)
+    odd = [FeatureSet(f'o{i}', 5_000 + i, {'f0': np.array([rng.normal(20.0, 1.0)]),
+                                           'f1': rng.normal(10.0, 1.0, 2)}) for i in range(12)]
+    probe.publish(train)
+    probe.publish(odd, labelled=False)
+    known = probe.ask_learn(**good_request(train, odd, publish_candidate=False))
+    assert known.success, known.message
+    assert list(known.check_explained) == [False] * len(odd)
+    assert all(s > known.novelty_threshold for s in known.check_novelty_scores)
+    assert known.candidate.model.novelty_threshold == pytest.approx(known.novelty_threshold)
+
+    closed = probe.ask_recognize(odd, model_id=known.candidate.model.model_id)
+    assert closed.success and list(closed.explained) == [True] * len(odd)  # closed set
+    assert all(math.isnan(s) for s in closed.novelty_scores)
+    opened = probe.graph.call(probe.recognize, Recognize.Request(
+        observations=[observation_to_msg(fs) for fs in odd + train[:5]],
+        model_id=known.candidate.model.model_id, open_set=True))
+    assert list(opened.explained) == [False] * len(odd) + [True] * 5
+
+    ids = [fs.episode_id for fs in odd]
+    probe.objects.publish(LearningObjects(revision=1, outputs=['a', 'b'],
+                                          model=known.candidate.model))
+    assert ros_graph.spin_until(
+        lambda: learning.models.active_id == known.candidate.model.model_id)
+    grown = probe.ask_learn(**good_request(
+        train, odd[:4], operation=CandidateUpdate.OP_ADD_OUTPUTS, select_model_type=True,
+        train_episode_ids=[fs.episode_id for fs in train] + ids[4:],
+        assigned_episode_ids=ids[4:], assigned_labels=['new'] * 8, candidate_id='grow'))
+    assert grown.success, grown.message
+    assert set(grown.candidate.model.classes) == {'a', 'b', 'new'}
+    assert list(grown.check_predictions) == ['new'] * 4 and all(grown.check_explained)
+    assert len(grown.model_types_tried) == len(grown.model_type_scores) >= 2
+    best = max(grown.model_type_scores)
+    chosen = grown.model_types_tried[list(grown.model_type_scores).index(best)]
+    assert grown.candidate.model.model_type == chosen
+    assert list(grown.candidate.outputs) == ['new']
+    assert list(grown.candidate.episode_ids) == ids[4:]
+
+    # Misaligned assignments and selection without folds are refused; the node keeps serving.
+    bad = probe.ask_learn(**good_request(train, assigned_episode_ids=ids[:2],
+                                         assigned_labels=['new']))
+    assert not bad.success and 'assigned' in bad.message
+    no_folds = probe.ask_learn(**good_request(train, select_model_type=True, cv_folds=0))
+    assert not no_folds.success and 'cv_folds' in no_folds.message
+    assert probe.ask_learn(**good_request(train, publish_candidate=False)).success

@@ -1,8 +1,11 @@
-"""`tli_demo`: the feature-adaptation scenario end to end through the running node graph.
+"""`tli_demo`: the TLI node graph end to end on one or more scenarios.
 
-Starts every node in its own process (or composed, with --composed) plus the recorder, presents
-labelled training episodes, lets thinking adapt, tests the models before and after on fresh
-episodes, prints a summary, writes a Markdown report and says where the bag is.
+For every scenario: starts every node in its own process (or composed, with --composed) plus
+the recorder, presents labelled training episodes, lets thinking adapt, tests the models before
+and after on fresh episodes. When the scenario's world holds objects that appear later (an open
+world), the world then presents unlabelled deployment episodes, thinking adapts again, and the
+report shows which categories it formed from what it could not explain. Prints a summary,
+writes a Markdown report and says where each bag is.
 """
 
 from __future__ import annotations
@@ -44,24 +47,36 @@ def accuracy(predicted, truth) -> float:
     return float(np.mean([p == t for p, t in zip(predicted, truth)])) if truth else float('nan')
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--scenario', default='feature_adaptation')
-    parser.add_argument('--seed', type=int, default=7)
-    parser.add_argument('--output', default='output/demo')
-    parser.add_argument('--composed', action='store_true',
-                        help='compose every node in this process instead of one process each')
-    parser.add_argument('--record-sensors', action='store_true',
-                        help='also record images and the scale in the bag')
-    args = parser.parse_args(argv)
+def _verification_lines(plans, verifications, evidence) -> list[str]:
+    lines = []
+    for plan in plans:
+        lines.append(f'## {plan.plan_id}: {plan.need.description}')
+        if plan.candidate_features:
+            ranked = ', '.join(f'{n} ({s:.2f})' for n, s in zip(plan.candidate_features,
+                                                               plan.candidate_scores))
+            lines.append(f'- candidates in screening order: {ranked}')
+        for request in plan.evidence:
+            lines.append(f'- evidence: {request.source}, {request.count or "all"}: '
+                         f'{request.description}')
+        for v in (v for v in verifications if v.plan_id == plan.plan_id):
+            verdict = 'ACCEPTED' if v.accepted else 'rejected'
+            used = sum(len(evidence[e].episode_ids) for e in v.evidence_ids if e in evidence)
+            figures = (f'repeats {[round(b, 2) for b in v.baseline_scores]} -> '
+                       f'{[round(c, 2) for c in v.candidate_scores]}')
+            lines.append(f'- {verdict} {v.candidate_id}: {v.reason}; {figures}; evidence '
+                         f'{list(v.evidence_ids)} ({used} episodes)')
+        lines.append('')
+    return lines
 
+
+def run_scenario(name: str, args, out: pathlib.Path) -> list[str]:
+    """One scenario through a fresh graph; returns the report's lines."""
     from tli_sim.scenario import load_scenario
-    world = load_scenario(args.scenario)
-    out = pathlib.Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
+    world = load_scenario(name)
+    open_world = any(o.appears_after > 0 for o in world.objects)
     stamp = datetime.datetime.now().strftime('%Y_%m_%d-%H_%M_%S')
-    bag = (out / f'bag_{stamp}').resolve()
-    config = GraphConfig(scenario=args.scenario, seed=args.seed, bag=str(bag),
+    bag = (out / f'bag_{name}_{stamp}').resolve()
+    config = GraphConfig(scenario=name, seed=args.seed, bag=str(bag),
                          record_sensors=args.record_sensors)
     params = node_parameters(config)
 
@@ -69,14 +84,15 @@ def main(argv: list[str] | None = None) -> int:
     executor = SingleThreadedExecutor()
     processes = {}
     nodes = []
+    deployment = []
     try:
         if args.composed:
             nodes = compose(rclpy.get_default_context(), executor, params)
-            print(f'composed {len(nodes)} nodes in one process')
+            print(f'{name}: composed {len(nodes)} nodes in one process')
         else:
-            processes = start_processes(params, out / 'logs')
-            print(f'started {len(processes)} node processes: {", ".join(processes)} '
-                  f'(logs in {out / "logs"})')
+            processes = start_processes(params, out / 'logs' / name)
+            print(f'{name}: started {len(processes)} node processes: {", ".join(processes)} '
+                  f'(logs in {out / "logs" / name})')
         driver = WorldDriver(spin_once=lambda t: executor.spin_once(timeout_sec=t))
         executor.add_node(driver)
         nodes.append(driver)
@@ -84,8 +100,9 @@ def main(argv: list[str] | None = None) -> int:
         if not args.composed:
             driver.probe_pipeline()
         protocol = world.protocol
-        total = protocol.train_per_round + protocol.test_per_round
-        with tqdm(total=total, desc='episodes', unit='ep') as bar:
+        stream = protocol.evidence_batch if open_world else 0
+        total = protocol.train_per_round + protocol.test_per_round + stream
+        with tqdm(total=total, desc=name, unit='ep') as bar:
             bar.set_postfix_str('training episodes')
             train = driver.present(protocol.train_per_round, labelled=True, progress=bar.update)
             driver.wait_in_memory(train, labelled=True)
@@ -95,14 +112,29 @@ def main(argv: list[str] | None = None) -> int:
 
             started = time.monotonic()
             result = driver.adapt(feedback=feedback)
+            first = driver.objects[-1]
+            if open_world:
+                bar.set_postfix_str('deployment: unlabelled episodes')
+                deployment = driver.present(stream, labelled=False, progress=bar.update)
+                driver.wait_in_memory(deployment, labelled=False)
+                result = driver.adapt(feedback=feedback)
             adapt_s = time.monotonic() - started
             bar.set_postfix_str('test episodes')
-            test = driver.present(protocol.test_per_round, labelled=False, progress=bar.update)
+            if open_world:  # every object equally often, the later ones included
+                per_object = max(1, protocol.test_per_round // len(world.objects))
+                test = [e for spec in world.objects
+                        for e in driver.present(per_object, labelled=False,
+                                                object_name=spec.name, progress=bar.update)]
+            else:
+                test = driver.present(protocol.test_per_round, labelled=False,
+                                      progress=bar.update)
         truth = driver.truth(test)
+        objects_of = dict(zip(test, driver.truth_objects(test)))
         initial = next(o for o in driver.objects if o.model.model_id)
         final = driver.objects[-1]
-        acc_before = accuracy(driver.recognize(test, initial.model.model_id), truth)
-        acc_after = accuracy(driver.recognize(test, final.model.model_id), truth)
+        before = driver.recognize(test, initial.model.model_id)
+        after_labels, after_explained = driver.recognize_open(test, final.model.model_id)
+        _, first_explained = driver.recognize_open(test, first.model.model_id)
         verifications = list(driver.verifications)
         evidence = {e.evidence_id: e for e in driver.evidence}
         plans = list(driver.plans)
@@ -113,42 +145,71 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.try_shutdown()
         stop_processes(processes)
 
-    x0 = list(initial.input_features)
     lines = [
         f'# TLI demo: {world.name}', '',
-        f'- active features before: {x0}',
+        f'- active features before: {list(initial.input_features)}',
         f'- active features after:  {list(final.input_features)}',
-        f'- accuracy on {len(test)} fresh test episodes: before {acc_before:.3f}, '
-        f'after {acc_after:.3f}',
+        f'- outputs before: {list(first.outputs)}; after: {list(final.outputs)}',
+        f'- accuracy on {len(test)} fresh test episodes of known categories: before '
+        f'{accuracy(*_known(before, truth, first.outputs)):.3f}, after '
+        f'{accuracy(*_known(after_labels, truth, first.outputs)):.3f}',
         f'- adaptation: {result.cycles} cycles, {result.accepted_updates} accepted, '
         f'{result.rejected_updates} rejected, evidence cost {state.evidence_cost:.0f} episodes, '
         f'{adapt_s:.1f} s',
         f'- model: {final.model.model_type} {final.model.model_id} '
         f'(cross-validated {final.model.validation_score:.3f})', '']
-    for plan in plans:
-        ranked = ', '.join(f'{n} ({s:.2f})' for n, s in zip(plan.candidate_features,
-                                                           plan.candidate_scores))
-        lines.append(f'## {plan.plan_id}: {plan.need.description}')
-        lines.append(f'- candidates in screening order: {ranked}')
-        for v in (v for v in verifications if v.plan_id == plan.plan_id):
-            verdict = 'ACCEPTED' if v.accepted else 'rejected'
-            used = sum(len(evidence[e].episode_ids) for e in v.evidence_ids if e in evidence)
-            lines.append(f'- {verdict} {v.candidate_id}: {v.reason}; repeats '
-                         f'{[round(b, 2) for b in v.baseline_scores]} -> '
-                         f'{[round(c, 2) for c in v.candidate_scores]}; evidence '
-                         f'{list(v.evidence_ids)} ({used} episodes)')
+    if open_world:
+        lines += ["## What the test episodes were called (rows: the world's objects)", '',
+                  '| object | unexplained by the first model | answers of the final model |',
+                  '| --- | --- | --- |']
+        for spec in world.objects:
+            ids = [i for i, e in enumerate(test) if objects_of[e] == spec.name]
+            answers: dict[str, int] = {}
+            for i in ids:
+                key = after_labels[i] if after_explained[i] else f'unexplained ({after_labels[i]})'
+                answers[key] = answers.get(key, 0) + 1
+            flagged = sum(not first_explained[i] for i in ids)
+            text = ', '.join(f'{k} x{n}' for k, n in sorted(answers.items(),
+                                                             key=lambda kv: -kv[1]))
+            lines.append(f'| {spec.name} | {flagged}/{len(ids)} | {text} |')
         lines.append('')
+    lines += _verification_lines(plans, verifications, evidence)
     counts = bag_summary(bag)
     lines.append(f'## Bag: {bag}')
     lines += [f'- {topic}: {n} messages' for topic, n in sorted(counts.items())]
-    report = out / 'report.md'
-    report.write_text('\n'.join(lines) + '\n')
-    print('\n'.join(lines[:8]))
-    for line in lines[8:]:
-        if line.startswith('- ACCEPTED') or line.startswith('## plan'):
+    print('\n'.join(lines[:9]))
+    for line in lines[9:]:
+        if line.startswith(('- ACCEPTED', '## plan', '|')):
             print(line)
     print(f'\nbag:    {bag}  ({sum(counts.values())} messages; open it in Foxglove or with '
-          f'`ros2 bag info`)')
+          f'`ros2 bag info`)\n')
+    return lines + ['']
+
+
+def _known(predicted, truth, known):
+    pairs = [(p, t) for p, t in zip(predicted, truth) if t in set(known)]
+    return [p for p, _ in pairs], [t for _, t in pairs]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--scenario', action='append', default=None,
+                        help='scenario name or file; repeat for several (default: '
+                             'feature_adaptation, then output_adaptation)')
+    parser.add_argument('--seed', type=int, default=7)
+    parser.add_argument('--output', default='output/demo')
+    parser.add_argument('--composed', action='store_true',
+                        help='compose every node in this process instead of one process each')
+    parser.add_argument('--record-sensors', action='store_true',
+                        help='also record images and the scale in the bag')
+    args = parser.parse_args(argv)
+    out = pathlib.Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    lines = []
+    for name in args.scenario or ['feature_adaptation', 'output_adaptation']:
+        lines += run_scenario(name, args, out)
+    report = out / 'report.md'
+    report.write_text('\n'.join(lines))
     print(f'report: {report.resolve()}')
     return 0
 

@@ -179,3 +179,8 @@ class WorldDriver(Node):
 
     def truth(self, ids: Sequence[str]) -> list[str]:
         return [self.call(self._truth, EpisodeTruth.Request(episode_id=i)).category for i in ids]
+
+    def truth_objects(self, ids: Sequence[str]) -> list[str]:
+        """The world's object name of each episode (several objects may share a category)."""
+        return [self.call(self._truth, EpisodeTruth.Request(episode_id=i)).object_name
+                for i in ids]

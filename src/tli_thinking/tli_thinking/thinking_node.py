@@ -112,6 +112,9 @@ class ThinkingNode(Node):
         self._pub_open_set = self.create_publisher(OpenSetCheck, topics.OPEN_SET_CHECKS,
                                                    EVENT_QOS)
         self._pub_label = self.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)
+        # Learning publishes the candidates it trains; thinking the categories it forms.
+        self._pub_candidate = self.create_publisher(CandidateUpdate, topics.CANDIDATES,
+                                                    EVENT_QOS)
         self._learn_client = self.create_client(Learn, topics.LEARN)
         self._recall = self.create_client(Recall, topics.RECALL)
         self._recognize = self.create_client(Recognize, topics.RECOGNIZE)
@@ -731,6 +734,13 @@ class ThinkingNode(Node):
         name = category_name(self._objects.outputs)
         screen = screen_group(group, self._criteria)
         recalls, base, cand = [], [], []
+        # The candidate category itself goes to memory (and the bag) before it is judged, so
+        # that rejected groups stay on record with their members for later evidence.
+        record = CandidateUpdate(candidate_id=candidate_id, plan_id=self._plan_id,
+                                 operation=CandidateUpdate.OP_ADD_OUTPUTS, outputs=[name],
+                                 episode_ids=list(group.members), evidence_ids=evidence_ids)
+        record.header.stamp = self._stamp()
+        self._pub_candidate.publish(record)
         self._set_phase(ThinkingState.PHASE_VERIFY, goal_handle, candidate_id)
         if all(c.passed for c in screen):
             keys = instance_keys(group.members, self._views)

@@ -1,0 +1,57 @@
+"""The metrics of experiment 2, computed on cases whose answer is known."""
+
+import pytest
+from tli_bringup.experiments.output_adaptation import (forgetting, match_categories,
+                                                       round_metrics)
+
+TRUTH = ['a'] * 10 + ['b'] * 10 + ['new'] * 10
+
+
+def test_forgetting_is_the_lost_accuracy_on_old_categories():
+    truth = ['a'] * 10 + ['b'] * 10
+    before = list(truth)
+    after = ['a'] * 10 + ['b'] * 7 + ['x'] * 3        # three old episodes now go elsewhere
+    assert forgetting(before, after, truth) == pytest.approx(0.15)
+    assert forgetting(after, before, truth) == 0.0    # getting better is no negative loss
+    assert forgetting([], [], []) == 0.0
+
+
+def test_a_created_category_matches_only_when_it_captures_the_new_one_cleanly():
+    good = ['a'] * 10 + ['b'] * 10 + ['c4'] * 10
+    assert match_categories(['c4'], good, TRUTH, ['new']) == {'new': 'c4'}
+    split = ['a'] * 10 + ['b'] * 10 + ['c4'] * 5 + ['c5'] * 5
+    assert match_categories(['c4', 'c5'], split, TRUTH, ['new']) == {}
+    greedy = ['a'] * 5 + ['c4'] * 5 + ['b'] * 10 + ['c4'] * 10   # it swallowed old episodes too
+    assert match_categories(['c4'], greedy, TRUTH, ['new']) == {}
+
+
+def test_round_metrics_of_a_perfect_update():
+    initial = ['a'] * 10 + ['b'] * 10 + ['a'] * 10            # closed set: new goes to 'a'
+    explained = [True] * 20 + [False] * 10
+    final = ['a'] * 10 + ['b'] * 10 + ['c4'] * 10
+    m = round_metrics(['c4'], ['new'], TRUTH, initial, explained, final)
+    assert m['unknown_detection_rate'] == 1.0 and m['known_false_alarm_rate'] == 0.0
+    assert m['new_category_formation_accuracy'] == 1.0
+    assert m['false_category_creation_rate'] == 0.0
+    assert m['model_update_success_rate'] == 1.0 and m['forgetting_rate'] == 0.0
+
+
+def test_round_metrics_count_false_categories_and_forgetting():
+    initial = ['a'] * 10 + ['b'] * 10 + ['a'] * 10
+    explained = [True] * 19 + [False] + [True] * 5 + [False] * 5
+    final = ['a'] * 10 + ['b'] * 6 + ['c5'] * 4 + ['c4'] * 10  # c5 took old 'b' episodes
+    m = round_metrics(['c4', 'c5'], ['new'], TRUTH, initial, explained, final)
+    assert m['unknown_detection_rate'] == pytest.approx(0.5)
+    assert m['known_false_alarm_rate'] == pytest.approx(0.05)
+    assert m['new_category_formation_accuracy'] == 1.0
+    assert m['false_category_creation_rate'] == 1.0 and m['false_categories'] == 1
+    assert m['forgetting_rate'] == pytest.approx(0.2)
+    assert m['model_update_success_rate'] == 0.0          # formed, but it forgot too much
+
+
+def test_closed_set_round_has_no_detection_and_no_update():
+    initial = ['a'] * 10 + ['b'] * 10 + ['a'] * 10
+    m = round_metrics([], ['new'], TRUTH, initial, [True] * 30, initial)
+    assert m['unknown_detection_rate'] == 0.0
+    assert m['new_category_formation_accuracy'] == 0.0
+    assert m['model_update_success_rate'] == 0.0 and m['forgetting_rate'] == 0.0

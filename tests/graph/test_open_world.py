@@ -1,0 +1,90 @@
+"""The graph in an open world: a new category is formed from evidence, a distractor is not."""
+
+from __future__ import annotations
+
+from rosbags.rosbag2 import Reader
+from tli_bringup.graph import composed_graph, GraphConfig
+from tli_common import topics
+from tli_common.bag import build_typestore
+from tli_msgs.msg import CandidateUpdate, LabelFeedback
+from tli_sim.scenario import load_scenario
+
+SCENARIO = 'output_adaptation'
+
+
+def _bag_events(bag):
+    store = build_typestore()
+    events = []
+    with Reader(bag) as reader:
+        for conn, stamp, raw in reader.messages():
+            if conn.topic in topics.RECORDED_EVENTS:
+                events.append((stamp, conn.topic, store.deserialize_cdr(raw, conn.msgtype)))
+    return sorted(events, key=lambda e: e[0])
+
+
+def test_a_new_category_is_formed_and_a_distractor_is_not(tmp_path):
+    world = load_scenario(SCENARIO)
+    new_categories = set(world.evaluation.new_categories)
+    distractors = set(world.evaluation.distractors)
+    novel_objects = [o.name for o in world.objects if o.category in new_categories]
+    bag = tmp_path / 'bag'
+    with composed_graph(GraphConfig(scenario=SCENARIO, seed=1000, bag=str(bag))) as driver:
+        driver.wait_for_graph()
+        train = driver.present(world.protocol.train_per_round, labelled=True)
+        driver.wait_in_memory(train, labelled=True)
+        driver.adapt()
+        initial = driver.objects[-1]
+        stream = driver.present(world.protocol.evidence_batch, labelled=False)
+        driver.wait_in_memory(stream, labelled=False)
+        result = driver.adapt()
+        final = driver.objects[-1]
+        created = [c for c in final.outputs if c not in initial.outputs]
+        assert len(created) == 1, f'expected one new category, got {created}'
+        assert set(initial.outputs) < set(final.outputs)
+        assert final.relations[0].outputs == list(final.outputs)
+        assert result.accepted_updates == 1
+
+        # The members of the accepted candidate are (almost) all of the truly new category.
+        formed = [c for c in driver.candidates if c.operation == CandidateUpdate.OP_ADD_OUTPUTS]
+        judged = {v.candidate_id for v in driver.verifications if v.criteria}
+        assert judged <= {c.candidate_id for c in formed}   # every judged group is on record
+        accepted = [c for c in formed if created[0] in c.outputs]
+        assert accepted and len(accepted[0].episode_ids) >= 12
+        # ... and learning's model of old and new categories for it.
+        trained = [c for c in accepted if c.model.model_id]
+        assert trained and set(trained[-1].model.classes) == set(final.outputs)
+        truth = driver.truth(accepted[0].episode_ids)
+        assert sum(t in new_categories for t in truth) >= 0.95 * len(truth)
+
+        # Fresh episodes: the new objects get the generated name, distractors stay unexplained.
+        novel = [e for name in novel_objects for e in driver.present(8, False, object_name=name)]
+        labels, explained = driver.recognize_open(novel, final.model.model_id)
+        assert labels == [created[0]] * len(novel) and all(explained)
+        odd = [e for name in sorted(distractors)
+               for e in driver.present(8, False, object_name=name)]
+        labels, explained = driver.recognize_open(odd, final.model.model_id)
+        assert sum(explained) <= 1, f'distractors explained as {labels}'
+        # The first model could not explain the new objects either.
+        _, before = driver.recognize_open(novel, initial.model.model_id)
+        assert not any(before)
+
+    events = _bag_events(bag)
+    seen = {topic for _, topic, _ in events}
+    assert {topics.OPEN_SET_CHECKS, topics.CANDIDATES, topics.VERIFICATIONS,
+            topics.LEARNING_OBJECTS, topics.PLANS, topics.EVIDENCE} <= seen
+    verdicts = [m for _, t, m in events if t == topics.VERIFICATIONS and m.criteria]
+    assert any(v.accepted for v in verdicts)
+    for v in verdicts:
+        assert len(v.criteria) == len(v.criterion_values) == len(v.criterion_passed)
+        assert v.accepted == all(v.criterion_passed)
+    # Other views were collected and recorded with the episode they show again.
+    views = [m for _, t, m in events if t == topics.EVIDENCE and m.revisit_of]
+    assert views and all(len(v.revisit_of) == len(v.episode_ids) for v in views)
+    # Thinking's labels for the members, and the old model kept until the verdict.
+    assert any(t == topics.LABELS and m.source == LabelFeedback.SOURCE_THINKING
+               for _, t, m in events)
+    accepted_at = next(s for s, t, m in events if t == topics.VERIFICATIONS and m.accepted)
+    for stamp, topic, msg in events:
+        if topic == topics.LEARNING_OBJECTS and stamp < accepted_at:
+            assert created[0] not in msg.outputs
+    assert created[0] in [m for _, t, m in events if t == topics.LEARNING_OBJECTS][-1].outputs
