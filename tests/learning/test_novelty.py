@@ -96,7 +96,9 @@ def test_model_selection_picks_the_type_that_validates_best():
     assert all_scores[best_all] == max(all_scores.values())
 
 
-def test_model_selection_refuses_data_it_cannot_validate():
-    data = construct_data(_sets(np.zeros((3, 2)), ['a', 'a', 'a']), ['f'])
-    with pytest.raises(ValueError, match='cannot cross-validate'):
-        select_model_type(data, 5)
+def test_model_selection_without_validation_keeps_the_first_type():
+    data = construct_data(_sets(np.arange(8.0).reshape(4, 2), ['a', 'a', 'a', 'b']), ['f'])
+    best, scores = select_model_type(data, 5, model_types=('knn', 'logistic'))
+    assert best == 'knn' and all(np.isnan(v) for v in scores.values())
+    with pytest.raises(ValueError, match='no model types'):
+        select_model_type(data, 5, model_types=())

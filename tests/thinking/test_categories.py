@@ -117,17 +117,23 @@ def test_generated_names_are_new():
     assert category_name(['category_2', 'category_3']) == 'category_4'
 
 
-def test_random_groups_are_seeded_and_unverified():
+def test_random_groups_are_seeded_random_decisions_among_first_look_candidates():
     rng = np.random.default_rng(0)
-    pool = {f'e{i}': rng.normal(size=3) for i in range(20)}
-    a = [random_groups(list(pool), pool, np.random.default_rng(s), size=5) for s in range(20)]
-    b = [random_groups(list(pool), pool, np.random.default_rng(s), size=5) for s in range(20)]
-    assert a == b
-    counts = {len(g) for g in a}
-    assert counts == {0, 1, 2}   # the number of categories itself is random
-    for groups in a:
-        members = [m for g in groups for m in g]
-        assert len(members) == len(set(members)) and all(len(g) == 5 for g in groups)
+    X, y = reference(rng)
+    novel, _ = pool_with_views(rng, np.r_[0, 0, 6.0, 0], 6, 0.5, 'n')
+    odd = {f'd{i}': rng.normal(0.0, 8.0, size=4) for i in range(3)}
+    pool = {**novel, **odd}
+    draws = [random_groups(pool, X, y, np.random.default_rng(s), CategoryCriteria())
+             for s in range(40)]
+    assert draws == [random_groups(pool, X, y, np.random.default_rng(s), CategoryCriteria())
+                     for s in range(40)]
+    created = [d[0] for d in draws if d]
+    assert 10 < len(created) < 30                     # a coin decides whether to create
+    assert all(len(d) <= 1 for d in draws)
+    whole_group = [g for g in created if set(g) == set(novel)]
+    singles = [g for g in created if len(g) == 1]     # one odd observation can become one
+    assert whole_group and singles and len(whole_group) + len(singles) == len(created)
+    assert random_groups({}, X, y, np.random.default_rng(0), CategoryCriteria()) == []
 
 
 def test_output_need_needs_more_than_one_odd_observation():

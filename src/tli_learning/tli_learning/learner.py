@@ -374,13 +374,16 @@ def select_model_type(dataset: Dataset, folds: int, seed: int = 0,
     """Model selection by validation: the type with the best stratified cross-validated accuracy.
 
     Ties go to the type listed first (the default type is first). Returns the chosen type and
-    every type's accuracy; ValueError when no type can be cross-validated on the data.
+    every type's accuracy (NaN where it could not be validated). When the data cannot be
+    cross-validated at all (a class with a single sample), nothing can be selected and the first
+    type is returned; ValueError only for an empty list of types.
     """
+    if not model_types:
+        raise ValueError('no model types to select from')
     scores = {t: cross_validate(dataset, folds, seed, t, **hyper).accuracy for t in model_types}
     valid = {t: a for t, a in scores.items() if math.isfinite(a)}
     if not valid:
-        raise ValueError(f'cannot cross-validate any model type on {len(dataset)} samples with '
-                         f'class counts {dataset.class_counts()}')
+        return model_types[0], scores
     best = max(valid.values())
     return next(t for t in model_types if valid.get(t) == best), scores
 

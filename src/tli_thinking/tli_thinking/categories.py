@@ -269,23 +269,26 @@ def category_name(existing: Sequence[str]) -> str:
     return f'category_{k}'
 
 
-def random_groups(unexplained: Sequence[str], pool: Mapping[str, np.ndarray],
-                  rng: np.random.Generator, size: int, max_groups: int = 2) -> list[list[str]]:
-    """The random-expansion baseline: decide at random how many categories (0..max_groups) to
-    create, each from a random unexplained seed and its nearest unexplained neighbours."""
-    ids = sorted(unexplained)
-    if not ids:
+def random_groups(pool: Mapping[str, np.ndarray], reference: np.ndarray,
+                  reference_labels: Sequence[str], rng: np.random.Generator,
+                  criteria: CategoryCriteria, create_probability: float = 0.5
+                  ) -> list[list[str]]:
+    """The random-expansion baseline: the candidates a first look offers, decided at random.
+
+    The unexplained observations are clustered as `find_groups` does (same standardisation and
+    linkage distance) but without other views, more evidence or a minimum size, so a single odd
+    observation is a candidate too. A coin decides (``create_probability``) whether a category
+    is created at all, and a uniform draw which candidate becomes it. Nothing is verified.
+    """
+    ids = sorted(pool)
+    if not ids or rng.random() >= create_probability:
         return []
-    Z = np.vstack([pool[e] for e in ids])
-    Z = (Z - Z.mean(axis=0)) / np.where(Z.std(axis=0) > 0, Z.std(axis=0), 1.0)
-    free = set(range(len(ids)))
-    out = []
-    for _ in range(int(rng.integers(0, max_groups + 1))):
-        if not free:
-            break
-        seed = int(rng.choice(sorted(free)))
-        order = [i for i in np.argsort(np.linalg.norm(Z - Z[seed], axis=1)) if i in free]
-        chosen = order[:size]
-        free -= set(chosen)
-        out.append([ids[i] for i in chosen])
-    return out
+    scaler = StandardScaler().fit(reference)
+    typical = known_spread(scaler.transform(reference), reference_labels)
+    Z = scaler.transform(np.vstack([pool[e] for e in ids]))
+    if len(ids) == 1 or not (np.isfinite(typical) and typical > 0):
+        labels = np.zeros(len(ids), dtype=int)
+    else:
+        labels = _cluster(Z, 1, criteria.link_ratio * typical)
+    chosen = int(rng.integers(labels.max() + 1))
+    return [[e for e, c in zip(ids, labels) if c == chosen]]

@@ -832,27 +832,25 @@ class ThinkingNode(Node):
                                f'{model.model_type!r} selected by validation ({tried})')
 
     async def _expand_outputs_unverified(self, samples: list[FeatureSet], goal_handle) -> bool:
-        """The random-expansion baseline: decide at random how many categories to create from
-        the unexplained observations, without more evidence and without verification."""
+        """The random-expansion baseline: decide at random whether to create a category and
+        which first-look candidate becomes it, without more evidence and without verification."""
         self._plan_id = f'plan-{self._seed}-{self._cycles}'
         unexplained, checked = await self._open_set_check()
         features = list(self._objects.model.input_features)
+        known = [s for s in samples if s.label]
         pool = {e: checked[e].vector(features) for e in unexplained}
-        groups = random_groups(sorted(unexplained), pool, self._rng,
-                               size=2 * self._criteria.min_instances)
-        known = [s.episode_id for s in samples if s.label]
+        groups = random_groups(pool, np.vstack([s.vector(features) for s in known]),
+                               [s.label for s in known], self._rng, self._criteria)
         self._examined |= unexplained
         self._need = None
         for index, members in enumerate(groups):
             name = category_name(self._objects.outputs)
             candidate_id = f'{self._plan_id}-random-{index}-add-output'
             self._accepted += 1
-            await self._add_category(name, members, known + [m for g in groups[:index]
-                                                             for m in g],
-                                     features, candidate_id, [], math.nan, goal_handle)
+            await self._add_category(name, members, [s.episode_id for s in known], features,
+                                     candidate_id, [], math.nan, goal_handle)
         self._publish_state()
         return False
-
 
 def main(args=None) -> None:
     run_node(ThinkingNode, args)
