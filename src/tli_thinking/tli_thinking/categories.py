@@ -34,13 +34,13 @@ class CategoryCriteria:
     """What a group of unexplained observations must show before it becomes a category."""
 
     min_instances: int = 6            # distinct object instances (an instance has >= 1 views)
-    min_view_consistency: float = 0.8  # instances whose views all fall into the group
+    min_view_consistency: float = 0.7  # instances whose views all fall into the group
     min_sources: int = 2              # evidence sources the instances come from
     min_stability: float = 0.75       # mean best Jaccard over subsampled re-clusterings
     max_spread_ratio: float = 2.0     # group spread / median spread of the known categories
     link_ratio: float = 2.0           # grouping distance / median spread of the known categories
     min_new_recall: float = 0.9       # held-out members recognised as the new category
-    max_forgetting: float = 0.02      # allowed loss of known-category accuracy on held-out data
+    max_forgetting: float = 0.05      # allowed loss of known-category accuracy on held-out data
     resamples: int = 20
     subsample: float = 0.8
 

@@ -178,8 +178,9 @@ class ThinkingNode(Node):
             'most other views requested per plan (one per unexplained observation)'))
         self.declare_parameter('category_min_instances', 6, d(
             'distinct object instances a new category needs', read_only=True))
-        self.declare_parameter('category_min_view_consistency', 0.8, d(
-            'share of instances whose views all fall into the group', read_only=True))
+        self.declare_parameter('category_min_view_consistency', 0.7, d(
+            'share of instances whose views all fall into the group (a glitched view of '
+            'one instance falls outside it)', read_only=True))
         self.declare_parameter('category_min_sources', 2, d(
             "evidence sources (before the plan, the plan's new episodes) a category must "
             'recur in', read_only=True))
@@ -189,8 +190,9 @@ class ThinkingNode(Node):
             'group spread over the median spread of the known categories', read_only=True))
         self.declare_parameter('category_min_recall', 0.9, d(
             'held-out members the candidate model must call the new category', read_only=True))
-        self.declare_parameter('category_max_forgetting', 0.02, d(
-            'allowed loss of held-out accuracy on the known categories', read_only=True))
+        self.declare_parameter('category_max_forgetting', 0.05, d(
+            'allowed mean loss of held-out accuracy on the known categories (one error in a '
+            'check split of 14 known episodes is 0.07)', read_only=True))
 
     # ------------------------------------------------------------------ publishing
     def _stamp(self):
