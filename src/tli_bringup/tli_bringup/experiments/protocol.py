@@ -200,7 +200,7 @@ def write_outputs(spec: ExperimentSpec, out: pathlib.Path, summary: Mapping[str,
             ax.scatter([n for n, _ in paper], [v for _, v in paper], marker='D',
                        color='#DD8452', zorder=3, label='paper')
         ax.set_ylabel(metric.column)
-        ax.set_title(f'{spec.title}: {metric.column}')
+        ax.set_title(f'{spec.title}\n{metric.key.replace("_", " ")}', fontsize=9)
         ax.legend(fontsize=8, loc='upper left')
         fig.tight_layout()
         path = out / f'{stem}.png'
