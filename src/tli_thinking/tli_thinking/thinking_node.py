@@ -791,7 +791,14 @@ class ThinkingNode(Node):
             return False
         self._accepted += 1
         self.get_logger().info(f'accepted {candidate_id} as {name!r}: {verdict.reason}')
-        await self._add_category(name, list(group.members), [s.episode_id for s in known],
+        # One view per instance becomes a labelled member: two views of one object are not two
+        # samples, and twins would make every cross-validation (model selection, the novelty
+        # calibration) optimistic.
+        keys = instance_keys(group.members, self._views)
+        first: dict[str, str] = {}
+        for e in sorted(group.members, key=lambda e: (e != keys[e], e)):
+            first.setdefault(keys[e], e)
+        await self._add_category(name, sorted(first.values()), [s.episode_id for s in known],
                                  features, candidate_id, evidence_ids,
                                  float(np.mean(recalls)), goal_handle)
         return True
