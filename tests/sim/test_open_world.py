@@ -2,33 +2,24 @@
 
 import collections
 import dataclasses
-import pathlib
 
 import numpy as np
 import pytest
-import yaml
 
 from tli_common.conversions import stamp_to_ns
 from tli_msgs.msg import LabelFeedback
 from tli_msgs.srv import EpisodeTruth, PlaceObject
 from tli_sim.scenario import load_scenario, Scenario, ScenarioError
-from tli_sim.sim_node import SimNode
 from tli_sim.world import COLOUR_CAST, draw_object, World
 
-from test_sim_node import Probe, SENSORS
+from test_sim_node import Probe, SENSORS, start_sim
+from test_sim_scenario import _base as scenario_data, _set, _write, assert_refused
 
-SCENARIO_DIR = pathlib.Path(__file__).resolve().parents[2] / 'src' / 'tli_sim' / 'scenarios'
 LATE = ('orange', 'clutter')
 
 
 def _base() -> dict:
-    return yaml.safe_load((SCENARIO_DIR / 'output_adaptation.yaml').read_text())
-
-
-def _write(tmp_path: pathlib.Path, data: dict) -> pathlib.Path:
-    path = tmp_path / 'broken.yaml'
-    path.write_text(yaml.safe_dump(data))
-    return path
+    return scenario_data('output_adaptation')
 
 
 def _quiet(scenario: Scenario, **anomalies) -> Scenario:
@@ -85,14 +76,6 @@ def test_new_keys_default_to_the_closed_world(name):
     assert loaded.evaluation.new_categories == () and loaded.evaluation.distractors == ()
 
 
-def _set(data: dict, path: tuple, value) -> dict:
-    node = data
-    for key in path[:-1]:
-        node = node[key]
-    node[path[-1]] = value
-    return data
-
-
 BAD = [
     # (what is wrong, key path to change, new value, expected text in the message)
     ('negative appears_after', ('objects', 3, 'appears_after'), -1,
@@ -130,12 +113,7 @@ BAD = [
 
 @pytest.mark.parametrize('problem, path, value, expected', BAD, ids=[b[0] for b in BAD])
 def test_bad_open_world_keys_name_file_and_key(tmp_path, problem, path, value, expected):
-    broken = _write(tmp_path, _set(_base(), path, value))
-    with pytest.raises(ScenarioError) as error:
-        load_scenario(broken)
-    message = str(error.value)
-    assert str(broken) in message, message
-    assert expected in message, message
+    assert_refused(tmp_path, _set(_base(), path, value), expected)
 
 
 def test_a_world_with_nothing_to_draw_at_the_start_is_refused(tmp_path):
@@ -319,10 +297,7 @@ def test_anomalies_are_rare_and_reproducible(scenario):
 
 @pytest.fixture
 def open_sim(ros_graph):
-    node = ros_graph.add(SimNode, scenario='output_adaptation', seed=3)
-    probe = Probe(ros_graph)
-    probe.wait_connected(node)
-    return node, probe
+    return start_sim(ros_graph, 'output_adaptation')
 
 
 def _place(probe: Probe, ros_graph, **request) -> PlaceObject.Response:
@@ -370,9 +345,7 @@ def test_node_labels_known_objects_only_and_answers_revisits(open_sim, ros_graph
 
 
 def test_node_reports_the_anomaly_of_an_episode(ros_graph):
-    node = ros_graph.add(SimNode, scenario='output_adaptation', seed=3)
-    probe = Probe(ros_graph)
-    probe.wait_connected(node)
+    node, probe = start_sim(ros_graph, 'output_adaptation')
     world = node.world
     # Force an anomaly on every episode of this node's world (a test-only shortcut).
     world.scenario = _quiet(world.scenario, probability=1.0)

@@ -75,12 +75,17 @@ class Probe:
         return result.result().status, result.result().result, feedback
 
 
-@pytest.fixture
-def sim(ros_graph):
-    node = ros_graph.add(SimNode, scenario='feature_adaptation', seed=3)
+def start_sim(ros_graph, scenario: str):
+    """A sim_node of the scenario (seed 3) and a Probe connected to it."""
+    node = ros_graph.add(SimNode, scenario=scenario, seed=3)
     probe = Probe(ros_graph)
     probe.wait_connected(node)
     return node, probe
+
+
+@pytest.fixture
+def sim(ros_graph):
+    return start_sim(ros_graph, 'feature_adaptation')
 
 
 def test_place_object_publishes_one_stamped_frame_set_and_a_label_only_when_asked(sim,

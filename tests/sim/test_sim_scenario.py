@@ -12,8 +12,8 @@ SCENARIO_DIR = pathlib.Path(__file__).resolve().parents[2] / 'src' / 'tli_sim' /
 SHIPPED = sorted(p.stem for p in SCENARIO_DIR.glob('*.yaml'))
 
 
-def _base() -> dict:
-    return yaml.safe_load((SCENARIO_DIR / 'feature_adaptation.yaml').read_text())
+def _base(name: str = 'feature_adaptation') -> dict:
+    return yaml.safe_load((SCENARIO_DIR / f'{name}.yaml').read_text())
 
 
 def _write(tmp_path: pathlib.Path, data: dict | str) -> pathlib.Path:
@@ -118,7 +118,12 @@ BAD = [
 
 @pytest.mark.parametrize('problem, path, value, expected', BAD, ids=[b[0] for b in BAD])
 def test_bad_file_names_file_and_key(tmp_path, problem, path, value, expected):
-    broken = _write(tmp_path, _set(_base(), path, value))
+    assert_refused(tmp_path, _set(_base(), path, value), expected)
+
+
+def assert_refused(tmp_path: pathlib.Path, data: dict | str, expected: str) -> None:
+    """The loader refuses the data with a message naming the file and `expected`."""
+    broken = _write(tmp_path, data)
     with pytest.raises(ScenarioError) as error:
         load_scenario(broken)
     message = str(error.value)
