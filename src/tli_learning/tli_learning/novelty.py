@@ -142,17 +142,18 @@ class ClassNovelty:
 
     # -- scoring ------------------------------------------------------------------------------
 
-    def score(self, X: np.ndarray) -> np.ndarray:
+    def _class_distances(self, X: np.ndarray) -> np.ndarray:
+        """Mahalanobis distance of every row to every known class mean (n x classes)."""
         X = np.asarray(X, dtype=float)
         if X.shape[0] == 0:
-            return np.zeros(0)
-        return self._distances(self.scaler_.transform(X), self.means_, self.precision_).min(1)
+            return np.zeros((0, len(self.classes_)))
+        return self._distances(self.scaler_.transform(X), self.means_, self.precision_)
+
+    def score(self, X: np.ndarray) -> np.ndarray:
+        return self._class_distances(X).min(axis=1)
 
     def judge(self, X: np.ndarray) -> NoveltyResult:
-        X = np.asarray(X, dtype=float)
-        if X.shape[0] == 0:
-            return NoveltyResult(np.zeros(0), np.zeros(0, dtype=bool), [], self.threshold_)
-        d = self._distances(self.scaler_.transform(X), self.means_, self.precision_)
+        d = self._class_distances(X)
         scores = d.min(axis=1)
         nearest = [self.classes_[i] for i in d.argmin(axis=1)]
         return NoveltyResult(scores, scores <= self.threshold_, nearest, self.threshold_)

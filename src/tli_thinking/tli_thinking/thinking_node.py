@@ -98,7 +98,8 @@ class ThinkingNode(Node):
         self._source_of: dict[str, str] = {}  # episode -> evidence it was collected as
         self._examined: set[str] = set()     # unexplained episodes already judged
         self._rejected_groups: dict[str, int] = {}  # rejected group -> pool size at rejection
-        self._unexplained: set[str] = set()
+        self._unexplained: set[str] = set()          # of the last open-set check ...
+        self._checked: dict[str, FeatureSet] = {}     # ... and the observations it judged
 
         self._pub_plan = self.create_publisher(LearningPlan, topics.PLANS, EVENT_QOS)
         self._pub_evidence = self.create_publisher(Evidence, topics.EVIDENCE, EVENT_QOS)
@@ -638,7 +639,7 @@ class ThinkingNode(Node):
         report.header.stamp = self._stamp()
         self._pub_open_set.publish(report)
         unexplained = {e for e, ok in zip(ids, answer.explained) if not ok}
-        self._unexplained = unexplained
+        self._unexplained, self._checked = unexplained, sets
         return unexplained, sets
 
     async def _identify_output_need(self) -> Need | None:
@@ -844,7 +845,8 @@ class ThinkingNode(Node):
         """The random-expansion baseline: decide at random whether to create a category and
         which first-look candidate becomes it, without more evidence and without verification."""
         self._plan_id = f'plan-{self._seed}-{self._cycles}'
-        unexplained, checked = await self._open_set_check()
+        # The check IdentifyNeed just ran is what the baseline decides on: no more evidence.
+        unexplained, checked = self._unexplained, self._checked
         features = list(self._objects.model.input_features)
         known = [s for s in samples if s.label]
         pool = {e: checked[e].vector(features) for e in unexplained}
