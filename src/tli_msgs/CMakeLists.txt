@@ -19,7 +19,13 @@ set(msg_files
   "msg/ModelInfo.msg"
   "msg/CandidateUpdate.msg"
   "msg/VerificationResult.msg"
+  "msg/RoutineStep.msg"
   "msg/ActionRoutine.msg"
+  "msg/ExecutedStep.msg"
+  "msg/ActionStep.msg"
+  "msg/RoutineExecution.msg"
+  "msg/DeviceDescription.msg"
+  "msg/DisplayReading.msg"
   "msg/Relation.msg"
   "msg/LearningObjects.msg"
   "msg/ThinkingState.msg"
@@ -32,10 +38,13 @@ set(srv_files
   "srv/PlaceObject.srv"
   "srv/ResetWorld.srv"
   "srv/EpisodeTruth.srv"
+  "srv/ProposeRoutine.srv"
+  "srv/DeviceTruth.srv"
 )
 set(action_files
   "action/Adapt.action"
   "action/ExecuteActions.action"
+  "action/PerformTask.action"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}

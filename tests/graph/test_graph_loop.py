@@ -51,8 +51,9 @@ def _check_bag(bag: pathlib.Path) -> None:
     with Reader(bag) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         # Every event of an input adaptation; the open-set check runs only when memory holds
-        # unlabelled observations, which this run never gives it.
-        for topic in set(topics.RECORDED_EVENTS) - {topics.OPEN_SET_CHECKS}:
+        # unlabelled observations, which this run never gives it; no device in this world.
+        expected = set(topics.RECORDED_EVENTS) - {topics.OPEN_SET_CHECKS} - topics.DEVICE_EVENTS
+        for topic in expected:
             assert counts.get(topic, 0) > 0, f'no {topic} in the bag: {counts}'
         last_objects = None
         for conn, _, raw in reader.messages():

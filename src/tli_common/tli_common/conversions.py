@@ -46,3 +46,71 @@ def observation_to_msg(fs: FeatureSet, frame_id: str = '',
             components=list((components or {}).get(name, [])),
             unit=(units or {}).get(name, '')))
     return msg
+
+
+# -- action routines -------------------------------------------------------------------------
+
+_KIND_TO_MSG = {'act': 0, 'sense': 1, 'decide': 2}
+_KIND_FROM_MSG = {v: k for k, v in _KIND_TO_MSG.items()}
+
+
+def _kind_from_msg(kind: int, what: str) -> str:
+    if kind not in _KIND_FROM_MSG:
+        raise ValueError(f'{what}: step kind {kind} is not one of {sorted(_KIND_FROM_MSG)}')
+    return _KIND_FROM_MSG[kind]
+
+
+def routine_to_msg(routine):
+    from tli_msgs.msg import ActionRoutine, RoutineStep
+
+    return ActionRoutine(
+        name=routine.name, goal=routine.goal, reactive=routine.reactive, origin=routine.origin,
+        steps=[RoutineStep(action=s.action, kind=_KIND_TO_MSG[s.kind], loop=int(s.loop),
+                           loop_max=int(s.loop_max)) for s in routine.steps])
+
+
+def routine_from_msg(msg):
+    """ActionRoutine -> Routine; ValueError (RoutineError) for a malformed one."""
+    from tli_common.routines import Routine, Step
+
+    steps = tuple(Step(s.action, _kind_from_msg(s.kind, f'routine {msg.name!r}'), int(s.loop),
+                       int(s.loop_max)) for s in msg.steps)
+    return Routine(msg.name, steps, msg.origin or 'initial', msg.goal)
+
+
+def execution_to_msg(execution, stamp_ns: int = 0, revision: int = 0, message: str = ''):
+    from tli_msgs.msg import ExecutedStep, RoutineExecution
+
+    msg = RoutineExecution(
+        execution_id=execution.execution_id, routine=execution.routine,
+        origin=execution.origin, revision=int(revision), purpose=execution.purpose,
+        goal=execution.goal, target=execution.target,
+        done_labels=list(execution.done_labels), goal_reached=bool(execution.goal_reached),
+        in_time=bool(execution.in_time), success=bool(execution.success),
+        duration=float(execution.duration), time_limit=float(execution.time_limit),
+        message=message,
+        steps=[ExecutedStep(action=s.action, kind=_KIND_TO_MSG[s.kind], loop=int(s.loop),
+                            iteration=int(s.iteration), success=bool(s.success),
+                            outcome=s.outcome, attempts=int(s.attempts),
+                            stamp=ns_to_stamp(int(round(s.stamp * 1e9))))
+               for s in execution.steps])
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    return msg
+
+
+def execution_from_msg(msg):
+    """RoutineExecution -> Execution; ValueError for a malformed one."""
+    from tli_common.routines import Execution, ExecutedStep
+
+    what = f'execution {msg.execution_id!r}'
+    if not msg.execution_id:
+        raise ValueError('an execution needs an execution_id')
+    steps = tuple(ExecutedStep(s.action, _kind_from_msg(s.kind, what), s.outcome, bool(s.success),
+                               int(s.loop), int(s.iteration), int(s.attempts),
+                               stamp_to_ns(s.stamp) / 1e9) for s in msg.steps)
+    if not np.isfinite(msg.duration) or not np.isfinite(msg.time_limit):
+        raise ValueError(f'{what}: duration and time_limit must be finite')
+    return Execution(msg.execution_id, msg.routine, steps, bool(msg.goal_reached),
+                     bool(msg.in_time), float(msg.duration), float(msg.time_limit),
+                     msg.purpose or 'task', msg.origin or 'initial', msg.goal, msg.target,
+                     tuple(msg.done_labels))

@@ -54,3 +54,23 @@ async def call(node: Node, client: Client, request: Any, timeout: float) -> Any:
         client.remove_pending_request(future)
         raise TimeoutError(f'service {client.srv_name} did not answer within {timeout:.1f} s')
     return future.result()
+
+
+async def run_action(node: Node, client: Any, goal: Any, timeout: float,
+                     feedback: Callable[[Any], None] | None = None) -> Any:
+    """Send an action goal from a coroutine and await its result (GetResult response:
+    .status and .result); raises TimeoutError naming the action, RuntimeError if rejected."""
+    name = getattr(client, '_action_name', 'action')
+    if not client.server_is_ready():
+        if not await wait_until(node, client.server_is_ready, timeout):
+            raise TimeoutError(f'action server {name} is not available')
+    sent = client.send_goal_async(goal, feedback_callback=feedback)
+    if not await wait_until(node, sent.done, timeout):
+        raise TimeoutError(f'action server {name} did not answer the goal within {timeout:.1f} s')
+    handle = sent.result()
+    if not handle.accepted:
+        raise RuntimeError(f'action server {name} rejected the goal')
+    result = handle.get_result_async()
+    if not await wait_until(node, result.done, timeout):
+        raise TimeoutError(f'action {name} did not finish within {timeout:.1f} s')
+    return result.result()

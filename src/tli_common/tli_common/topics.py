@@ -15,6 +15,10 @@ VERIFICATIONS = '/tli/thinking/verification'
 LEARNING_OBJECTS = '/tli/learning_objects'
 THINKING_STATE = '/tli/thinking/state'
 OPEN_SET_CHECKS = '/tli/thinking/open_set'
+DEVICE_DESCRIPTION = '/tli/device/description'
+DISPLAY_READINGS = '/tli/perception/display'
+ACTION_STEPS = '/tli/robot/steps'
+EXECUTIONS = '/tli/thinking/executions'
 
 PLACE_OBJECT = '/tli/world/place_object'
 RESET_WORLD = '/tli/world/reset'
@@ -24,6 +28,9 @@ RECOGNIZE = '/tli/learning/recognize'
 RECALL = '/tli/memory/recall'
 ADAPT = '/tli/thinking/adapt'
 EXECUTE_ACTIONS = '/tli/robot/execute_actions'
+PERFORM_TASK = '/tli/thinking/perform_task'
+PROPOSE_ROUTINE = '/tli/learning/propose_routine'
+DEVICE_TRUTH = '/tli/world/device_truth'
 
 # Every event the recorder writes to the bag, with its message type.
 RECORDED_EVENTS = {
@@ -37,7 +44,13 @@ RECORDED_EVENTS = {
     LEARNING_OBJECTS: 'tli_msgs/msg/LearningObjects',
     THINKING_STATE: 'tli_msgs/msg/ThinkingState',
     OPEN_SET_CHECKS: 'tli_msgs/msg/OpenSetCheck',
+    DEVICE_DESCRIPTION: 'tli_msgs/msg/DeviceDescription',
+    DISPLAY_READINGS: 'tli_msgs/msg/DisplayReading',
+    ACTION_STEPS: 'tli_msgs/msg/ActionStep',
+    EXECUTIONS: 'tli_msgs/msg/RoutineExecution',
 }
+# The events only a device world (action routines) produces.
+DEVICE_EVENTS = {DEVICE_DESCRIPTION, DISPLAY_READINGS, ACTION_STEPS, EXECUTIONS}
 RECORDED_SENSORS = {
     COLOR_IMAGE: 'sensor_msgs/msg/Image',
     DEPTH_IMAGE: 'sensor_msgs/msg/Image',

@@ -14,4 +14,5 @@ string[] features         # features added or removed (OP_*_INPUT_FEATURES)
 string[] outputs          # categories added (OP_ADD_OUTPUTS)
 string[] episode_ids      # OP_ADD_OUTPUTS: the episodes the new category is formed from
 ModelInfo model           # the model trained for the candidate objects
+ActionRoutine routine     # OP_REPLACE_ROUTINE: the candidate routine
 string[] evidence_ids     # evidence the candidate was learned from

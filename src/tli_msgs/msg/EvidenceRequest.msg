@@ -2,6 +2,9 @@
 
 string SOURCE_WORLD="world"     # new episodes requested from the world
 string SOURCE_MEMORY="memory"   # records recalled from the knowledge K_t
+string SOURCE_SUCCESSFUL_EXECUTIONS="successful_executions"  # executions that reached the goal
+string SOURCE_FAILED_EXECUTIONS="failed_executions"          # executions that did not
+string SOURCE_EXECUTION="execution"  # new executions on the world (e.g. repeated verification)
 
 uint8 PURPOSE_TRAIN=0           # learning material D_t
 uint8 PURPOSE_HOLDOUT=1         # held out for verification only
