@@ -148,3 +148,46 @@ def test_event_from_msg(msg, expected):
 def test_event_from_msg_refuses_other_types():
     with pytest.raises(TypeError):
         event_from_msg(Observation())
+
+
+def _execution(execution_id: str, routine: str, goal: str, kind: int = 0):
+    from tli_msgs.msg import ExecutedStep, RoutineExecution
+
+    return RoutineExecution(execution_id=execution_id, routine=routine, goal=goal,
+                            steps=[ExecutedStep(action='press:a', kind=kind, outcome='done')],
+                            goal_reached=True, in_time=True, success=True, duration=1.0)
+
+
+def test_routine_executions_and_action_steps_are_kept_and_recalled(ros_graph, capfd):
+    from tli_msgs.msg import ActionStep, RoutineExecution
+
+    memory = ros_graph.add(MemoryNode)
+    node = ros_graph.node('execution_probe')
+    executions = node.create_publisher(RoutineExecution, topics.EXECUTIONS, EVENT_QOS)
+    steps = node.create_publisher(ActionStep, topics.ACTION_STEPS, EVENT_QOS)
+    recall = node.create_client(Recall, topics.RECALL)
+    assert ros_graph.spin_until(lambda: executions.get_subscription_count() > 0
+                                and steps.get_subscription_count() > 0)
+    executions.publish(_execution('x1', 'reactive', 'g1'))
+    executions.publish(_execution('x2', 'reactive', 'g2'))
+    executions.publish(_execution('', 'reactive', 'g1'))            # no id: rejected
+    executions.publish(_execution('x3', 'reactive', 'g1', kind=9))  # unknown step kind
+    executions.publish(_execution('x4', 'short', 'g1'))
+    steps.publish(ActionStep(execution_id='x1', index=0, action='press:a', success=True))
+    assert ros_graph.spin_until(
+        lambda: memory.store.totals().events.get('execution', 0) == 3
+        and memory.store.totals().events.get('action_step', 0) == 1)
+    ros_graph.spin_for(0.2)
+    assert 'rejected routine execution' in capfd.readouterr().err
+
+    def ids(**fields):
+        answer = ros_graph.call(recall, Recall.Request(kind=Recall.Request.KIND_EXECUTIONS,
+                                                       **fields))
+        assert answer.success, answer.message
+        return [e.execution_id for e in answer.executions]
+
+    assert ids() == ['x1', 'x2', 'x4']
+    assert ids(routine='reactive') == ['x1', 'x2']
+    assert ids(goal='g1') == ['x1', 'x4']
+    assert ids(routine='reactive', goal='g1') == ['x1']
+    assert ids(max_results=2) == ['x2', 'x4']

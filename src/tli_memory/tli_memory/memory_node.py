@@ -1,5 +1,5 @@
-"""Memory node: ingests observations, label feedback and thinking/learning events into K_t and
-answers Recall requests."""
+"""Memory node: ingests observations, label feedback, thinking/learning events, routine
+executions and executed action steps into K_t and answers Recall requests."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ from typing import Any
 
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
-from tli_msgs.msg import (CandidateUpdate, Evidence, LabelFeedback, LearningObjects, LearningPlan,
-                          Observation, VerificationResult)
+from tli_msgs.msg import (ActionStep, CandidateUpdate, Evidence, LabelFeedback, LearningObjects,
+                          LearningPlan, Observation, RoutineExecution, VerificationResult)
 from tli_msgs.srv import Recall
 
 from tli_common import topics
-from tli_common.conversions import observation_from_msg, stamp_to_ns
+from tli_common.conversions import execution_from_msg, observation_from_msg, stamp_to_ns
 from tli_common.node_main import run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_memory.store import EventKind, KnowledgeStore
@@ -39,6 +39,10 @@ def event_from_msg(msg: Any) -> tuple[EventKind, str, str, int]:
         return EventKind.VERIFICATION, msg.candidate_id, msg.plan_id, stamp
     if isinstance(msg, LearningObjects):
         return EventKind.LEARNING_OBJECTS, str(msg.revision), '', stamp
+    if isinstance(msg, RoutineExecution):
+        return EventKind.EXECUTION, msg.execution_id, msg.routine, stamp
+    if isinstance(msg, ActionStep):
+        return EventKind.ACTION_STEP, f'{msg.execution_id}/{msg.index}', msg.routine, stamp
     raise TypeError(f'no event kind for message type {type(msg).__name__}')
 
 
@@ -58,8 +62,19 @@ def fill_recall_response(store: KnowledgeStore, request: Recall.Request,
         response.message = (f'{len(query.records)} observation(s), '
                             f'{len(query.missing_episode_ids)} missing')
         return response
+    if request.kind == Recall.Request.KIND_EXECUTIONS:
+        # routine filter through the record's plan id (the routine name), goal on the payload
+        records = [r for r in store.events(EventKind.EXECUTION, request.routine, 0)
+                   if not request.goal or r.payload.goal == request.goal]
+        if request.max_results:
+            records = records[-int(request.max_results):]
+        response.executions = [r.payload for r in records]
+        response.success = True
+        response.message = f'{len(records)} execution record(s)'
+        return response
     if request.kind not in _RECALL_EVENTS:
-        known = ', '.join(f'{k}' for k in [Recall.Request.KIND_OBSERVATIONS, *_RECALL_EVENTS])
+        known = ', '.join(f'{k}' for k in [Recall.Request.KIND_OBSERVATIONS,
+                                           Recall.Request.KIND_EXECUTIONS, *_RECALL_EVENTS])
         response.success = False
         response.message = f'unknown recall kind {request.kind}; known kinds: {known}'
         return response
@@ -72,7 +87,8 @@ def fill_recall_response(store: KnowledgeStore, request: Recall.Request,
 
 
 class MemoryNode(Node):
-    """Holds K_t: every observation, label, plan, evidence, candidate, verification and O_t."""
+    """Holds K_t: observations, labels, plans, evidence, candidates, verifications, O_t,
+    routine executions and action steps."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('memory_node', **kwargs)
@@ -91,6 +107,9 @@ class MemoryNode(Node):
             self.create_subscription(msg_type, topic, self._on_event, EVENT_QOS)
         self.create_subscription(LearningObjects, topics.LEARNING_OBJECTS, self._on_event,
                                  LATCHED_QOS)
+        self.create_subscription(RoutineExecution, topics.EXECUTIONS, self._on_execution,
+                                 EVENT_QOS)
+        self.create_subscription(ActionStep, topics.ACTION_STEPS, self._on_event, EVENT_QOS)
         self.create_service(Recall, topics.RECALL, self._on_recall)
         self.get_logger().info('memory ready')
 
@@ -121,6 +140,14 @@ class MemoryNode(Node):
     def _on_event(self, msg: Any) -> None:
         kind, record_id, plan_id, stamp = event_from_msg(msg)
         self.store.add_event(kind, record_id, plan_id, stamp, payload=msg)
+
+    def _on_execution(self, msg: RoutineExecution) -> None:
+        try:
+            execution_from_msg(msg)
+        except ValueError as err:
+            self.get_logger().warning(f'rejected routine execution: {err}')
+            return
+        self._on_event(msg)
 
     def _on_recall(self, request: Recall.Request, response: Recall.Response) -> Recall.Response:
         try:

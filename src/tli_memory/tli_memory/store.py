@@ -26,6 +26,8 @@ class EventKind(str, enum.Enum):
     CANDIDATE = 'candidate'
     VERIFICATION = 'verification'
     LEARNING_OBJECTS = 'learning_objects'
+    EXECUTION = 'execution'          # a routine execution (RoutineExecution)
+    ACTION_STEP = 'action_step'      # one step an action server executed (ActionStep)
 
 
 @dataclass(frozen=True)
