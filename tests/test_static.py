@@ -36,6 +36,18 @@ def _scenario_names() -> set[str]:
     return names
 
 
+def _device_names() -> set[str]:
+    """Buttons, lamp labels and modes of the shipped devices."""
+    names: set[str] = set()
+    for path in (ROOT / 'src' / 'tli_sim' / 'devices').glob('*.yaml'):
+        device = yaml.safe_load(path.read_text()).get('device', {})
+        names.update(str(b['name']).lower() for b in device.get('buttons', []))
+        names.update(str(label).lower() for row in device.get('display', {}).get('rows', [])
+                     for label in row)
+        names.update(str(m).lower() for m in device.get('behaviour', {}).get('modes', []))
+    return names
+
+
 def _non_doc_strings(tree: ast.AST) -> list[str]:
     docs = set()
     for node in ast.walk(tree):
@@ -49,6 +61,21 @@ def _non_doc_strings(tree: ast.AST) -> list[str]:
 
 def test_scenarios_define_names_to_check():
     assert {'colour', 'shape'} <= _scenario_names()
+    assert {'quick', 'power', 'program'} <= _device_names()
+
+
+@pytest.mark.parametrize('package', BLIND_PACKAGES)
+def test_blind_packages_name_no_button_or_mode(package):
+    """Device names are common words ('start'), so only their use as a name is refused: a
+    string that is one of them or an action on one ('press:<button>'), or an identifier."""
+    names = _device_names()
+    for path in _python_files(package):
+        tree = ast.parse(path.read_text())
+        for text in _non_doc_strings(tree):
+            words = set(re.findall(r'(?<=:)[a-z_]+', text.lower())) | {text.lower().strip()}
+            assert not words & names, f'{path} names {sorted(words & names)} in {text!r}'
+        identifiers = {n.id.lower() for n in ast.walk(tree) if isinstance(n, ast.Name)}
+        assert not identifiers & names, f'{path} uses {sorted(identifiers & names)}'
 
 
 @pytest.mark.parametrize('package', BLIND_PACKAGES)

@@ -20,6 +20,7 @@ setup(
     entry_points={
         'console_scripts': [
             'perception_node = tli_perception.perception_node:main',
+            'display_node = tli_perception.display_node:main',
         ],
     },
 )

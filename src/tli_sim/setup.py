@@ -11,7 +11,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/tli_sim']),
         ('share/tli_sim', ['package.xml']),
-        ('share/tli_sim/scenarios', glob('scenarios/*')),
+        ('share/tli_sim/scenarios', glob('scenarios/*.yaml')),
+        ('share/tli_sim/devices', glob('devices/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -19,11 +20,12 @@ setup(
     maintainer_email='dev@tli-robotics.org',
     description=(
         'pybullet-backed simulated robot world for TLI: table, scale, arm, camera, '
-        'scenario objects.'),
+        'scenario objects; a device world (washing machine) for action routines.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'sim_node = tli_sim.sim_node:main',
+            'device_sim_node = tli_sim.device_sim_node:main',
         ],
     },
 )
