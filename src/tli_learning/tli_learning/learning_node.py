@@ -1,5 +1,6 @@
 """Learning node: the Learn service (ConstructData + Learn on recalled evidence), the Recognize
-service, and activation of the model O_t names."""
+service, activation of the model O_t names, and ProposeRoutine (a shorter routine inferred from
+the execution history thinking sends)."""
 
 from __future__ import annotations
 
@@ -15,16 +16,19 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from tli_msgs.msg import CandidateUpdate, LearningObjects, ModelInfo
-from tli_msgs.srv import Learn, Recall, Recognize
+from tli_msgs.srv import Learn, ProposeRoutine, Recall, Recognize
 
 from tli_common import ros_async, topics
-from tli_common.conversions import observation_from_msg
+from tli_common.conversions import (execution_from_msg, observation_from_msg, routine_from_msg,
+                                    routine_to_msg)
 from tli_common.features import FeatureSet
 from tli_common.node_main import run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
+from tli_common.routines import RoutineError
 from tli_learning.learner import (check_feature_names, construct_data, DEFAULT_MODEL_TYPE,
                                   make_estimator, MODEL_TYPES, ModelStore, select_model_type,
                                   train_model, TrainedModel)
+from tli_learning.routines import reconstruct
 
 # Pause between Recall attempts while memory catches up with the topics [s].
 _RECALL_RETRY_PERIOD = 0.02
@@ -104,6 +108,7 @@ class LearningNode(Node):
                                  LATCHED_QOS, callback_group=self._learn_group)
         self.create_service(Learn, topics.LEARN, self._on_learn, callback_group=self._learn_group)
         self.create_service(Recognize, topics.RECOGNIZE, self._on_recognize)
+        self.create_service(ProposeRoutine, topics.PROPOSE_ROUTINE, self._on_propose_routine)
         self.get_logger().info(f'learning ready (default model type {default_type!r})')
 
     # --- parameters ------------------------------------------------------------------------------
@@ -249,6 +254,30 @@ class LearningNode(Node):
                                                            request.assigned_labels)
                                      if label in candidate.outputs]
         return candidate
+
+    # --- ProposeRoutine --------------------------------------------------------------------------
+
+    def _on_propose_routine(self, request: ProposeRoutine.Request,
+                            response: ProposeRoutine.Response) -> ProposeRoutine.Response:
+        try:
+            current = routine_from_msg(request.current)
+            executions = [execution_from_msg(e) for e in request.executions]
+            proposal = reconstruct(current, executions, min_support=max(1, request.min_support))
+        except (RoutineError, ValueError) as exc:
+            response.success = False
+            response.message = f'ProposeRoutine refused: {exc}'
+            self.get_logger().warning(response.message)
+            return response
+        response.support = int(proposal.support)
+        response.contradicting = int(proposal.contradicting)
+        response.findings = list(proposal.findings)
+        response.success = proposal.candidate is not None
+        response.message = proposal.reason
+        if proposal.candidate is not None:
+            response.candidate = routine_to_msg(proposal.candidate)
+        self.get_logger().info(f'ProposeRoutine from {len(executions)} execution(s) of '
+                               f'{current.name!r}: {proposal.reason}')
+        return response
 
     # --- Recognize -------------------------------------------------------------------------------
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from tli_msgs.msg import (LearningNeed, LearningObjects, ModelInfo, Relation,
                           VerificationProtocol, VerificationResult)
 
+from tli_common.conversions import routine_to_msg
 from tli_thinking.objects import LearningObjectSet, ModelRecord
 from tli_thinking.reasoning import Need, Protocol, Verdict
 
@@ -33,6 +34,10 @@ def objects_to_msg(objects: LearningObjectSet) -> LearningObjects:
     msg.relations = [Relation(kind=Relation.KIND_RECOGNITION, inputs=list(r.inputs),
                               model_id=r.model_id, outputs=list(r.outputs),
                               reliability=float(r.reliability)) for r in objects.relations]
+    msg.relations += [Relation(kind=Relation.KIND_ACTION, routine=a.routine, goal=a.goal,
+                               reliability=float(a.reliability))
+                      for a in objects.action_relations]
+    msg.routines = [routine_to_msg(r) for r in objects.routines]
     msg.last_candidate_id = objects.last_candidate_id
     return msg
 

@@ -20,6 +20,7 @@ from tli_common.features import FeatureSet
 COMPONENT_NONE = 0
 COMPONENT_INPUTS = 1
 COMPONENT_OUTPUTS = 2
+COMPONENT_ACTIONS = 4
 
 
 @dataclass(frozen=True)

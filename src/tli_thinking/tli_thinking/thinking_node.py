@@ -9,6 +9,11 @@ Two kinds of need are handled: the inputs X_t (accuracy on labelled evidence too
 candidate features) and the outputs Y_t (unlabelled observations the current categories do not
 explain: look again, collect more, group, verify, and add a generated category with a model
 reselected by validation).
+
+With an `initial_routine` parameter the node also owns A_t and R_t^act and serves PerformTask
+(see routine_branch.py): it runs device tasks through an ExecuteActions server, keeps their
+executions in memory, and reconstructs a shorter routine from them, verified by repeated
+execution before it replaces A_t.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import math
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from tli_common import ros_async, topics
@@ -38,6 +44,8 @@ from tli_thinking.categories import (category_name, category_verdict, CategoryCr
 from tli_thinking.convert import (model_from_msg, need_to_msg, objects_to_msg, protocol_to_msg,
                                   verdict_to_msg)
 from tli_thinking.objects import LearningObjectSet
+from tli_thinking.routine_branch import (declare_routine_parameters, parse_routine_parameter,
+                                         RoutineBranch)
 from tli_thinking.policy import CandidateBook, random_expansion, ThinkingPolicy
 from tli_thinking.reasoning import (accuracy, Evaluation, identify_need, identify_output_need,
                                     make_splits, Need, Protocol, screen_candidates, verify)
@@ -68,7 +76,11 @@ class ThinkingNode(Node):
             min_win_fraction=float(gp('min_win_fraction').value),
             confidence=float(gp('confidence').value),
             use_fresh_holdout=int(gp('holdout_batch').value) > 0)
-        self._objects = LearningObjectSet(input_features=tuple(gp('initial_features').value))
+        try:
+            initial_features = tuple(gp('initial_features').value)
+        except ParameterUninitializedException:   # a robot without recognition (device tasks)
+            initial_features = ()
+        self._objects = LearningObjectSet(input_features=initial_features)
         self._policy = ThinkingPolicy()
         self._book = CandidateBook(regrowth=float(gp('reverify_growth').value))
         self._timeout = float(gp('service_timeout').value)
@@ -123,6 +135,13 @@ class ThinkingNode(Node):
         self._adapt_server = ActionServer(
             self, Adapt, topics.ADAPT, execute_callback=self._execute_adapt,
             goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
+        self.routines: RoutineBranch | None = None
+        if gp('initial_routine').value:
+            initial = parse_routine_parameter(gp('initial_routine').value)
+            self._objects = self._objects.with_initial_routine(initial)
+            self.routines = RoutineBranch(
+                self, initial, gp('routine_strategy').value or self._strategy, self._seed,
+                lambda: self._objects, self._replace_objects)
         if gp('autonomous').value:
             self._timer = self.create_timer(float(gp('autonomous_period').value), self._on_timer)
         self._publish_objects()
@@ -135,11 +154,12 @@ class ThinkingNode(Node):
         def d(text: str, read_only: bool = False) -> ParameterDescriptor:
             return ParameterDescriptor(description=text, read_only=read_only)
 
+        declare_routine_parameters(self)
         self.declare_parameter('strategy', 'proposed', d(
             f'thinking strategy: {", ".join(STRATEGIES)} (fixed and random are the paper '
             'baselines)', read_only=True))
         self.declare_parameter('initial_features', Parameter.Type.STRING_ARRAY, d(
-            'X_0: the input features active at start', read_only=True))
+            'X_0: the input features active at start (unset: none)', read_only=True))
         self.declare_parameter('seed', 0, d('seed of every random choice', read_only=True))
         self.declare_parameter('sufficient_accuracy', 0.9, d(
             'cross-validated accuracy at which the current objects count as sufficient'))
@@ -196,6 +216,10 @@ class ThinkingNode(Node):
             'check split of 14 known episodes is 0.07)', read_only=True))
 
     # ------------------------------------------------------------------ publishing
+    def _replace_objects(self, objects: LearningObjectSet) -> None:
+        self._objects = objects
+        self._publish_objects()
+
     def _stamp(self):
         return self.get_clock().now().to_msg()
 
@@ -229,7 +253,7 @@ class ThinkingNode(Node):
     # ------------------------------------------------------------------ triggers
     def _on_goal(self, _goal) -> GoalResponse:
         if self._busy:
-            self.get_logger().warning('Adapt goal rejected: a cycle is already running')
+            self.get_logger().warning('Adapt goal rejected: a cycle is already in progress')
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
@@ -237,7 +261,7 @@ class ThinkingNode(Node):
         result = Adapt.Result()
         if self._busy:
             goal_handle.abort()
-            result.message = 'a cycle is already running'
+            result.message = 'a cycle is already in progress'
             return result
         max_cycles = goal_handle.request.max_cycles or int(self.get_parameter('max_cycles').value)
         self._busy = True
