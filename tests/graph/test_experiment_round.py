@@ -45,3 +45,22 @@ def test_an_experiment_2_round_is_deterministic_in_an_unseen_open_world():
     assert first['model_update_success_rate'] == 1.0
     assert first['unknown_detection_rate'] >= 0.9
     assert first['forgetting_rate'] <= 0.05
+
+
+def test_experiment_3_rounds_are_deterministic_on_another_machine():
+    """The reordered machine (quick one press away): the proposed method adopts a 3-step
+    routine after 2 history executions and 2 verification runs, never fails a trial; the same
+    seed gives the same round; Q-learning reaches the same routine by trial and error."""
+    from tli_bringup.experiments import routine_adaptation
+
+    first = routine_adaptation.run_round('proposed', 0, scenario='washing_machine_reordered')
+    second = routine_adaptation.run_round('proposed', 0, scenario='washing_machine_reordered')
+    for result in (first, second):
+        result.pop('elapsed_s')
+    assert first == second
+    assert first['task_success_rate'] == 1.0 and first['average_action_length'] == 3.0
+    assert first['adaptation_time'] == 4.0 and first['failed_trial_rate'] == 0.0
+    assert first['routine_compression_ratio'] == 1 - 3 / first['initial_length']
+    rl = routine_adaptation.run_round('rl', 0, scenario='washing_machine_reordered')
+    assert rl['task_success_rate'] == 1.0 and rl['average_action_length'] == 3.0
+    assert rl['trials'] >= 2 and rl['adopted_at_task'] >= rl['trials']

@@ -4,8 +4,10 @@ For every scenario: starts every node in its own process (or composed, with --co
 the recorder, presents labelled training episodes, lets thinking adapt, tests the models before
 and after on fresh episodes. When the scenario's world holds objects that appear later (an open
 world), the world then presents unlabelled deployment episodes, thinking adapts again, and the
-report shows which categories it formed from what it could not explain. Prints a summary,
-writes a Markdown report and says where each bag is.
+report shows which categories it formed from what it could not explain. A device scenario (the
+washing machine) is a series of tasks instead: thinking performs each with its routine, learns a
+shorter routine from its executions, verifies it by repeated execution and adopts it; the report
+lists every task. Prints a summary, writes a Markdown report and says where each bag is.
 """
 
 from __future__ import annotations
@@ -22,8 +24,8 @@ from rclpy.executors import SingleThreadedExecutor
 from tqdm import tqdm
 
 from tli_bringup.driver import WorldDriver
-from tli_bringup.graph import (compose, destroy, GraphConfig, node_parameters, start_processes,
-                               stop_processes)
+from tli_bringup.graph import (compose, destroy, GraphConfig, is_device_scenario,
+                               node_parameters, start_processes, stop_processes)
 
 PHASES = {0: 'idle', 1: 'evaluate', 2: 'identify need', 3: 'plan evidence', 4: 'collect',
           5: 'learn', 6: 'verify', 7: 'update objects'}
@@ -186,6 +188,87 @@ def run_scenario(name: str, args, out: pathlib.Path) -> list[str]:
     return lines + ['']
 
 
+DEVICE_TASKS = 6
+
+
+def run_device_scenario(name: str, args, out: pathlib.Path) -> list[str]:
+    """A device scenario through a fresh graph: a series of tasks; returns the report's lines."""
+    from tli_bringup.device_driver import DeviceDriver, task_succeeded
+    from tli_sim.device import load_device_scenario
+
+    device = load_device_scenario(name)
+    task = device.robot.task
+    stamp = datetime.datetime.now().strftime('%Y_%m_%d-%H_%M_%S')
+    bag = (out / f'bag_{name}_{stamp}').resolve()
+    params = node_parameters(GraphConfig(scenario=name, seed=args.seed, bag=str(bag),
+                                         record_sensors=args.record_sensors))
+    rclpy.init()
+    executor = SingleThreadedExecutor()
+    processes = {}
+    nodes = []
+    rows = []
+    try:
+        if args.composed:
+            nodes = compose(rclpy.get_default_context(), executor, params)
+            print(f'{name}: composed {len(nodes)} nodes in one process')
+        else:
+            processes = start_processes(params, out / 'logs' / name)
+            print(f'{name}: started {len(processes)} node processes: {", ".join(processes)} '
+                  f'(logs in {out / "logs" / name})')
+        driver = DeviceDriver(spin_once=lambda t: executor.spin_once(timeout_sec=t))
+        executor.add_node(driver)
+        nodes.append(driver)
+        driver.wait_for_graph(timeout=60.0)
+        for number in tqdm(range(DEVICE_TASKS), desc=name, unit='task'):
+            driver.reset(args.seed * 1000 + number)
+            result = driver.perform(task.target, task.done_labels, task.time_limit_s)
+            truth = driver.device_truth()
+            execution = next(e for e in driver.executions
+                             if e.execution_id == result.execution_id)
+            rows.append((number + 1, execution, truth,
+                         task_succeeded(truth, task.target, task.time_limit_s), result.adapted))
+        final = driver.objects[-1]
+        verifications = list(driver.verifications)
+        plans = list(driver.plans)
+    finally:
+        destroy(executor, nodes)
+        executor.shutdown()
+        rclpy.try_shutdown()
+        stop_processes(processes)
+
+    initial = [s.action for s in device.robot.initial_routine.steps]
+    lines = [f'# TLI demo: {device.name}', '',
+             f'- task: select {task.target!r} and start it (done when {list(task.done_labels)} '
+             f'are lit) within {task.time_limit_s:.1f} s', f'- A_0: {initial}', '',
+             '| task | purpose | routine | steps | duration [s] | device runs | success | '
+             'A_t changed |', '| --- | --- | --- | --- | --- | --- | --- | --- |']
+    for number, execution, truth, success, adapted in rows:
+        lines.append(f'| {number} | {execution.purpose} | {execution.routine} | '
+                     f'{len(execution.steps)} | {execution.duration:.2f} | '
+                     f'{truth.running_mode or "-"} | {"yes" if success else "no"} | '
+                     f'{"yes" if adapted else ""} |')
+    lines.append('')
+    for plan in plans:
+        lines.append(f'## {plan.plan_id}: {plan.need.description}')
+        lines += [f'- evidence: {r.source}, {r.count}: {r.description}' for r in plan.evidence]
+    for v in verifications:
+        lines.append(f'- {"ACCEPTED" if v.accepted else "rejected"} {v.candidate_id}: '
+                     f'{v.reason}')
+    routines = {r.name: r for r in final.routines}
+    for relation in final.relations:
+        if relation.kind == relation.KIND_ACTION and relation.routine in routines:
+            steps = [s.action for s in routines[relation.routine].steps]
+            lines.append(f'- R_t: {relation.routine} {steps} -> {relation.goal} '
+                         f'(reliability {relation.reliability:.2f})')
+    lines.append('')
+    counts = bag_summary(bag)
+    lines.append(f'## Bag: {bag}')
+    lines += [f'- {topic}: {n} messages' for topic, n in sorted(counts.items())]
+    print('\n'.join(line for line in lines if not line.startswith('- /')))
+    print(f'\nbag:    {bag}  ({sum(counts.values())} messages)\n')
+    return lines + ['']
+
+
 def _known(predicted, truth, known):
     pairs = [(p, t) for p, t in zip(predicted, truth) if t in set(known)]
     return [p for p, _ in pairs], [t for _, t in pairs]
@@ -195,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--scenario', action='append', default=None,
                         help='scenario name or file; repeat for several (default: '
-                             'feature_adaptation, then output_adaptation)')
+                             'feature_adaptation, output_adaptation, washing_machine)')
     parser.add_argument('--seed', type=int, default=7)
     parser.add_argument('--output', default='output/demo')
     parser.add_argument('--composed', action='store_true',
@@ -206,8 +289,9 @@ def main(argv: list[str] | None = None) -> int:
     out = pathlib.Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     lines = []
-    for name in args.scenario or ['feature_adaptation', 'output_adaptation']:
-        lines += run_scenario(name, args, out)
+    for name in args.scenario or ['feature_adaptation', 'output_adaptation', 'washing_machine']:
+        run = run_device_scenario if is_device_scenario(name) else run_scenario
+        lines += run(name, args, out)
     report = out / 'report.md'
     report.write_text('\n'.join(lines))
     print(f'report: {report.resolve()}')

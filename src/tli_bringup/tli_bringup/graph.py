@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import os
 import pathlib
 import signal
@@ -29,6 +30,8 @@ NODES = (
     ('tli_thinking', 'thinking_node', 'thinking_node'),
     ('tli_perception', 'perception_node', 'perception_node'),
     ('tli_sim', 'sim_node', 'sim_node'),
+    ('tli_perception', 'display_node', 'display_node'),
+    ('tli_sim', 'device_sim_node', 'device_sim_node'),
 )
 RECORDER = ('tli_bringup', 'recorder_node', 'recorder_node')
 
@@ -40,15 +43,60 @@ class GraphConfig:
     scenario: str = 'feature_adaptation'
     seed: int = 0
     strategy: str = 'proposed'
+    routine_strategy: str = ''   # device worlds: how A_t adapts ('' : strategy)
     bag: str = ''                # '' : no recorder
     record_sensors: bool = False
     use_sim_time: bool = True
     thinking_overrides: Mapping[str, Any] | None = None
 
 
+def is_device_scenario(name: str) -> bool:
+    """True when `name` is a device scenario (a name in share/tli_sim/devices or a file with a
+    top-level 'device' section)."""
+    from tli_sim.device import available_devices
+
+    path = pathlib.Path(name)
+    if path.suffix in ('.yaml', '.yml') and path.is_file():
+        data = yaml.safe_load(path.read_text())
+        return isinstance(data, dict) and 'device' in data
+    return name in available_devices()
+
+
+def device_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
+    """Parameters of the device graph: memory, learning, thinking, display reader, device sim."""
+    from tli_common.routines import routine_spec
+    from tli_sim.device import load_device_scenario
+    from tli_thinking.thinking_node import STRATEGIES
+
+    scenario = load_device_scenario(config.scenario)
+    sim_time = {'use_sim_time': config.use_sim_time}
+    routine_strategy = config.routine_strategy or config.strategy
+    thinking = {
+        'strategy': config.strategy if config.strategy in STRATEGIES else 'fixed',
+        'routine_strategy': routine_strategy,
+        'initial_routine': json.dumps(routine_spec(scenario.robot.initial_routine)),
+        'seed': int(config.seed),
+        **sim_time,
+    }
+    thinking.update(dict(config.thinking_overrides or {}))
+    params = {
+        'device_sim_node': {'device': str(scenario.path), 'seed': int(config.seed)},
+        'display_node': dict(sim_time),
+        'memory_node': dict(sim_time),
+        'learning_node': {'seed': int(config.seed), **sim_time},
+        'thinking_node': thinking,
+    }
+    if config.bag:
+        params['recorder_node'] = {'output': config.bag, 'record_sensors': config.record_sensors}
+    return params
+
+
 def node_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
     """Parameters of every node, derived from the scenario file and the run configuration."""
     from tli_sim.scenario import load_scenario
+
+    if is_device_scenario(config.scenario):
+        return device_parameters(config)
 
     scenario = load_scenario(config.scenario)
     perception = scenario.perception
@@ -79,13 +127,16 @@ def node_classes() -> dict[str, type]:
     from tli_bringup.recorder_node import RecorderNode
     from tli_learning.learning_node import LearningNode
     from tli_memory.memory_node import MemoryNode
+    from tli_perception.display_node import DisplayNode
     from tli_perception.perception_node import PerceptionNode
+    from tli_sim.device_sim_node import DeviceSimNode
     from tli_sim.sim_node import SimNode
     from tli_thinking.thinking_node import ThinkingNode
 
     return {'memory_node': MemoryNode, 'learning_node': LearningNode,
             'thinking_node': ThinkingNode, 'perception_node': PerceptionNode,
-            'sim_node': SimNode, 'recorder_node': RecorderNode}
+            'sim_node': SimNode, 'display_node': DisplayNode,
+            'device_sim_node': DeviceSimNode, 'recorder_node': RecorderNode}
 
 
 def compose(context, executor, params: Mapping[str, Mapping[str, Any]]) -> list:
@@ -111,7 +162,9 @@ def destroy(executor, nodes) -> None:
 
 @contextlib.contextmanager
 def composed_graph(config: GraphConfig, quiet: bool = False):
-    """The whole graph plus a WorldDriver in one process, own context and executor.
+    """The whole graph plus a driver in one process, own context and executor.
+
+    The driver is a DeviceDriver for device scenarios, else a WorldDriver.
 
     Yields the driver; every node is destroyed (the bag closed) and the context shut down on
     exit. quiet keeps the nodes' logs to warnings and errors.
@@ -121,6 +174,7 @@ def composed_graph(config: GraphConfig, quiet: bool = False):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.logging import LoggingSeverity
 
+    from tli_bringup.device_driver import DeviceDriver
     from tli_bringup.driver import WorldDriver
 
     context = Context()
@@ -132,8 +186,9 @@ def composed_graph(config: GraphConfig, quiet: bool = False):
         if quiet:
             for node in nodes:
                 node.get_logger().set_level(LoggingSeverity.WARN)
-        driver = WorldDriver(spin_once=lambda t: executor.spin_once(timeout_sec=t),
-                             context=context)
+        driver_class = DeviceDriver if is_device_scenario(config.scenario) else WorldDriver
+        driver = driver_class(spin_once=lambda t: executor.spin_once(timeout_sec=t),
+                              context=context)
         executor.add_node(driver)
         nodes.append(driver)
         yield driver
@@ -187,7 +242,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description='Run the TLI node graph until Ctrl-C.')
     parser.add_argument('--scenario', default='feature_adaptation')
     parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--strategy', default='proposed')
+    parser.add_argument('--strategy', default='proposed',
+                        help='thinking strategy (device worlds: also rl)')
     parser.add_argument('--mode', choices=('processes', 'composed'), default='processes')
     parser.add_argument('--bag', default='', help='record events to this new bag directory')
     parser.add_argument('--record-sensors', action='store_true')

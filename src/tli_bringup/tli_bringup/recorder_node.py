@@ -19,7 +19,7 @@ from tli_common.bag import BagWriter
 from tli_common.node_main import run_node
 from tli_common.qos import LATCHED_QOS, SENSOR_QOS, EVENT_QOS
 
-LATCHED_TOPICS = {topics.LEARNING_OBJECTS, topics.THINKING_STATE}
+LATCHED_TOPICS = {topics.LEARNING_OBJECTS, topics.THINKING_STATE, topics.DEVICE_DESCRIPTION}
 
 
 def message_class(msgtype: str):

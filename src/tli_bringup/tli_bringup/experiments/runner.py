@@ -10,12 +10,13 @@ import sys
 
 from tqdm import tqdm
 
-from tli_bringup.experiments import feature_adaptation, output_adaptation
+from tli_bringup.experiments import feature_adaptation, output_adaptation, routine_adaptation
 from tli_bringup.experiments.protocol import run_rounds, summarise, write_outputs
 
 EXPERIMENTS = {
     'feature_adaptation': feature_adaptation,
     'output_adaptation': output_adaptation,
+    'routine_adaptation': routine_adaptation,
 }
 
 

@@ -1,0 +1,128 @@
+"""The composed graph on device worlds: thinking reconstructs the routine from its own execution
+history, verifies it by repeated execution and only then replaces A_t; memory keeps every
+execution; a machine with another mode order gives another routine (nothing is hard-wired)."""
+
+import pytest
+
+from tli_bringup.device_driver import task_succeeded
+from tli_bringup.graph import composed_graph, GraphConfig
+from tli_msgs.msg import Relation
+from tli_sim.device import load_device_scenario
+
+
+def run_tasks(driver, device, count, seed):
+    task = device.robot.task
+    records = []
+    for number in range(count):
+        driver.reset(seed * 1000 + number)
+        result = driver.perform(task.target, task.done_labels, task.time_limit_s)
+        truth = driver.device_truth()
+        records.append((result, truth, task_succeeded(truth, task.target, task.time_limit_s)))
+    return records
+
+
+def adopted(objects):
+    names = {r.name: r for r in objects.routines}
+    return [names[r.routine] for r in objects.relations
+            if r.kind == Relation.KIND_ACTION and r.routine in names]
+
+
+@pytest.mark.parametrize('device_name', ['washing_machine', 'washing_machine_reordered'])
+def test_proposed_reconstructs_verifies_and_adopts(device_name):
+    device = load_device_scenario(device_name)
+    config = GraphConfig(scenario=device_name, seed=3, strategy='proposed')
+    with composed_graph(config, quiet=True) as driver:
+        driver.wait_for_graph()
+        records = run_tasks(driver, device, 6, seed=3)
+        purposes = [e.purpose for e in driver.executions]
+        # two reactive executions as history, then the candidate runs as verification
+        assert purposes[:4] == ['task', 'task', 'verification', 'verification'], purposes
+        reactive = driver.executions[0]
+        assert reactive.goal_reached
+        # On the default machine A_0 is too slow for the task; on the reordered one it is in
+        # time, yet two thirds of its steps only look and decide: inefficient as well.
+        assert records[0][2] == reactive.in_time == (device_name != 'washing_machine')
+        # the candidate was published before it was verified, and accepted after the runs
+        assert driver.candidates and driver.candidates[0].routine.steps
+        assert [v.accepted for v in driver.verifications] == [True]
+        routines = adopted(driver.objects[-1])
+        assert len(routines) == 1 and not routines[0].reactive
+        acting = [s.action for s in routines[0].steps]
+        initial = [s.action for s in device.robot.initial_routine.steps]
+        assert set(acting) <= set(initial) and 'observe' not in acting
+        # every press of the reactive executions that reached the goal, none of its looking
+        assert acting == [s.action for s in reactive.steps if s.kind == 0]
+        assert len(acting) < len(reactive.steps)
+        # the new routine serves the later tasks, in time, by the device's ground truth
+        for result, truth, success in records[2:]:
+            assert success, (result.message, truth.running_mode, truth.start_time)
+        assert all(r.routine_length == len(acting) for r, _, _ in records[4:])
+        # memory holds the whole history
+        assert [e.execution_id for e in driver.recall_executions()] == [
+            e.execution_id for e in driver.executions]
+        assert len(driver.steps) >= sum(len(e.steps) for e in driver.executions) - sum(
+            s.kind == 2 for e in driver.executions for s in e.steps)
+    expected = {'washing_machine': 4, 'washing_machine_reordered': 3}[device_name]
+    assert len(acting) == expected
+
+
+def test_fixed_keeps_the_reactive_routine():
+    device = load_device_scenario('washing_machine')
+    with composed_graph(GraphConfig(scenario='washing_machine', seed=4, strategy='fixed'),
+                        quiet=True) as driver:
+        driver.wait_for_graph()
+        records = run_tasks(driver, device, 3, seed=4)
+        assert adopted(driver.objects[-1]) == []
+        assert [r.routine_length for r, _, _ in records] == [13, 13, 13]
+        # it reaches the target mode, too late for the task
+        assert all(t.running_mode == device.robot.task.target for _, t, _ in records)
+        assert not any(s for _, _, s in records)
+
+
+def test_device_graph_records_every_event_and_survives_bad_input(tmp_path):
+    import math
+
+    from rclpy.action import ActionClient
+    from rosbags.rosbag2 import Reader
+    from tli_bringup.driver import DriverError
+    from tli_common import topics
+    from tli_common.bag import build_typestore
+    from tli_msgs.action import PerformTask
+    from tli_msgs.msg import RoutineExecution
+    from tli_msgs.srv import ProposeRoutine
+
+    device = load_device_scenario('washing_machine')
+    bag = tmp_path / 'bag'
+    with composed_graph(GraphConfig(scenario='washing_machine', seed=5, bag=str(bag)),
+                        quiet=True) as driver:
+        driver.wait_for_graph()
+        # malformed goals are refused, the server keeps serving
+        client = ActionClient(driver, PerformTask, topics.PERFORM_TASK)
+        for goal in (PerformTask.Goal(target=''),
+                     PerformTask.Goal(target='quick', time_limit=math.nan)):
+            sent = client.send_goal_async(goal)
+            driver.spin_until(sent.done, 10.0, 'goal response')
+            assert not sent.result().accepted
+        # a malformed execution and a bad ProposeRoutine request are refused, nothing stored
+        bad = driver.create_publisher(RoutineExecution, topics.EXECUTIONS, 10)
+        bad.publish(RoutineExecution(execution_id='', routine='x'))
+        propose = driver.create_client(ProposeRoutine, topics.PROPOSE_ROUTINE)
+        with pytest.raises(DriverError, match='refused'):
+            driver.call(propose, ProposeRoutine.Request())
+        records = run_tasks(driver, device, 4, seed=5)
+        assert all(s for _, _, s in records[2:])
+        # memory kept the robot's executions, not the malformed one (the bag has all)
+        assert [e.execution_id for e in driver.recall_executions()] == [
+            e.execution_id for e in driver.executions if e.execution_id]
+    store = build_typestore()
+    with Reader(bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        for topic in topics.DEVICE_EVENTS | {topics.PLANS, topics.EVIDENCE, topics.CANDIDATES,
+                                             topics.VERIFICATIONS, topics.LEARNING_OBJECTS}:
+            assert counts.get(topic, 0) > 0, f'no {topic} in the bag: {counts}'
+        executions = [store.deserialize_cdr(raw, c.msgtype) for c, _, raw in reader.messages()
+                      if c.topic == topics.EXECUTIONS]
+    executions = [e for e in executions if e.execution_id]
+    assert [e.purpose for e in executions] == ['task', 'task', 'verification', 'verification']
+    assert counts[topics.ACTION_STEPS] >= sum(
+        sum(s.kind != 2 for s in e.steps) for e in executions)
