@@ -109,6 +109,27 @@ def test_device_graph_records_every_event_and_survives_bad_input(tmp_path):
         propose = driver.create_client(ProposeRoutine, topics.PROPOSE_ROUTINE)
         with pytest.raises(DriverError, match='refused'):
             driver.call(propose, ProposeRoutine.Request())
+        # a reactive task cancelled after its first step ends cancelled; the partial
+        # execution is kept (it reached no goal)
+        from action_msgs.msg import GoalStatus
+        driver.reset(99)
+        feedback = []
+        sent = client.send_goal_async(
+            PerformTask.Goal(target=device.robot.task.target,
+                             done_labels=list(device.robot.task.done_labels)),
+            feedback_callback=lambda msg: feedback.append(msg.feedback))
+        driver.spin_until(sent.done, 10.0, 'goal response')
+        handle = sent.result()
+        assert handle.accepted
+        driver.spin_until(lambda: feedback, 30.0, 'the first step')
+        handle.cancel_goal_async()
+        result = handle.get_result_async()
+        driver.spin_until(result.done, 60.0, 'the cancelled task')
+        assert result.result().status == GoalStatus.STATUS_CANCELED
+        driver.spin_until(lambda: any(e.execution_id for e in driver.executions), 10.0,
+                          'the cancelled execution')
+        cancelled = next(e for e in driver.executions if e.execution_id)
+        assert not cancelled.goal_reached and 0 < len(cancelled.steps) < 13
         records = run_tasks(driver, device, 4, seed=5)
         assert all(s for _, _, s in records[2:])
         # memory kept the robot's executions, not the malformed one (the bag has all)
@@ -123,6 +144,7 @@ def test_device_graph_records_every_event_and_survives_bad_input(tmp_path):
         executions = [store.deserialize_cdr(raw, c.msgtype) for c, _, raw in reader.messages()
                       if c.topic == topics.EXECUTIONS]
     executions = [e for e in executions if e.execution_id]
-    assert [e.purpose for e in executions] == ['task', 'task', 'verification', 'verification']
+    assert [e.purpose for e in executions] == ['task', 'task', 'task', 'verification',
+                                               'verification']
     assert counts[topics.ACTION_STEPS] >= sum(
         sum(s.kind != 2 for s in e.steps) for e in executions)

@@ -230,13 +230,16 @@ def run_device_scenario(name: str, args, out: pathlib.Path) -> list[str]:
         final = driver.objects[-1]
         verifications = list(driver.verifications)
         plans = list(driver.plans)
+        candidates = list(driver.candidates)
     finally:
         destroy(executor, nodes)
         executor.shutdown()
         rclpy.try_shutdown()
         stop_processes(processes)
 
-    initial = [s.action for s in device.robot.initial_routine.steps]
+    from tli_common.routines import routine_spec
+
+    initial = routine_spec(device.robot.initial_routine)
     lines = [f'# TLI demo: {device.name}', '',
              f'- task: select {task.target!r} and start it (done when {list(task.done_labels)} '
              f'are lit) within {task.time_limit_s:.1f} s', f'- A_0: {initial}', '',
@@ -251,6 +254,10 @@ def run_device_scenario(name: str, args, out: pathlib.Path) -> list[str]:
     for plan in plans:
         lines.append(f'## {plan.plan_id}: {plan.need.description}')
         lines += [f'- evidence: {r.source}, {r.count}: {r.description}' for r in plan.evidence]
+        for candidate in (c for c in candidates if c.plan_id == plan.plan_id):
+            actions = [s.action for s in candidate.routine.steps]
+            lines.append(f'- candidate {candidate.candidate_id}: {actions}')
+            lines += [f'  - {finding}' for finding in candidate.findings]
     for v in verifications:
         lines.append(f'- {"ACCEPTED" if v.accepted else "rejected"} {v.candidate_id}: '
                      f'{v.reason}')

@@ -9,4 +9,3 @@ string goal           # the goal it serves (see RoutineExecution.goal)
 RoutineStep[] steps   # loop blocks are written once
 bool reactive         # true when the routine observes and decides between actions
 string origin         # one of ORIGIN_*
-uint32 nominal_length # steps of its most recent successful execution (loops unrolled)

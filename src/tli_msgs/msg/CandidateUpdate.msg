@@ -15,4 +15,5 @@ string[] outputs          # categories added (OP_ADD_OUTPUTS)
 string[] episode_ids      # OP_ADD_OUTPUTS: the episodes the new category is formed from
 ModelInfo model           # the model trained for the candidate objects
 ActionRoutine routine     # OP_REPLACE_ROUTINE: the candidate routine
+string[] findings         # what learning found in the evidence (e.g. constant loop counts)
 string[] evidence_ids     # evidence the candidate was learned from

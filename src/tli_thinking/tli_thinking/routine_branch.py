@@ -52,6 +52,7 @@ from tli_thinking.routine_search import QLearningSearch, RandomActionSearch
 
 ROUTINE_STRATEGIES = ('proposed', 'fixed', 'random', 'rl')
 MONITOR = ('wait', 'observe')   # the outcome check after an open-loop routine (not part of it)
+OBSERVE_RETRIES = 2             # looks again when a reading is invalid (lamps hidden)
 _READINGS_KEPT = 64
 
 
@@ -141,6 +142,11 @@ class RoutineBranch:
             execution = await self._run(routine, request.target, done, request.time_limit,
                                         purpose, goal, goal_handle)
             self._publish_execution(execution, revision)
+            if goal_handle.is_cancel_requested:
+                goal_handle.canceled()
+                result.execution_id = execution.execution_id
+                result.message = f'cancelled after {len(execution.steps)} steps'
+                return result
             adapted = await self._after(goal, routine, execution)
         except (TimeoutError, RuntimeError, RoutineError, ValueError) as exc:
             self.node.get_logger().error(f'task failed: {exc}')
@@ -208,6 +214,9 @@ class RoutineBranch:
                 run.set_final_reading(lit)
         else:
             while (step := run.next_step()) is not None:
+                if goal_handle.is_cancel_requested:
+                    run.abort('cancelled')
+                    break
                 if step.kind == DECIDE:
                     run.decide()
                     continue
@@ -220,6 +229,13 @@ class RoutineBranch:
                 success, outcome = bool(result.step_success[0]), result.outcomes[0]
                 if step.action == 'observe' and success:
                     reading = await self._reading(end)
+                    for _ in range(OBSERVE_RETRIES):   # hidden lamps: look once more
+                        if reading.valid:
+                            break
+                        again = await self._actions(execution_id, routine.name, ['observe'])
+                        end = stamp_to_ns(again.end_stamp)
+                        reading = (await self._reading(end) if all(again.step_success)
+                                   else reading)
                     success = reading.valid
                     outcome = (','.join(sorted(reading.lit_labels)) if reading.valid
                                else f'invalid: {reading.message}')
@@ -349,6 +365,8 @@ class RoutineBranch:
                                          min_support=self.min_support)
         request.executions = [execution_to_msg(e) for e in executions]
         response = await ros_async.call(node, self._propose, request, self.timeout)
+        for finding in response.findings:
+            node.get_logger().info(f'history of {routine.name!r}: {finding}')
         if not response.success:
             key = f'{node._plan_id}_none'
             self.rejected[key] = response.message
@@ -358,7 +376,8 @@ class RoutineBranch:
         candidate_id = f'{node._plan_id}_routine'
         update = CandidateUpdate(candidate_id=candidate_id, plan_id=node._plan_id,
                                  operation=CandidateUpdate.OP_REPLACE_ROUTINE,
-                                 routine=response.candidate, evidence_ids=evidence_ids)
+                                 routine=response.candidate, evidence_ids=evidence_ids,
+                                 findings=list(response.findings))
         update.header.stamp = node._stamp()
         node._pub_candidate.publish(update)
         node._pending = [candidate_id]
