@@ -56,6 +56,9 @@ def test_proposed_reconstructs_verifies_and_adopts(device_name):
         # the new routine serves the later tasks, in time, by the device's ground truth
         for result, truth, success in records[2:]:
             assert success, (result.message, truth.running_mode, truth.start_time)
+        # the robot's own timing (until its finger felt the last press) is the device's
+        for result, truth, _ in records:
+            assert abs(result.duration - truth.start_time) < 0.05, (result.duration, truth)
         assert all(r.routine_length == len(acting) for r, _, _ in records[4:])
         # memory holds the whole history
         assert [e.execution_id for e in driver.recall_executions()] == [

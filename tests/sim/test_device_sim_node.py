@@ -86,6 +86,12 @@ def test_routine_steps_press_by_contact_and_start_the_machine(ros_graph):
     stamps = [stamp_to_ns(f.stamp) for f in feedback]
     assert stamps == sorted(stamps) and stamps[0] > stamp_to_ns(result.start_stamp)
     assert stamp_to_ns(result.end_stamp) == stamps[-1]
+    # a press took effect when the fingertip felt the button go in, before its retract ended;
+    # waiting and looking take effect at their end
+    effects = [stamp_to_ns(f.effect_stamp) for f in feedback]
+    assert stamp_to_ns(result.start_stamp) < effects[0] < stamps[0]
+    assert effects[1:] == stamps[1:]
+    assert [stamp_to_ns(e) for e in result.effect_stamps] == effects
     # observe publishes the frame its feedback stamp names
     assert ros_graph.spin_until(lambda: any(stamp_to_ns(i.header.stamp) == stamps[-1]
                                             for i in probe.images), 5.0)

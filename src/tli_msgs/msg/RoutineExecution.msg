@@ -15,8 +15,9 @@ string target               # display label the routine selects
 string[] done_labels        # display labels lit once the task is done
 ExecutedStep[] steps        # every executed step, loops unrolled
 bool goal_reached           # the final reading showed every done label
-bool in_time                # the last acting step ended within the time limit
+bool in_time                # duration <= time_limit (or no limit)
 bool success                # goal_reached and in_time
-float64 duration            # [s] sim time from the first step's start to the last acting step's end
+float64 duration            # [s] sim time from the first step's start until the last acting step
+                            # took effect (ExecuteActions effect_stamps)
 float64 time_limit          # [s] of the task (0: none)
 string message

@@ -70,8 +70,8 @@ robot:
   # Run the quick program: done when the quick and running lamps are lit, within the limit.
   # Measured without misses (sim time from the reset to the machine starting): the reactive
   # routine starts it after 5.6 s on this machine (one program loop), in time; pressing alone
-  # (power, program, start) after 3.7 s; a missed press costs 1.1-1.8 s more. The robot
-  # judges by the end of its last press (about 0.55 s after the machine starts).
+  # (power, program, start) after 3.7 s; a missed press costs 1.1-1.8 s more. The limit
+  # leaves room for a miss or two.
   task: {target: quick, done_labels: [quick, running], time_limit_s: 7.0}
   # A_0, the reactive routine: press program, look, judge, until quick is lit.
   initial_routine:

@@ -200,15 +200,19 @@ class DeviceSimNode(Node):
                 self.get_logger().error(result.message)
                 return 'abort'
             stamp = self._publish_frame() if action == 'observe' else self._publish_clock()
+            effect = (ns_to_stamp(self._time_offset_ns + int(round(outcome.felt_at * 1e9)))
+                      if outcome.felt_at is not None else stamp)
             self._report_step(request, index, action, outcome, stamp)
             result.outcomes.append(outcome.outcome)
             result.step_success.append(bool(outcome.success))
             result.attempts.append(int(outcome.attempts))
+            result.effect_stamps.append(effect)
             result.executed_steps = index + 1
             result.end_stamp = stamp
             goal_handle.publish_feedback(ExecuteActions.Feedback(
                 step=index, action=action, outcome=outcome.outcome,
-                success=bool(outcome.success), attempts=int(outcome.attempts), stamp=stamp))
+                success=bool(outcome.success), attempts=int(outcome.attempts), stamp=stamp,
+                effect_stamp=effect))
             if not outcome.success:
                 result.message = f'step {index} ({action}) did not work: {outcome.outcome}'
                 return 'abort'

@@ -76,6 +76,7 @@ class StepOutcome:
     outcome: str
     attempts: int
     duration: float   # [s] sim time
+    felt_at: float | None = None   # [s] sim time the fingertip felt the button go in (presses)
 
 
 @dataclass(frozen=True)
@@ -349,6 +350,7 @@ class DeviceWorld:
                              f'{list(self._actions)}')
         start = self.sim_time_ns
         self._peak = {name: 0.0 for name in self._buttons}
+        self._felt_at: float | None = None
         if action == WAIT:
             self.step(max(1, int(round(self.scenario.world.motion.wait_s / self._dt))))
             success, outcome, attempts = True, 'waited', 1
@@ -359,7 +361,7 @@ class DeviceWorld:
         else:
             success, outcome, attempts = self._press(action[len(PRESS_PREFIX):])
         return StepOutcome(success=success, outcome=outcome, attempts=attempts,
-                           duration=(self.sim_time_ns - start) / 1e9)
+                           duration=(self.sim_time_ns - start) / 1e9, felt_at=self._felt_at)
 
     # -- sensors ------------------------------------------------------------------------------
 
@@ -439,7 +441,7 @@ class DeviceWorld:
         q_pushed = self._ik(pushed, q_approach)
         self._move(q_approach)
         link = self._buttons[button]
-        felt = {'contact': False, 'depth': -math.inf}
+        felt = {'contact': False, 'depth': -math.inf, 'at': math.nan}
 
         def sense() -> None:
             if p.getContactPoints(self._arm, self._machine, self._finger, link,
@@ -447,12 +449,18 @@ class DeviceWorld:
                 felt['contact'] = True
             depth = float(np.dot(np.asarray(self.fingertip()) - surface, normal))
             felt['depth'] = max(felt['depth'], depth)
+            if (felt['contact'] and depth >= SWITCH_ON * BUTTON_TRAVEL
+                    and math.isnan(felt['at'])):
+                felt['at'] = self.sim_time   # the robot's own sense of the click
 
         distance = motion.approach_distance + motion.press_depth
         self._move(q_pushed, min_duration=distance / PUSH_SPEED, settle=False, each=sense)
         self._hold(motion.hold_s, each=sense)
         self._move(q_approach, min_duration=distance / PUSH_SPEED)
-        return felt['contact'] and felt['depth'] >= SWITCH_ON * BUTTON_TRAVEL
+        pressed = felt['contact'] and felt['depth'] >= SWITCH_ON * BUTTON_TRAVEL
+        if pressed:   # felt it go in; at the deepest point if the click came with the contact
+            self._felt_at = self.sim_time if math.isnan(felt['at']) else felt['at']
+        return pressed
 
     # -- motion -------------------------------------------------------------------------------
 

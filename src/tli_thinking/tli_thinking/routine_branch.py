@@ -208,7 +208,7 @@ class RoutineBranch:
                 else:
                     run.record(f'not executed: {result.message}', False)
                     break
-                last_act = stamp_to_ns(result.end_stamp)
+                last_act = stamp_to_ns(result.effect_stamps[index])
             if not run.failed:
                 lit = await self._check_outcome(execution_id, routine.name)
                 run.set_final_reading(lit)
@@ -241,10 +241,11 @@ class RoutineBranch:
                                else f'invalid: {reading.message}')
                 run.record(outcome, success, int(result.attempts[0]), end / 1e9)
                 if step.kind == ACT:
-                    last_act = end
+                    last_act = stamp_to_ns(result.effect_stamps[0])
                 goal_handle.publish_feedback(PerformTask.Feedback(
                     execution_id=execution_id, step=len(run.executed) - 1,
                     action=step.action, outcome=outcome))
+        # until the last acting step took effect (a press: when the finger felt it go in)
         duration = ((last_act - began) / 1e9) if began is not None and last_act else 0.0
         in_time = time_limit <= 0 or duration <= time_limit
         return run.to_execution(execution_id, duration, time_limit, in_time, purpose,
