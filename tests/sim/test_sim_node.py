@@ -151,6 +151,8 @@ def test_execute_home_and_observe(sim, ros_graph):
     assert status == GoalStatus.STATUS_SUCCEEDED and result.success
     assert result.executed_steps == 2 and len(result.outcomes) == 2
     assert [(f.step, f.action) for f in feedback] == [(0, 'home'), (1, 'observe')]
+    assert list(result.step_success) == [True, True] and list(result.attempts) == [1, 1]
+    assert stamp_to_ns(result.end_stamp) == stamp_to_ns(feedback[-1].stamp) > 0
     assert ros_graph.spin_until(lambda: len(probe.got['episode']) > episodes, 5.0)
     observed = probe.got['episode'][-1]
     assert observed.episode_id == placed.episode_id

@@ -270,6 +270,7 @@ class SimNode(Node):
             goal_handle.abort()
             return result
         timeout = request.step_timeout or float(self.get_parameter('step_timeout').value)
+        result.start_stamp = result.end_stamp = self._stamp()
         for index, action in enumerate(request.actions):
             # Yield to the executor between steps, so cancel requests and services get through.
             await sleep(self, 0.0)
@@ -285,10 +286,16 @@ class SimNode(Node):
                 self.get_logger().error(result.message)
                 goal_handle.abort()
                 return result
+            stamp = self._stamp()
             result.outcomes.append(outcome)
+            result.step_success.append(True)
+            result.attempts.append(1)
+            result.effect_stamps.append(stamp)
             result.executed_steps = index + 1
-            goal_handle.publish_feedback(ExecuteActions.Feedback(step=index, action=action,
-                                                                 outcome=outcome))
+            result.end_stamp = stamp
+            goal_handle.publish_feedback(ExecuteActions.Feedback(
+                step=index, action=action, outcome=outcome, success=True, attempts=1,
+                stamp=stamp, effect_stamp=stamp))
             elapsed = time.monotonic() - started
             if elapsed > timeout:
                 result.message = (f'step {index} ({action}) took {elapsed:.2f} s, over its '
