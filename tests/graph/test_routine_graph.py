@@ -151,3 +151,19 @@ def test_device_graph_records_every_event_and_survives_bad_input(tmp_path):
                                                'verification']
     assert counts[topics.ACTION_STEPS] >= sum(
         sum(s.kind != 2 for s in e.steps) for e in executions)
+
+
+def test_a_routine_whose_observations_matter_is_not_compressed():
+    """A shared machine powers on with the last user's program: the loop count varies, so
+    learning finds no open-loop routine and thinking keeps looking at the display."""
+    device = load_device_scenario('washing_machine_shared')
+    config = GraphConfig(scenario='washing_machine_shared', seed=3, strategy='proposed')
+    with composed_graph(config, quiet=True) as driver:
+        driver.wait_for_graph()
+        records = run_tasks(driver, device, 4, seed=3)
+        assert {len(e.steps) for e in driver.executions} == {9, 13}   # one or two loops
+        assert driver.plans, 'the inefficiency was a need'
+        assert driver.candidates == [] and driver.verifications == []
+        assert adopted(driver.objects[-1]) == []
+        assert all(success for _, _, success in records)   # the reactive routine does the job
+        assert any('_none' in c for c in driver.state.rejected_candidates)

@@ -279,3 +279,19 @@ def test_malformed_and_missing_files():
         parse_device_scenario('name: a\n', 'x.yaml')
     with pytest.raises(ScenarioError, match='no device scenario of that name'):
         load_device_scenario('no_such_machine')
+
+
+def test_a_machine_may_power_on_with_one_of_several_modes(tmp_path):
+    behaviour = _behaviour(power_on_modes=('standard', 'heavy'))
+    picks = iter(['heavy', 'standard'])
+    model = DeviceModel(behaviour, LABELS, choose=lambda modes: next(picks))
+    _press(model, 'power', 1.0)
+    assert model.state(2.0).selected_mode == 'heavy'
+    _press(model, 'power', 3.0)
+    _press(model, 'power', 4.0)
+    assert model.state(5.0).selected_mode == 'standard'
+    shared = load_device_scenario('washing_machine_shared').device.behaviour
+    assert shared.power_on_modes == ('standard', 'heavy') and shared.default_mode == 'standard'
+    data = _base()
+    data['device']['behaviour']['default_mode'] = ['standard', 'tumble']
+    assert 'default_mode' in _error(data, tmp_path) and 'tumble' in _error(data, tmp_path)

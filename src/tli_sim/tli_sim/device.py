@@ -10,7 +10,7 @@ shows and what the true state is.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 import math
 import os
@@ -136,11 +136,12 @@ class BehaviourSpec:
     select: str                # button that advances the selected mode
     confirm: str               # button that starts the selected mode
     modes: tuple[str, ...]     # order select cycles through (wraps); lamp labels
-    default_mode: str          # selected after power-on
+    default_mode: str          # selected after power-on (the first of power_on_modes)
     running_lamp: str          # lamp lit while running
     boot_time_s: float = 0.0        # presses within this time after power-on are ignored
     display_latency_s: float = 0.0  # lamps show the state as it was this long ago
     confirm_hold_s: float = 0.0     # > 0: confirm must be held this long (checked on release)
+    power_on_modes: tuple[str, ...] = ()  # > 1: the mode after power-on is drawn from these
 
 
 @dataclass(frozen=True)
@@ -465,10 +466,15 @@ class _DeviceReader(_Reader):
             if mode not in labels:
                 raise self.fail(f'{_join(path, "modes")}[{i}]', f'mode {mode!r} has no lamp; '
                                 f'the legend is {labels}')
-        default = self.string(m['default_mode'], _join(path, 'default_mode'))
-        if default not in modes:
-            raise self.fail(_join(path, 'default_mode'), f'{default!r} is not one of the modes '
-                            f'{list(modes)}')
+        # one mode, or a list to draw from at every power-on (e.g. the program others used)
+        choices = (self.names(m['default_mode'], _join(path, 'default_mode'))
+                   if isinstance(m['default_mode'], list)
+                   else (self.string(m['default_mode'], _join(path, 'default_mode')),))
+        for default in choices:
+            if default not in modes:
+                raise self.fail(_join(path, 'default_mode'), f'{default!r} is not one of the '
+                                f'modes {list(modes)}')
+        default = choices[0]
         running = self.string(m['running_lamp'], _join(path, 'running_lamp'))
         if running not in labels:
             raise self.fail(_join(path, 'running_lamp'), f'{running!r} has no lamp; the legend '
@@ -477,6 +483,7 @@ class _DeviceReader(_Reader):
             raise self.fail(_join(path, 'running_lamp'), f'{running!r} is also a mode')
         return BehaviourSpec(
             **roles, modes=modes, default_mode=default, running_lamp=running,
+            power_on_modes=tuple(choices) if len(choices) > 1 else (),
             **{k: self.number(m.get(k, 0.0), _join(path, k), minimum=0.0, maximum=10.0)
                for k in ('boot_time_s', 'display_latency_s', 'confirm_hold_s')})
 
@@ -553,10 +560,13 @@ class DeviceModel:
     """
 
     def __init__(self, behaviour: BehaviourSpec, labels: Sequence[str],
-                 buttons: Sequence[str] = ()) -> None:
+                 buttons: Sequence[str] = (),
+                 choose: Callable[[Sequence[str]], str] | None = None) -> None:
         """labels: every lamp; buttons: every button (presses of those without a role are
-        registered and ignored); by default the power, select and confirm buttons."""
+        registered and ignored); by default the power, select and confirm buttons. choose:
+        picks the mode after power-on among behaviour.power_on_modes (default: the first)."""
         self.behaviour = behaviour
+        self._choose = choose or (lambda modes: modes[0])
         self.labels = tuple(labels)
         missing = [x for x in (*behaviour.modes, behaviour.running_lamp)
                    if x not in self.labels]
@@ -646,7 +656,8 @@ class DeviceModel:
         if not now.powered:
             if button != b.power:
                 return ignored, boot
-            return replace(now, powered=True, selected_mode=b.default_mode), t + b.boot_time_s
+            mode = self._choose(b.power_on_modes) if b.power_on_modes else b.default_mode
+            return replace(now, powered=True, selected_mode=mode), t + b.boot_time_s
         if t < boot:
             return ignored, boot
         if button == b.power:

@@ -225,7 +225,8 @@ class DeviceWorld:
         self._shadow = p.connect(p.DIRECT)   # kinematics only: IK is refined there
         self._tmpdir = tempfile.mkdtemp(prefix='tli_device_')
         device = scenario.device
-        self.model = DeviceModel(device.behaviour, device.display.labels, device.button_names)
+        self.model = DeviceModel(device.behaviour, device.display.labels, device.button_names,
+                                 choose=self._power_on_mode)
         cam = scenario.world.camera
         self._view = p.computeViewMatrix(cam.eye, cam.target, cam.up)
         self._projection = p.computeProjectionMatrixFOV(cam.fov, cam.width / cam.height,
@@ -283,6 +284,7 @@ class DeviceWorld:
         self._missed = 0
         self.seed = int(seed)
         self._rng = np.random.default_rng([self.seed, 0xD3])
+        self._power_rng = np.random.default_rng([self.seed, 0xB0])   # the power-on mode
         self._update_lamps()
 
     def close(self) -> None:
@@ -340,6 +342,9 @@ class DeviceWorld:
             name=self.scenario.name, buttons=self.scenario.device.button_names,
             actions=self._actions, indicator_labels=display.labels,
             indicator_rows=display.row_sizes)
+
+    def _power_on_mode(self, modes) -> str:
+        return modes[int(self._power_rng.integers(len(modes)))]
 
     # -- acting -------------------------------------------------------------------------------
 

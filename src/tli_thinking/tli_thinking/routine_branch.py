@@ -91,7 +91,8 @@ class RoutineBranch:
         self._verifying: dict[str, dict[str, Any]] = {}   # goal -> candidate under verification
         self._searches: dict[str, Any] = {}               # goal -> search strategy state
         self._proposed_at: dict[str, int] = {}            # goal -> executions when last proposed
-        self.rejected: dict[str, str] = {}                # candidate id -> why (kept)
+        # rejected candidates (kept): id -> (why, executions of the goal's history then)
+        self.rejected: dict[str, tuple[str, int]] = {}
         self.fallbacks = 0
 
         self._execute = ActionClient(node, ExecuteActions, topics.EXECUTE_ACTIONS)
@@ -290,7 +291,8 @@ class RoutineBranch:
             # (The search baselines keep what they adopted: they neither verify nor monitor.)
             self.fallbacks += 1
             self.rejected[f'{routine.name}@{execution.execution_id}'] = (
-                f'failed in task {execution.execution_id}; fell back to {self.initial.name!r}')
+                f'failed in task {execution.execution_id}; fell back to {self.initial.name!r}',
+                self._count)
             self._set_objects(self._get_objects().without_routine_for(goal))
             self.node.get_logger().warning(f'{routine.name!r} failed: back to the reactive '
                                            'routine')
@@ -370,7 +372,7 @@ class RoutineBranch:
             node.get_logger().info(f'history of {routine.name!r}: {finding}')
         if not response.success:
             key = f'{node._plan_id}_none'
-            self.rejected[key] = response.message
+            self.rejected[key] = (response.message, len(executions))
             node.get_logger().info(f'no routine candidate: {response.message}')
             return False
         candidate = routine_from_msg(response.candidate)
@@ -417,7 +419,7 @@ class RoutineBranch:
         node._pub_verification.publish(msg)
         if not verdict.accepted:
             node._rejected += 1
-            self.rejected[state['id']] = verdict.reason
+            self.rejected[state['id']] = (verdict.reason, self._count)
             node.get_logger().info(f'routine candidate rejected: {verdict.reason}')
             return False
         node._accepted += 1

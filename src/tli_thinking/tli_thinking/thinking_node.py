@@ -231,6 +231,8 @@ class ThinkingNode(Node):
     def _publish_state(self) -> None:
         prefs = self._policy.preferences()
         rejected_at = {**self._book.rejected_, **self._rejected_groups}
+        if self.routines is not None:   # routine candidates: executions in the history then
+            rejected_at.update({k: n for k, (_, n) in self.routines.rejected.items()})
         rejected = sorted(rejected_at)
         msg = ThinkingState(
             phase=self._phase, strategy=self._strategy, active_plan_id=self._plan_id,
