@@ -112,3 +112,37 @@ def test_rejections_are_counted_and_bounded():
         store.note_rejected(f'e{i}', 'bad')
     assert store.totals().rejected_observations == 3
     assert store.recent_rejections() == [('e1', 'bad'), ('e2', 'bad')]
+
+
+def test_indexes_answer_as_a_scan_of_the_log_would():
+    """Recall is answered from per-kind/per-plan indexes and running counts; they must agree
+    with a scan over everything stored, whatever the order of labels and observations."""
+    import numpy as np
+
+    from tli_common.features import FeatureSet
+    from tli_memory.store import EventKind, KnowledgeStore
+
+    rng = np.random.default_rng(3)
+    store = KnowledgeStore()
+    log, labels, observed = [], {}, set()
+    for i in range(600):
+        kind = list(EventKind)[int(rng.integers(len(EventKind)))]
+        plan = f'p{int(rng.integers(5))}' if rng.random() < 0.8 else ''
+        log.append((kind, plan, store.add_event(kind, f'r{i}', plan, i)))
+        episode = f'e{int(rng.integers(80))}'
+        if rng.random() < 0.5:
+            if store.add_observation(FeatureSet(episode, i, {'f': np.array([1.0])})):
+                observed.add(episode)
+        else:
+            label = f'c{int(rng.integers(3))}'
+            store.add_label(episode, label, i)
+            labels[episode] = label
+    for kind in EventKind:
+        for plan in ('', 'p0', 'p3', 'nope'):
+            expected = [r for k, p, r in log if k is kind and (not plan or p == plan)]
+            assert store.events(kind, plan) == expected
+            assert store.events(kind, plan, 3) == expected[-3:]
+    totals = store.totals()
+    assert totals.labelled == len(observed & set(labels))
+    assert totals.pending_labels == len(set(labels) - observed)
+    assert totals.events == {k.value: sum(e[0] is k for e in log) for k in EventKind}

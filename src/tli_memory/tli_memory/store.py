@@ -100,6 +100,10 @@ class KnowledgeStore:
         self._observations: dict[str, ObservationRecord] = {}  # insertion order = arrival order
         self._labels: dict[str, LabelRecord] = {}
         self._events: list[EventRecord] = []
+        # indexes, so that recall does not scan the whole log as it grows
+        self._by_kind: dict[EventKind, list[EventRecord]] = {k: [] for k in EventKind}
+        self._by_plan: dict[tuple[EventKind, str], list[EventRecord]] = {}
+        self._labelled = 0   # observations that have a label
         self._schema = FeatureSchema()
         self._duplicates = 0
         self._conflicts = 0
@@ -122,6 +126,7 @@ class KnowledgeStore:
             self._duplicates += 1
             return False
         self._schema = trial
+        self._labelled += features.episode_id in self._labels
         self._observations[features.episode_id] = ObservationRecord(
             episode_id=features.episode_id, stamp_ns=features.stamp_ns, seq=self._next_seq(),
             features=features, payload=payload)
@@ -137,6 +142,8 @@ class KnowledgeStore:
         conflict = previous is not None and previous.label != label
         if conflict:
             self._conflicts += 1
+        if previous is None:
+            self._labelled += episode_id in self._observations
         if previous is None or conflict:
             self._labels[episode_id] = LabelRecord(episode_id, label, stamp_ns, self._next_seq())
         return conflict
@@ -147,6 +154,8 @@ class KnowledgeStore:
         record = EventRecord(kind=EventKind(kind), record_id=record_id, plan_id=plan_id,
                              stamp_ns=stamp_ns, seq=self._next_seq(), payload=payload)
         self._events.append(record)
+        self._by_kind[record.kind].append(record)
+        self._by_plan.setdefault((record.kind, plan_id), []).append(record)
         return record
 
     def note_rejected(self, episode_id: str, reason: str) -> None:
@@ -192,9 +201,8 @@ class KnowledgeStore:
                max_results: int = 0) -> list[EventRecord]:
         """Events of one kind in arrival order, optionally of one plan; most recent N if given."""
         kind = EventKind(kind)
-        records = [r for r in self._events
-                   if r.kind is kind and (not plan_id or r.plan_id == plan_id)]
-        return records[-max_results:] if max_results > 0 else records
+        records = self._by_plan.get((kind, plan_id), []) if plan_id else self._by_kind[kind]
+        return records[-max_results:] if max_results > 0 else list(records)
 
     def latest_event(self, kind: EventKind | str) -> EventRecord | None:
         records = self.events(kind, max_results=1)
@@ -209,10 +217,8 @@ class KnowledgeStore:
         return dict(self._schema.sizes_)
 
     def totals(self) -> Totals:
-        labelled = sum(1 for e in self._observations if e in self._labels)
-        counts = {k.value: 0 for k in EventKind}
-        for record in self._events:
-            counts[record.kind.value] += 1
+        labelled = self._labelled
+        counts = {k.value: len(records) for k, records in self._by_kind.items()}
         return Totals(observations=len(self._observations), labelled=labelled,
                       pending_labels=len(self._labels) - labelled,
                       duplicate_observations=self._duplicates, label_conflicts=self._conflicts,
