@@ -13,6 +13,7 @@ lists every task. Prints a summary, writes a Markdown report and says where each
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import pathlib
 import sys
@@ -71,22 +72,18 @@ def _verification_lines(plans, verifications, evidence) -> list[str]:
     return lines
 
 
-def run_scenario(name: str, args, out: pathlib.Path) -> list[str]:
-    """One scenario through a fresh graph; returns the report's lines."""
-    from tli_sim.scenario import load_scenario
-    world = load_scenario(name)
-    open_world = any(o.appears_after > 0 for o in world.objects)
+@contextlib.contextmanager
+def _graph(name: str, args, out: pathlib.Path, driver_class):
+    """A fresh graph of the scenario (node processes, or composed with --composed) recording to
+    a new bag, with a driver of driver_class ready; yields (driver, bag), stops all on exit."""
     stamp = datetime.datetime.now().strftime('%Y_%m_%d-%H_%M_%S')
     bag = (out / f'bag_{name}_{stamp}').resolve()
-    config = GraphConfig(scenario=name, seed=args.seed, bag=str(bag),
-                         record_sensors=args.record_sensors)
-    params = node_parameters(config)
-
+    params = node_parameters(GraphConfig(scenario=name, seed=args.seed, bag=str(bag),
+                                         record_sensors=args.record_sensors))
     rclpy.init()
     executor = SingleThreadedExecutor()
     processes = {}
     nodes = []
-    deployment = []
     try:
         if args.composed:
             nodes = compose(rclpy.get_default_context(), executor, params)
@@ -95,10 +92,25 @@ def run_scenario(name: str, args, out: pathlib.Path) -> list[str]:
             processes = start_processes(params, out / 'logs' / name)
             print(f'{name}: started {len(processes)} node processes: {", ".join(processes)} '
                   f'(logs in {out / "logs" / name})')
-        driver = WorldDriver(spin_once=lambda t: executor.spin_once(timeout_sec=t))
+        driver = driver_class(spin_once=lambda t: executor.spin_once(timeout_sec=t))
         executor.add_node(driver)
         nodes.append(driver)
         driver.wait_for_graph(timeout=60.0)
+        yield driver, bag
+    finally:
+        destroy(executor, nodes)
+        executor.shutdown()
+        rclpy.try_shutdown()
+        stop_processes(processes)
+
+
+def run_scenario(name: str, args, out: pathlib.Path) -> list[str]:
+    """One scenario through a fresh graph; returns the report's lines."""
+    from tli_sim.scenario import load_scenario
+    world = load_scenario(name)
+    open_world = any(o.appears_after > 0 for o in world.objects)
+    deployment = []
+    with _graph(name, args, out, WorldDriver) as (driver, bag):
         if not args.composed:
             driver.probe_pipeline()
         protocol = world.protocol
@@ -141,11 +153,6 @@ def run_scenario(name: str, args, out: pathlib.Path) -> list[str]:
         evidence = {e.evidence_id: e for e in driver.evidence}
         plans = list(driver.plans)
         state = driver.state
-    finally:
-        destroy(executor, nodes)
-        executor.shutdown()
-        rclpy.try_shutdown()
-        stop_processes(processes)
 
     lines = [
         f'# TLI demo: {world.name}', '',
@@ -198,27 +205,8 @@ def run_device_scenario(name: str, args, out: pathlib.Path) -> list[str]:
 
     device = load_device_scenario(name)
     task = device.robot.task
-    stamp = datetime.datetime.now().strftime('%Y_%m_%d-%H_%M_%S')
-    bag = (out / f'bag_{name}_{stamp}').resolve()
-    params = node_parameters(GraphConfig(scenario=name, seed=args.seed, bag=str(bag),
-                                         record_sensors=args.record_sensors))
-    rclpy.init()
-    executor = SingleThreadedExecutor()
-    processes = {}
-    nodes = []
     rows = []
-    try:
-        if args.composed:
-            nodes = compose(rclpy.get_default_context(), executor, params)
-            print(f'{name}: composed {len(nodes)} nodes in one process')
-        else:
-            processes = start_processes(params, out / 'logs' / name)
-            print(f'{name}: started {len(processes)} node processes: {", ".join(processes)} '
-                  f'(logs in {out / "logs" / name})')
-        driver = DeviceDriver(spin_once=lambda t: executor.spin_once(timeout_sec=t))
-        executor.add_node(driver)
-        nodes.append(driver)
-        driver.wait_for_graph(timeout=60.0)
+    with _graph(name, args, out, DeviceDriver) as (driver, bag):
         for number in tqdm(range(DEVICE_TASKS), desc=name, unit='task'):
             driver.reset(args.seed * 1000 + number)
             result = driver.perform(task.target, task.done_labels, task.time_limit_s)
@@ -231,11 +219,6 @@ def run_device_scenario(name: str, args, out: pathlib.Path) -> list[str]:
         verifications = list(driver.verifications)
         plans = list(driver.plans)
         candidates = list(driver.candidates)
-    finally:
-        destroy(executor, nodes)
-        executor.shutdown()
-        rclpy.try_shutdown()
-        stop_processes(processes)
 
     from tli_common.routines import routine_spec
 

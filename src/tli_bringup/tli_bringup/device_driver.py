@@ -10,68 +10,31 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 import math
-import time
 
 from rclpy.action import ActionClient
-from rclpy.node import Node
 from tli_common import topics
-from tli_common.qos import EVENT_QOS, LATCHED_QOS
+from tli_common.qos import EVENT_QOS
 from tli_msgs.action import PerformTask
-from tli_msgs.msg import (ActionStep, CandidateUpdate, LearningObjects, LearningPlan,
-                          RoutineExecution, ThinkingState, VerificationResult)
+from tli_msgs.msg import ActionStep, RoutineExecution
 from tli_msgs.srv import DeviceTruth, Recall, ResetWorld
 
-from tli_bringup.driver import DriverError
+from tli_bringup.driver import DriverError, GraphDriver
 
 
-class DeviceDriver(Node):
+class DeviceDriver(GraphDriver):
     """Drives device tasks against a running TLI graph, with bounded waits."""
 
     def __init__(self, spin_once: Callable[[float], None] | None = None, **kwargs) -> None:
-        super().__init__('tli_device_driver', **kwargs)
-        self._spin_once = spin_once
-        self.objects: list[LearningObjects] = []
-        self.state: ThinkingState | None = None
+        super().__init__('tli_device_driver', spin_once, **kwargs)
         self.executions: list[RoutineExecution] = []
         self.steps: list[ActionStep] = []
-        self.plans: list[LearningPlan] = []
-        self.candidates: list[CandidateUpdate] = []
-        self.verifications: list[VerificationResult] = []
-        self.create_subscription(LearningObjects, topics.LEARNING_OBJECTS, self.objects.append,
-                                 LATCHED_QOS)
-        self.create_subscription(ThinkingState, topics.THINKING_STATE, self._on_state,
-                                 LATCHED_QOS)
         self.create_subscription(RoutineExecution, topics.EXECUTIONS, self.executions.append,
                                  EVENT_QOS)
         self.create_subscription(ActionStep, topics.ACTION_STEPS, self.steps.append, EVENT_QOS)
-        self.create_subscription(LearningPlan, topics.PLANS, self.plans.append, EVENT_QOS)
-        self.create_subscription(CandidateUpdate, topics.CANDIDATES, self.candidates.append,
-                                 EVENT_QOS)
-        self.create_subscription(VerificationResult, topics.VERIFICATIONS,
-                                 self.verifications.append, EVENT_QOS)
         self._reset = self.create_client(ResetWorld, topics.RESET_WORLD)
         self._truth = self.create_client(DeviceTruth, topics.DEVICE_TRUTH)
         self._perform = ActionClient(self, PerformTask, topics.PERFORM_TASK)
         self._recall = self.create_client(Recall, topics.RECALL)
-
-    def _on_state(self, msg: ThinkingState) -> None:
-        self.state = msg
-
-    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > deadline:
-                raise DriverError(f'timed out after {timeout:.0f} s waiting for {what}')
-            self._spin_once(0.05)
-
-    def call(self, client, request, timeout: float = 60.0):
-        self.spin_until(client.service_is_ready, timeout, f'service {client.srv_name}')
-        future = client.call_async(request)
-        self.spin_until(future.done, timeout, f'an answer from {client.srv_name}')
-        response = future.result()
-        if hasattr(response, 'success') and not response.success:
-            raise DriverError(f'{client.srv_name}: {response.message}')
-        return response
 
     def wait_for_graph(self, timeout: float = 60.0) -> None:
         for client in (self._reset, self._truth):
@@ -79,15 +42,12 @@ class DeviceDriver(Node):
         self.spin_until(self._perform.server_is_ready, timeout, 'the PerformTask action server')
         self.spin_until(lambda: bool(self.objects), timeout, 'the latched learning objects')
         # Readings and executions published before their subscribers listen would be lost.
-        for topic, minimum in ((topics.COLOR_IMAGE, 1), (topics.DISPLAY_READINGS, 1),
-                               (topics.EXECUTIONS, 2), (topics.ACTION_STEPS, 2),
-                               (topics.DEVICE_DESCRIPTION, 2)):
-            self.spin_until(lambda: self.count_subscribers(topic) >= minimum, timeout,
-                            f'{minimum} subscriber(s) of {topic}')
+        self.wait_for_subscribers(((topics.COLOR_IMAGE, 1), (topics.DISPLAY_READINGS, 1),
+                                   (topics.EXECUTIONS, 2), (topics.ACTION_STEPS, 2),
+                                   (topics.DEVICE_DESCRIPTION, 2)), timeout)
         self.spin_until(lambda: self.count_publishers(topics.DISPLAY_READINGS) >= 1, timeout,
                         'the display reader')
-        deadline = time.monotonic() + 1.0
-        self.spin_until(lambda: time.monotonic() > deadline, 5.0, 'endpoint matching')
+        self.settle()
 
     def reset(self, seed: int) -> None:
         self.call(self._reset, ResetWorld.Request(seed=int(seed)))

@@ -23,43 +23,28 @@ class DriverError(RuntimeError):
     """The graph did not answer in time or answered with a failure."""
 
 
-class WorldDriver(Node):
-    """Drives an episode protocol against a running TLI graph, with bounded waits."""
+class GraphDriver(Node):
+    """What every driver does: bounded waits, service calls, and the graph's events it keeps
+    (O_t revisions, thinking state, plans, candidates, verifications)."""
 
-    def __init__(self, spin_once: Callable[[float], None] | None = None, **kwargs) -> None:
-        super().__init__('tli_driver', **kwargs)
+    def __init__(self, name: str, spin_once: Callable[[float], None] | None = None,
+                 **kwargs) -> None:
+        super().__init__(name, **kwargs)
         self._spin_once = spin_once
-        self.observations: dict[str, Observation] = {}
         self.objects: list[LearningObjects] = []
         self.state: ThinkingState | None = None
         self.plans: list[LearningPlan] = []
-        self.evidence: list[Evidence] = []
-        self.verifications: list[VerificationResult] = []
-        self.open_set_checks: list[OpenSetCheck] = []
         self.candidates: list[CandidateUpdate] = []
-        self.create_subscription(Observation, topics.OBSERVATIONS, self._on_observation,
-                                 EVENT_QOS)
+        self.verifications: list[VerificationResult] = []
         self.create_subscription(LearningObjects, topics.LEARNING_OBJECTS, self.objects.append,
                                  LATCHED_QOS)
         self.create_subscription(ThinkingState, topics.THINKING_STATE, self._on_state,
                                  LATCHED_QOS)
         self.create_subscription(LearningPlan, topics.PLANS, self.plans.append, EVENT_QOS)
-        self.create_subscription(Evidence, topics.EVIDENCE, self.evidence.append, EVENT_QOS)
-        self.create_subscription(VerificationResult, topics.VERIFICATIONS,
-                                 self.verifications.append, EVENT_QOS)
-        self.create_subscription(OpenSetCheck, topics.OPEN_SET_CHECKS,
-                                 self.open_set_checks.append, EVENT_QOS)
         self.create_subscription(CandidateUpdate, topics.CANDIDATES, self.candidates.append,
                                  EVENT_QOS)
-        self._place = self.create_client(PlaceObject, topics.PLACE_OBJECT)
-        self._truth = self.create_client(EpisodeTruth, topics.EPISODE_TRUTH)
-        self._recognize = self.create_client(Recognize, topics.RECOGNIZE)
-        self._recall = self.create_client(Recall, topics.RECALL)
-        self._adapt = ActionClient(self, Adapt, topics.ADAPT)
-
-    # ------------------------------------------------------------------ spinning
-    def _on_observation(self, msg: Observation) -> None:
-        self.observations[msg.episode_id] = msg
+        self.create_subscription(VerificationResult, topics.VERIFICATIONS,
+                                 self.verifications.append, EVENT_QOS)
 
     def _on_state(self, msg: ThinkingState) -> None:
         self.state = msg
@@ -80,21 +65,53 @@ class WorldDriver(Node):
             raise DriverError(f'{client.srv_name}: {response.message}')
         return response
 
+    def wait_for_subscribers(self, wanted: Sequence[tuple[str, int]], timeout: float) -> None:
+        """Until each (topic, count) has at least that many subscribers."""
+        for topic, minimum in wanted:
+            self.spin_until(lambda: self.count_subscribers(topic) >= minimum, timeout,
+                            f'{minimum} subscriber(s) of {topic}')
+
+    def settle(self, seconds: float = 1.0) -> None:
+        """A moment for endpoints to match: discovery shows one slightly before the publishers
+        have matched it."""
+        deadline = time.monotonic() + seconds
+        self.spin_until(lambda: time.monotonic() > deadline, seconds + 5.0, 'endpoint matching')
+
+
+class WorldDriver(GraphDriver):
+    """Drives an episode protocol against a running TLI graph, with bounded waits."""
+
+    def __init__(self, spin_once: Callable[[float], None] | None = None, **kwargs) -> None:
+        super().__init__('tli_driver', spin_once, **kwargs)
+        self.observations: dict[str, Observation] = {}
+        self.evidence: list[Evidence] = []
+        self.open_set_checks: list[OpenSetCheck] = []
+        self.create_subscription(Observation, topics.OBSERVATIONS, self._on_observation,
+                                 EVENT_QOS)
+        self.create_subscription(Evidence, topics.EVIDENCE, self.evidence.append, EVENT_QOS)
+        self.create_subscription(OpenSetCheck, topics.OPEN_SET_CHECKS,
+                                 self.open_set_checks.append, EVENT_QOS)
+        self._place = self.create_client(PlaceObject, topics.PLACE_OBJECT)
+        self._truth = self.create_client(EpisodeTruth, topics.EPISODE_TRUTH)
+        self._recognize = self.create_client(Recognize, topics.RECOGNIZE)
+        self._recall = self.create_client(Recall, topics.RECALL)
+        self._adapt = ActionClient(self, Adapt, topics.ADAPT)
+
+    # ------------------------------------------------------------------ spinning
+    def _on_observation(self, msg: Observation) -> None:
+        self.observations[msg.episode_id] = msg
+
     def wait_for_graph(self, timeout: float = 60.0) -> None:
         for client in (self._place, self._recognize, self._recall):
             self.spin_until(client.service_is_ready, timeout, f'service {client.srv_name}')
         self.spin_until(self._adapt.server_is_ready, timeout, 'the Adapt action server')
         self.spin_until(lambda: bool(self.objects), timeout, 'the latched learning objects')
         # Episodes published before perception and memory listen would be lost.
-        for topic, minimum in ((topics.COLOR_IMAGE, 1), (topics.EPISODES, 1),
-                               (topics.LABELS, 1), (topics.OBSERVATIONS, 2)):
-            self.spin_until(lambda: self.count_subscribers(topic) >= minimum, timeout,
-                            f'{minimum} subscriber(s) of {topic}')
+        self.wait_for_subscribers(((topics.COLOR_IMAGE, 1), (topics.EPISODES, 1),
+                                   (topics.LABELS, 1), (topics.OBSERVATIONS, 2)), timeout)
         self.spin_until(lambda: self.count_publishers(topics.OBSERVATIONS) >= 1, timeout,
                         'the perception node')
-        # Discovery shows an endpoint slightly before the publishers have matched it.
-        deadline = time.monotonic() + 1.0
-        self.spin_until(lambda: time.monotonic() > deadline, 5.0, 'endpoint matching')
+        self.settle()
 
     def probe_pipeline(self, timeout: float = 60.0) -> None:
         """Present labelled probe episodes until one reaches memory with its label.

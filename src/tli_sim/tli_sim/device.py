@@ -20,7 +20,8 @@ from typing import Any
 import yaml
 
 from tli_common.routines import JUDGE, parse_routine, Routine, RoutineError
-from tli_sim.scenario import _join, _kind, _Reader, CameraSpec, ScenarioError
+from tli_sim.scenario import (_join, _kind, _Reader, available_files, CameraSpec, data_dirs,
+                              read_text, resolve_file, ScenarioError)
 
 Vec2 = tuple[float, float]
 Vec3 = tuple[float, float, float]
@@ -212,60 +213,23 @@ def device_actions(buttons: tuple[str, ...]) -> tuple[str, ...]:
 
 def device_dirs() -> list[Path]:
     """Where bare device names are looked up: the installed share dir, then the source dir."""
-    dirs = []
-    try:
-        from ament_index_python.packages import (PackageNotFoundError,
-                                                 get_package_share_directory)
-        try:
-            dirs.append(Path(get_package_share_directory('tli_sim')) / 'devices')
-        except PackageNotFoundError:
-            pass
-    except ImportError:
-        pass
-    dirs.append(Path(__file__).resolve().parents[1] / 'devices')
-    return dirs
+    return data_dirs('devices')
 
 
 def available_devices() -> list[str]:
     """Names of every device scenario file found in device_dirs()."""
-    names = set()
-    for directory in device_dirs():
-        if directory.is_dir():
-            names.update(p.stem for p in directory.glob('*.yaml'))
-    return sorted(names)
+    return available_files('devices')
 
 
 def resolve_device(path_or_name: str | os.PathLike) -> Path:
     """A path or a bare name (e.g. 'washing_machine') -> an existing file path."""
-    text = os.fspath(path_or_name)
-    if not text:
-        raise ScenarioError('empty device scenario name')
-    is_path = (isinstance(path_or_name, os.PathLike) or os.sep in text or '/' in text
-               or text.endswith(('.yaml', '.yml')))
-    if is_path:
-        path = Path(text).expanduser()
-        if path.is_file():
-            return path
-        if os.sep in text or '/' in text:
-            raise ScenarioError(f'{text}: device scenario file does not exist')
-        text = path.stem
-    searched = device_dirs()
-    for directory in searched:
-        candidate = directory / f'{text}.yaml'
-        if candidate.is_file():
-            return candidate
-    raise ScenarioError(f'{text}: no device scenario of that name in '
-                        f'{[str(d) for d in searched]}; available: {available_devices()}')
+    return resolve_file(path_or_name, 'devices', 'device scenario')
 
 
 def load_device_scenario(path_or_name: str | os.PathLike) -> DeviceScenario:
     """Load and validate a device scenario file (a path, or a bare name)."""
     path = resolve_device(path_or_name)
-    try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise ScenarioError(f'{path}: cannot read: {exc}') from exc
-    return parse_device_scenario(text, str(path))
+    return parse_device_scenario(read_text(path), str(path))
 
 
 def parse_device_scenario(text: str, source: str = '<string>') -> DeviceScenario:

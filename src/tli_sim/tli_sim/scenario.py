@@ -225,36 +225,40 @@ class Scenario:
 # Loading
 
 
-def scenario_dirs() -> list[Path]:
-    """Where bare scenario names are looked up: the installed share dir, then the source dir."""
+def data_dirs(folder: str) -> list[Path]:
+    """Where bare names of files in `folder` (scenarios, devices) are looked up: the installed
+    share dir, then the source dir."""
     dirs = []
     try:
         from ament_index_python.packages import (PackageNotFoundError,
                                                  get_package_share_directory)
         try:
-            dirs.append(Path(get_package_share_directory('tli_sim')) / 'scenarios')
+            dirs.append(Path(get_package_share_directory('tli_sim')) / folder)
         except PackageNotFoundError:
             pass
     except ImportError:
         pass
-    dirs.append(Path(__file__).resolve().parents[1] / 'scenarios')
+    dirs.append(Path(__file__).resolve().parents[1] / folder)
     return dirs
 
 
-def available_scenarios() -> list[str]:
-    """Names of every scenario file found in scenario_dirs()."""
+def available_files(folder: str) -> list[str]:
+    """Names of every YAML file found in data_dirs(folder)."""
     names = set()
-    for directory in scenario_dirs():
+    for directory in data_dirs(folder):
         if directory.is_dir():
             names.update(p.stem for p in directory.glob('*.yaml'))
     return sorted(names)
 
 
-def resolve_scenario(path_or_name: str | os.PathLike) -> Path:
-    """Turn a path or a bare name (e.g. 'feature_adaptation') into an existing file path."""
+def resolve_file(path_or_name: str | os.PathLike, folder: str, what: str) -> Path:
+    """A path, or a bare name looked up in data_dirs(folder), -> an existing file path.
+
+    what names the kind of file in error messages ('scenario', 'device scenario').
+    """
     text = os.fspath(path_or_name)
     if not text:
-        raise ScenarioError('empty scenario name')
+        raise ScenarioError(f'empty {what} name')
     is_path = (isinstance(path_or_name, os.PathLike) or os.sep in text or '/' in text
                or text.endswith(('.yaml', '.yml')))
     if is_path:
@@ -262,25 +266,43 @@ def resolve_scenario(path_or_name: str | os.PathLike) -> Path:
         if path.is_file():
             return path
         if os.sep in text or '/' in text:
-            raise ScenarioError(f'{text}: scenario file does not exist')
+            raise ScenarioError(f'{text}: {what} file does not exist')
         text = path.stem  # 'name.yaml' that is not in the working directory: look the name up
-    searched = scenario_dirs()
+    searched = data_dirs(folder)
     for directory in searched:
         candidate = directory / f'{text}.yaml'
         if candidate.is_file():
             return candidate
-    raise ScenarioError(f'{text}: no scenario of that name in {[str(d) for d in searched]}; '
-                        f'available: {available_scenarios()}')
+    raise ScenarioError(f'{text}: no {what} of that name in {[str(d) for d in searched]}; '
+                        f'available: {available_files(folder)}')
+
+
+def read_text(path: Path) -> str:
+    try:
+        return path.read_text(encoding='utf-8')
+    except OSError as exc:
+        raise ScenarioError(f'{path}: cannot read: {exc}') from exc
+
+
+def scenario_dirs() -> list[Path]:
+    """Where bare scenario names are looked up: the installed share dir, then the source dir."""
+    return data_dirs('scenarios')
+
+
+def available_scenarios() -> list[str]:
+    """Names of every scenario file found in scenario_dirs()."""
+    return available_files('scenarios')
+
+
+def resolve_scenario(path_or_name: str | os.PathLike) -> Path:
+    """Turn a path or a bare name (e.g. 'feature_adaptation') into an existing file path."""
+    return resolve_file(path_or_name, 'scenarios', 'scenario')
 
 
 def load_scenario(path_or_name: str | os.PathLike) -> Scenario:
     """Load and validate a scenario file (a path, or a bare name found by resolve_scenario)."""
     path = resolve_scenario(path_or_name)
-    try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise ScenarioError(f'{path}: cannot read: {exc}') from exc
-    return parse_scenario(text, str(path))
+    return parse_scenario(read_text(path), str(path))
 
 
 def parse_scenario(text: str, source: str = '<string>') -> Scenario:
