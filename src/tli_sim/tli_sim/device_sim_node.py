@@ -12,17 +12,12 @@ from __future__ import annotations
 import time
 
 from builtin_interfaces.msg import Time
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import ServerGoalHandle
-from rclpy.clock import Clock as RclpyClock, ClockType
-from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import CameraInfo, Image
 from tli_common import topics
 from tli_common.conversions import ns_to_stamp
 from tli_common.node_main import run_node
-from tli_common.qos import EVENT_QOS, LATCHED_QOS, SENSOR_QOS
+from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_common.ros_async import sleep
 from tli_msgs.action import ExecuteActions
 from tli_msgs.msg import ActionStep, DeviceDescription
@@ -30,8 +25,7 @@ from tli_msgs.srv import DeviceTruth, ResetWorld
 
 from tli_sim.device import load_device_scenario
 from tli_sim.device_world import DeviceWorld
-from tli_sim.scenario import ScenarioError
-from tli_sim.sim_node import camera_info_msg, CLOCK_QOS, CLOCK_TOPIC, color_msg, depth_msg
+from tli_sim.sim_node import SimulatorNode
 
 
 def description_msg(description, stamp: Time) -> DeviceDescription:
@@ -44,44 +38,16 @@ def description_msg(description, stamp: Time) -> DeviceDescription:
     return msg
 
 
-class DeviceSimNode(Node):
+class DeviceSimNode(SimulatorNode):
     """Owns one DeviceWorld; executes robot actions on it and publishes what the camera sees."""
 
     def __init__(self, **kwargs) -> None:
-        super().__init__('device_sim_node', **kwargs)
-        self.declare_parameter('device', 'washing_machine', ParameterDescriptor(
-            description='device scenario file path, or a name in share/tli_sim/devices',
-            read_only=True))
-        self.declare_parameter('seed', -1, ParameterDescriptor(
-            description='world seed (missed presses); -1: the scenario seed',
-            integer_range=[IntegerRange(from_value=-1, to_value=2**31 - 1, step=1)],
-            read_only=True))
-        self.declare_parameter('frame_id', 'camera_color_optical_frame', ParameterDescriptor(
-            description='frame of the camera images', read_only=True))
-        self.declare_parameter('clock_period', 0.1, ParameterDescriptor(
-            description='[s] wall period of republishing the current sim time on /clock',
-            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=10.0)],
-            read_only=True))
-        self.declare_parameter('step_timeout', 30.0, ParameterDescriptor(
-            description='[s] default wall-time limit of one ExecuteActions step',
-            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=600.0)]))
-
-        name = self.get_parameter('device').value
-        try:
-            scenario = load_device_scenario(name)
-        except ScenarioError as exc:
-            self.get_logger().fatal(str(exc))
-            raise
-        seed = int(self.get_parameter('seed').value)
-        self._frame = str(self.get_parameter('frame_id').value)
-        self.world = DeviceWorld(scenario, seed=None if seed < 0 else seed)
-        self._time_offset_ns = 0
+        super().__init__(
+            'device_sim_node', 'device', 'washing_machine',
+            'device scenario file path, or a name in share/tli_sim/devices', 'missed presses',
+            'frame of the camera images', 30.0, **kwargs)
+        scenario = self._load_world(load_device_scenario, DeviceWorld)
         self._busy = False
-
-        self._pub_color = self.create_publisher(Image, topics.COLOR_IMAGE, SENSOR_QOS)
-        self._pub_depth = self.create_publisher(Image, topics.DEPTH_IMAGE, SENSOR_QOS)
-        self._pub_info = self.create_publisher(CameraInfo, topics.CAMERA_INFO, SENSOR_QOS)
-        self._pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
         self._pub_steps = self.create_publisher(ActionStep, topics.ACTION_STEPS, EVENT_QOS)
         self._pub_description = self.create_publisher(DeviceDescription,
                                                       topics.DEVICE_DESCRIPTION, LATCHED_QOS)
@@ -91,31 +57,14 @@ class DeviceSimNode(Node):
             self, ExecuteActions, topics.EXECUTE_ACTIONS, execute_callback=self._execute,
             goal_callback=lambda _: GoalResponse.ACCEPT,
             cancel_callback=lambda _: CancelResponse.ACCEPT)
-        self._clock_timer = self.create_timer(
-            float(self.get_parameter('clock_period').value), self._publish_clock,
-            clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
-        stamp = self._publish_clock()
+        stamp = self._start_clock()
         self._pub_description.publish(description_msg(self.world.description(), stamp))
         self.get_logger().info(f'device {scenario.name!r} ready (seed {self.world.seed}, '
                                f'actions {list(self.world.actions())})')
 
-    # -- publishing -------------------------------------------------------------------------
-
-    def _stamp(self) -> Time:
-        return ns_to_stamp(self._time_offset_ns + self.world.sim_time_ns)
-
-    def _publish_clock(self) -> Time:
-        stamp = self._stamp()
-        self._pub_clock.publish(Clock(clock=stamp))
-        return stamp
-
     def _publish_frame(self) -> Time:
         stamp = self._publish_clock()
-        rgb, depth = self.world.render()
-        self._pub_color.publish(color_msg(rgb, stamp, self._frame))
-        self._pub_depth.publish(depth_msg(depth, stamp, self._frame))
-        self._pub_info.publish(camera_info_msg(self.world.camera_intrinsics(), stamp,
-                                               self._frame))
+        self._publish_camera(stamp)
         return stamp
 
     # -- services ---------------------------------------------------------------------------
@@ -127,19 +76,7 @@ class DeviceSimNode(Node):
             response.message = 'reset refused: an ExecuteActions goal is running'
             self.get_logger().warning(response.message)
             return response
-        try:
-            restart_ns = self._time_offset_ns + self.world.sim_time_ns + self.world.time_step_ns
-            self.world.reset(int(request.seed))
-        except (ValueError, RuntimeError) as exc:
-            response.success = False
-            response.message = f'reset failed: {exc}'
-            self.get_logger().error(response.message)
-            return response
-        self._time_offset_ns = restart_ns
-        self._publish_clock()
-        response.success = True
-        response.message = f'device reset with seed {request.seed}'
-        return response
+        return self._reset_world(request, response)
 
     def _on_truth(self, _request: DeviceTruth.Request,
                   response: DeviceTruth.Response) -> DeviceTruth.Response:

@@ -19,7 +19,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 import re
-import shutil
 import tempfile
 import time
 
@@ -28,7 +27,7 @@ import pybullet as p
 import pybullet_data
 
 from tli_sim.device import BEZEL, DeviceModel, DeviceScenario, OBSERVE, PRESS_PREFIX, WAIT
-from tli_sim.world import CameraFrame, LIGHT, metric_depth, optical_frame
+from tli_sim.world import CameraFrame, LIGHT, metric_depth, optical_frame, PhysicsWorld
 
 Vec3 = tuple[float, float, float]
 
@@ -214,8 +213,10 @@ def _last_link(urdf: str) -> str:
     return ends[0]
 
 
-class DeviceWorld:
+class DeviceWorld(PhysicsWorld):
     """One pybullet DIRECT client holding the device scenario's world; several may coexist."""
+
+    PHYSICS_CLIENTS = ('_client', '_shadow')
 
     def __init__(self, scenario: DeviceScenario, seed: int | None = None) -> None:
         self.scenario = scenario
@@ -287,38 +288,7 @@ class DeviceWorld:
         self._power_rng = np.random.default_rng([self.seed, 0xB0])   # the power-on mode
         self._update_lamps()
 
-    def close(self) -> None:
-        """Disconnect the physics clients and delete the generated files (idempotent)."""
-        for attr in ('_client', '_shadow'):
-            client = getattr(self, attr, -1)
-            if client >= 0:
-                try:
-                    p.disconnect(physicsClientId=client)
-                except p.error:
-                    pass
-                setattr(self, attr, -1)
-        shutil.rmtree(self._tmpdir, ignore_errors=True)
-
-    def __enter__(self) -> DeviceWorld:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
     # -- time ---------------------------------------------------------------------------------
-
-    @property
-    def sim_time_ns(self) -> int:
-        return self._steps * self._dt_ns
-
-    @property
-    def time_step_ns(self) -> int:
-        return self._dt_ns
-
-    @property
-    def sim_time(self) -> float:
-        """Simulated time since the last reset [s]."""
-        return self.sim_time_ns / 1e9
 
     def step(self, steps: int = 1) -> float:
         """Advance the physics (buttons register through their switches); new sim_time [s]."""

@@ -93,63 +93,59 @@ def wrench_msg(force_n: float, stamp: Time) -> WrenchStamped:
     return msg
 
 
-class SimNode(Node):
-    """Owns one World and publishes what its camera and scale sense."""
+class SimulatorNode(Node):
+    """What the simulated robots share: the world's file and seed parameters, the camera's
+    publishers, /clock from the simulated time, and stamps kept monotonic across resets.
 
-    def __init__(self, **kwargs) -> None:
-        super().__init__('sim_node', **kwargs)
-        self.declare_parameter('scenario', 'feature_adaptation', ParameterDescriptor(
-            description='scenario file path, or a name in share/tli_sim/scenarios',
-            read_only=True))
+    A subclass loads its world into self.world (see _load_world), then creates its own
+    interfaces and calls _start_clock.
+    """
+
+    def __init__(self, name: str, world_parameter: str, default_world: str, world_text: str,
+                 seed_text: str, frame_text: str, step_timeout: float, **kwargs) -> None:
+        super().__init__(name, **kwargs)
+        self._world_parameter = world_parameter
+        self.declare_parameter(world_parameter, default_world, ParameterDescriptor(
+            description=world_text, read_only=True))
         self.declare_parameter('seed', -1, ParameterDescriptor(
-            description='world seed (episodes, instances and sensor noise); -1: the scenario seed',
+            description=f'world seed ({seed_text}); -1: the scenario seed',
             integer_range=[IntegerRange(from_value=-1, to_value=2**31 - 1, step=1)],
             read_only=True))
         self.declare_parameter('frame_id', 'camera_color_optical_frame', ParameterDescriptor(
-            description='frame of the camera images and the Episode header', read_only=True))
+            description=frame_text, read_only=True))
         self.declare_parameter('clock_period', 0.1, ParameterDescriptor(
             description='[s] wall period of republishing the current sim time on /clock',
             floating_point_range=[FloatingPointRange(from_value=0.01, to_value=10.0)],
             read_only=True))
-        self.declare_parameter('step_timeout', 10.0, ParameterDescriptor(
-            description='[s] default time limit of one ExecuteActions step',
+        self.declare_parameter('step_timeout', step_timeout, ParameterDescriptor(
+            description='[s] default wall-time limit of one ExecuteActions step',
             floating_point_range=[FloatingPointRange(from_value=0.1, to_value=600.0)]))
+        self._frame = str(self.get_parameter('frame_id').value)
+        # Offset keeping the published time monotonic across resets (the world restarts at 0).
+        self._time_offset_ns = 0
+        self._pub_color = self.create_publisher(Image, topics.COLOR_IMAGE, SENSOR_QOS)
+        self._pub_depth = self.create_publisher(Image, topics.DEPTH_IMAGE, SENSOR_QOS)
+        self._pub_info = self.create_publisher(CameraInfo, topics.CAMERA_INFO, SENSOR_QOS)
+        self._pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
 
-        name = self.get_parameter('scenario').value
+    def _load_world(self, load, world_class):
+        """self.world from the world parameter's file (load) and the seed parameter; a bad
+        file is logged as fatal and raised."""
         try:
-            scenario = load_scenario(name)
+            scenario = load(self.get_parameter(self._world_parameter).value)
         except ScenarioError as exc:
             self.get_logger().fatal(str(exc))
             raise
         seed = int(self.get_parameter('seed').value)
-        self._frame = str(self.get_parameter('frame_id').value)
-        self.world = World(scenario, seed=None if seed < 0 else seed)
-        # Offset keeping the published time monotonic across resets (the world restarts at 0).
-        self._time_offset_ns = 0
+        self.world = world_class(scenario, seed=None if seed < 0 else seed)
+        return scenario
 
-        self._pub_color = self.create_publisher(Image, topics.COLOR_IMAGE, SENSOR_QOS)
-        self._pub_depth = self.create_publisher(Image, topics.DEPTH_IMAGE, SENSOR_QOS)
-        self._pub_info = self.create_publisher(CameraInfo, topics.CAMERA_INFO, SENSOR_QOS)
-        self._pub_wrench = self.create_publisher(WrenchStamped, topics.SCALE_WRENCH, SENSOR_QOS)
-        self._pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
-        self._pub_episode = self.create_publisher(Episode, topics.EPISODES, EVENT_QOS)
-        self._pub_label = self.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)
-        self.create_service(PlaceObject, topics.PLACE_OBJECT, self._on_place)
-        self.create_service(ResetWorld, topics.RESET_WORLD, self._on_reset)
-        self.create_service(EpisodeTruth, topics.EPISODE_TRUTH, self._on_truth)
-        self._actions = ActionServer(
-            self, ExecuteActions, topics.EXECUTE_ACTIONS, execute_callback=self._execute,
-            goal_callback=lambda _: GoalResponse.ACCEPT,
-            cancel_callback=lambda _: CancelResponse.ACCEPT)
+    def _start_clock(self) -> Time:
         # A wall timer: simulated time only moves when the world is stepped.
         self._clock_timer = self.create_timer(
             float(self.get_parameter('clock_period').value), self._publish_clock,
             clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
-        self._publish_clock()
-        self.get_logger().info(f'world {scenario.name!r} ready (seed {self.world.seed}, '
-                               f'{len(scenario.objects)} objects)')
-
-    # -- publishing -------------------------------------------------------------------------
+        return self._publish_clock()
 
     def _stamp(self) -> Time:
         return ns_to_stamp(self._time_offset_ns + self.world.sim_time_ns)
@@ -158,6 +154,58 @@ class SimNode(Node):
         stamp = self._stamp()
         self._pub_clock.publish(Clock(clock=stamp))
         return stamp
+
+    def _publish_camera(self, stamp: Time) -> None:
+        """The camera's colour, depth and camera info, all with this stamp."""
+        rgb, depth = self.world.render()
+        self._pub_color.publish(color_msg(rgb, stamp, self._frame))
+        self._pub_depth.publish(depth_msg(depth, stamp, self._frame))
+        self._pub_info.publish(camera_info_msg(self.world.camera_intrinsics(), stamp,
+                                               self._frame))
+
+    def _reset_world(self, request: ResetWorld.Request,
+                     response: ResetWorld.Response) -> ResetWorld.Response:
+        try:
+            restart_ns = self._time_offset_ns + self.world.sim_time_ns + self.world.time_step_ns
+            self.world.reset(int(request.seed))
+        except (ValueError, RuntimeError) as exc:
+            response.success = False
+            response.message = f'reset failed: {exc}'
+            self.get_logger().error(response.message)
+            return response
+        self._time_offset_ns = restart_ns
+        self._publish_clock()
+        response.success = True
+        response.message = f'world reset with seed {request.seed}'
+        self.get_logger().info(response.message)
+        return response
+
+
+class SimNode(SimulatorNode):
+    """Owns one World and publishes what its camera and scale sense."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(
+            'sim_node', 'scenario', 'feature_adaptation',
+            'scenario file path, or a name in share/tli_sim/scenarios',
+            'episodes, instances and sensor noise',
+            'frame of the camera images and the Episode header', 10.0, **kwargs)
+        scenario = self._load_world(load_scenario, World)
+        self._pub_wrench = self.create_publisher(WrenchStamped, topics.SCALE_WRENCH, SENSOR_QOS)
+        self._pub_episode = self.create_publisher(Episode, topics.EPISODES, EVENT_QOS)
+        self._pub_label = self.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)
+        self.create_service(PlaceObject, topics.PLACE_OBJECT, self._on_place)
+        self.create_service(ResetWorld, topics.RESET_WORLD, self._reset_world)
+        self.create_service(EpisodeTruth, topics.EPISODE_TRUTH, self._on_truth)
+        self._actions = ActionServer(
+            self, ExecuteActions, topics.EXECUTE_ACTIONS, execute_callback=self._execute,
+            goal_callback=lambda _: GoalResponse.ACCEPT,
+            cancel_callback=lambda _: CancelResponse.ACCEPT)
+        self._start_clock()
+        self.get_logger().info(f'world {scenario.name!r} ready (seed {self.world.seed}, '
+                               f'{len(scenario.objects)} objects)')
+
+    # -- publishing -------------------------------------------------------------------------
 
     def _publish_frame(self, label: str) -> Time:
         """One frame set with one stamp: Episode, colour, depth, camera info, wrench (+ label).
@@ -169,11 +217,7 @@ class SimNode(Node):
         episode.header.stamp = stamp
         episode.header.frame_id = self._frame
         self._pub_episode.publish(episode)
-        rgb, depth = self.world.render()
-        self._pub_color.publish(color_msg(rgb, stamp, self._frame))
-        self._pub_depth.publish(depth_msg(depth, stamp, self._frame))
-        self._pub_info.publish(camera_info_msg(self.world.camera_intrinsics(), stamp,
-                                               self._frame))
+        self._publish_camera(stamp)
         self._pub_wrench.publish(wrench_msg(self.world.scale_force(), stamp))
         if label:
             feedback = LabelFeedback(episode_id=self.world.episode_id, label=label,
@@ -214,23 +258,6 @@ class SimNode(Node):
         response.success = True
         response.message = f'episode {response.episode_id} presented' + (
             f' (revisit of {request.revisit_episode_id})' if request.revisit_episode_id else '')
-        return response
-
-    def _on_reset(self, request: ResetWorld.Request,
-                  response: ResetWorld.Response) -> ResetWorld.Response:
-        try:
-            restart_ns = self._time_offset_ns + self.world.sim_time_ns + self.world.time_step_ns
-            self.world.reset(int(request.seed))
-        except (ValueError, RuntimeError) as exc:
-            response.success = False
-            response.message = f'reset failed: {exc}'
-            self.get_logger().error(response.message)
-            return response
-        self._time_offset_ns = restart_ns
-        self._publish_clock()
-        response.success = True
-        response.message = f'world reset with seed {request.seed}'
-        self.get_logger().info(response.message)
         return response
 
     def _on_truth(self, request: EpisodeTruth.Request,

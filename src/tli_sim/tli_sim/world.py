@@ -191,7 +191,46 @@ def _matrix_to_quaternion(m: np.ndarray) -> tuple[float, float, float, float]:
     return tuple(float(v) + 0.0 for v in q)  # + 0.0 turns -0.0 into 0.0
 
 
-class World:
+class PhysicsWorld:
+    """What a pybullet world owns and counts: its DIRECT clients (the attributes named in
+    PHYSICS_CLIENTS), a folder of generated files, and simulated time in whole time steps
+    (self._steps of self._dt_ns). A context manager; close() is idempotent."""
+
+    PHYSICS_CLIENTS: tuple[str, ...] = ('_client',)
+
+    def close(self) -> None:
+        """Disconnect the physics clients and delete the generated files (idempotent)."""
+        for attr in self.PHYSICS_CLIENTS:
+            client = getattr(self, attr, -1)
+            if client >= 0:
+                try:
+                    p.disconnect(physicsClientId=client)
+                except p.error:
+                    pass
+                setattr(self, attr, -1)
+        shutil.rmtree(self._tmpdir, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def sim_time_ns(self) -> int:
+        return self._steps * self._dt_ns
+
+    @property
+    def time_step_ns(self) -> int:
+        return self._dt_ns
+
+    @property
+    def sim_time(self) -> float:
+        """Simulated time since the last reset [s]."""
+        return self.sim_time_ns / 1e9
+
+
+class World(PhysicsWorld):
     """One pybullet DIRECT client holding the scenario's world; several may coexist."""
 
     def __init__(self, scenario: Scenario, seed: int | None = None) -> None:
@@ -269,36 +308,7 @@ class World:
         self._noise_rng = np.random.default_rng([self.seed, 0, 1])
         self._colour_gain: np.ndarray | None = None  # anomaly pending for the next render
 
-    def close(self) -> None:
-        """Disconnect the physics client and delete the generated textures (idempotent)."""
-        if self._client >= 0:
-            try:
-                p.disconnect(physicsClientId=self._client)
-            except p.error:
-                pass
-            self._client = -1
-        shutil.rmtree(self._tmpdir, ignore_errors=True)
-
-    def __enter__(self) -> World:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
     # -- time ---------------------------------------------------------------------------------
-
-    @property
-    def sim_time_ns(self) -> int:
-        return self._steps * self._dt_ns
-
-    @property
-    def time_step_ns(self) -> int:
-        return self._dt_ns
-
-    @property
-    def sim_time(self) -> float:
-        """Simulated time since the last reset [s]."""
-        return self.sim_time_ns / 1e9
 
     def step(self, steps: int = 1) -> float:
         """Advance the physics by steps time steps; returns the new sim_time [s]."""
