@@ -50,8 +50,38 @@ LEAVE = 'leave'
 State = tuple[int, ...]       # repetitions of loop 0, 1, ..., j so far (j: the current loop)
 
 
-class RandomActionSearch:
+class _TrialSearch:
+    """The bookkeeping of a search by trials: budget, counts and the (sequence, success) log."""
+
+    name = 'search'
+
+    def __init__(self, budget: int) -> None:
+        if budget < 1:
+            raise ValueError(f'budget must be >= 1, got {budget}')
+        self.budget = budget
+        self.trials = 0
+        self.failures = 0
+        self.history: list[tuple[tuple[str, ...], bool]] = []
+
+    @property
+    def exhausted(self) -> bool:
+        return self.trials >= self.budget
+
+    def _check_budget(self) -> None:
+        if self.exhausted:
+            raise RuntimeError(f'{self.name} used its budget of {self.budget} trials')
+
+    def _count(self, sequence: tuple[str, ...], success: bool) -> None:
+        self.trials += 1
+        self.history.append((sequence, bool(success)))
+        if not success:
+            self.failures += 1
+
+
+class RandomActionSearch(_TrialSearch):
     """Random open-loop sequences: length uniform in [min_length, max_length], actions iid."""
+
+    name = 'random search'
 
     def __init__(self, actions: Sequence[str], rng: np.random.Generator, min_length: int = 2,
                  max_length: int = 6, budget: int = 10) -> None:
@@ -60,34 +90,22 @@ class RandomActionSearch:
         if not 1 <= min_length <= max_length:
             raise ValueError(f'need 1 <= min_length <= max_length, got {min_length}, '
                              f'{max_length}')
-        if budget < 1:
-            raise ValueError(f'budget must be >= 1, got {budget}')
+        super().__init__(budget)
         self.actions = tuple(actions)
         self.rng = rng
-        self.min_length, self.max_length, self.budget = min_length, max_length, budget
-        self.trials = 0
-        self.failures = 0
+        self.min_length, self.max_length = min_length, max_length
         self.found: tuple[str, ...] | None = None
-        self.history: list[tuple[tuple[str, ...], bool]] = []
-
-    @property
-    def exhausted(self) -> bool:
-        return self.trials >= self.budget
 
     def propose(self) -> tuple[str, ...]:
-        if self.exhausted:
-            raise RuntimeError(f'random search used its budget of {self.budget} trials')
+        self._check_budget()
         length = int(self.rng.integers(self.min_length, self.max_length + 1))
         picks = self.rng.integers(0, len(self.actions), size=length)
         return tuple(self.actions[int(i)] for i in picks)
 
     def observe(self, sequence: Sequence[str], success: bool) -> None:
         sequence = tuple(sequence)
-        self.trials += 1
-        self.history.append((sequence, bool(success)))
-        if not success:
-            self.failures += 1
-        elif self.found is None:
+        self._count(sequence, success)
+        if success and self.found is None:
             self.found = sequence
 
 
@@ -122,8 +140,10 @@ def _skeleton(routine: Routine) -> tuple[tuple[str, ...], tuple[_Loop, ...]]:
     return tuple(prefix), tuple(_Loop(a, m, tuple(after)) for a, m, after in loops)
 
 
-class QLearningSearch:
+class QLearningSearch(_TrialSearch):
     """Tabular Q-learning over the repetitions of the initial routine's loops (module docs)."""
+
+    name = 'Q-learning search'
 
     def __init__(self, routine: Routine, rng: np.random.Generator, alpha: float = 0.5,
                  gamma: float = 1.0, epsilon: float = 0.1, step_cost: float = 0.05,
@@ -135,21 +155,19 @@ class QLearningSearch:
             raise ValueError(f'gamma must be in [0, 1], got {gamma}')
         if not 0.0 <= epsilon <= 1.0:
             raise ValueError(f'epsilon must be in [0, 1], got {epsilon}')
-        if confirm_runs < 1 or budget < 1:
-            raise ValueError('confirm_runs and budget must be >= 1')
+        if confirm_runs < 1:
+            raise ValueError('confirm_runs must be >= 1')
+        super().__init__(budget)
         self.routine = routine
         self.rng = rng
         self.alpha, self.gamma, self.epsilon = alpha, gamma, epsilon
         self.step_cost = step_cost
         self.success_reward, self.failure_reward = success_reward, failure_reward
-        self.confirm_runs, self.budget = confirm_runs, budget
+        self.confirm_runs = confirm_runs
         self.prefix, self.loops = _skeleton(routine)
         if not self.prefix and not self.loops:
             raise ValueError(f'routine {routine.name!r} has no ACT steps to search over')
         self._q: dict[State, dict[str, float]] = {}     # filled with zeros when visited
-        self.trials = 0
-        self.failures = 0
-        self.history: list[tuple[tuple[str, ...], bool]] = []
         self._proposed: dict[tuple[str, ...], list[_Transition]] = {}
 
     # -- the MDP -------------------------------------------------------------------------------
@@ -197,14 +215,9 @@ class QLearningSearch:
 
     # -- the search ----------------------------------------------------------------------------
 
-    @property
-    def exhausted(self) -> bool:
-        return self.trials >= self.budget
-
     def propose(self) -> tuple[str, ...]:
         """The next trial: an epsilon-greedy rollout."""
-        if self.exhausted:
-            raise RuntimeError(f'Q-learning search used its budget of {self.budget} trials')
+        self._check_budget()
         sequence, path = self._rollout(explore=True)
         self._proposed[sequence] = path
         return sequence
@@ -232,10 +245,7 @@ class QLearningSearch:
             raise ValueError(f'{sequence} is not a sequence of the ACT skeleton of '
                              f'{self.routine.name!r}')
         self._proposed.clear()
-        self.trials += 1
-        self.history.append((sequence, bool(success)))
-        if not success:
-            self.failures += 1
+        self._count(sequence, success)
         end = self.success_reward if success else self.failure_reward
         for index in range(len(path) - 1, -1, -1):
             t = path[index]
