@@ -93,7 +93,6 @@ class RoutineBranch:
         self._proposed_at: dict[str, int] = {}            # goal -> executions when last proposed
         # rejected candidates (kept): id -> (why, executions of the goal's history then)
         self.rejected: dict[str, tuple[str, int]] = {}
-        self.fallbacks = 0
 
         self._execute = ActionClient(node, ExecuteActions, topics.EXECUTE_ACTIONS)
         self._propose = node.create_client(ProposeRoutine, topics.PROPOSE_ROUTINE)
@@ -289,7 +288,6 @@ class RoutineBranch:
                 and routine is not self.initial):
             # An adopted routine failed: fall back to the reactive routine, keep it as evidence.
             # (The search baselines keep what they adopted: they neither verify nor monitor.)
-            self.fallbacks += 1
             self.rejected[f'{routine.name}@{execution.execution_id}'] = (
                 f'failed in task {execution.execution_id}; fell back to {self.initial.name!r}',
                 self._count)

@@ -24,20 +24,18 @@ class RoutineEvaluation:
     in_time: int              # that reached it within the time limit
     efficiency: float         # acting steps / executed steps, mean over the executions
     mean_length: float        # executed steps per execution
-    mean_duration: float      # [s]
 
 
 def evaluate_routine(routine: Routine, executions: Sequence[Execution]) -> RoutineEvaluation:
     own = [e for e in executions if e.routine == routine.name]
     if not own:
-        return RoutineEvaluation(0, 0, 0, float('nan'), float('nan'), float('nan'))
+        return RoutineEvaluation(0, 0, 0, float('nan'), float('nan'))
     efficiency = [sum(s.kind == ACT for s in e.steps) / max(1, len(e.steps)) for e in own]
     return RoutineEvaluation(
         executions=len(own), reaching=sum(e.goal_reached for e in own),
         in_time=sum(e.success for e in own),
         efficiency=sum(efficiency) / len(own),
-        mean_length=sum(len(e.steps) for e in own) / len(own),
-        mean_duration=sum(e.duration for e in own) / len(own))
+        mean_length=sum(len(e.steps) for e in own) / len(own))
 
 
 def identify_routine_need(routine: Routine, evaluation: RoutineEvaluation,
