@@ -10,8 +10,6 @@ from matplotlib.colors import rgb_to_hsv
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import ConvexHull, QhullError
-from sklearn import config_context
-from sklearn.linear_model import LinearRegression, RANSACRegressor
 
 STANDARD_GRAVITY = 9.80665  # [m/s^2]
 
@@ -246,20 +244,34 @@ def _check_depth(depth: np.ndarray, rgb_shape: tuple[int, ...]) -> np.ndarray:
 
 
 def _fit_plane(points: np.ndarray, residual: float) -> Plane | None:
-    """Fit z = a x + b y + c robustly (z is well conditioned for a roughly downward view)."""
+    """Fit z = a x + b y + c robustly (z is well conditioned for a roughly downward view).
+
+    RANSAC (Fischler and Bolles, 1981) with all RANSAC_TRIALS minimal samples evaluated at
+    once in numpy: the plane through each triple of points, the inliers of each plane
+    (|residual| <= residual), the triple with the most inliers wins (the first on ties), then a
+    least-squares fit to its inliers. Deterministic (seeded triples). sklearn's RANSACRegressor
+    did the same one trial at a time and took ~0.2 s per frame, most of it input validation.
+    """
     if len(points) < MIN_PLANE_POINTS:
         return None
     if len(points) > PLANE_SAMPLES:
         points = points[np.linspace(0, len(points) - 1, PLANE_SAMPLES).astype(int)]
-    ransac = RANSACRegressor(LinearRegression(), min_samples=3, residual_threshold=residual,
-                             max_trials=RANSAC_TRIALS, random_state=RANSAC_SEED)
-    try:
-        # The points are finite by construction: skip sklearn's per-trial input checks (speed).
-        with config_context(assume_finite=True, skip_parameter_validation=True):
-            ransac.fit(points[:, :2], points[:, 2])
-    except ValueError:  # no consensus set
+    rng = np.random.default_rng(RANSAC_SEED)
+    triples = np.stack([rng.choice(len(points), size=3, replace=False)
+                        for _ in range(RANSAC_TRIALS)])
+    design = np.column_stack([points[:, 0], points[:, 1], np.ones(len(points))])
+    A = design[triples]                       # trials x 3 x 3
+    z = points[triples, 2]                    # trials x 3
+    solvable = np.abs(np.linalg.det(A)) > 1e-12
+    if not np.any(solvable):
         return None
-    return _least_squares_plane(points[ransac.inlier_mask_])
+    coef = np.linalg.solve(A[solvable], z[solvable][:, :, None])[:, :, 0]   # k x 3
+    inliers = np.abs(design @ coef.T - points[:, 2:3]) <= residual          # n x k
+    counts = inliers.sum(axis=0)
+    best = int(np.argmax(counts))
+    if counts[best] < 3:
+        return None
+    return _least_squares_plane(points[inliers[:, best]])
 
 
 def _least_squares_plane(points: np.ndarray) -> Plane | None:
