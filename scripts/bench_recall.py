@@ -4,13 +4,20 @@ Fills a KnowledgeStore (the core the memory node answers Recall from) with a mix
 (plans, evidence, verifications, routine executions, action steps) and observations, then
 times the queries Recall makes. Prints the median and 95th percentile per query and size.
 
+Then the durable K_t: the same mix as real serialized tli_msgs messages through the journal
+(serialize, append + commit, ingest, as the memory node does per received message): ingest
+rate, journal size on disk, restart time (replay into a fresh store) and the latency of the
+related-records recall (shared inputs, shared outputs, executions by goal / actions).
+
     source scripts/env.sh && python scripts/bench_recall.py [--sizes 10000 100000]
 """
 
 from __future__ import annotations
 
 import argparse
+import pathlib
 import statistics
+import tempfile
 import time
 
 import numpy as np
@@ -45,10 +52,109 @@ def timed(query, repeats: int) -> tuple[float, float]:
     return statistics.median(samples), samples[int(0.95 * (len(samples) - 1))]
 
 
+def messages(events: int, seed: int = 0) -> list[tuple[str, str, object]]:
+    """(topic, msgtype, message) of the same mix as fill, as the memory node receives them."""
+    from tli_msgs.msg import (ActionStep, Evidence, ExecutedStep, Feature, LabelFeedback,
+                              LearningPlan, Observation, RoutineExecution, RoutineStep,
+                              VerificationResult)
+
+    from tli_common import topics
+
+    rng = np.random.default_rng(seed)
+    out = []
+    act, sense = RoutineStep.KIND_ACT, RoutineStep.KIND_SENSE
+    for i in range(events // 10):
+        msg = Observation(episode_id=f'e{i}', features=[
+            Feature(name='f0', values=[float(i)]), Feature(name='f1', values=rng.normal(size=3))])
+        msg.header.stamp.nanosec = i
+        out.append((topics.OBSERVATIONS, 'tli_msgs/msg/Observation', msg))
+        out.append((topics.LABELS, 'tli_msgs/msg/LabelFeedback',
+                    LabelFeedback(episode_id=f'e{i}', label=f'c{i % 4}')))
+    for i in range(events):
+        kind, plan = KINDS[i % len(KINDS)], f'p{i % 200}'
+        if kind is EventKind.ACTION_STEP:
+            out.append((topics.ACTION_STEPS, 'tli_msgs/msg/ActionStep', ActionStep(
+                execution_id=f'x{i // 7}', index=i % 7, action=f'press:b{i % 5}', routine=plan,
+                success=True)))
+        elif kind is EventKind.EXECUTION:
+            actions = [(f'press:b{(i + k) % 5}', act) for k in range(3)] + [('observe', sense)]
+            out.append((topics.EXECUTIONS, 'tli_msgs/msg/RoutineExecution', RoutineExecution(
+                execution_id=f'x{i}', routine=plan, goal=f'g{i % 10}', success=True,
+                steps=[ExecutedStep(action=a, kind=k, outcome='done') for a, k in actions])))
+        elif kind is EventKind.EVIDENCE:
+            out.append((topics.EVIDENCE, 'tli_msgs/msg/Evidence', Evidence(
+                evidence_id=f'ev{i}', plan_id=plan, episode_ids=[f'e{i % 100}'])))
+        elif kind is EventKind.PLAN:
+            out.append((topics.PLANS, 'tli_msgs/msg/LearningPlan',
+                        LearningPlan(plan_id=plan, strategy='s')))
+        else:
+            out.append((topics.VERIFICATIONS, 'tli_msgs/msg/VerificationResult',
+                        VerificationResult(candidate_id=f'c{i}', plan_id=plan)))
+    return out
+
+
+def bench_durable(size: int, repeats: int, directory: pathlib.Path) -> None:
+    """Journal ingest, size, restart and related recall for one size."""
+    from rclpy.serialization import serialize_message
+
+    from tli_memory.journal import Journal
+    from tli_memory.memory_node import execution_actions, execution_goal, ingest, replay
+
+    received = messages(size)
+    path = directory / f'k_{size}.sqlite'
+    store = KnowledgeStore()
+    with Journal(path) as journal:
+        started = time.perf_counter()
+        for topic, msgtype, msg in received:
+            journal.append(topic, msgtype, serialize_message(msg), time.time_ns())
+            ingest(store, msg)
+        ingest_s = time.perf_counter() - started
+    disk = sum(p.stat().st_size for p in directory.glob(f'{path.name}*'))
+    print(f'{size:>8} {"ingest: " + f"{len(received)} messages":<44} '
+          f'{len(received) / ingest_s:>10.0f} msg/s  ({ingest_s:.1f} s)')
+    print(f'{size:>8} {"journal size on disk":<44} {disk / 1e6:>10.1f} MB')
+    samples = []
+    for _ in range(3):
+        started = time.perf_counter()
+        with Journal(path) as journal:
+            restored_store = KnowledgeStore()
+            restored, skipped = replay(restored_store, journal.replay())
+        samples.append(time.perf_counter() - started)
+        assert restored == len(received) and not skipped
+    assert restored_store.totals() == store.totals()
+    print(f'{size:>8} {"restart: replay into a fresh store (3 runs)":<44} '
+          f'{statistics.median(samples):>10.2f} s median, {max(samples):.2f} s max')
+
+    kw = {'goal_of': execution_goal, 'actions_of': execution_actions}
+    started = time.perf_counter()
+    store.related(['f1'], [0.0, 0.0, 0.0], max_results=20)
+    print(f'{size:>8} {"related, first query (stacks the matrix)":<44} '
+          f'{(time.perf_counter() - started) * 1e3:>10.3f}')
+    queries = {
+        'related: shared inputs f1, closest 20': lambda: store.related(
+            ['f1'], [0.1, -0.2, 0.3], max_results=20),
+        'related: shared inputs f0+f1, all': lambda: store.related(
+            ['f0', 'f1'], [5.0, 0.1, -0.2, 0.3]),
+        'related: shared outputs (one label)': lambda: store.related(query_labels=['c1']),
+        'related: label + inputs, closest 20': lambda: store.related(
+            ['f1'], [0.1, -0.2, 0.3], query_labels=['c1'], max_results=20),
+        'related: executions by goal': lambda: store.related(goal='g3', **kw),
+        'related: executions by actions': lambda: store.related(
+            query_actions=['press:b1', 'press:b3'], **kw),
+        'related: executions by goal + actions, last 50': lambda: store.related(
+            goal='g3', query_actions=['press:b3'], max_results=50, **kw),
+    }
+    for name, query in queries.items():
+        median, p95 = timed(query, repeats)
+        print(f'{size:>8} {name:<44} {median:>10.3f} {p95:>8.3f}')
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--sizes', type=int, nargs='+', default=[10_000, 100_000])
     parser.add_argument('--repeats', type=int, default=50)
+    parser.add_argument('--no-durable', action='store_true',
+                        help='only the in-memory recall figures')
     args = parser.parse_args(argv)
     print(f'{"events":>8} {"query":<44} {"median ms":>10} {"p95 ms":>8}')
     for size in args.sizes:
@@ -70,6 +176,14 @@ def main(argv: list[str] | None = None) -> int:
             median, p95 = timed(query, args.repeats)
             print(f'{size:>8} {name:<44} {median:>10.3f} {p95:>8.3f}')
         print(f'{size:>8} {"(filling the store took " + f"{fill_s:.1f} s)":<44}')
+    if args.no_durable:
+        return 0
+    print()
+    print('durable K_t (journal in a temporary directory)')
+    print(f'{"events":>8} {"measure":<44} {"median ms":>10} {"p95 ms":>8}')
+    with tempfile.TemporaryDirectory(prefix='bench_recall_') as directory:
+        for size in args.sizes:
+            bench_durable(size, args.repeats, pathlib.Path(directory))
     return 0
 
 

@@ -191,3 +191,46 @@ def test_routine_executions_and_action_steps_are_kept_and_recalled(ros_graph, ca
     assert ids(goal='g1') == ['x1', 'x4']
     assert ids(routine='reactive', goal='g1') == ['x1']
     assert ids(max_results=2) == ['x2', 'x4']
+
+
+def test_related_recall_over_the_graph(ros_graph):
+    from tli_msgs.msg import ExecutedStep, RoutineExecution, RoutineStep
+
+    memory = ros_graph.add(MemoryNode)
+    probe = Probe(ros_graph)
+    node = ros_graph.node('related_probe')
+    executions = node.create_publisher(RoutineExecution, topics.EXECUTIONS, EVENT_QOS)
+    assert ros_graph.spin_until(lambda: executions.get_subscription_count() > 0)
+    for i, x in enumerate([0.0, 4.0, 1.0]):
+        probe.observations.publish(observation(f'e{i}', [('f0', [x, 0.0]), ('f1', [x])]))
+    probe.label('e1', 'y')
+    act, sense = RoutineStep.KIND_ACT, RoutineStep.KIND_SENSE
+    for execution_id, goal, steps in [('x1', 'g1', [('press:a', act), ('observe', sense),
+                                                     ('press:b', act)]),
+                                      ('x2', 'g2', [('press:b', act), ('press:a', act)])]:
+        executions.publish(RoutineExecution(
+            execution_id=execution_id, routine='r', goal=goal, success=True,
+            steps=[ExecutedStep(action=a, kind=k, outcome='done') for a, k in steps]))
+    assert ros_graph.spin_until(lambda: memory.store.totals().labelled == 1
+                                and memory.store.totals().events['execution'] == 2)
+
+    def ask(**fields):
+        return probe.ask(kind=Recall.Request.KIND_RELATED, **fields)
+
+    near = ask(query_features=['f0'], query_values=[0.9, 0.0], max_results=2)
+    assert near.success, near.message
+    assert [o.episode_id for o in near.observations] == ['e2', 'e0']
+    assert list(near.distances) == pytest.approx([0.1, 0.9])
+    assert list(near.labels) == ['', '']
+    labelled = ask(query_labels=['y'])
+    assert [o.episode_id for o in labelled.observations] == ['e1']
+    assert list(labelled.distances) == [0.0] and list(labelled.labels) == ['y']
+    by_actions = ask(query_actions=['press:a', 'press:b'])
+    assert [e.execution_id for e in by_actions.executions] == ['x1']   # 'observe' is no act
+    assert [e.execution_id for e in ask(goal='g2').executions] == ['x2']
+    assert ask(query_actions=['observe']).executions == []
+
+    bad = ask(query_features=['f0'], query_values=[1.0])
+    assert not bad.success and 'query_features need 2' in bad.message
+    assert not ask().success
+    assert ask(query_labels=['y']).success                              # still serving

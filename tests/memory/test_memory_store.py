@@ -146,3 +146,111 @@ def test_indexes_answer_as_a_scan_of_the_log_would():
     assert totals.labelled == len(observed & set(labels))
     assert totals.pending_labels == len(set(labels) - observed)
     assert totals.events == {k.value: sum(e[0] is k for e in log) for k in EventKind}
+
+
+# --- related records ---------------------------------------------------------------------------
+
+def _related_store() -> KnowledgeStore:
+    store = KnowledgeStore()
+    store.add_observation(_fs('a', f0=[0.0], f1=[0.0, 0.0]), payload='A')
+    store.add_observation(_fs('b', f0=[3.0], f1=[0.0, 4.0]), payload='B')
+    store.add_observation(_fs('c', f0=[1.0], f1=[0.0, 0.0]), payload='C')
+    store.add_observation(_fs('d', f0=[0.5]), payload='D')           # no f1
+    store.add_label('a', 'x')
+    store.add_label('b', 'y')
+    store.add_label('d', 'x')
+    return store
+
+
+def test_related_by_shared_inputs_ranks_by_distance():
+    store = _related_store()
+    related = store.related(['f0', 'f1'], [1.0, 0.0, 0.0])
+    assert [r.episode_id for r in related.observations] == ['c', 'a', 'b']   # d lacks f1
+    assert related.distances == pytest.approx([0.0, 1.0, np.sqrt(4 + 16)])
+    assert related.labels == ['', 'x', 'y']
+    assert related.executions == []
+    one = store.related(['f0'], [0.4])
+    assert [r.episode_id for r in one.observations] == ['d', 'a', 'c', 'b']
+    assert [r.episode_id for r in store.related(['f0'], [0.4], max_results=2).observations] \
+        == ['d', 'a']
+
+
+def test_related_matrix_follows_new_observations_and_labels():
+    store = _related_store()
+    assert len(store.related(['f1'], [0.0, 0.0]).observations) == 3
+    store.add_observation(_fs('e', f0=[9.0], f1=[0.0, 0.5]))
+    store.add_label('c', 'x')
+    store.add_label('a', 'z')                                        # conflict: a is now z
+    related = store.related(['f1'], [0.0, 0.0])
+    assert [r.episode_id for r in related.observations] == ['a', 'c', 'e', 'b']
+    by_label = store.related(['f1'], [0.0, 0.6], query_labels=['x'])
+    assert [r.episode_id for r in by_label.observations] == ['c']      # d has no f1, a is z now
+    assert by_label.distances == pytest.approx([0.6])
+
+
+def test_related_by_shared_outputs():
+    store = _related_store()
+    related = store.related(query_labels=['x', 'y', 'never'])
+    assert [r.episode_id for r in related.observations] == ['a', 'b', 'd']   # arrival order
+    assert related.distances == [0.0, 0.0, 0.0]
+    assert related.labels == ['x', 'y', 'x']
+    assert [r.episode_id for r in store.related(query_labels=['x'], max_results=1).observations] \
+        == ['d']
+    ranked = store.related(['f0'], [0.4], query_labels=['x'])
+    assert [r.episode_id for r in ranked.observations] == ['d', 'a']
+    assert ranked.distances == pytest.approx([0.1, 0.4])
+
+
+def _execution(goal: str, actions: tuple[str, ...]) -> dict:
+    return {'goal': goal, 'actions': actions}
+
+
+def test_related_executions_by_goal_and_action_subsequence():
+    store = KnowledgeStore()
+    for i, (goal, actions) in enumerate([('g1', ('a', 'b', 'c')), ('g2', ('a', 'c')),
+                                         ('g1', ('c', 'a')), ('g1', ('a', 'x', 'c', 'b'))]):
+        store.add_event(EventKind.EXECUTION, f'x{i}', 'r', payload=_execution(goal, actions))
+    store.add_event(EventKind.PLAN, 'p', 'p', payload='not an execution')
+
+    def ids(**query):
+        related = store.related(goal_of=lambda p: p['goal'], actions_of=lambda p: p['actions'],
+                                **query)
+        assert related.observations == []
+        return [r.record_id for r in related.executions]
+
+    assert ids(goal='g1') == ['x0', 'x2', 'x3']
+    assert ids(query_actions=['a', 'c']) == ['x0', 'x1', 'x3']
+    assert ids(query_actions=['c', 'b']) == ['x3']
+    assert ids(goal='g1', query_actions=['a', 'c']) == ['x0', 'x3']
+    assert ids(goal='g1', max_results=2) == ['x2', 'x3']
+    assert ids(goal='none') == []
+
+
+@pytest.mark.parametrize('query, message', [
+    ({}, 'empty'),
+    ({'query_features': ['nope'], 'query_values': [1.0]}, 'unknown query feature'),
+    ({'query_features': ['f1'], 'query_values': [1.0]}, 'need 2'),
+    ({'query_features': ['f0', 'f0'], 'query_values': [1.0, 1.0]}, 'twice'),
+    ({'query_features': ['f0'], 'query_values': [float('nan')]}, 'finite'),
+    ({'query_values': [1.0]}, 'without query_features'),
+    ({'goal': 'g'}, 'goal_of'),
+])
+def test_related_refuses_bad_queries(query, message):
+    with pytest.raises(ValueError, match=message):
+        _related_store().related(**query)
+
+
+def test_related_ranking_matches_a_scan_for_many_observations():
+    rng = np.random.default_rng(1)
+    store = KnowledgeStore()
+    values = rng.normal(size=(3000, 3))
+    for i, row in enumerate(values):
+        store.add_observation(_fs(f'e{i}', f0=row[:1], f1=row[1:]))
+        if i == 1500:
+            store.related(['f1', 'f0'], [0.0, 0.0, 0.0])     # cache built half way, then grown
+    query = np.array([0.1, -0.2, 0.3])
+    related = store.related(['f1', 'f0'], query, max_results=25)
+    expected = np.linalg.norm(values[:, [1, 2, 0]] - query, axis=1)
+    assert [r.episode_id for r in related.observations] == \
+        [f'e{i}' for i in np.argsort(expected, kind='stable')[:25]]
+    assert related.distances == pytest.approx(np.sort(expected)[:25])

@@ -1,21 +1,38 @@
 """Memory node: ingests observations, label feedback, thinking/learning events, routine
-executions and executed action steps into K_t and answers Recall requests."""
+executions and executed action steps into K_t and answers Recall requests.
+
+With the ``store`` parameter K_t is durable: every message received is first appended to a
+journal (tli_memory.journal) and then ingested; on start the journal is replayed through the
+same ingestion, which rebuilds the identical K_t (counters of rejected and duplicate records
+included).
+"""
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+import importlib
+import sqlite3
+import time
 from typing import Any
 
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message, serialize_message
 from tli_msgs.msg import (ActionStep, CandidateUpdate, Evidence, LabelFeedback, LearningObjects,
-                          LearningPlan, Observation, RoutineExecution, VerificationResult)
+                          LearningPlan, Observation, RoutineExecution, RoutineStep,
+                          VerificationResult)
 from tli_msgs.srv import Recall
 
 from tli_common import topics
 from tli_common.conversions import execution_from_msg, observation_from_msg, stamp_to_ns
 from tli_common.node_main import run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
+from tli_memory.journal import Journal, JournalRow
 from tli_memory.store import EventKind, KnowledgeStore
+
+# Topics memory subscribes to (and journals), with their message types, in one place.
+INPUT_TOPICS = tuple(topics.MEMORY_INPUTS.items())
+LATCHED_INPUTS = {topics.LEARNING_OBJECTS}
 
 # Recall.kind -> the event kind it reads and the response field it fills.
 _RECALL_EVENTS = {
@@ -46,6 +63,85 @@ def event_from_msg(msg: Any) -> tuple[EventKind, str, str, int]:
     raise TypeError(f'no event kind for message type {type(msg).__name__}')
 
 
+def get_message(msgtype: str) -> Any:
+    """'pkg/msg/Name' -> the generated class (as rosidl_runtime_py's get_message, which the
+    wheel environment lacks); ValueError for a name that is not an installed message type."""
+    parts = msgtype.split('/')
+    if len(parts) != 3 or parts[1] != 'msg' or not all(parts):
+        raise ValueError(f'{msgtype!r} is not a message type name (pkg/msg/Name)')
+    try:
+        msg_class = getattr(importlib.import_module(f'{parts[0]}.msg'), parts[2])
+    except (ImportError, AttributeError) as err:
+        raise ValueError(f'message type {msgtype!r} is not installed: {err}') from err
+    if not hasattr(msg_class, '_TYPE_SUPPORT'):
+        raise ValueError(f'{msgtype!r} is not a ROS message class')
+    return msg_class
+
+
+def ingest(store: KnowledgeStore, msg: Any) -> str:
+    """Feed one received message into the store: the one dispatch of live and replayed messages.
+
+    Returns '' or a warning to log (a rejected or duplicate record, a label conflict); the
+    store's counters already account for it. TypeError for a message type memory does not keep.
+    """
+    if isinstance(msg, Observation):
+        try:
+            stored = store.add_observation(observation_from_msg(msg), payload=msg)
+        except ValueError as err:
+            store.note_rejected(msg.episode_id, str(err))
+            return f'rejected observation: {err}'
+        if not stored:
+            return (f'duplicate observation for episode {msg.episode_id!r} ignored (first one '
+                    f'kept; {store.totals().duplicate_observations} duplicate(s) so far)')
+        return ''
+    if isinstance(msg, LabelFeedback):
+        try:
+            conflict = store.add_label(msg.episode_id, msg.label, stamp_to_ns(msg.header.stamp))
+        except ValueError as err:
+            return f'rejected label feedback: {err}'
+        if conflict:
+            return (f'conflicting label {msg.label!r} for episode {msg.episode_id!r}: kept as '
+                    f'the latest ({store.totals().label_conflicts} conflict(s) so far)')
+        return ''
+    if isinstance(msg, RoutineExecution):
+        try:
+            execution_from_msg(msg)
+        except ValueError as err:
+            return f'rejected routine execution: {err}'
+    kind, record_id, plan_id, stamp = event_from_msg(msg)
+    store.add_event(kind, record_id, plan_id, stamp, payload=msg)
+    return ''
+
+
+def replay(store: KnowledgeStore, rows: Iterable[JournalRow]) -> tuple[int, list[str]]:
+    """Ingest journaled rows in order; (rows ingested, problems of the rows skipped).
+
+    A row whose type is unknown or whose bytes do not deserialize is skipped, never fatal.
+    """
+    classes: dict[str, Any] = {}
+    restored, skipped = 0, []
+    for row in rows:
+        try:
+            if row.msgtype not in classes:
+                classes[row.msgtype] = get_message(row.msgtype)
+            msg = deserialize_message(row.data, classes[row.msgtype])
+            ingest(store, msg)
+        except Exception as err:  # noqa: BLE001 - one bad row must not lose the rest
+            skipped.append(f'row {row.seq} ({row.topic}, {row.msgtype}): {err!r}')
+            continue
+        restored += 1
+    return restored, skipped
+
+
+def execution_goal(msg: RoutineExecution) -> str:
+    return msg.goal
+
+
+def execution_actions(msg: RoutineExecution) -> tuple[str, ...]:
+    """The acting steps' actions of an execution (as Execution.acting_actions)."""
+    return tuple(s.action for s in msg.steps if s.kind == RoutineStep.KIND_ACT)
+
+
 def fill_recall_response(store: KnowledgeStore, request: Recall.Request,
                          response: Recall.Response) -> Recall.Response:
     """Answer a Recall request from the store (the payloads are the original messages)."""
@@ -72,9 +168,28 @@ def fill_recall_response(store: KnowledgeStore, request: Recall.Request,
         response.success = True
         response.message = f'{len(records)} execution record(s)'
         return response
+    if request.kind == Recall.Request.KIND_RELATED:
+        try:
+            related = store.related(
+                list(request.query_features), list(request.query_values),
+                list(request.query_labels), request.goal, list(request.query_actions),
+                int(request.max_results), goal_of=execution_goal, actions_of=execution_actions)
+        except ValueError as err:
+            response.success = False
+            response.message = f'bad related query: {err}'
+            return response
+        response.observations = [r.payload for r in related.observations]
+        response.labels = related.labels
+        response.distances = related.distances
+        response.executions = [r.payload for r in related.executions]
+        response.success = True
+        response.message = (f'{len(related.observations)} related observation(s), '
+                            f'{len(related.executions)} related execution(s)')
+        return response
     if request.kind not in _RECALL_EVENTS:
         known = ', '.join(f'{k}' for k in [Recall.Request.KIND_OBSERVATIONS,
-                                           Recall.Request.KIND_EXECUTIONS, *_RECALL_EVENTS])
+                                           Recall.Request.KIND_EXECUTIONS,
+                                           Recall.Request.KIND_RELATED, *_RECALL_EVENTS])
         response.success = False
         response.message = f'unknown recall kind {request.kind}; known kinds: {known}'
         return response
@@ -88,7 +203,7 @@ def fill_recall_response(store: KnowledgeStore, request: Recall.Request,
 
 class MemoryNode(Node):
     """Holds K_t: observations, labels, plans, evidence, candidates, verifications, O_t,
-    routine executions and action steps."""
+    routine executions and action steps; optionally durable in a journal."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('memory_node', **kwargs)
@@ -96,58 +211,53 @@ class MemoryNode(Node):
             description='How many recent rejected observations (with their reason) are kept',
             integer_range=[IntegerRange(from_value=1, to_value=100_000, step=1)],
             read_only=True))
+        self.declare_parameter('store', '', ParameterDescriptor(
+            description='Journal file that makes K_t durable (replayed on start, every received '
+                        'message appended); empty: K_t in RAM only', read_only=True))
         self.store = KnowledgeStore(
             max_rejections_kept=self.get_parameter('max_rejections_kept').value)
+        self.journal: Journal | None = None
+        self.skipped_rows: list[str] = []
+        path = self.get_parameter('store').value
+        if path:
+            self.journal = Journal(path)   # ValueError for a file that is no journal: no start
+            self._restore()
 
-        self.create_subscription(Observation, topics.OBSERVATIONS, self._on_observation, EVENT_QOS)
-        self.create_subscription(LabelFeedback, topics.LABELS, self._on_label, EVENT_QOS)
-        for msg_type, topic in [(LearningPlan, topics.PLANS), (Evidence, topics.EVIDENCE),
-                                (CandidateUpdate, topics.CANDIDATES),
-                                (VerificationResult, topics.VERIFICATIONS)]:
-            self.create_subscription(msg_type, topic, self._on_event, EVENT_QOS)
-        self.create_subscription(LearningObjects, topics.LEARNING_OBJECTS, self._on_event,
-                                 LATCHED_QOS)
-        self.create_subscription(RoutineExecution, topics.EXECUTIONS, self._on_execution,
-                                 EVENT_QOS)
-        self.create_subscription(ActionStep, topics.ACTION_STEPS, self._on_event, EVENT_QOS)
+        self._subscriptions_by_topic = {
+            topic: self.create_subscription(
+                get_message(msgtype), topic,
+                lambda msg, t=topic, m=msgtype: self._on_message(t, m, msg),
+                LATCHED_QOS if topic in LATCHED_INPUTS else EVENT_QOS)
+            for topic, msgtype in INPUT_TOPICS}
         self.create_service(Recall, topics.RECALL, self._on_recall)
         self.get_logger().info('memory ready')
 
-    def _on_observation(self, msg: Observation) -> None:
-        try:
-            stored = self.store.add_observation(observation_from_msg(msg), payload=msg)
-        except ValueError as err:
-            self.store.note_rejected(msg.episode_id, str(err))
-            self.get_logger().warning(f'rejected observation: {err}')
-            return
-        if not stored:
-            self.get_logger().warning(
-                f'duplicate observation for episode {msg.episode_id!r} ignored (first one kept; '
-                f'{self.store.totals().duplicate_observations} duplicate(s) so far)')
+    def _restore(self) -> None:
+        started = time.perf_counter()
+        restored, self.skipped_rows = replay(self.store, self.journal.replay())
+        elapsed = time.perf_counter() - started
+        for problem in self.skipped_rows[:20]:
+            self.get_logger().error(f'journal {self.journal.path}: skipped unreadable {problem}')
+        totals = self.store.totals()
+        self.get_logger().info(
+            f'restored {restored} journaled message(s) from {self.journal.path} in '
+            f'{elapsed:.2f} s ({len(self.skipped_rows)} unreadable skipped): '
+            f'{totals.observations} observation(s), {totals.labelled} labelled, '
+            f'{sum(totals.events.values())} event(s)')
 
-    def _on_label(self, msg: LabelFeedback) -> None:
-        try:
-            conflict = self.store.add_label(msg.episode_id, msg.label,
-                                            stamp_to_ns(msg.header.stamp))
-        except ValueError as err:
-            self.get_logger().warning(f'rejected label feedback: {err}')
-            return
-        if conflict:
-            self.get_logger().warning(
-                f'conflicting label {msg.label!r} for episode {msg.episode_id!r}: kept as the '
-                f'latest ({self.store.totals().label_conflicts} conflict(s) so far)')
-
-    def _on_event(self, msg: Any) -> None:
-        kind, record_id, plan_id, stamp = event_from_msg(msg)
-        self.store.add_event(kind, record_id, plan_id, stamp, payload=msg)
-
-    def _on_execution(self, msg: RoutineExecution) -> None:
-        try:
-            execution_from_msg(msg)
-        except ValueError as err:
-            self.get_logger().warning(f'rejected routine execution: {err}')
-            return
-        self._on_event(msg)
+    def _on_message(self, topic: str, msgtype: str, msg: Any) -> None:
+        # journal first: a message is acknowledged once committed, even if ingestion rejects it
+        if self.journal is not None:
+            try:
+                self.journal.append(topic, msgtype, serialize_message(msg), time.time_ns())
+            except sqlite3.Error as err:
+                # not journaled -> not ingested, so that K_t stays what a replay gives
+                self.get_logger().error(f'journal {self.journal.path}: cannot append a message '
+                                        f'of {topic} ({err}); message dropped')
+                return
+        warning = ingest(self.store, msg)
+        if warning:
+            self.get_logger().warning(warning)
 
     def _on_recall(self, request: Recall.Request, response: Recall.Response) -> Recall.Response:
         try:
@@ -158,6 +268,12 @@ class MemoryNode(Node):
         if not response.success:
             self.get_logger().warning(f'recall refused: {response.message}')
         return response
+
+    def destroy_node(self) -> None:
+        if self.journal is not None:
+            self.journal.close()
+            self.journal = None
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> None:

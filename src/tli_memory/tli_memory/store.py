@@ -10,10 +10,12 @@ needs is in the records themselves.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 import enum
 from typing import Any
+
+import numpy as np
 
 from tli_common.features import FeatureSchema, FeatureSet
 
@@ -73,6 +75,64 @@ class ObservationQuery:
 
 
 @dataclass(frozen=True)
+class RelatedQuery:
+    """The answer to a related-records query.
+
+    ``observations`` closest first when the query has features (``distances`` aligned), else in
+    arrival order with distance 0; ``labels`` aligned with them; ``executions`` in arrival order.
+    """
+
+    observations: list[ObservationRecord]
+    labels: list[str]
+    distances: list[float]
+    executions: list[EventRecord]
+
+
+class _FeatureMatrix:
+    """Concatenated values of one feature tuple for every observation that has all of them.
+
+    Rows are in arrival order and the matrix grows (capacity doubling) as observations arrive,
+    so a query only stacks the observations added since the previous query.
+    """
+
+    def __init__(self, names: tuple[str, ...], width: int) -> None:
+        self.names = names
+        self.scanned = 0                       # observations of the store looked at so far
+        self.rows: list[ObservationRecord] = []
+        self.row_of: dict[str, int] = {}       # episode id -> row
+        self._values = np.empty((64, width))
+
+    @property
+    def values(self) -> np.ndarray:
+        return self._values[:len(self.rows)]
+
+    def extend(self, records: Sequence[ObservationRecord]) -> None:
+        for record in records:
+            features = record.features.features
+            if not all(n in features for n in self.names):
+                continue
+            if len(self.rows) == len(self._values):
+                grown = np.empty((2 * len(self._values), self._values.shape[1]))
+                grown[:len(self.rows)] = self._values
+                self._values = grown
+            self._values[len(self.rows)] = record.features.vector(self.names)
+            self.row_of[record.episode_id] = len(self.rows)
+            self.rows.append(record)
+        self.scanned += len(records)
+
+
+def is_subsequence(pattern: Sequence[str], sequence: tuple[str, ...] | list[str]) -> bool:
+    """True when ``pattern`` occurs in ``sequence`` in order, not necessarily adjacent."""
+    position = 0
+    for item in pattern:
+        try:
+            position = sequence.index(item, position) + 1
+        except ValueError:
+            return False
+    return True
+
+
+@dataclass(frozen=True)
 class Totals:
     """Sizes and data-quality counters of K_t."""
 
@@ -98,7 +158,15 @@ class KnowledgeStore:
         self.max_rejections_kept = max_rejections_kept
         self._seq = 0
         self._observations: dict[str, ObservationRecord] = {}  # insertion order = arrival order
+        self._observation_list: list[ObservationRecord] = []   # the same, indexable
         self._labels: dict[str, LabelRecord] = {}
+        self._episodes_by_label: dict[str, set[str]] = {}
+        self._matrices: dict[tuple[str, ...], _FeatureMatrix] = {}
+        # (goal, acting actions) of execution events, memoised for the functions that gave them
+        # (aligned with the EXECUTION events) and indexed by goal
+        self._execution_actions: list[tuple[str, ...]] = []
+        self._executions_by_goal: dict[str, list[int]] = {}
+        self._execution_key_functions: tuple[Callable, Callable] | None = None
         self._events: list[EventRecord] = []
         # indexes, so that recall does not scan the whole log as it grows
         self._by_kind: dict[EventKind, list[EventRecord]] = {k: [] for k in EventKind}
@@ -127,9 +195,11 @@ class KnowledgeStore:
             return False
         self._schema = trial
         self._labelled += features.episode_id in self._labels
-        self._observations[features.episode_id] = ObservationRecord(
+        record = ObservationRecord(
             episode_id=features.episode_id, stamp_ns=features.stamp_ns, seq=self._next_seq(),
             features=features, payload=payload)
+        self._observations[features.episode_id] = record
+        self._observation_list.append(record)
         return True
 
     def add_label(self, episode_id: str, label: str, stamp_ns: int = 0) -> bool:
@@ -145,7 +215,10 @@ class KnowledgeStore:
         if previous is None:
             self._labelled += episode_id in self._observations
         if previous is None or conflict:
+            if previous is not None:
+                self._episodes_by_label[previous.label].discard(episode_id)
             self._labels[episode_id] = LabelRecord(episode_id, label, stamp_ns, self._next_seq())
+            self._episodes_by_label.setdefault(label, set()).add(episode_id)
         return conflict
 
     def add_event(self, kind: EventKind | str, record_id: str, plan_id: str = '',
@@ -207,6 +280,120 @@ class KnowledgeStore:
     def latest_event(self, kind: EventKind | str) -> EventRecord | None:
         records = self.events(kind, max_results=1)
         return records[0] if records else None
+
+    def related(self, query_features: Sequence[str] = (), query_values: Sequence[float] = (),
+                query_labels: Sequence[str] = (), goal: str = '',
+                query_actions: Sequence[str] = (), max_results: int = 0,
+                goal_of: Callable[[Any], str] | None = None,
+                actions_of: Callable[[Any], Sequence[str]] | None = None) -> RelatedQuery:
+        """Observations and executions related to a query (any part of it may be empty).
+
+        Shared inputs: with ``query_features``, observations that have all of them, closest first
+        by Euclidean distance of their concatenated values to ``query_values``. Shared outputs:
+        with ``query_labels``, observations labelled with one of them (with features too: only
+        those, ranked by distance; without: arrival order, distance 0). Executions (events of
+        kind EXECUTION): with ``goal`` the ones for that goal, with ``query_actions`` the ones
+        whose acting actions contain them in order (both: both hold); ``goal_of`` and
+        ``actions_of`` read them from an execution's payload (the store never looks into it).
+        ``max_results`` > 0 keeps the closest observations and the most recent executions.
+
+        Raises ValueError for an empty query, an unknown or repeated feature name, values whose
+        count differs from the features' component counts, or non-finite values.
+        """
+        features = tuple(query_features)
+        labels = tuple(dict.fromkeys(query_labels))
+        actions = tuple(query_actions)
+        if len(query_values) and not features:
+            raise ValueError(f'query_values given ({len(query_values)}) without query_features')
+        if not (features or labels or goal or actions):
+            raise ValueError('related query is empty: give query_features with query_values, '
+                             'query_labels, goal and/or query_actions')
+        observations, distances = self._related_observations(features, query_values, labels,
+                                                             max_results)
+        executions = self._related_executions(goal, actions, max_results, goal_of, actions_of)
+        return RelatedQuery(observations=observations,
+                            labels=[self.label(r.episode_id) for r in observations],
+                            distances=distances, executions=executions)
+
+    def _query_vector(self, features: tuple[str, ...], values: Sequence[float]) -> np.ndarray:
+        vector = np.asarray(values, dtype=float).ravel()
+        if not features:
+            if vector.size:
+                raise ValueError(f'query_values given ({vector.size}) without query_features')
+            return vector
+        if len(set(features)) != len(features):
+            raise ValueError(f'query_features {list(features)} name a feature twice')
+        sizes = self._schema.sizes_
+        unknown = [n for n in features if n not in sizes]
+        if unknown:
+            raise ValueError(f'unknown query feature(s) {unknown}; memory holds '
+                             f'{sorted(sizes)}')
+        expected = sum(sizes[n] for n in features)
+        if vector.size != expected:
+            counts = ', '.join(f'{n}: {sizes[n]}' for n in features)
+            raise ValueError(f'query_values has {vector.size} value(s), query_features need '
+                             f'{expected} ({counts})')
+        if not np.all(np.isfinite(vector)):
+            raise ValueError(f'query_values must be finite, got {vector.tolist()}')
+        return vector
+
+    def _matrix(self, features: tuple[str, ...]) -> _FeatureMatrix:
+        matrix = self._matrices.get(features)
+        if matrix is None:
+            width = sum(self._schema.sizes_[n] for n in features)
+            matrix = self._matrices[features] = _FeatureMatrix(features, width)
+        matrix.extend(self._observation_list[matrix.scanned:])
+        return matrix
+
+    def _related_observations(self, features: tuple[str, ...], values: Sequence[float],
+                              labels: tuple[str, ...], max_results: int
+                              ) -> tuple[list[ObservationRecord], list[float]]:
+        vector = self._query_vector(features, values)
+        wanted = set().union(*(self._episodes_by_label.get(lb, ()) for lb in labels))
+        if not features:
+            records = sorted((self._observations[e] for e in wanted if e in self._observations),
+                             key=lambda r: r.seq)
+            if max_results > 0:
+                records = records[-max_results:]
+            return records, [0.0] * len(records)
+        matrix = self._matrix(features)
+        if labels:
+            rows = np.array(sorted(matrix.row_of[e] for e in wanted if e in matrix.row_of),
+                            dtype=np.intp)
+        else:
+            rows = np.arange(len(matrix.rows))
+        if rows.size == 0:
+            return [], []
+        distance = np.linalg.norm(matrix.values[rows] - vector, axis=1)
+        if 0 < max_results < rows.size:
+            keep = np.argpartition(distance, max_results - 1)[:max_results]
+            keep.sort()   # back to arrival order, so that ties stay in arrival order below
+            rows, distance = rows[keep], distance[keep]
+        order = np.argsort(distance, kind='stable')
+        return ([matrix.rows[i] for i in rows[order]],
+                [float(d) for d in distance[order]])
+
+    def _related_executions(self, goal: str, actions: tuple[str, ...], max_results: int,
+                            goal_of: Callable[[Any], str] | None,
+                            actions_of: Callable[[Any], Sequence[str]] | None
+                            ) -> list[EventRecord]:
+        if not (goal or actions):
+            return []
+        if goal_of is None or actions_of is None:
+            raise ValueError('related executions need goal_of and actions_of to read them')
+        if self._execution_key_functions != (goal_of, actions_of):
+            self._execution_actions, self._executions_by_goal = [], {}
+            self._execution_key_functions = (goal_of, actions_of)
+        executions = self._by_kind[EventKind.EXECUTION]
+        for index in range(len(self._execution_actions), len(executions)):
+            payload = executions[index].payload
+            self._execution_actions.append(tuple(actions_of(payload)))
+            self._executions_by_goal.setdefault(goal_of(payload), []).append(index)
+        indices = self._executions_by_goal.get(goal, []) if goal else range(len(executions))
+        if actions:
+            indices = [i for i in indices if is_subsequence(actions, self._execution_actions[i])]
+        records = [executions[i] for i in indices]
+        return records[-max_results:] if max_results > 0 else records
 
     def recent_rejections(self) -> list[tuple[str, str]]:
         """(episode_id, reason) of the most recent rejected observations."""
