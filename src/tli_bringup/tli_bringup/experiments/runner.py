@@ -10,13 +10,15 @@ import sys
 
 from tqdm import tqdm
 
-from tli_bringup.experiments import feature_adaptation, output_adaptation, routine_adaptation
+from tli_bringup.experiments import (feature_adaptation, output_adaptation, routine_adaptation,
+                                     thinking_adaptation)
 from tli_bringup.experiments.protocol import run_rounds, summarise, write_outputs
 
 EXPERIMENTS = {
     'feature_adaptation': feature_adaptation,
     'output_adaptation': output_adaptation,
     'routine_adaptation': routine_adaptation,
+    'thinking_adaptation': thinking_adaptation,
 }
 
 
@@ -51,7 +53,9 @@ def main(argv: list[str] | None = None) -> int:
         results = run_rounds(spec, out, args.rounds, methods, run_one, progress, jobs=args.jobs)
         bar.close()
         summary = summarise(spec, results)
-        for path in write_outputs(spec, out, summary, results):
+        written = write_outputs(spec, out, summary, results)
+        extra = getattr(module, 'write_extra', None)
+        for path in written + (extra(out, results) if extra else []):
             print(f'wrote {path}')
         print((out / 'results.md').read_text())
     return 0
