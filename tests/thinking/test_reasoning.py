@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from tli_common.features import FeatureSet
 from tli_thinking.objects import LearningObjectSet, ModelRecord
-from tli_thinking.policy import CandidateBook, random_expansion, ThinkingPolicy
+from tli_thinking.policy import CandidateBook, random_expansion
 from tli_thinking.reasoning import (COMPONENT_INPUTS, Evaluation, identify_need, make_splits,
                                     Protocol, screen_candidates, verify)
 
@@ -112,12 +112,7 @@ def test_learning_objects_revisions():
     assert o3.relations[0].inputs == ('a', 'b') and o3.relations[0].reliability == 0.9
 
 
-def test_policy_and_candidate_book():
-    phi = ThinkingPolicy()
-    assert phi.preference('x') == 0.5
-    phi.update('x', True)
-    phi.update('y', False)
-    assert phi.preference('x') > 0.5 > phi.preference('y')
+def test_candidate_book():
     book = CandidateBook(regrowth=2.0)
     book.reject('y', 40)
     assert book.eligible(['x', 'y'], 60) == ['x']

@@ -7,7 +7,14 @@ world), the world then presents unlabelled deployment episodes, thinking adapts 
 report shows which categories it formed from what it could not explain. A device scenario (the
 washing machine) is a series of tasks instead: thinking performs each with its routine, learns a
 shorter routine from its executions, verifies it by repeated execution and adopts it; the report
-lists every task. Prints a summary, writes a Markdown report and says where each bag is.
+lists every task. Then learning-enhanced thinking: a series of learning problems of the three
+kinds (recognition, new category, routine) on which thinking selects evidence sources and learns
+which help (Phi_t); the report plots the useful-evidence rate over the problems. Prints a
+summary, writes a Markdown report and says where each bag is.
+
+What the robot learns is kept in --state (default output/state): memory's K_t journal and
+thinking's Phi_t + O_t per scenario graph, and the evidence-selection Phi_t. A second demo
+starts from it (new episodes: the world's seed moves on with every run); --reset starts afresh.
 """
 
 from __future__ import annotations
@@ -15,7 +22,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import datetime
+import json
 import pathlib
+import shutil
 import sys
 import time
 
@@ -78,8 +87,9 @@ def _graph(name: str, args, out: pathlib.Path, driver_class):
     a new bag, with a driver of driver_class ready; yields (driver, bag), stops all on exit."""
     stamp = datetime.datetime.now().strftime('%Y_%m_%d-%H_%M_%S')
     bag = (out / f'bag_{name}_{stamp}').resolve()
+    state = str(args.state_path / pathlib.Path(name).stem) if args.state_path else ''
     params = node_parameters(GraphConfig(scenario=name, seed=args.seed, bag=str(bag),
-                                         record_sensors=args.record_sensors))
+                                         record_sensors=args.record_sensors, state_dir=state))
     rclpy.init()
     executor = SingleThreadedExecutor()
     processes = {}
@@ -264,6 +274,113 @@ def _known(predicted, truth, known):
     return [p for p, _ in pairs], [t for _, t in pairs]
 
 
+THINKING_PROBLEMS_PER_KIND = 5
+
+
+def run_thinking(args, out: pathlib.Path) -> list[str]:
+    """Learning-enhanced thinking: learning problems of the three kinds (experiment 4's, on
+    their simulated worlds) with Phi_t kept in the state folder; plots the useful-evidence rate
+    of this and every earlier run."""
+    from tli_bringup.experiments import thinking_adaptation as exp4
+    from tli_thinking.evidence_policy import ThinkingMemory
+
+    phi_file = args.state_path / 'phi.json' if args.state_path else None
+    memory = ThinkingMemory.load(phi_file) if phi_file else ThinkingMemory()
+    known = len(memory.sources.preferences())
+    print(f'learning-enhanced thinking: {3 * THINKING_PROBLEMS_PER_KIND} learning problems, '
+          + (f'Phi_t from {phi_file} ({known} learned preferences)' if known
+             else 'Phi_t from scratch'))
+    started = time.monotonic()
+    result = exp4.run_round('proposed', 0, base_seed=args.seed, memory=memory, cache_dir='',
+                            per_kind=THINKING_PROBLEMS_PER_KIND,
+                            adaptation=THINKING_PROBLEMS_PER_KIND)
+    elapsed = time.monotonic() - started
+    curve = exp4.useful_curve([result['problems']]).tolist()
+    history = []
+    if phi_file:
+        memory.save(phi_file)
+        history_file = args.state_path / 'phi_history.json'
+        if history_file.exists():
+            history = json.loads(history_file.read_text())
+        history.append(curve)
+        history_file.write_text(json.dumps(history))
+    else:
+        history = [curve]
+    plot = _plot_useful(history, out / 'useful_evidence_over_time.png')
+    rows = result['problems']
+    half = len(rows) // 2
+    start = (f'learned in {len(history) - 1} earlier run(s)' if known
+             else 'nothing learned yet')
+    lines = ['# TLI demo: learning-enhanced thinking', '',
+             f'- Phi_t at the start: {start} ({phi_file or "not kept"})',
+             f'- {len(rows)} learning problems in {elapsed:.0f} s; useful evidence selection '
+             f'rate {exp4.round_metrics(rows[:half])["useful_evidence_selection_rate"]:.2f} in '
+             f'the first {half}, '
+             f'{exp4.round_metrics(rows[half:])["useful_evidence_selection_rate"]:.2f} in the '
+             f'last {len(rows) - half}; evidence cost {result["average_evidence_cost"]:.2f} '
+             'batches per problem',
+             f'- plot over all runs: {plot}', '',
+             '| # | need | short | selections (source / scope: verified?) |', '|---|---|---|---|']
+    for row in rows:
+        picks = '; '.join(f'{s["source"]} / {s["scope"] or "direct"}: '
+                          f'{"yes" if s["useful"] else "no"}' for s in row['selections'])
+        lines.append(f'| {row["problem"]} | {row["kind"]} | {"yes" if row["short"] else ""} '
+                     f'| {picks} |')
+    lines += ['', '## Phi_t: posterior usefulness per kind of need (top 3)']
+    for context, arms in sorted(memory.sources.counts_.items()):
+        top = sorted(arms, key=lambda a: -memory.sources.mean(context, a))[:3]
+        lines.append(f'- {context}: ' + ', '.join(
+            f'{a} {memory.sources.mean(context, a):.2f}' for a in top))
+    for context, arms in sorted(memory.scopes.counts_.items()):
+        top = sorted(arms, key=lambda a: -memory.scopes.mean(context, a))[:2]
+        lines.append(f'- scope expansion for {context}: ' + ', '.join(
+            f'{a} {memory.scopes.mean(context, a):.2f}' for a in top))
+    print('\n'.join(lines[:5]))
+    return lines + ['']
+
+
+def _plot_useful(history: list[list[float]], path: pathlib.Path) -> pathlib.Path:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.2), dpi=120)
+    start = 0
+    for run, curve in enumerate(history):
+        x = np.arange(start + 1, start + len(curve) + 1)
+        ax.plot(x, curve, marker='.', linestyle='', alpha=0.5, color=f'C{run % 10}')
+        window = np.convolve(np.nan_to_num(curve, nan=0.0), np.ones(5) / 5, mode='valid')
+        ax.plot(x[len(x) - len(window):], window, color=f'C{run % 10}',
+                label=f'run {run + 1} (moving mean of 5)')
+        start += len(curve)
+        ax.axvline(start + 0.5, color='grey', linestyle=':', linewidth=1)
+    ax.set_xlabel('learning problem (all demo runs)')
+    ax.set_ylabel('useful evidence selection rate')
+    ax.set_ylim(-0.05, 1.05)
+    ax.legend(fontsize=7, loc='lower right')
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path.resolve()
+
+
+def _start_state(args) -> None:
+    """Reset or resume the state folder; the world's seed moves on with every kept run."""
+    args.state_path = pathlib.Path(args.state) if args.state else None
+    if args.state_path is None:
+        return
+    if args.reset and args.state_path.exists():
+        shutil.rmtree(args.state_path)
+        print(f'state: reset ({args.state_path} deleted)')
+    args.state_path.mkdir(parents=True, exist_ok=True)
+    runs_file = args.state_path / 'runs.json'
+    runs = json.loads(runs_file.read_text())['runs'] if runs_file.exists() else 0
+    runs_file.write_text(json.dumps({'runs': runs + 1}))
+    args.seed += 1000 * runs
+    print(f'state: {args.state_path.resolve()} (run {runs + 1}' + (
+        ', resuming what earlier runs learned; --reset to start afresh)' if runs else ')'))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--scenario', action='append', default=None,
@@ -275,13 +392,22 @@ def main(argv: list[str] | None = None) -> int:
                         help='compose every node in this process instead of one process each')
     parser.add_argument('--record-sensors', action='store_true',
                         help='also record images and the scale in the bag')
+    parser.add_argument('--state', default='output/state',
+                        help="where K_t, O_t and Phi_t are kept between runs ('' : nowhere)")
+    parser.add_argument('--reset', action='store_true',
+                        help='forget what earlier runs learned (delete the state folder)')
+    parser.add_argument('--no-thinking', action='store_true',
+                        help='skip the learning-enhanced thinking problems')
     args = parser.parse_args(argv)
     out = pathlib.Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
+    _start_state(args)
     lines = []
     for name in args.scenario or ['feature_adaptation', 'output_adaptation', 'washing_machine']:
         run = run_device_scenario if is_device_scenario(name) else run_scenario
         lines += run(name, args, out)
+    if not args.no_thinking:
+        lines += run_thinking(args, out)
     report = out / 'report.md'
     report.write_text('\n'.join(lines))
     print(f'report: {report.resolve()}')

@@ -48,6 +48,7 @@ class GraphConfig:
     record_sensors: bool = False
     use_sim_time: bool = True
     thinking_overrides: Mapping[str, Any] | None = None
+    state_dir: str = ''          # '' : K_t and Phi_t in RAM only; else kept there (restarts)
 
 
 def is_device_scenario(name: str) -> bool:
@@ -86,8 +87,21 @@ def device_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
         'learning_node': {'seed': int(config.seed), **sim_time},
         'thinking_node': thinking,
     }
+    return _with_state(_with_recorder(params, config), config)
+
+
+def _with_recorder(params: dict[str, dict[str, Any]], config: GraphConfig):
     if config.bag:
         params['recorder_node'] = {'output': config.bag, 'record_sensors': config.record_sensors}
+    return params
+
+
+def _with_state(params: dict[str, dict[str, Any]], config: GraphConfig):
+    """Durable K_t (memory's journal) and Phi_t + O_t (thinking's state file) in state_dir."""
+    if config.state_dir:
+        state = pathlib.Path(config.state_dir).resolve()
+        params['memory_node']['store'] = str(state / 'memory.sqlite')
+        params['thinking_node']['state_file'] = str(state / 'thinking.json')
     return params
 
 
@@ -118,9 +132,7 @@ def node_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
         'learning_node': {'seed': int(config.seed), 'max_models': 500, **sim_time},
         'thinking_node': thinking,
     }
-    if config.bag:
-        params['recorder_node'] = {'output': config.bag, 'record_sensors': config.record_sensors}
-    return params
+    return _with_state(_with_recorder(params, config), config)
 
 
 def node_classes() -> dict[str, type]:

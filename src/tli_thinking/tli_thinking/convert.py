@@ -5,8 +5,9 @@ from __future__ import annotations
 from tli_msgs.msg import (LearningNeed, LearningObjects, ModelInfo, Relation,
                           VerificationProtocol, VerificationResult)
 
-from tli_common.conversions import routine_to_msg
-from tli_thinking.objects import LearningObjectSet, ModelRecord
+from tli_common.conversions import routine_from_msg, routine_to_msg
+from tli_thinking.objects import (ActionRelation, LearningObjectSet, ModelRecord,
+                                  RecognitionRelation)
 from tli_thinking.reasoning import Need, Protocol, Verdict
 
 
@@ -40,6 +41,23 @@ def objects_to_msg(objects: LearningObjectSet) -> LearningObjects:
     msg.routines = [routine_to_msg(r) for r in objects.routines]
     msg.last_candidate_id = objects.last_candidate_id
     return msg
+
+
+def objects_from_msg(msg: LearningObjects) -> LearningObjectSet:
+    """O_t back from its message (a restart restores what thinking last published)."""
+    recognition = tuple(RecognitionRelation(inputs=tuple(r.inputs), model_id=r.model_id,
+                                            outputs=tuple(r.outputs),
+                                            reliability=float(r.reliability))
+                        for r in msg.relations if r.kind == Relation.KIND_RECOGNITION)
+    actions = tuple(ActionRelation(routine=r.routine, goal=r.goal,
+                                   reliability=float(r.reliability))
+                    for r in msg.relations if r.kind == Relation.KIND_ACTION)
+    return LearningObjectSet(
+        revision=int(msg.revision), input_features=tuple(msg.input_features),
+        candidate_features=tuple(msg.candidate_features), outputs=tuple(msg.outputs),
+        model=model_from_msg(msg.model), relations=recognition,
+        last_candidate_id=msg.last_candidate_id,
+        routines=tuple(routine_from_msg(r) for r in msg.routines), action_relations=actions)
 
 
 def need_to_msg(need: Need | None) -> LearningNeed:

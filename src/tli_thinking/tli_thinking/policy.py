@@ -1,37 +1,10 @@
-"""Phi_t: the thinking strategy's learned experience, and the candidate bookkeeping."""
+"""Candidate bookkeeping of the thinking strategy (Phi_t itself: evidence_policy)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
-
-
-@dataclass
-class ThinkingPolicy:
-    """Learns which candidates turn out useful from verification outcomes (Beta posteriors).
-
-    Keys are opaque runtime names (a candidate feature as perception named it). The posterior
-    mean is used as a prior when candidates are ranked; it never replaces verification.
-    """
-
-    prior_alpha: float = 1.0
-    prior_beta: float = 1.0
-    successes_: dict[str, float] = field(default_factory=dict)
-    failures_: dict[str, float] = field(default_factory=dict)
-
-    def update(self, key: str, useful: bool) -> None:
-        target = self.successes_ if useful else self.failures_
-        target[key] = target.get(key, 0.0) + 1.0
-
-    def preference(self, key: str) -> float:
-        a = self.prior_alpha + self.successes_.get(key, 0.0)
-        b = self.prior_beta + self.failures_.get(key, 0.0)
-        return a / (a + b)
-
-    def preferences(self) -> dict[str, float]:
-        keys = sorted(set(self.successes_) | set(self.failures_))
-        return {k: self.preference(k) for k in keys}
 
 
 @dataclass

@@ -18,6 +18,7 @@ execution before it replaces A_t.
 
 from __future__ import annotations
 
+import base64
 import math
 
 import numpy as np
@@ -26,6 +27,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message, serialize_message
 from tli_common import ros_async, topics
 from tli_common.conversions import observation_from_msg
 from tli_common.features import FeatureSet
@@ -41,12 +43,13 @@ from tli_thinking.categories import (category_name, category_verdict, CategoryCr
                                      find_groups, instance_keys, instance_splits, random_groups,
                                      screen_group, split_persistent)
 
-from tli_thinking.convert import (model_from_msg, need_to_msg, objects_to_msg, protocol_to_msg,
-                                  verdict_to_msg)
+from tli_thinking.convert import (model_from_msg, need_to_msg, objects_from_msg, objects_to_msg,
+                                  protocol_to_msg, verdict_to_msg)
+from tli_thinking.evidence_policy import context_key, ThinkingMemory
 from tli_thinking.objects import LearningObjectSet
 from tli_thinking.routine_branch import (declare_routine_parameters, parse_routine_parameter,
                                          RoutineBranch)
-from tli_thinking.policy import CandidateBook, random_expansion, ThinkingPolicy
+from tli_thinking.policy import CandidateBook, random_expansion
 from tli_thinking.reasoning import (accuracy, Evaluation, identify_need, identify_output_need,
                                     make_splits, Need, Protocol, screen_candidates, verify)
 
@@ -81,8 +84,12 @@ class ThinkingNode(Node):
         except ParameterUninitializedException:   # a robot without recognition (device tasks)
             initial_features = ()
         self._objects = LearningObjectSet(input_features=initial_features)
-        self._policy = ThinkingPolicy()
         self._book = CandidateBook(regrowth=float(gp('reverify_growth').value))
+        # Phi_t (and O_t, the kept rejections) survive a restart in the state file.
+        self._state_file = str(gp('state_file').value)
+        self._memory = ThinkingMemory.load(self._state_file) if self._state_file \
+            else ThinkingMemory()
+        restored = self._restore()
         self._timeout = float(gp('service_timeout').value)
         self._phase = ThinkingState.PHASE_IDLE
         self._need: Need | None = None
@@ -138,7 +145,8 @@ class ThinkingNode(Node):
         self.routines: RoutineBranch | None = None
         if gp('initial_routine').value:
             initial = parse_routine_parameter(gp('initial_routine').value)
-            self._objects = self._objects.with_initial_routine(initial)
+            if not restored:
+                self._objects = self._objects.with_initial_routine(initial)
             self.routines = RoutineBranch(
                 self, initial, gp('routine_strategy').value or self._strategy, self._seed,
                 lambda: self._objects, self._replace_objects)
@@ -147,7 +155,10 @@ class ThinkingNode(Node):
         self._publish_objects()
         self._publish_state()
         self.get_logger().info(
-            f'thinking with strategy {self._strategy!r}, X_0={list(self._objects.input_features)}')
+            f'thinking with strategy {self._strategy!r}, X_0={list(self._objects.input_features)}'
+            + (f'; restored O_t revision {self._objects.revision} and Phi_t '
+               f'({len(self._memory.sources.preferences())} preferences) from '
+               f'{self._state_file}' if restored else ''))
 
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> None:
@@ -161,6 +172,9 @@ class ThinkingNode(Node):
         self.declare_parameter('initial_features', Parameter.Type.STRING_ARRAY, d(
             'X_0: the input features active at start (unset: none)', read_only=True))
         self.declare_parameter('seed', 0, d('seed of every random choice', read_only=True))
+        self.declare_parameter('state_file', '', d(
+            'JSON file keeping Phi_t, O_t and the kept rejections across restarts '
+            "('': nothing kept; delete the file to reset)", read_only=True))
         self.declare_parameter('sufficient_accuracy', 0.9, d(
             'cross-validated accuracy at which the current objects count as sufficient'))
         self.declare_parameter('min_samples', 12, d('labelled episodes needed before evaluating'))
@@ -226,10 +240,39 @@ class ThinkingNode(Node):
     def _publish_objects(self) -> None:
         msg = objects_to_msg(self._objects)
         msg.header.stamp = self._stamp()
+        self._save_state()
         self._pub_objects.publish(msg)
 
+    def _restore(self) -> bool:
+        """O_t and the kept rejections from the state file's last save (False: nothing)."""
+        saved = self._memory.extra.get('objects')
+        if not saved:
+            return False
+        msg = deserialize_message(base64.b64decode(saved), LearningObjects)
+        self._objects = objects_from_msg(msg)
+        self._book.rejected_ = {str(k): int(v)
+                                for k, v in self._memory.extra.get('rejected', {}).items()}
+        return True
+
+    def _save_state(self) -> None:
+        """Write Phi_t, O_t and the kept rejections (atomically) before O_t is published: what
+        the graph has been told survives a kill."""
+        if not self._state_file:
+            return
+        self._memory.extra['objects'] = base64.b64encode(
+            serialize_message(objects_to_msg(self._objects))).decode()
+        self._memory.extra['rejected'] = dict(self._book.rejected_)
+        self._memory.save(self._state_file)
+
+    def _input_context(self) -> str:
+        return context_key('inputs', self._need.kind if self._need else 'insufficient_accuracy')
+
+    def _input_preferences(self, names) -> dict[str, float]:
+        context = self._input_context()
+        return {n: self._memory.sources.mean(context, n) for n in names}
+
     def _publish_state(self) -> None:
-        prefs = self._policy.preferences()
+        prefs = self._memory.sources.preferences()
         rejected_at = {**self._book.rejected_, **self._rejected_groups}
         if self.routines is not None:   # routine candidates: executions in the history then
             rejected_at.update({k: n for k, (_, n) in self.routines.rejected.items()})
@@ -475,7 +518,7 @@ class ThinkingNode(Node):
             self._pending = list(chosen)
             return plan
         ranked = screen_candidates(samples, candidates, evaluation.confused_classes(), seed,
-                                   self._policy.preferences(),
+                                   self._input_preferences(candidates),
                                    float(gp('preference_weight').value))
         plan.candidate_features = [name for name, _ in ranked]
         plan.candidate_scores = [score for _, score in ranked]
@@ -585,7 +628,8 @@ class ThinkingNode(Node):
             result = verdict_to_msg(verdict, candidate_id, self._plan_id, evidence_ids)
             result.header.stamp = self._stamp()
             self._pub_verification.publish(result)
-            self._policy.update(name, verdict.accepted)
+            self._memory.sources.update(self._input_context(), name, verdict.accepted)
+            self._save_state()
             self._pending = [p for p in self._pending if p != name]
             if verdict.accepted:
                 self._accepted += 1
