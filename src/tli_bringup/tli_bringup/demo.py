@@ -359,6 +359,7 @@ def _plot_useful(history: list[list[float]], path: pathlib.Path) -> pathlib.Path
     ax.set_ylim(-0.05, 1.05)
     ax.legend(fontsize=7, loc='lower right')
     fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     plt.close(fig)
     return path.resolve()

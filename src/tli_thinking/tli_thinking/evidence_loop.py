@@ -9,7 +9,9 @@ helps which kind of need, and when widening the scope helps, is what `ThinkingMe
 
 Methods (the paper's experiment 4):
 A selection is one retrieval: a source and a scope (direct, or widened to related history by
-one relation); `budget` selections per problem.
+one relation); `budget` selections per problem. A widened scope for which memory finds no
+related record collected nothing: it is not a selection (and costs nothing), the method
+chooses again.
 
 * ``no_improvement``: Phi_0 forever: every selection is a uniform draw of a source and a scope
   (it may draw the same useless one again); nothing is learned.
@@ -94,6 +96,7 @@ class ProblemResult:
     solved: bool
     selections: list[Selection] = field(default_factory=list)
     update: Any = None
+    empty_recalls: int = 0      # widened scopes that found no related record (not selections)
 
     @property
     def cost(self) -> float:
@@ -133,7 +136,12 @@ class EvidenceThinking:
         tried: set[tuple[str, str]] = set()
         widen: str | None = None     # a source whose evidence was too little
         useful: dict[str, bool] = {}
-        while len(result.selections) < self.budget:
+        if self.learns:
+            self.memory.scope_knowledge.observe(context, problem.direct_records())
+        attempts = 0   # retrievals including empty recalls, bounded
+        while len(result.selections) < self.budget and attempts < self.budget * (
+                2 + len(relations)):
+            attempts += 1
             if widen is not None:
                 pick = (widen, self._choose_relation(context, relations, widen, tried))
                 widen = None
@@ -145,6 +153,10 @@ class EvidenceThinking:
             tried.add(pick)
             outcome = self._try(problem, result, source, scope,
                                 expansion=scope != DIRECT and (source, DIRECT) in tried)
+            if outcome is None:   # nothing related: another relation for the same source
+                if self.learns and any((source, r) not in tried for r in relations):
+                    widen = source
+                continue
             useful[source] = useful.get(source, False) or outcome.verified
             if outcome.verified:
                 result.solved, result.update = True, outcome.update
@@ -200,24 +212,34 @@ class EvidenceThinking:
     # --- one retrieval -----------------------------------------------------------------------
 
     def _try(self, problem: LearningProblem, result: ProblemResult, source: str, scope: str,
-             expansion: bool) -> Outcome:
+             expansion: bool) -> Outcome | None:
+        """Collect, learn, verify; None when a widened scope found no related record (memory
+        answered, nothing was collected: not a selection, it costs nothing)."""
         context = problem.context
         evidence = problem.collect(source, scope)
+        if scope != DIRECT and evidence.related == 0:
+            result.empty_recalls += 1
+            if self.learns:   # that relation finds nothing for this kind of need
+                self.memory.scopes.update(context, scope, False)
+            return None
         outcome = problem.learn_and_verify(evidence)
         failed = self.failed_.setdefault(context, set())
         result.selections.append(Selection(
             context=context, source=source, scope=scope, expansion=expansion,
             records=int(evidence.records), related=int(evidence.related),
             cost=float(evidence.cost), useful=bool(outcome.verified),
-            widening_helped=scope != DIRECT and evidence.related > 0 and outcome.verified,
+            widening_helped=scope != DIRECT and outcome.verified,
             repeated_error=not outcome.verified and (source, scope) in failed,
             reason=outcome.reason))
         if not outcome.verified:
             failed.add((source, scope))
-        if self.learns:
-            if scope != DIRECT:   # a relation that found nothing did not help
-                self.memory.scopes.update(context, scope,
-                                          outcome.verified and evidence.related > 0)
-            elif outcome.verified:
+        if not self.learns:
+            return outcome
+        if scope == DIRECT:
+            if outcome.verified:
                 self.memory.scope_knowledge.enough(context, problem.direct_records())
+        elif outcome.verified or self.memory.sources.outcomes(context, source)[0] > 0:
+            # a widened failure of a source that has helped this kind of need is the
+            # relation's; with an unproven source it may be the source's: no verdict then
+            self.memory.scopes.update(context, scope, outcome.verified)
         return outcome

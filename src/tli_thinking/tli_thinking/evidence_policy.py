@@ -30,9 +30,10 @@ Why Thompson sampling on Beta-Bernoulli posteriors, per context and source:
   world whose useful sources change.
 
 The same class learns the scope-expansion policy (context: the need kind; arms: the relations
-memory can search by), and `ScopeKnowledge` learns per need kind which amounts of direct
-evidence were enough and which were too little, so that thinking can tell when a plan's direct
-evidence is too little and widen the scope at once instead of after a failed verification.
+memory can search by), and `ScopeKnowledge` learns which amounts of direct evidence (relative
+to what a kind of need usually has) were enough and which were too little, so that thinking can
+tell when a plan's direct evidence is too little and widen the scope at once instead of after a
+failed verification.
 """
 
 from __future__ import annotations
@@ -192,6 +193,7 @@ class EvidencePolicy:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> EvidencePolicy:
+        data = _mapping(data, 'policy')
         policy = cls(prior_strength=float(data.get('prior_strength', 2.0)),
                      discount=float(data.get('discount', 1.0)),
                      regrowth=float(data.get('regrowth', 4.0)),
@@ -210,51 +212,79 @@ class EvidencePolicy:
 
 @dataclass
 class ScopeKnowledge:
-    """When is direct evidence too little? Learned per need kind from its outcomes.
+    """When is direct evidence too little? Learned from outcomes, shared across need kinds.
 
-    Every direct selection that led to a verified update says its amount of direct evidence
-    (records) was enough; every problem where a source failed on the direct evidence and then
-    succeeded once widened to related history says that amount was too little. A new amount is
-    judged by its nearest recorded amounts (on a log scale: 8 is nearer 6 than 30): too little
-    when at least half of them were. The last `keep` outcomes per kind are kept.
+    The amount of direct evidence (records) of a problem is judged relative to what problems of
+    its kind usually have (the median amount seen, `observe`): every direct selection that led
+    to a verified update says its relative amount was enough; every problem where a source
+    failed on the direct evidence and then succeeded once widened to related history says it
+    was too little. A new relative amount is judged by its nearest recorded ones (log scale),
+    pooled over the kinds of need, so what one kind taught carries over to the others: too
+    little when at least half of them were. The last `keep` outcomes are kept.
     """
 
-    keep: int = 50
-    outcomes_: dict[str, list[tuple[int, bool]]] = field(default_factory=dict)
+    keep: int = 100
+    sizes_: dict[str, list[int]] = field(default_factory=dict)
+    outcomes_: list[tuple[float, bool]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if self.keep < 1:
+            raise ValueError(f'keep must be >= 1, got {self.keep}')
+
+    def observe(self, context: str, direct_records: int) -> None:
+        """A problem of this kind came with this much direct evidence."""
+        sizes = self.sizes_.setdefault(context, [])
+        sizes.append(_count(direct_records))
+        del sizes[:-self.keep]
+
+    def relative(self, context: str, direct_records: int) -> float:
+        sizes = self.sizes_.get(context)
+        typical = float(np.median(sizes)) if sizes else 0.0
+        if typical <= 0:
+            return 1.0
+        return _count(direct_records) / typical
 
     def enough(self, context: str, direct_records: int) -> None:
-        self._add(context, direct_records, False)
+        self._add(self.relative(context, direct_records), False)
 
     def too_little_at(self, context: str, direct_records: int) -> None:
-        self._add(context, direct_records, True)
+        self._add(self.relative(context, direct_records), True)
 
-    def _add(self, context: str, direct_records: int, too_little: bool) -> None:
-        if direct_records < 0:
-            raise ValueError(f'direct_records must be >= 0, got {direct_records}')
-        records = self.outcomes_.setdefault(context, [])
-        records.append((int(direct_records), bool(too_little)))
-        del records[:-self.keep]
+    def _add(self, ratio: float, too_little: bool) -> None:
+        if not (ratio >= 0 and math.isfinite(ratio)):
+            raise ValueError(f'relative amount must be finite and >= 0, got {ratio}')
+        self.outcomes_.append((float(ratio), bool(too_little)))
+        del self.outcomes_[:-self.keep]
 
     def too_little(self, context: str, direct_records: int) -> bool:
-        records = self.outcomes_.get(context, [])
-        if not any(t for _, t in records):
+        if not any(t for _, t in self.outcomes_):
             return False
-        x = math.log1p(max(direct_records, 0))
-        gaps = [abs(math.log1p(n) - x) for n, _ in records]
+        x = math.log(self.relative(context, direct_records) + 1e-3)
+        gaps = [abs(math.log(r + 1e-3) - x) for r, _ in self.outcomes_]
         nearest = min(gaps)
-        votes = [t for (_, t), g in zip(records, gaps) if g <= nearest + 1e-9]
+        votes = [t for (_, t), g in zip(self.outcomes_, gaps) if g <= nearest + 1e-9]
         return 2 * sum(votes) >= len(votes)
 
     def to_dict(self) -> dict[str, Any]:
-        return {'keep': self.keep,
-                'outcomes': {c: [list(r) for r in v] for c, v in self.outcomes_.items()}}
+        return {'keep': self.keep, 'sizes': {c: list(v) for c, v in self.sizes_.items()},
+                'outcomes': [list(o) for o in self.outcomes_]}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ScopeKnowledge:
-        knowledge = cls(keep=int(data.get('keep', 50)))
-        for c, records in dict(data.get('outcomes', {})).items():
-            knowledge.outcomes_[str(c)] = [(int(n), bool(t)) for n, t in records]
+        data = _mapping(data, 'scope knowledge')
+        knowledge = cls(keep=int(data.get('keep', 100)))
+        for c, sizes in _mapping(data.get('sizes', {}), 'scope sizes').items():
+            for n in sizes:
+                knowledge.observe(str(c), int(n))
+        for ratio, too_little in data.get('outcomes', []):
+            knowledge._add(float(ratio), bool(too_little))
         return knowledge
+
+
+def _count(n: int) -> int:
+    if int(n) < 0:
+        raise ValueError(f'direct_records must be >= 0, got {n}')
+    return int(n)
 
 
 @dataclass
@@ -273,6 +303,7 @@ class ThinkingMemory:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ThinkingMemory:
+        data = _mapping(data, 'thinking strategy')
         if data.get('format') != FORMAT:
             raise ValueError(f'not a {FORMAT} file (format {data.get("format")!r})')
         return cls(sources=EvidencePolicy.from_dict(data.get('sources', {})),
@@ -307,6 +338,12 @@ class ThinkingMemory:
             return cls.from_dict(data)
         except (TypeError, ValueError) as err:
             raise ValueError(f'{path}: {err}') from err
+
+
+def _mapping(value: Any, what: str) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ValueError(f'the {what} must be a mapping, got {type(value).__name__}')
+    return value
 
 
 def _unique(items: Iterable[str]) -> list[str]:

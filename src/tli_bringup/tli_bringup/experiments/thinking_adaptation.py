@@ -7,11 +7,11 @@ does not explain; a routine need on experiment 3's washing machine: the reactive
 slow), interleaved in a seeded order, all sharing the round's K_t. For every problem thinking
 selects evidence sources (up to `BUDGET`), learning learns from what the source gave, and
 verification decides; a failed direct selection may be widened to related history (scope
-expansion). The first half of the problems (`ADAPTATION` per kind) is where Phi_t may learn;
-the metrics are measured on the second half. In one problem of each kind per half the direct
-evidence is short (few samples, few unexplained observations, one execution): there widening the
-scope is what helps. See `tli_bringup.experiments.problems` for the sources and
-`tli_thinking.evidence_loop` for the methods.
+expansion). The first `ADAPTATION` problems of each kind are where Phi_t may learn;
+the metrics are measured on the rest. In a third of the problems of each kind and phase
+(`SHORT_SHARE`) the direct evidence is short (few samples, few unexplained observations, one
+execution): there widening the scope is what helps. See `tli_bringup.experiments.problems`
+for the sources and `tli_thinking.evidence_loop` for the methods.
 
 Metrics (per round, over the test problems; the tables average them):
 * useful_evidence_selection_rate: selections (direct or widened) from which learning made a
