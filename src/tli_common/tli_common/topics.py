@@ -59,14 +59,6 @@ RECORDED_SENSORS = {
 }
 # Every topic the memory node ingests into K_t, with its message type: what it subscribes to,
 # journals, and takes from a bag when K_t is rebuilt (a subset of RECORDED_EVENTS).
-MEMORY_INPUTS = {
-    OBSERVATIONS: 'tli_msgs/msg/Observation',
-    LABELS: 'tli_msgs/msg/LabelFeedback',
-    PLANS: 'tli_msgs/msg/LearningPlan',
-    EVIDENCE: 'tli_msgs/msg/Evidence',
-    CANDIDATES: 'tli_msgs/msg/CandidateUpdate',
-    VERIFICATIONS: 'tli_msgs/msg/VerificationResult',
-    LEARNING_OBJECTS: 'tli_msgs/msg/LearningObjects',
-    EXECUTIONS: 'tli_msgs/msg/RoutineExecution',
-    ACTION_STEPS: 'tli_msgs/msg/ActionStep',
-}
+MEMORY_INPUTS = {topic: RECORDED_EVENTS[topic] for topic in (
+    OBSERVATIONS, LABELS, PLANS, EVIDENCE, CANDIDATES, VERIFICATIONS, LEARNING_OBJECTS,
+    EXECUTIONS, ACTION_STEPS)}

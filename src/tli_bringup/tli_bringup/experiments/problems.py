@@ -198,29 +198,36 @@ def _accuracy(train: Sequence[FeatureSet], test: Sequence[FeatureSet], names: Se
     return accuracy(model.predict(_matrix(test, names, extra)).tolist(), [s.label for s in test])
 
 
-# --- experiment 1: a recognition need ---
+class _Problem:
+    """What every learning problem here shares: the sources and relations it offers."""
 
-
-class RecognitionProblem:
-    """The current inputs do not tell the labelled objects apart: which evidence fixes it?"""
-
-    def __init__(self, camera: Camera, inputs: Sequence[str], batch: int, holdout: int,
-                 sources: Sequence[str], protocol: Protocol) -> None:
-        self.camera, self.round = camera, camera.round
-        self.inputs = tuple(inputs)
-        self.context = context_key('inputs', 'insufficient_accuracy')
-        self.batch = [camera.observe() for _ in range(batch)]
-        self.holdout = [camera.observe() for _ in range(holdout)]
-        self.seed = int(self.round.rng(0).integers(2**31))
+    def __init__(self, sources: Sequence[str]) -> None:
         self._sources = tuple(sources)
-        self.protocol = protocol
-        self._noise = self.round.rng(1)
 
     def sources(self) -> Sequence[str]:
         return self._sources
 
     def relations(self) -> Sequence[str]:
         return RELATIONS
+
+
+# --- experiment 1: a recognition need ---
+
+
+class RecognitionProblem(_Problem):
+    """The current inputs do not tell the labelled objects apart: which evidence fixes it?"""
+
+    def __init__(self, camera: Camera, inputs: Sequence[str], batch: int, holdout: int,
+                 sources: Sequence[str], protocol: Protocol) -> None:
+        super().__init__(sources)
+        self.camera, self.round = camera, camera.round
+        self.inputs = tuple(inputs)
+        self.context = context_key('inputs', 'insufficient_accuracy')
+        self.batch = [camera.observe() for _ in range(batch)]
+        self.holdout = [camera.observe() for _ in range(holdout)]
+        self.seed = int(self.round.rng(0).integers(2**31))
+        self.protocol = protocol
+        self._noise = self.round.rng(1)
 
     def direct_records(self) -> int:
         return len(self.batch)
@@ -314,13 +321,14 @@ class RecognitionProblem:
 # --- experiment 2: a category need ---
 
 
-class CategoryProblem:
+class CategoryProblem(_Problem):
     """Observations the current model does not explain: which evidence forms the category?"""
 
     def __init__(self, camera: Camera, inputs: Sequence[str], known: Sequence[str],
                  new: Sequence[str], distractors: Sequence[str], known_batch: int,
                  new_count: int, distractor_count: int, sources: Sequence[str],
                  criteria: CategoryCriteria, repeats: int = 3) -> None:
+        super().__init__(sources)
         self.camera, self.round = camera, camera.round
         self.inputs = tuple(inputs)
         self.context = context_key('outputs', 'unexplained_observations')
@@ -334,7 +342,6 @@ class CategoryProblem:
                            for i in rng.permutation(len(names))]
         self.seed = int(rng.integers(2**31))
         self._noise = self.round.rng(3)
-        self._sources = tuple(sources)
         self.criteria = criteria
         self.repeats = repeats
         data = construct_data(self.known, self.inputs)
@@ -348,12 +355,6 @@ class CategoryProblem:
             return []
         judged = self._novelty.judge(_matrix(usable, self.inputs))
         return [s for s, explained in zip(usable, judged.explained) if not explained]
-
-    def sources(self) -> Sequence[str]:
-        return self._sources
-
-    def relations(self) -> Sequence[str]:
-        return RELATIONS
 
     def direct_records(self) -> int:
         return len(self.unexplained)
@@ -525,11 +526,12 @@ class Device:
         return execution
 
 
-class RoutineProblem:
+class RoutineProblem(_Problem):
     """A reactive routine reaches the goal, slowly: which evidence shortens it safely?"""
 
     def __init__(self, device: Device, routine: Routine, executions: int,
                  sources: Sequence[str], verify_runs: int = 2) -> None:
+        super().__init__(sources)
         self.device, self.round = device, device.round
         self.routine = routine
         self.goal = goal_key(device.task.target, device.task.done_labels)
@@ -537,14 +539,7 @@ class RoutineProblem:
         device.executions = 0
         self.direct = [device.execute(routine, 'task') for _ in range(executions)]
         self._noise = self.round.rng(5)
-        self._sources = tuple(sources)
         self.verify_runs = verify_runs
-
-    def sources(self) -> Sequence[str]:
-        return self._sources
-
-    def relations(self) -> Sequence[str]:
-        return RELATIONS
 
     def direct_records(self) -> int:
         return len(self.direct)
