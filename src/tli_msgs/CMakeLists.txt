@@ -37,6 +37,7 @@ set(srv_files
   "srv/Recall.srv"
   "srv/PlaceObject.srv"
   "srv/ResetWorld.srv"
+  "srv/SelectWorld.srv"
   "srv/EpisodeTruth.srv"
   "srv/ProposeRoutine.srv"
   "srv/DeviceTruth.srv"

@@ -44,7 +44,13 @@ def test_proposed_reconstructs_verifies_and_adopts(device_name):
         assert records[0][2] == reactive.in_time == (device_name != 'washing_machine')
         # the candidate was published before it was verified, and accepted after the runs
         assert driver.candidates and driver.candidates[0].routine.steps
-        assert [v.accepted for v in driver.verifications] == [True]
+        # every selection's outcome is on record: the first one, on a single execution, found
+        # too little to learn from (inconclusive); the candidate was accepted after its runs
+        candidates = {c.candidate_id for c in driver.candidates}
+        judged = [v for v in driver.verifications if v.candidate_id in candidates]
+        assert [v.accepted for v in judged] == [True]
+        assert all(v.inconclusive and not v.accepted for v in driver.verifications
+                   if v.candidate_id not in candidates)
         routines = adopted(driver.objects[-1])
         assert len(routines) == 1 and not routines[0].reactive
         acting = [s.action for s in routines[0].steps]
@@ -163,7 +169,8 @@ def test_a_routine_whose_observations_matter_is_not_compressed():
         records = run_tasks(driver, device, 4, seed=3)
         assert {len(e.steps) for e in driver.executions} == {9, 13}   # one or two loops
         assert driver.plans, 'the inefficiency was a need'
-        assert driver.candidates == [] and driver.verifications == []
+        assert driver.candidates == []
+        assert driver.verifications and not any(v.accepted for v in driver.verifications)
         assert adopted(driver.objects[-1]) == []
         assert all(success for _, _, success in records)   # the reactive routine does the job
-        assert any('_none' in c for c in driver.state.rejected_candidates)
+        assert any(c.endswith('-none') for c in driver.state.rejected_candidates)

@@ -16,55 +16,55 @@ from tli_common import topics
 from tli_common.qos import EVENT_QOS
 from tli_msgs.action import PerformTask
 from tli_msgs.msg import ActionStep, RoutineExecution
-from tli_msgs.srv import DeviceTruth, Recall, ResetWorld
+from tli_msgs.srv import DeviceTruth, Recall, ResetWorld, SelectWorld
 
-from tli_bringup.driver import DriverError, GraphDriver
+from tli_bringup.driver import DriverError, GraphDriver, WorldDriver
 
 
-class DeviceDriver(GraphDriver):
-    """Drives device tasks against a running TLI graph, with bounded waits."""
+class DeviceTasks:
+    """What a driver of device tasks does (mixed into a GraphDriver): reset the device, read
+    its truth, perform tasks, and keep the executions and steps the graph publishes."""
 
-    def __init__(self, spin_once: Callable[[float], None] | None = None, **kwargs) -> None:
-        super().__init__('tli_device_driver', spin_once, **kwargs)
+    def _setup_device(self, reset_service: str = topics.RESET_WORLD) -> None:
         self.executions: list[RoutineExecution] = []
         self.steps: list[ActionStep] = []
         self.create_subscription(RoutineExecution, topics.EXECUTIONS, self.executions.append,
                                  EVENT_QOS)
         self.create_subscription(ActionStep, topics.ACTION_STEPS, self.steps.append, EVENT_QOS)
-        self._reset = self.create_client(ResetWorld, topics.RESET_WORLD)
-        self._truth = self.create_client(DeviceTruth, topics.DEVICE_TRUTH)
+        self._reset = self.create_client(ResetWorld, reset_service)
+        self._device_truth = self.create_client(DeviceTruth, topics.DEVICE_TRUTH)
         self._perform = ActionClient(self, PerformTask, topics.PERFORM_TASK)
-        self._recall = self.create_client(Recall, topics.RECALL)
+        self._executions_recall = self.create_client(Recall, topics.RECALL)
 
-    def wait_for_graph(self, timeout: float = 60.0) -> None:
-        for client in (self._reset, self._truth):
+    def wait_for_device(self, timeout: float = 60.0) -> None:
+        for client in (self._reset, self._device_truth):
             self.spin_until(client.service_is_ready, timeout, f'service {client.srv_name}')
         self.spin_until(self._perform.server_is_ready, timeout, 'the PerformTask action server')
-        self.spin_until(lambda: bool(self.objects), timeout, 'the latched learning objects')
         # Readings and executions published before their subscribers listen would be lost.
-        self.wait_for_subscribers(((topics.COLOR_IMAGE, 1), (topics.DISPLAY_READINGS, 1),
-                                   (topics.EXECUTIONS, 2), (topics.ACTION_STEPS, 2),
-                                   (topics.DEVICE_DESCRIPTION, 2)), timeout)
+        self.wait_for_subscribers(((topics.DISPLAY_READINGS, 1), (topics.EXECUTIONS, 2),
+                                   (topics.ACTION_STEPS, 2), (topics.DEVICE_DESCRIPTION, 2)),
+                                  timeout)
         self.spin_until(lambda: self.count_publishers(topics.DISPLAY_READINGS) >= 1, timeout,
                         'the display reader')
-        self.settle()
 
     def reset(self, seed: int) -> None:
         self.call(self._reset, ResetWorld.Request(seed=int(seed)))
 
     def device_truth(self) -> DeviceTruth.Response:
-        return self.call(self._truth, DeviceTruth.Request())
+        return self.call(self._device_truth, DeviceTruth.Request())
 
     def recall_executions(self, routine: str = '', goal: str = '') -> list:
         """The executions memory holds (oldest first)."""
-        return list(self.call(self._recall, Recall.Request(
+        return list(self.call(self._executions_recall, Recall.Request(
             kind=Recall.Request.KIND_EXECUTIONS, routine=routine, goal=goal)).executions)
 
     def perform(self, target: str, done_labels: Sequence[str] = (), time_limit: float = 0.0,
-                timeout: float = 300.0) -> PerformTask.Result:
+                timeout: float = 300.0, restart: bool = False,
+                skip_learning: bool = False) -> PerformTask.Result:
         self.spin_until(self._perform.server_is_ready, 60.0, 'the PerformTask action server')
         sent = self._perform.send_goal_async(PerformTask.Goal(
-            target=target, done_labels=list(done_labels), time_limit=float(time_limit)))
+            target=target, done_labels=list(done_labels), time_limit=float(time_limit),
+            restart=bool(restart), skip_learning=bool(skip_learning)))
         self.spin_until(sent.done, 60.0, 'the PerformTask goal to be accepted')
         handle = sent.result()
         if not handle.accepted:
@@ -80,6 +80,39 @@ class DeviceDriver(GraphDriver):
         self.spin_until(lambda: self.objects and self.objects[-1].revision >= result.revision,
                         30.0, f'learning objects revision {result.revision}')
         return result
+
+
+class DeviceDriver(GraphDriver, DeviceTasks):
+    """Drives device tasks against a running TLI graph, with bounded waits."""
+
+    def __init__(self, spin_once: Callable[[float], None] | None = None, **kwargs) -> None:
+        super().__init__('tli_device_driver', spin_once, **kwargs)
+        self._setup_device()
+
+    def wait_for_graph(self, timeout: float = 60.0) -> None:
+        self.wait_for_device(timeout)
+        self.spin_until(lambda: bool(self.objects), timeout, 'the latched learning objects')
+        self.wait_for_subscribers(((topics.COLOR_IMAGE, 1),), timeout)
+        self.settle()
+
+
+class WorldDeviceDriver(WorldDriver, DeviceTasks):
+    """Drives a tabletop world and a device beside it (experiment 4's graph)."""
+
+    def __init__(self, spin_once: Callable[[float], None] | None = None, **kwargs) -> None:
+        super().__init__(spin_once, **kwargs)
+        from tli_bringup.graph import DEVICE_RESET_BESIDE_TABLETOP
+        self._setup_device(DEVICE_RESET_BESIDE_TABLETOP)
+        self._select = self.create_client(SelectWorld, topics.SELECT_WORLD)
+
+    def wait_for_graph(self, timeout: float = 60.0) -> None:
+        self.wait_for_device(timeout)
+        super().wait_for_graph(timeout)
+
+    def select_world(self, scenario: str, seed: int) -> bool:
+        """Present from this scenario's world from now on; True when it was built now."""
+        return bool(self.call(self._select, SelectWorld.Request(scenario=scenario,
+                                                                seed=int(seed))).built)
 
 
 def task_succeeded(truth: DeviceTruth.Response, target: str, time_limit: float) -> bool:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import os
 import pathlib
@@ -49,6 +50,34 @@ class GraphConfig:
     use_sim_time: bool = True
     thinking_overrides: Mapping[str, Any] | None = None
     state_dir: str = ''          # '' : K_t and Phi_t in RAM only; else kept there (restarts)
+    device: str = ''             # a device scenario run beside a tabletop world (experiment 4)
+
+
+# A device world beside a tabletop one: its camera, clock and reset move out of the tabletop's
+# way (remapped), and the tabletop's ExecuteActions server leaves the robot's name to the device.
+DEVICE_CAMERA = '/device/camera'
+BESIDE_TABLETOP = {
+    'device_sim_node': {'/camera/color/image_raw': f'{DEVICE_CAMERA}/color/image_raw',
+                        '/camera/depth/image_raw': f'{DEVICE_CAMERA}/depth/image_raw',
+                        '/camera/color/camera_info': f'{DEVICE_CAMERA}/color/camera_info',
+                        '/clock': '/device/clock', '/tli/world/reset': '/tli/device/reset'},
+    'display_node': {'/camera/color/image_raw': f'{DEVICE_CAMERA}/color/image_raw',
+                     '/clock': '/device/clock'},
+    'sim_node': {'/tli/robot/execute_actions': '/tli/tabletop/execute_actions'},
+}
+DEVICE_RESET_BESIDE_TABLETOP = '/tli/device/reset'
+
+
+def node_remaps(config: GraphConfig) -> dict[str, dict[str, str]]:
+    """Name remappings per node (ROS `-r from:=to`) the configuration needs."""
+    return BESIDE_TABLETOP if config.device else {}
+
+
+def remap_args(remaps: Mapping[str, str]) -> list[str]:
+    args = []
+    for source, target in remaps.items():
+        args += ['-r', f'{source}:={target}']
+    return args
 
 
 def is_device_scenario(name: str) -> bool:
@@ -123,6 +152,11 @@ def node_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
         'evidence_batch': int(protocol.evidence_batch),
         **sim_time,
     }
+    if config.device:   # the routine side of the device world joins the tabletop graph
+        device = device_parameters(dataclasses.replace(config, scenario=config.device,
+                                                       device='', bag='', state_dir=''))
+        thinking.update({k: v for k, v in device['thinking_node'].items()
+                         if k in ('initial_routine', 'routine_strategy')})
     thinking.update(dict(config.thinking_overrides or {}))
     params = {
         'sim_node': {'scenario': str(scenario.path), 'seed': int(config.seed)},
@@ -132,6 +166,9 @@ def node_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
         'learning_node': {'seed': int(config.seed), 'max_models': 500, **sim_time},
         'thinking_node': thinking,
     }
+    if config.device:
+        params['device_sim_node'] = device['device_sim_node']
+        params['display_node'] = {**device['display_node'], 'use_sim_time': False}
     return _with_state(_with_recorder(params, config), config)
 
 
@@ -151,7 +188,8 @@ def node_classes() -> dict[str, type]:
             'device_sim_node': DeviceSimNode, 'recorder_node': RecorderNode}
 
 
-def compose(context, executor, params: Mapping[str, Mapping[str, Any]]) -> list:
+def compose(context, executor, params: Mapping[str, Mapping[str, Any]],
+            remaps: Mapping[str, Mapping[str, str]] | None = None) -> list:
     """Create every node of `params` in `context` and add it to `executor` (one process)."""
     from rclpy.parameter import Parameter
 
@@ -160,7 +198,11 @@ def compose(context, executor, params: Mapping[str, Mapping[str, Any]]) -> list:
     order = [n for _, _, n in (RECORDER,) + NODES if n in params]
     for name in order:
         overrides = [Parameter(k, value=v) for k, v in params[name].items()]
-        node = classes[name](context=context, parameter_overrides=overrides)
+        extra = {}
+        if remaps and remaps.get(name):
+            extra = {'cli_args': ['--ros-args', *remap_args(remaps[name])],
+                     'use_global_arguments': False}
+        node = classes[name](context=context, parameter_overrides=overrides, **extra)
         executor.add_node(node)
         nodes.append(node)
     return nodes
@@ -194,11 +236,15 @@ def composed_graph(config: GraphConfig, quiet: bool = False):
     executor = SingleThreadedExecutor(context=context)
     nodes = []
     try:
-        nodes = compose(context, executor, node_parameters(config))
+        nodes = compose(context, executor, node_parameters(config), node_remaps(config))
         if quiet:
             for node in nodes:
                 node.get_logger().set_level(LoggingSeverity.WARN)
-        driver_class = DeviceDriver if is_device_scenario(config.scenario) else WorldDriver
+        if config.device:
+            from tli_bringup.device_driver import WorldDeviceDriver
+            driver_class = WorldDeviceDriver
+        else:
+            driver_class = DeviceDriver if is_device_scenario(config.scenario) else WorldDriver
         driver = driver_class(spin_once=lambda t: executor.spin_once(timeout_sec=t),
                               context=context)
         executor.add_node(driver)
@@ -219,7 +265,9 @@ def executable(package: str, name: str) -> pathlib.Path:
 
 
 def start_processes(params: Mapping[str, Mapping[str, Any]], log_dir: pathlib.Path,
-                    env: Mapping[str, str] | None = None) -> dict[str, subprocess.Popen]:
+                    env: Mapping[str, str] | None = None,
+                    remaps: Mapping[str, Mapping[str, str]] | None = None
+                    ) -> dict[str, subprocess.Popen]:
     """Start each node as its own process with a ROS parameters file; logs go to log_dir."""
     log_dir.mkdir(parents=True, exist_ok=True)
     processes = {}
@@ -232,7 +280,8 @@ def start_processes(params: Mapping[str, Mapping[str, Any]], log_dir: pathlib.Pa
         param_file.write_text(yaml.safe_dump({name: {'ros__parameters': dict(params[name])}}))
         log = open(log_dir / f'{name}.log', 'w')  # noqa: SIM115 (kept open for the process)
         processes[name] = subprocess.Popen(
-            [str(executable(package, exe)), '--ros-args', '--params-file', str(param_file)],
+            [str(executable(package, exe)), '--ros-args', '--params-file', str(param_file),
+             *remap_args((remaps or {}).get(name, {}))],
             stdout=log, stderr=subprocess.STDOUT, env=environment)
     return processes
 
@@ -267,7 +316,8 @@ def main(argv: list[str] | None = None) -> None:
                          thinking_overrides={'autonomous': args.autonomous})
     params = node_parameters(config)
     if args.mode == 'processes':
-        processes = start_processes(params, pathlib.Path('output') / 'logs' / 'graph')
+        processes = start_processes(params, pathlib.Path('output') / 'logs' / 'graph',
+                                    remaps=node_remaps(config))
         print(f'started {", ".join(processes)}; logs in output/logs/graph; Ctrl-C stops')
         try:
             while all(p.poll() is None for p in processes.values()):
@@ -282,7 +332,7 @@ def main(argv: list[str] | None = None) -> None:
 
     rclpy.init(args=ros_args)
     executor = SingleThreadedExecutor()
-    nodes = compose(rclpy.get_default_context(), executor, params)
+    nodes = compose(rclpy.get_default_context(), executor, params, node_remaps(config))
     try:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -22,6 +22,7 @@ EXECUTIONS = '/tli/thinking/executions'
 
 PLACE_OBJECT = '/tli/world/place_object'
 RESET_WORLD = '/tli/world/reset'
+SELECT_WORLD = '/tli/world/select'
 EPISODE_TRUTH = '/tli/world/episode_truth'
 LEARN = '/tli/learning/learn'
 RECOGNIZE = '/tli/learning/recognize'

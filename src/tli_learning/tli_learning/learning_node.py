@@ -19,6 +19,7 @@ from tli_msgs.msg import CandidateUpdate, LearningObjects, ModelInfo
 from tli_msgs.srv import Learn, ProposeRoutine, Recall, Recognize
 
 from tli_common import ros_async, topics
+from tli_common.cache import FeatureCache
 from tli_common.conversions import (execution_from_msg, observation_from_msg, routine_from_msg,
                                     routine_to_msg)
 from tli_common.features import FeatureSet
@@ -32,6 +33,8 @@ from tli_learning.routines import reconstruct
 
 # Pause between Recall attempts while memory catches up with the topics [s].
 _RECALL_RETRY_PERIOD = 0.02
+# Least time given to memory to answer one Recall [s].
+_ANSWER_TIMEOUT = 10.0
 
 
 def feature_sets_from_recall(response: Recall.Response) -> tuple[list[FeatureSet], dict[str, str]]:
@@ -93,10 +96,15 @@ class LearningNode(Node):
         self.declare_parameter('novelty_margin', 1.0, ParameterDescriptor(
             description='Open set: the threshold is multiplied by this margin',
             floating_point_range=[FloatingPointRange(from_value=1.0, to_value=10.0, step=0.0)]))
+        self.declare_parameter('cache_size', 200_000, ParameterDescriptor(
+            description='Observations kept in RAM so that memory sends each one once',
+            integer_range=[IntegerRange(from_value=1, to_value=100_000_000, step=1)],
+            read_only=True))
         default_type = self.get_parameter('default_model_type').value
         make_estimator(default_type)  # a bad default is a configuration error: fail at startup
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.models = ModelStore(max_models=self.get_parameter('max_models').value)
+        self._cache = FeatureCache(int(self.get_parameter('cache_size').value))
         self._objects: LearningObjects | None = None
 
         # Learning awaits memory: its callbacks get their own group so that the Recall client
@@ -133,27 +141,57 @@ class LearningNode(Node):
 
     # --- memory ----------------------------------------------------------------------------------
 
-    async def _recall_observations(self, episode_ids: Sequence[str], labelled: Sequence[str] = (),
+    async def _recall_observations(self, episode_ids: Sequence[str] = (),
                                    labelled_only: bool = False) -> Recall.Response:
-        """Recall observations, retrying until memory holds them all (and labels for `labelled`)
-        or recall_timeout passes; raises TimeoutError / RuntimeError when memory fails."""
-        request = Recall.Request(kind=Recall.Request.KIND_OBSERVATIONS,
-                                 episode_ids=list(episode_ids), labelled_only=labelled_only)
+        """One Recall of whole observations (the retraining of a model O_t names)."""
+        response = await ros_async.call(self, self._recall, Recall.Request(
+            kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=list(episode_ids),
+            labelled_only=labelled_only), max(self._recall_timeout(), _ANSWER_TIMEOUT))
+        if response is None or not response.success:
+            message = response.message if response is not None else 'no response'
+            raise RuntimeError(f'memory refused the recall: {message}')
+        return response
+
+    async def _recall_sets(self, episode_ids: Sequence[str], labelled: Sequence[str] = ()
+                           ) -> tuple[list[FeatureSet], dict[str, str]]:
+        """The episodes with memory's labels, retrying until memory holds them all (and labels
+        for `labelled`) or recall_timeout passes; (sets, unconvertible ones with the reason).
+
+        Features come from the cache where it holds them (memory never changes a stored
+        observation), so only new episodes' observations are moved; labels, which may change,
+        are asked for every time (ids and labels only). Raises TimeoutError / RuntimeError when
+        memory fails."""
+        wanted = list(dict.fromkeys(episode_ids))
         timeout = self._recall_timeout()
         deadline = time.monotonic() + timeout
         wanted_labels = set(labelled)
+        unconvertible: dict[str, str] = {}
         while True:
-            remaining = max(deadline - time.monotonic(), 0.1)
-            response = await ros_async.call(self, self._recall, request, remaining)
-            if response is None or not response.success:
-                message = response.message if response is not None else 'no response'
+            # an answer may take longer than the wait for episodes to arrive (a restarted or
+            # busy memory): each call gets at least _ANSWER_TIMEOUT
+            answer = await ros_async.call(self, self._recall, Recall.Request(
+                kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=wanted,
+                without_features=True), max(deadline - time.monotonic(), _ANSWER_TIMEOUT))
+            if answer is None or not answer.success:
+                message = answer.message if answer is not None else 'no response'
                 raise RuntimeError(f'memory refused the recall: {message}')
-            labelled_now = {m.episode_id for m, label
-                            in zip(response.observations, response.labels, strict=True) if label}
-            unlabelled = wanted_labels - labelled_now
-            if (not response.missing_episode_ids and not unlabelled) \
+            labels = dict(zip(answer.episode_ids, answer.labels, strict=True))
+            fetch = [e for e in self._cache.missing(labels) if e not in unconvertible]
+            if fetch:
+                response = await ros_async.call(self, self._recall, Recall.Request(
+                    kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=fetch),
+                    max(deadline - time.monotonic(), _ANSWER_TIMEOUT))
+                if response is None or not response.success:
+                    message = response.message if response is not None else 'no response'
+                    raise RuntimeError(f'memory refused the recall: {message}')
+                sets, bad = feature_sets_from_recall(response)
+                self._cache.add(sets)
+                unconvertible.update(bad)
+            unlabelled = {e for e in wanted_labels if not labels.get(e)}
+            if (not answer.missing_episode_ids and not unlabelled) \
                     or time.monotonic() >= deadline:
-                return response
+                held = [e for e in wanted if e in labels and e not in unconvertible]
+                return self._cache.get(held, labels), unconvertible
             await ros_async.sleep(self, _RECALL_RETRY_PERIOD)
 
     # --- Learn -----------------------------------------------------------------------------------
@@ -187,10 +225,9 @@ class LearningNode(Node):
             raise ValueError('no training episodes given')
         check_ids = list(dict.fromkeys(request.check_episode_ids))
         assigned = _assigned_labels(request)
-        recalled = await self._recall_observations(
+        sets, unconvertible = await self._recall_sets(
             list(dict.fromkeys(train_ids + check_ids)),
             labelled=[e for e in train_ids if e not in assigned])
-        sets, unconvertible = feature_sets_from_recall(recalled)
         # Labels thinking assigns for this candidate (a category it is forming) override memory's.
         by_id = {fs.episode_id: (dataclasses.replace(fs, label=assigned[fs.episode_id])
                                  if fs.episode_id in assigned else fs) for fs in sets}

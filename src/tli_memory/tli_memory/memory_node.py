@@ -151,7 +151,10 @@ def fill_recall_response(store: KnowledgeStore, request: Recall.Request,
     if request.kind == Recall.Request.KIND_OBSERVATIONS:
         query = store.observations(list(request.episode_ids), request.labelled_only,
                                    int(request.max_results))
-        response.observations = [r.payload for r in query.records]
+        if request.without_features:
+            response.episode_ids = [r.episode_id for r in query.records]
+        else:
+            response.observations = [r.payload for r in query.records]
         response.labels = query.labels
         response.missing_episode_ids = query.missing_episode_ids
         response.success = True

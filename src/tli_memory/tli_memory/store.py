@@ -289,7 +289,9 @@ class KnowledgeStore:
         """Observations and executions related to a query (any part of it may be empty).
 
         Shared inputs: with ``query_features``, observations that have all of them, closest first
-        by Euclidean distance of their concatenated values to ``query_values``. Shared outputs:
+        by Euclidean distance of their concatenated values to ``query_values`` (one sample, or
+        several concatenated: each keeps its ``max_results`` closest, ranked by the smallest
+        distance to any sample). Shared outputs:
         with ``query_labels``, observations labelled with one of them (with features too: only
         those, ranked by distance; without: arrival order, distance 0). Executions (events of
         kind EXECUTION): with ``goal`` the ones for that goal, with ``query_actions`` the ones
@@ -316,11 +318,12 @@ class KnowledgeStore:
                             distances=distances, executions=executions)
 
     def _query_vector(self, features: tuple[str, ...], values: Sequence[float]) -> np.ndarray:
+        """The query's samples as rows (one or several: a multiple of the features' width)."""
         vector = np.asarray(values, dtype=float).ravel()
         if not features:
             if vector.size:
                 raise ValueError(f'query_values given ({vector.size}) without query_features')
-            return vector
+            return vector.reshape(0, 0)
         if len(set(features)) != len(features):
             raise ValueError(f'query_features {list(features)} name a feature twice')
         sizes = self._schema.sizes_
@@ -329,13 +332,13 @@ class KnowledgeStore:
             raise ValueError(f'unknown query feature(s) {unknown}; memory holds '
                              f'{sorted(sizes)}')
         expected = sum(sizes[n] for n in features)
-        if vector.size != expected:
+        if vector.size == 0 or vector.size % expected:
             counts = ', '.join(f'{n}: {sizes[n]}' for n in features)
             raise ValueError(f'query_values has {vector.size} value(s), query_features need '
-                             f'{expected} ({counts})')
+                             f'{expected} per sample ({counts})')
         if not np.all(np.isfinite(vector)):
-            raise ValueError(f'query_values must be finite, got {vector.tolist()}')
-        return vector
+            raise ValueError(f'query_values must be finite, got {vector.tolist()[:12]}')
+        return vector.reshape(-1, expected)
 
     def _matrix(self, features: tuple[str, ...]) -> _FeatureMatrix:
         matrix = self._matrices.get(features)
@@ -364,7 +367,24 @@ class KnowledgeStore:
             rows = np.arange(len(matrix.rows))
         if rows.size == 0:
             return [], []
-        distance = np.linalg.norm(matrix.values[rows] - vector, axis=1)
+        values = matrix.values[rows]
+        if len(vector) == 1:
+            distance = np.linalg.norm(values - vector[0], axis=1)
+        else:
+            # several samples: each keeps its max_results closest, a record its smallest
+            # distance to any of them (one sample at a time: memory stays linear in the rows)
+            distance = np.full(rows.size, np.inf)
+            keep = np.zeros(rows.size, dtype=bool)
+            for sample in vector:
+                d = np.linalg.norm(values - sample, axis=1)
+                if 0 < max_results < rows.size:
+                    keep[np.argpartition(d, max_results - 1)[:max_results]] = True
+                np.minimum(distance, d, out=distance)
+            if 0 < max_results < rows.size:
+                rows, distance = rows[keep], distance[keep]
+            order = np.argsort(distance, kind='stable')
+            return ([matrix.rows[i] for i in rows[order]],
+                    [float(d) for d in distance[order]])
         if 0 < max_results < rows.size:
             keep = np.argpartition(distance, max_results - 1)[:max_results]
             keep.sort()   # back to arrival order, so that ties stay in arrival order below

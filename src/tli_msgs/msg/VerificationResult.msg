@@ -4,6 +4,8 @@ std_msgs/Header header
 string candidate_id
 string plan_id
 bool accepted
+bool inconclusive             # rejected for want of evidence (too few samples, members or
+                              # executions; a gain not yet significant): more may decide
 float64[] baseline_scores     # per repeat: accuracy of the current objects on the check data
 float64[] candidate_scores    # per repeat: accuracy of the candidate on the same check data
 float64 mean_improvement      # mean of candidate - baseline over repeats

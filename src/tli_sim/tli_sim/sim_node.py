@@ -29,7 +29,7 @@ from tli_common.qos import EVENT_QOS, SENSOR_QOS
 from tli_common.ros_async import sleep
 from tli_msgs.action import ExecuteActions
 from tli_msgs.msg import Episode, LabelFeedback
-from tli_msgs.srv import EpisodeTruth, PlaceObject, ResetWorld
+from tli_msgs.srv import EpisodeTruth, PlaceObject, ResetWorld, SelectWorld
 
 from tli_sim.scenario import load_scenario, ScenarioError
 from tli_sim.world import World
@@ -191,12 +191,16 @@ class SimNode(SimulatorNode):
             'episodes, instances and sensor noise',
             'frame of the camera images and the Episode header', 10.0, **kwargs)
         scenario = self._load_world(load_scenario, World)
+        # The worlds the evaluator selected, by scenario file: kept, so that a world selected
+        # again resumes (episode count, every episode's object for revisits).
+        self._worlds: dict[str, World] = {str(scenario.path): self.world}
         self._pub_wrench = self.create_publisher(WrenchStamped, topics.SCALE_WRENCH, SENSOR_QOS)
         self._pub_episode = self.create_publisher(Episode, topics.EPISODES, EVENT_QOS)
         self._pub_label = self.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)
         self.create_service(PlaceObject, topics.PLACE_OBJECT, self._on_place)
         self.create_service(ResetWorld, topics.RESET_WORLD, self._reset_world)
         self.create_service(EpisodeTruth, topics.EPISODE_TRUTH, self._on_truth)
+        self.create_service(SelectWorld, topics.SELECT_WORLD, self._on_select)
         self._actions = ActionServer(
             self, ExecuteActions, topics.EXECUTE_ACTIONS, execute_callback=self._execute,
             goal_callback=lambda _: GoalResponse.ACCEPT,
@@ -232,9 +236,53 @@ class SimNode(SimulatorNode):
         revisit: an earlier episode whose object is presented again. ValueError for an unknown
         name or episode. The label is published when asked for and the teacher knows the object.
         """
-        truth = self.world.place_object(name or None, revisit or None)
-        label = self.world.label(truth.episode_id) if provide_label else ''
-        return truth.episode_id, self._publish_frame(label), bool(label)
+        home = self.world
+        if revisit:   # the object of an earlier episode, in the world it was presented in
+            self._switch(self._world_of(revisit))
+        try:
+            truth = self.world.place_object(name or None, revisit or None)
+            label = self.world.label(truth.episode_id) if provide_label else ''
+            return truth.episode_id, self._publish_frame(label), bool(label)
+        finally:
+            self._switch(home)
+
+    def _world_of(self, episode_id: str) -> World:
+        for world in self._worlds.values():
+            try:
+                world.truth(episode_id)
+                return world
+            except ValueError:
+                continue
+        return self.world
+
+    def _switch(self, world: World) -> None:
+        """Present from another world; the published time goes on monotonically."""
+        if world is self.world:
+            return
+        now = self._time_offset_ns + self.world.sim_time_ns + self.world.time_step_ns
+        self._time_offset_ns = now - world.sim_time_ns
+        self.world = world
+
+    def _on_select(self, request: SelectWorld.Request,
+                   response: SelectWorld.Response) -> SelectWorld.Response:
+        try:
+            scenario = load_scenario(request.scenario)
+            key = str(scenario.path)
+            response.built = key not in self._worlds
+            if response.built:
+                self._worlds[key] = World(scenario, seed=int(request.seed))
+            self._switch(self._worlds[key])
+        except (ScenarioError, ValueError, RuntimeError) as exc:
+            response.success = False
+            response.message = f'cannot select world {request.scenario!r}: {exc}'
+            self.get_logger().warning(response.message)
+            return response
+        self._publish_clock()
+        response.success = True
+        response.message = (f'world {scenario.name!r} ' + ('built with seed '
+                            f'{request.seed}' if response.built else 'resumed'))
+        self.get_logger().info(response.message)
+        return response
 
     def _observe(self) -> str:
         if not self.world.episode_id:
@@ -263,7 +311,7 @@ class SimNode(SimulatorNode):
     def _on_truth(self, request: EpisodeTruth.Request,
                   response: EpisodeTruth.Response) -> EpisodeTruth.Response:
         try:
-            truth = self.world.truth(request.episode_id)
+            truth = self._world_of(request.episode_id).truth(request.episode_id)
         except ValueError as exc:
             response.success = False
             response.message = str(exc)
@@ -339,7 +387,8 @@ class SimNode(SimulatorNode):
         if self._actions is not None:
             self._actions.destroy()
             self._actions = None
-        self.world.close()
+        for world in self._worlds.values():
+            world.close()
         super().destroy_node()
 
 

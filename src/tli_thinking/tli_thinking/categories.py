@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 from sklearn.cluster import AgglomerativeClustering
@@ -158,40 +159,72 @@ def stability(Z: np.ndarray, members: np.ndarray, min_cluster_size: int, distanc
 def find_groups(pool: Mapping[str, np.ndarray], reference: np.ndarray,
                 reference_labels: Sequence[str], views: Mapping[str, str],
                 source_of: Mapping[str, str], criteria: CategoryCriteria, seed: int,
-                prefix: str = 'group') -> list[Group]:
+                prefix: str = 'group', model_space: GroupSpace | None = None) -> list[Group]:
     """Group the pooled unexplained views; every cluster becomes a candidate Group.
 
     ``pool`` maps episode ids to feature vectors laid out like ``reference`` (the known labelled
     data, which also sets the standardisation and the known spread). ``source_of`` names the
-    evidence each episode came from.
+    evidence each episode came from. ``model_space``: where a group's spread is judged (the
+    space of the recognition relation that would hold the category, M_t's inputs) when the
+    grouping space is another one (a single feature, say); default: the grouping space.
     """
-    ids = sorted(pool)
-    if not ids:
+    space = GroupSpace(pool, reference, reference_labels)
+    if not space.ids or not space.usable:
         return []
-    scaler = StandardScaler().fit(reference)
-    Z = scaler.transform(np.vstack([pool[e] for e in ids]))
-    typical = known_spread(scaler.transform(reference), reference_labels)
-    if not (np.isfinite(typical) and typical > 0):
-        return []
-    distance = criteria.link_ratio * typical
-    labels = _cluster(Z, criteria.min_instances, distance)
-    keys = instance_keys(ids, views)
+    distance = criteria.link_ratio * space.typical
+    labels = _cluster(space.Z, criteria.min_instances, distance)
     groups = []
     for index, c in enumerate(sorted(set(labels.tolist()) - {-1})):
-        inside = labels == c
-        members = [e for e, m in zip(ids, inside) if m]
-        instances = sorted({keys[e] for e in members})
-        # An instance is consistent when every view of it that is in the pool is in the group.
-        views_of = {k: [e for e in ids if keys[e] == k] for k in instances}
-        consistent = sum(all(e in members for e in v) for v in views_of.values())
-        sources = len({source_of.get(k, '') for k in instances})
-        groups.append(Group(
-            group_id=f'{prefix}-{index}', members=tuple(members), instances=tuple(instances),
-            view_consistency=consistent / len(instances), sources=sources,
-            stability=stability(Z, inside, criteria.min_instances, distance,
-                                criteria.resamples, criteria.subsample, seed + index),
-            spread_ratio=spread(Z[inside]) / typical))
+        members = [e for e, m in zip(space.ids, labels == c) if m]
+        groups.append(assess_group(f'{prefix}-{index}', members, space, views, source_of,
+                                   criteria, seed + index, model_space))
     return groups
+
+
+class GroupSpace:
+    """Vectors of a pool standardised on the known labelled data, with the known spread."""
+
+    def __init__(self, pool: Mapping[str, np.ndarray], reference: np.ndarray,
+                 reference_labels: Sequence[str]) -> None:
+        self.ids = sorted(pool)
+        scaler = StandardScaler().fit(reference)
+        self.Z = scaler.transform(np.vstack([pool[e] for e in self.ids])) if self.ids \
+            else np.zeros((0, reference.shape[1]))
+        self.row = {e: i for i, e in enumerate(self.ids)}
+        self.typical = known_spread(scaler.transform(reference), reference_labels)
+
+    @property
+    def usable(self) -> bool:
+        return bool(np.isfinite(self.typical) and self.typical > 0)
+
+    def spread_ratio(self, members: Sequence[str]) -> float:
+        rows = [self.row[e] for e in members if e in self.row]
+        return spread(self.Z[rows]) / self.typical if self.usable else math.inf
+
+
+def assess_group(group_id: str, members: Sequence[str], space: GroupSpace,
+                 views: Mapping[str, str], source_of: Mapping[str, str],
+                 criteria: CategoryCriteria, seed: int,
+                 model_space: GroupSpace | None = None) -> Group:
+    """The Group of given members of a pool: its instances, view consistency, evidence
+    sources, stability (re-clustering subsamples of the pool) and spread ratio."""
+    members = sorted(set(members) & set(space.ids))
+    keys = instance_keys(space.ids, views)
+    instances = sorted({keys[e] for e in members})
+    # An instance is consistent when every view of it that is in the pool is in the group.
+    views_of = {k: [e for e in space.ids if keys[e] == k] for k in instances}
+    consistent = sum(all(e in members for e in v) for v in views_of.values())
+    inside = np.array([e in set(members) for e in space.ids])
+    distance = criteria.link_ratio * space.typical if space.usable else 0.0
+    judged = model_space if model_space is not None else space
+    return Group(
+        group_id=group_id, members=tuple(members), instances=tuple(instances),
+        view_consistency=consistent / len(instances) if instances else 0.0,
+        sources=len({source_of.get(k, '') for k in instances}),
+        stability=stability(space.Z, inside, criteria.min_instances, distance,
+                            criteria.resamples, criteria.subsample, seed)
+        if space.usable and members else 0.0,
+        spread_ratio=judged.spread_ratio(members))
 
 
 def screen_group(group: Group, criteria: CategoryCriteria) -> list[Criterion]:

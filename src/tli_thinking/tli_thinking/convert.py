@@ -82,3 +82,144 @@ def verdict_to_msg(v: Verdict, candidate_id: str, plan_id: str,
         mean_improvement=v.mean_improvement, lower_bound=v.lower_bound,
         win_fraction=v.win_fraction, holdout_baseline=v.holdout_baseline,
         holdout_candidate=v.holdout_candidate, reason=v.reason, evidence_ids=evidence_ids)
+
+
+# --- the core's records and requests (tli_thinking.port) <-> messages ----------------------------
+
+def request_to_msg(r):
+    from tli_msgs.msg import EvidenceRequest
+
+    return EvidenceRequest(source=r.source, count=int(r.count), purpose=int(r.purpose),
+                           description=r.description, labelled=bool(r.labelled),
+                           episode_ids=list(r.episode_ids))
+
+
+def plan_to_msg(record):
+    from tli_msgs.msg import LearningPlan
+
+    msg = LearningPlan(plan_id=record.plan_id, problem_id=record.problem_id,
+                       strategy=record.strategy, need=need_to_msg(record.need),
+                       target=int(record.target), evidence_source=record.evidence_source,
+                       scope=record.scope, selection=record.selection,
+                       candidate_features=list(record.candidate_features),
+                       candidate_scores=[float(s) for s in record.candidate_scores],
+                       evidence=[request_to_msg(r) for r in record.requests])
+    if record.protocol is not None:
+        msg.verification = protocol_to_msg(record.protocol)
+    return msg
+
+
+def evidence_to_msg(record):
+    from tli_msgs.msg import Evidence
+
+    return Evidence(evidence_id=record.evidence_id, plan_id=record.plan_id,
+                    source=record.source, evidence_source=record.evidence_source,
+                    scope=record.scope, records=int(record.records),
+                    related_ids=list(record.related_ids), purpose=int(record.purpose),
+                    episode_ids=list(record.episode_ids), revisit_of=list(record.revisit_of),
+                    cost=float(record.cost))
+
+
+def candidate_to_msg(record):
+    from tli_msgs.msg import CandidateUpdate
+
+    msg = CandidateUpdate(candidate_id=record.candidate_id, plan_id=record.plan_id,
+                          operation=int(record.operation), outputs=list(record.outputs),
+                          features=list(record.features), episode_ids=list(record.episode_ids),
+                          evidence_ids=list(record.evidence_ids), findings=list(record.findings))
+    if record.routine is not None:
+        msg.routine = routine_to_msg(record.routine)
+    return msg
+
+
+def verification_to_msg(record) -> VerificationResult:
+    v = record.verdict
+    return VerificationResult(
+        candidate_id=record.candidate_id, plan_id=record.plan_id, accepted=bool(v.accepted),
+        inconclusive=bool(v.inconclusive), baseline_scores=list(v.baseline_scores),
+        candidate_scores=list(v.candidate_scores), mean_improvement=float(v.mean_improvement),
+        lower_bound=float(v.lower_bound), win_fraction=float(v.win_fraction),
+        holdout_baseline=float(v.holdout_baseline),
+        holdout_candidate=float(v.holdout_candidate), reason=v.reason,
+        evidence_ids=list(record.evidence_ids), criteria=[c.name for c in v.criteria],
+        criterion_values=[float(c.value) for c in v.criteria],
+        criterion_thresholds=[float(c.threshold) for c in v.criteria],
+        criterion_passed=[bool(c.passed) for c in v.criteria])
+
+
+def open_set_to_msg(record):
+    from tli_msgs.msg import OpenSetCheck
+
+    a = record.answer
+    return OpenSetCheck(model_id=a.model_id, outputs=list(record.outputs),
+                        episode_ids=list(a.episode_ids), novelty_scores=list(a.scores),
+                        explained=list(a.explained), threshold=float(a.threshold))
+
+
+def learn_request(spec, default_model_type: str):
+    from tli_msgs.srv import Learn
+
+    return Learn.Request(
+        plan_id=spec.plan_id, candidate_id=spec.candidate_id, operation=int(spec.operation),
+        features=list(spec.features), changed_features=list(spec.changed),
+        train_episode_ids=list(spec.train_ids), check_episode_ids=list(spec.check_ids),
+        evidence_ids=list(spec.evidence_ids), cv_folds=int(spec.cv_folds), seed=int(spec.seed),
+        publish_candidate=bool(spec.publish),
+        model_type=spec.model_type if spec.model_type or spec.select_model_type
+        else default_model_type, select_model_type=bool(spec.select_model_type),
+        assigned_episode_ids=list(spec.assigned),
+        assigned_labels=list(spec.assigned.values()))
+
+
+def learn_answer(response):
+    import numpy as np
+
+    from tli_thinking.port import LearnAnswer
+
+    classes = tuple(response.classes)
+    n = len(classes)
+    confusion = (np.asarray(response.confusion, dtype=float).reshape(n, n)
+                 if n and len(response.confusion) == n * n else np.zeros((n, n)))
+    return LearnAnswer(model=model_from_msg(response.candidate.model),
+                       check_ids=tuple(response.check_episode_ids),
+                       predictions=tuple(response.check_predictions),
+                       cv_accuracy=float(response.cv_accuracy), classes=classes,
+                       confusion=confusion,
+                       model_types=dict(zip(response.model_types_tried,
+                                            response.model_type_scores)))
+
+
+def component_name(component: int) -> str:
+    return {LearningNeed.COMPONENT_INPUTS: 'inputs', LearningNeed.COMPONENT_OUTPUTS: 'outputs',
+            LearningNeed.COMPONENT_MODEL: 'model',
+            LearningNeed.COMPONENT_ACTIONS: 'actions'}.get(component, 'relations')
+
+
+def plan_context(plan) -> str:
+    """The need context (component/kind) of a LearningPlan message."""
+    return f'{component_name(plan.need.component)}/{plan.need.kind}'
+
+
+def past_updates_from(plans, candidates, verifications):
+    """The verified updates K_t holds: each accepted verification with its candidate's content
+    (the last candidate record of that id) and its plan's need context."""
+    from tli_thinking.port import PastUpdate
+
+    context_of = {p.plan_id: plan_context(p) for p in plans}
+    content = {}
+    for c in candidates:
+        previous = content.get(c.candidate_id)
+        # thinking's own record of a category names its members; learning's repeats them
+        if previous is None or c.episode_ids or c.features or c.routine.steps:
+            content[c.candidate_id] = c
+    out = []
+    for v in verifications:
+        if not v.accepted or v.candidate_id not in content:
+            continue
+        c = content[v.candidate_id]
+        routine = routine_from_msg(c.routine) if c.routine.steps else None
+        out.append(PastUpdate(candidate_id=v.candidate_id,
+                              context=context_of.get(v.plan_id, ''),
+                              features=tuple(c.features), episode_ids=tuple(c.episode_ids),
+                              routine=routine, goal=routine.goal if routine else ''))
+    return out

@@ -1,63 +1,410 @@
-"""Thinking node: Evaluate -> IdentifyNeed -> PlanEvidence -> Collect -> Verify -> UpdateObject.
+"""Thinking node: the ROS adapter of the thinking core (`tli_thinking.loop`).
 
-Owns O_t (published latched) and the thinking strategy Phi_t. Learning (ConstructData, Learn) is
-requested from the learning node, evidence from the world and the memory node; every plan,
-evidence batch, open-set check and verification is published so that memory and the recorder
-keep it.
+The core runs Algorithm 1 for every learning object (inputs X_t, outputs and model Y_t / M_t,
+action routines A_t / R_t^act) and owns O_t and Phi_t; this node declares the parameters,
+implements the core's port with rclpy clients and publishers (`RosPort`), serves the Adapt and
+PerformTask actions, publishes O_t (latched) and the thinking state, and keeps Phi_t, O_t and
+the kept rejections in its state file. Every plan, evidence batch, candidate, open-set check and
+verification is published, so that memory and the recorder keep it.
 
-Two kinds of need are handled: the inputs X_t (accuracy on labelled evidence too low: verify
-candidate features) and the outputs Y_t (unlabelled observations the current categories do not
-explain: look again, collect more, group, verify, and add a generated category with a model
-reselected by validation).
-
-With an `initial_routine` parameter the node also owns A_t and R_t^act and serves PerformTask
-(see routine_branch.py): it runs device tasks through an ExecuteActions server, keeps their
-executions in memory, and reconstructs a shorter routine from them, verified by repeated
-execution before it replaces A_t.
+With an ``initial_routine`` parameter the node also runs device tasks (PerformTask): each task
+executes the routine A_t holds for its goal through an ExecuteActions server (judge steps here,
+on the display readings perception publishes), records the execution in memory, and hands it
+to the core, which may adapt A_t.
 """
 
 from __future__ import annotations
 
 import base64
+from collections.abc import Sequence
+import json
 import math
+import time
+from typing import Any
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
 from tli_common import ros_async, topics
-from tli_common.conversions import observation_from_msg
+from tli_common.cache import FeatureCache
+from tli_common.conversions import (execution_from_msg, execution_to_msg, observation_from_msg,
+                                    observation_to_msg, routine_to_msg, stamp_to_ns)
 from tli_common.features import FeatureSet
 from tli_common.node_main import run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
-from tli_msgs.action import Adapt
-from tli_msgs.msg import (CandidateUpdate, Evidence, EvidenceRequest, LabelFeedback,
-                          LearningNeed, LearningObjects, LearningPlan, Observation, OpenSetCheck,
-                          ThinkingState, VerificationResult)
-from tli_msgs.srv import Learn, PlaceObject, Recall, Recognize
+from tli_common.routines import (ACT, DECIDE, Execution, goal_key, kind_of, parse_routine,
+                                 Routine, RoutineError)
+from tli_msgs.action import Adapt, ExecuteActions, PerformTask
+from tli_msgs.msg import (CandidateUpdate, DeviceDescription, DisplayReading, Evidence,
+                          LabelFeedback, LearningObjects, LearningPlan, Observation,
+                          OpenSetCheck, RoutineExecution, ThinkingState, VerificationResult)
+from tli_msgs.srv import Learn, PlaceObject, ProposeRoutine, Recall, Recognize
 
-from tli_thinking.categories import (category_name, category_verdict, CategoryCriteria,
-                                     find_groups, instance_keys, instance_splits, random_groups,
-                                     screen_group, split_persistent)
+from tli_thinking import convert
+from tli_thinking.categories import CategoryCriteria
+from tli_thinking.evidence_policy import ThinkingMemory
+from tli_thinking.loop import (ACCEPTED, COLLECTED, Config, CycleError, IDLE, REJECTED,
+                               ROUTINE_STRATEGIES, Situation, STRATEGIES, ThinkingCore)
+from tli_thinking.port import (CandidateRecord, Collected, EvidenceRecord, LabelRecord,
+                               LearnAnswer, LearnSpec, OpenSetAnswer, OpenSetRecord, PastPlan,
+                               PastUpdate, PlanRecord, PortError, Proposal, VerdictRecord)
+from tli_thinking.reasoning import Protocol
+from tli_thinking.routine_run import RoutineRun
 
-from tli_thinking.convert import (model_from_msg, need_to_msg, objects_from_msg, objects_to_msg,
-                                  protocol_to_msg, verdict_to_msg)
-from tli_thinking.evidence_policy import context_key, ThinkingMemory
-from tli_thinking.objects import LearningObjectSet
-from tli_thinking.routine_branch import (declare_routine_parameters, parse_routine_parameter,
-                                         RoutineBranch)
-from tli_thinking.policy import CandidateBook, random_expansion
-from tli_thinking.reasoning import (accuracy, Evaluation, identify_need, identify_output_need,
-                                    make_splits, Need, Protocol, screen_candidates, verify)
+__all__ = ['STRATEGIES', 'ROUTINE_STRATEGIES', 'ThinkingNode', 'main']
 
-STRATEGIES = ('proposed', 'fixed', 'random')
+MONITOR = ('wait', 'observe')   # the outcome check after an open-loop routine (not part of it)
+OBSERVE_RETRIES = 2             # looks again when a reading is invalid (lamps hidden)
+_READINGS_KEPT = 64
+_POLL = 0.02                    # [s] between checks that collected episodes reached memory
 
 
-class CycleError(RuntimeError):
-    """A step of the loop could not be carried out (a service failed or timed out)."""
+def parse_routine_parameter(text: str, name: str = 'initial') -> Routine:
+    """The initial routine from its parameter: JSON of the list form (see tli_common.routines)."""
+    try:
+        spec = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise RoutineError(f'initial_routine is not valid JSON: {exc}') from exc
+    return parse_routine(name, spec)
+
+
+class RosPort:
+    """The core's port (`tli_thinking.port.Port`) over the node's clients and publishers."""
+
+    def __init__(self, node: ThinkingNode) -> None:
+        self.node = node
+        self._cache = FeatureCache()
+        self._observed: set[str] = set()      # episode ids perception has published
+        self.collected: list[str] = []        # episodes collected since the last take
+        self._recall = node.create_client(Recall, topics.RECALL)
+        self._learn = node.create_client(Learn, topics.LEARN)
+        self._recognize = node.create_client(Recognize, topics.RECOGNIZE)
+        self._place = node.create_client(PlaceObject, topics.PLACE_OBJECT)
+        self._propose = node.create_client(ProposeRoutine, topics.PROPOSE_ROUTINE)
+        self._publishers = {
+            PlanRecord: (node.create_publisher(LearningPlan, topics.PLANS, EVENT_QOS),
+                         convert.plan_to_msg),
+            EvidenceRecord: (node.create_publisher(Evidence, topics.EVIDENCE, EVENT_QOS),
+                             convert.evidence_to_msg),
+            CandidateRecord: (node.create_publisher(CandidateUpdate, topics.CANDIDATES,
+                                                    EVENT_QOS), convert.candidate_to_msg),
+            VerdictRecord: (node.create_publisher(VerificationResult, topics.VERIFICATIONS,
+                                                  EVENT_QOS), convert.verification_to_msg),
+            OpenSetRecord: (node.create_publisher(OpenSetCheck, topics.OPEN_SET_CHECKS,
+                                                  EVENT_QOS), convert.open_set_to_msg),
+        }
+        self._pub_label = node.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)
+        node.create_subscription(Observation, topics.OBSERVATIONS,
+                                 lambda m: self._observed.add(m.episode_id), EVENT_QOS)
+
+    def _timeout(self) -> float:
+        return float(self.node.get_parameter('service_timeout').value)
+
+    async def _call(self, client, request):
+        try:
+            response = await ros_async.call(self.node, client, request, self._timeout())
+        except TimeoutError as exc:
+            raise PortError(str(exc)) from exc
+        if hasattr(response, 'success') and not response.success:
+            raise PortError(f'{client.srv_name}: {response.message}')
+        return response
+
+    def take_collected(self) -> list[str]:
+        out, self.collected = self.collected, []
+        return out
+
+    # --- memory ----------------------------------------------------------------------------
+
+    async def labels(self, episode_ids: Sequence[str] = (), labelled_only: bool = False,
+                     max_results: int = 0) -> dict[str, str]:
+        answer = await self._call(self._recall, Recall.Request(
+            kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=list(episode_ids),
+            labelled_only=labelled_only, max_results=int(max_results), without_features=True))
+        return dict(zip(answer.episode_ids, answer.labels))
+
+    async def observations(self, episode_ids: Sequence[str] = (), labelled_only: bool = False,
+                           max_results: int = 0) -> list[FeatureSet]:
+        """Observations with memory's labels: ids and labels are asked for every time, the
+        features only of episodes the cache does not hold."""
+        labels = await self.labels(episode_ids, labelled_only, max_results)
+        fetch = self._cache.missing(labels)
+        if fetch:
+            response = await self._call(self._recall, Recall.Request(
+                kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=fetch))
+            sets = []
+            for msg in response.observations:
+                try:
+                    sets.append(observation_from_msg(msg))
+                except ValueError as exc:
+                    self.log('warning', f'ignoring a recalled observation: {exc}')
+            self._cache.add(sets)
+        return self._cache.get(list(labels), labels)
+
+    async def related_observations(self, features: Sequence[str] = (),
+                                   rows: np.ndarray | None = None, labels: Sequence[str] = (),
+                                   max_results: int = 0) -> list[FeatureSet]:
+        values = [] if rows is None else [float(v) for v in np.asarray(rows).ravel()]
+        answer = await self._call(self._recall, Recall.Request(
+            kind=Recall.Request.KIND_RELATED, query_features=list(features),
+            query_values=values, query_labels=list(labels), max_results=int(max_results)))
+        out = []
+        for msg, label in zip(answer.observations, answer.labels):
+            try:
+                out.append(observation_from_msg(msg, label))
+            except ValueError as exc:
+                self.log('warning', f'ignoring a related observation: {exc}')
+        return out
+
+    async def related_executions(self, goal: str = '', actions: Sequence[str] = (),
+                                 max_results: int = 0) -> list[Execution]:
+        answer = await self._call(self._recall, Recall.Request(
+            kind=Recall.Request.KIND_RELATED, goal=goal, query_actions=list(actions),
+            max_results=int(max_results)))
+        return [execution_from_msg(m) for m in answer.executions]
+
+    async def executions(self, routine: str = '', goal: str = '') -> list[Execution]:
+        answer = await self._call(self._recall, Recall.Request(
+            kind=Recall.Request.KIND_EXECUTIONS, routine=routine, goal=goal))
+        return [execution_from_msg(m) for m in answer.executions]
+
+    async def _events(self, kind: int, field: str) -> list:
+        return list(getattr(await self._call(self._recall, Recall.Request(kind=kind)), field))
+
+    async def past_updates(self) -> list[PastUpdate]:
+        r = Recall.Request
+        return convert.past_updates_from(await self._events(r.KIND_PLANS, 'plans'),
+                                         await self._events(r.KIND_CANDIDATES, 'candidates'),
+                                         await self._events(r.KIND_VERIFICATIONS,
+                                                            'verifications'))
+
+    async def past_plans(self) -> list[PastPlan]:
+        return [PastPlan(p.plan_id, p.problem_id, convert.plan_context(p), p.evidence_source,
+                         p.scope) for p in await self._events(Recall.Request.KIND_PLANS, 'plans')
+                if p.evidence_source]
+
+    async def count_observations(self) -> int:
+        answer = await self._call(self._recall, Recall.Request(
+            kind=Recall.Request.KIND_OBSERVATIONS, max_results=1, without_features=True))
+        return int(answer.total_observations)
+
+    async def count_labelled(self) -> int:
+        answer = await self._call(self._recall, Recall.Request(
+            kind=Recall.Request.KIND_OBSERVATIONS, max_results=1, without_features=True))
+        return int(answer.total_labelled)
+
+    async def wait_labelled(self, episode_ids: Sequence[str]) -> None:
+        wanted = set(episode_ids)
+        deadline = time.monotonic() + float(self.node.get_parameter('collect_timeout').value)
+        while time.monotonic() < deadline:
+            labels = await self.labels(sorted(wanted), labelled_only=True)
+            if set(labels) >= wanted:
+                return
+            await ros_async.sleep(self.node, _POLL)
+        self.log('warning', f'labels of {len(wanted)} episodes not all in memory yet')
+
+    # --- world -----------------------------------------------------------------------------
+
+    async def collect_episodes(self, count: int, labelled: bool,
+                               revisit_ids: Sequence[str] = ()) -> Collected:
+        """Episodes from the world (new ones, or other views of earlier ones), confirmed to be
+        in memory (with their label when the world said one follows). Flow control: at most
+        `max_outstanding` episodes wait for perception at any time."""
+        node = self.node
+        gp = node.get_parameter
+        ids: list[str] = []
+        with_label: set[str] = set()
+        revisit_of: dict[str, str] = {}
+        limit = int(gp('max_outstanding').value)
+        timeout = float(gp('collect_timeout').value)
+        targets = list(revisit_ids) or [''] * int(count)
+        for target in targets:
+            await ros_async.wait_until(
+                node, lambda: sum(i not in self._observed for i in ids) < limit, timeout)
+            try:
+                response = await ros_async.call(node, self._place, PlaceObject.Request(
+                    provide_label=labelled, revisit_episode_id=target), self._timeout())
+            except TimeoutError as exc:
+                raise PortError(f'no evidence from the world: {exc}') from exc
+            if not response.success:
+                self.log('warning', f'world could not present an object: {response.message}')
+                continue
+            ids.append(response.episode_id)
+            if response.labelled:
+                with_label.add(response.episode_id)
+            if target:
+                revisit_of[response.episode_id] = target
+        present: set[str] = set()
+        deadline = time.monotonic() + timeout
+        while True:
+            labels = await self.labels(sorted(set(ids) - present))
+            present.update(e for e, label in labels.items() if label or e not in with_label)
+            if present >= set(ids) or time.monotonic() > deadline:
+                break
+            await ros_async.sleep(node, _POLL)
+        lost = sorted(set(ids) - present)
+        if lost:
+            self.log('warning', f'{len(lost)} collected episodes never reached memory '
+                                f'(rejected by perception?): {lost[:5]}')
+        kept = tuple(i for i in ids if i in present)
+        self.collected.extend(kept)
+        return Collected(kept, {i: revisit_of[i] for i in kept if i in revisit_of},
+                         requested=len(targets))
+
+    # --- learning --------------------------------------------------------------------------
+
+    async def learn(self, spec: LearnSpec) -> LearnAnswer:
+        default = self.node.core.objects.model.model_type
+        response = await self._call(self._learn, convert.learn_request(spec, default))
+        return convert.learn_answer(response)
+
+    async def recognize_open(self, samples: Sequence[FeatureSet],
+                             model_id: str) -> OpenSetAnswer:
+        response = await self._call(self._recognize, Recognize.Request(
+            observations=[observation_to_msg(s) for s in samples], model_id=model_id,
+            open_set=True))
+        return OpenSetAnswer(response.model_id, tuple(s.episode_id for s in samples),
+                             tuple(bool(v) for v in response.explained),
+                             tuple(float(v) for v in response.novelty_scores),
+                             float(response.novelty_threshold), tuple(response.labels))
+
+    async def propose_routine(self, current: Routine, executions: Sequence[Execution],
+                              min_support: int) -> Proposal:
+        request = ProposeRoutine.Request(current=routine_to_msg(current),
+                                         min_support=int(min_support))
+        request.executions = [execution_to_msg(e) for e in executions]
+        try:
+            response = await ros_async.call(self.node, self._propose, request, self._timeout())
+        except TimeoutError as exc:
+            raise PortError(str(exc)) from exc
+        candidate = convert.routine_from_msg(response.candidate) if response.success else None
+        return Proposal(candidate, int(response.support), int(response.contradicting),
+                        tuple(response.findings), response.message)
+
+    # --- out -------------------------------------------------------------------------------
+
+    def publish(self, record: Any) -> None:
+        if isinstance(record, LabelRecord):
+            for e in record.episode_ids:
+                label = LabelFeedback(episode_id=e, label=record.label,
+                                      source=LabelFeedback.SOURCE_THINKING)
+                label.header.stamp = self.node.stamp()
+                self._pub_label.publish(label)
+            return
+        publisher, to_msg = self._publishers[type(record)]
+        msg = to_msg(record)
+        msg.header.stamp = self.node.stamp()
+        publisher.publish(msg)
+
+    def log(self, level: str, text: str) -> None:
+        getattr(self.node.get_logger(), level)(text)
+
+
+class TaskRunner:
+    """Runs one routine on the device: acting and sensing steps on the ExecuteActions server,
+    judge steps here on the display readings of the images the observe steps took."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self.count = 0
+        self._readings: dict[int, DisplayReading] = {}
+        self._execute = ActionClient(node, ExecuteActions, topics.EXECUTE_ACTIONS)
+        node.create_subscription(DisplayReading, topics.DISPLAY_READINGS, self._on_reading,
+                                 EVENT_QOS)
+
+    def _timeout(self) -> float:
+        return float(self.node.get_parameter('action_timeout').value)
+
+    def _on_reading(self, msg: DisplayReading) -> None:
+        self._readings[stamp_to_ns(msg.header.stamp)] = msg
+        while len(self._readings) > _READINGS_KEPT:
+            self._readings.pop(next(iter(self._readings)))
+
+    async def run(self, routine: Routine, target: str, done: tuple[str, ...], time_limit: float,
+                  purpose: str, goal: str, goal_handle) -> Execution:
+        """Execute a routine (open-loop: one goal, then an outcome check)."""
+        self.count += 1
+        execution_id = f'{self.node.get_name()}_x{self.count:04d}'
+        run = RoutineRun(routine, target, done)
+        began = last_act = None
+        if not routine.reactive:
+            actions = [s.action for s in routine.steps]
+            result = await self._actions(execution_id, routine.name, actions)
+            began = stamp_to_ns(result.start_stamp)
+            for index, action in enumerate(actions):
+                run.next_step()
+                if index < len(result.outcomes):
+                    run.record(result.outcomes[index], bool(result.step_success[index]),
+                               int(result.attempts[index]), stamp_to_ns(result.end_stamp) / 1e9)
+                else:
+                    run.record(f'not executed: {result.message}', False)
+                    break
+                last_act = stamp_to_ns(result.effect_stamps[index])
+            if not run.failed:
+                run.set_final_reading(await self._check_outcome(execution_id, routine.name))
+        else:
+            while (step := run.next_step()) is not None:
+                if goal_handle.is_cancel_requested:
+                    run.abort('cancelled')
+                    break
+                if step.kind == DECIDE:
+                    run.decide()
+                    continue
+                result = await self._actions(execution_id, routine.name, [step.action])
+                began = stamp_to_ns(result.start_stamp) if began is None else began
+                end = stamp_to_ns(result.end_stamp)
+                if not result.outcomes:
+                    run.record(f'not executed: {result.message}', False)
+                    continue
+                success, outcome = bool(result.step_success[0]), result.outcomes[0]
+                if step.action == 'observe' and success:
+                    reading = await self._reading(end)
+                    for _ in range(OBSERVE_RETRIES):   # hidden lamps: look once more
+                        if reading.valid:
+                            break
+                        again = await self._actions(execution_id, routine.name, ['observe'])
+                        end = stamp_to_ns(again.end_stamp)
+                        reading = (await self._reading(end) if all(again.step_success)
+                                   else reading)
+                    success = reading.valid
+                    outcome = (','.join(sorted(reading.lit_labels)) if reading.valid
+                               else f'invalid: {reading.message}')
+                run.record(outcome, success, int(result.attempts[0]), end / 1e9)
+                if step.kind == ACT:
+                    last_act = stamp_to_ns(result.effect_stamps[0])
+                goal_handle.publish_feedback(PerformTask.Feedback(
+                    execution_id=execution_id, step=len(run.executed) - 1,
+                    action=step.action, outcome=outcome))
+        # until the last acting step took effect (a press: when the finger felt it go in)
+        duration = ((last_act - began) / 1e9) if began is not None and last_act else 0.0
+        in_time = time_limit <= 0 or duration <= time_limit
+        return run.to_execution(execution_id, duration, time_limit, in_time, purpose,
+                                routine.origin, goal)
+
+    async def _actions(self, execution_id: str, routine: str, actions: list[str]):
+        goal = ExecuteActions.Goal(execution_id=execution_id, routine_name=routine,
+                                   actions=list(actions))
+        response = await ros_async.run_action(self.node, self._execute, goal, self._timeout())
+        return response.result
+
+    async def _reading(self, stamp_ns: int) -> DisplayReading:
+        """The display reading of the image taken at stamp_ns."""
+        arrived = await ros_async.wait_until(self.node, lambda: stamp_ns in self._readings,
+                                             self._timeout())
+        if not arrived:
+            raise TimeoutError(f'no display reading for the image of {stamp_ns} ns')
+        return self._readings.pop(stamp_ns)
+
+    async def _check_outcome(self, execution_id: str, routine: str) -> list[str]:
+        """Look at the display after an open-loop routine: the lit labels ([] if unreadable)."""
+        result = await self._actions(execution_id, f'{routine}/outcome_check', list(MONITOR))
+        if len(result.outcomes) < len(MONITOR) or not all(result.step_success):
+            return []
+        reading = await self._reading(stamp_to_ns(result.end_stamp))
+        return list(reading.lit_labels) if reading.valid else []
 
 
 class ThinkingNode(Node):
@@ -66,133 +413,106 @@ class ThinkingNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('thinking_node', **kwargs)
         self._declare_parameters()
-        gp = self.get_parameter
-        self._strategy = gp('strategy').value
-        if self._strategy not in STRATEGIES:
-            raise ValueError(f'strategy {self._strategy!r} is not one of {STRATEGIES}')
-        self._seed = int(gp('seed').value)
-        self._rng = np.random.default_rng(self._seed)
-        self._protocol = Protocol(
-            repeats=int(gp('verify_repeats').value),
-            holdout_fraction=float(gp('verify_holdout_fraction').value),
-            min_improvement=float(gp('min_improvement').value),
-            min_win_fraction=float(gp('min_win_fraction').value),
-            confidence=float(gp('confidence').value),
-            use_fresh_holdout=int(gp('holdout_batch').value) > 0)
-        try:
-            initial_features = tuple(gp('initial_features').value)
-        except ParameterUninitializedException:   # a robot without recognition (device tasks)
-            initial_features = ()
-        self._objects = LearningObjectSet(input_features=initial_features)
-        self._book = CandidateBook(regrowth=float(gp('reverify_growth').value))
-        # Phi_t (and O_t, the kept rejections) survive a restart in the state file.
-        self._state_file = str(gp('state_file').value)
-        self._memory = ThinkingMemory.load(self._state_file) if self._state_file \
-            else ThinkingMemory()
+        config = self._config()
+        self._state_file = str(self.get_parameter('state_file').value)
+        memory = ThinkingMemory.load(self._state_file) if self._state_file else ThinkingMemory()
+        self.port = RosPort(self)
+        self.core = ThinkingCore(config, self.port, memory)
         restored = self._restore()
-        self._timeout = float(gp('service_timeout').value)
-        self._phase = ThinkingState.PHASE_IDLE
-        self._need: Need | None = None
-        self._score = float('nan')
-        self._cycles = 0
-        self._accepted = 0
-        self._rejected = 0
-        self._cost = 0.0
-        self._plan_id = ''
-        self._pending: list[str] = []
         self._busy = False
-        self._last_evaluated_size = -1
         self._last_total = -1
-        self._observed: set[str] = set()   # episode ids perception has published
-        self._open_set = bool(gp('open_set').value)
-        self._criteria = CategoryCriteria(
-            min_instances=int(gp('category_min_instances').value),
-            min_view_consistency=float(gp('category_min_view_consistency').value),
-            min_sources=int(gp('category_min_sources').value),
-            min_stability=float(gp('category_min_stability').value),
-            max_spread_ratio=float(gp('category_max_spread_ratio').value),
-            min_new_recall=float(gp('category_min_recall').value),
-            max_forgetting=float(gp('category_max_forgetting').value))
-        self._views: dict[str, str] = {}     # other-view episode -> the episode it shows again
-        self._source_of: dict[str, str] = {}  # episode -> evidence it was collected as
-        self._examined: set[str] = set()     # unexplained episodes already judged
-        self._rejected_groups: dict[str, int] = {}  # rejected group -> pool size at rejection
-        self._unexplained: set[str] = set()          # of the last open-set check ...
-        self._checked: dict[str, FeatureSet] = {}     # ... and the observations it judged
 
-        self._pub_plan = self.create_publisher(LearningPlan, topics.PLANS, EVENT_QOS)
-        self._pub_evidence = self.create_publisher(Evidence, topics.EVIDENCE, EVENT_QOS)
-        self._pub_verification = self.create_publisher(
-            VerificationResult, topics.VERIFICATIONS, EVENT_QOS)
         self._pub_objects = self.create_publisher(
             LearningObjects, topics.LEARNING_OBJECTS, LATCHED_QOS)
         self._pub_state = self.create_publisher(ThinkingState, topics.THINKING_STATE, LATCHED_QOS)
-        self.create_subscription(Observation, topics.OBSERVATIONS,
-                                 lambda m: self._observed.add(m.episode_id), EVENT_QOS)
-        self._pub_open_set = self.create_publisher(OpenSetCheck, topics.OPEN_SET_CHECKS,
-                                                   EVENT_QOS)
-        self._pub_label = self.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)
-        # Learning publishes the candidates it trains; thinking the categories it forms.
-        self._pub_candidate = self.create_publisher(CandidateUpdate, topics.CANDIDATES,
-                                                    EVENT_QOS)
-        self._learn_client = self.create_client(Learn, topics.LEARN)
-        self._recall = self.create_client(Recall, topics.RECALL)
-        self._recognize = self.create_client(Recognize, topics.RECOGNIZE)
-        self._place = self.create_client(PlaceObject, topics.PLACE_OBJECT)
+        self._goal_handle = None
+        self.core.on_objects = self._publish_objects
+        self.core.on_phase = self._on_phase
+        self.core.on_state = self._save_state
         self._adapt_server = ActionServer(
             self, Adapt, topics.ADAPT, execute_callback=self._execute_adapt,
             goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
-        self.routines: RoutineBranch | None = None
-        if gp('initial_routine').value:
-            initial = parse_routine_parameter(gp('initial_routine').value)
+        self.runner: TaskRunner | None = None
+        if self.get_parameter('initial_routine').value:
+            initial = parse_routine_parameter(self.get_parameter('initial_routine').value)
+            self.core.actions.initial = initial
+            self.core.initial = self.core.initial.with_initial_routine(initial)
             if not restored:
-                self._objects = self._objects.with_initial_routine(initial)
-            self.routines = RoutineBranch(
-                self, initial, gp('routine_strategy').value or self._strategy, self._seed,
-                lambda: self._objects, self._replace_objects)
-        if gp('autonomous').value:
-            self._timer = self.create_timer(float(gp('autonomous_period').value), self._on_timer)
+                self.core.objects = self.core.objects.with_initial_routine(initial)
+            self.runner = TaskRunner(self)
+            self._pub_execution = self.create_publisher(RoutineExecution, topics.EXECUTIONS,
+                                                        EVENT_QOS)
+            self.create_subscription(DeviceDescription, topics.DEVICE_DESCRIPTION,
+                                     self._on_description, LATCHED_QOS)
+            self._task_server = ActionServer(
+                self, PerformTask, topics.PERFORM_TASK, execute_callback=self._perform,
+                goal_callback=self._on_task_goal,
+                cancel_callback=lambda _: CancelResponse.ACCEPT)
+        if self.get_parameter('autonomous').value:
+            self._timer = self.create_timer(float(self.get_parameter('autonomous_period').value),
+                                            self._on_timer)
         self._publish_objects()
         self._publish_state()
         self.get_logger().info(
-            f'thinking with strategy {self._strategy!r}, X_0={list(self._objects.input_features)}'
-            + (f'; restored O_t revision {self._objects.revision} and Phi_t '
-               f'({len(self._memory.sources.preferences())} preferences) from '
+            f'thinking with strategy {config.strategy!r}, '
+            f'X_0={list(self.core.objects.input_features)}'
+            + (f'; restored O_t revision {self.core.objects.revision} and Phi_t '
+               f'({len(memory.sources.preferences())} preferences) from '
                f'{self._state_file}' if restored else ''))
 
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> None:
-        def d(text: str, read_only: bool = False) -> ParameterDescriptor:
-            return ParameterDescriptor(description=text, read_only=read_only)
+        def d(text: str, read_only: bool = False, low: int | None = None) -> ParameterDescriptor:
+            desc = ParameterDescriptor(description=text, read_only=read_only)
+            if low is not None:
+                desc.integer_range = [IntegerRange(from_value=low, to_value=100_000, step=1)]
+            return desc
 
-        declare_routine_parameters(self)
+        ro = True
         self.declare_parameter('strategy', 'proposed', d(
-            f'thinking strategy: {", ".join(STRATEGIES)} (fixed and random are the paper '
-            'baselines)', read_only=True))
+            f'thinking strategy: {", ".join(STRATEGIES)} (fixed and random are the baselines of '
+            'experiments 1-2; no_improvement and memory_only select evidence without learning '
+            'from verification, the baselines of experiment 4)', ro))
         self.declare_parameter('initial_features', Parameter.Type.STRING_ARRAY, d(
-            'X_0: the input features active at start (unset: none)', read_only=True))
-        self.declare_parameter('seed', 0, d('seed of every random choice', read_only=True))
+            'X_0: the input features active at start (unset: none)', ro))
+        self.declare_parameter('seed', 0, d('seed of every random choice', ro))
         self.declare_parameter('state_file', '', d(
             'JSON file keeping Phi_t, O_t and the kept rejections across restarts '
-            "('': nothing kept; delete the file to reset)", read_only=True))
+            "('': nothing kept; delete the file to reset)", ro))
         self.declare_parameter('sufficient_accuracy', 0.9, d(
-            'cross-validated accuracy at which the current objects count as sufficient'))
-        self.declare_parameter('min_samples', 12, d('labelled episodes needed before evaluating'))
-        self.declare_parameter('cv_folds', 5, d('folds of the evaluation cross-validation'))
-        self.declare_parameter('evidence_batch', 40, d('world episodes collected as training '
-                                                      'evidence per plan'))
-        self.declare_parameter('holdout_batch', 20, d('fresh world episodes held out for '
-                                                     'verification per plan (0: none)'))
-        self.declare_parameter('verify_repeats', 5, d('repeated train/check splits in Verify'))
-        self.declare_parameter('verify_holdout_fraction', 0.3, d('check fraction per split'))
-        self.declare_parameter('min_improvement', 0.03, d('minimum accuracy gain to accept'))
-        self.declare_parameter('min_win_fraction', 0.8, d('fraction of repeats a candidate '
-                                                         'must win'))
-        self.declare_parameter('confidence', 0.95, d('one-sided confidence of the gain bound'))
+            'cross-validated accuracy at which the current objects count as sufficient', ro))
+        self.declare_parameter('min_samples', 12, d(
+            'labelled observations needed before the objects are evaluated (fewer: the need is '
+            'evidence itself, and the plan collects it)', ro, low=2))
+        self.declare_parameter('cv_folds', 5, d('folds of the evaluation cross-validation', ro))
+        self.declare_parameter('evidence_batch', 40, d(
+            'world episodes collected as training evidence per plan', ro, low=0))
+        self.declare_parameter('holdout_batch', 20, d(
+            'fresh world episodes held out for verification per plan (0: none)', ro, low=0))
+        self.declare_parameter('category_batch', -1, d(
+            'unlabelled world episodes a new-category plan collects (-1: evidence_batch)', ro))
+        self.declare_parameter('verify_repeats', 5, d('repeated train/check splits in Verify', ro))
+        self.declare_parameter('verify_holdout_fraction', 0.3, d('check fraction per split', ro))
+        self.declare_parameter('min_improvement', 0.03, d('minimum accuracy gain to accept', ro))
+        self.declare_parameter('min_win_fraction', 0.8, d(
+            'fraction of repeats a candidate must win', ro))
+        self.declare_parameter('confidence', 0.95, d('one-sided confidence of the gain bound', ro))
         self.declare_parameter('reverify_growth', 2.0, d(
-            'a rejected candidate is re-verified once labelled evidence grew by this factor'))
-        self.declare_parameter('preference_weight', 0.05, d(
-            'influence of the learned preference (Phi_t) when candidates are ranked'))
+            'a rejected candidate feature is a source again once the labelled evidence grew by '
+            'this factor', ro))
+        self.declare_parameter('evidence_budget', 3, d(
+            'evidence selections per learning problem (one instance of a need)', ro, low=1))
+        self.declare_parameter('screening', True, d(
+            "Phi_t also weighs the evidence at hand (e.g. a candidate feature's mutual "
+            'information with the labels) where verification has taught nothing yet', ro))
+        self.declare_parameter('min_screening', 0.2, d(
+            'screening score a source needs to be preferred on it', ro))
+        self.declare_parameter('control_sources', Parameter.Type.STRING_ARRAY, d(
+            "controls offered as evidence sources besides the real ones (e.g. ['random_noise'])",
+            ro))
+        self.declare_parameter('situation_window', 500, d(
+            'the most recent observations that make the situation when a goal names none',
+            ro, low=1))
         self.declare_parameter('max_cycles', 6, d('default cycle limit of one Adapt goal'))
         self.declare_parameter('service_timeout', 30.0, d('[s] timeout of each service call'))
         self.declare_parameter('collect_timeout', 10.0, d(
@@ -200,143 +520,223 @@ class ThinkingNode(Node):
         self.declare_parameter('max_outstanding', 8, d(
             'flow control: episodes requested from the world but not yet observed'))
         self.declare_parameter('autonomous', False, d(
-            'run a cycle by itself whenever enough new labelled evidence arrived'))
-        self.declare_parameter('autonomous_period', 1.0, d('[s] autonomous check period'))
+            'run cycles by itself whenever enough new labelled evidence arrived', ro))
+        self.declare_parameter('autonomous_period', 1.0, d('[s] autonomous check period', ro))
         self.declare_parameter('evaluate_every', 20, d(
-            'autonomous mode: new episodes between two evaluations'))
+            'autonomous mode: new labelled episodes between two evaluations'))
         self.declare_parameter('open_set', True, d(
-            'judge whether unlabelled observations are explained by Y_t (false: closed set)',
-            read_only=True))
+            'judge whether unlabelled observations are explained by Y_t (false: closed set)', ro))
         self.declare_parameter('min_unexplained', 3, d(
-            'unexamined unexplained observations needed before a new category is considered'))
+            'unexamined unexplained observations needed before a new category is considered', ro))
         self.declare_parameter('review_limit', 60, d(
-            'most other views requested per plan (one per unexplained observation)'))
+            'most other views requested per plan (one per unexplained observation)', ro))
         self.declare_parameter('category_min_instances', 6, d(
-            'distinct object instances a new category needs', read_only=True))
+            'distinct object instances a new category needs', ro))
         self.declare_parameter('category_min_view_consistency', 0.7, d(
             'share of instances whose views all fall into the group (a glitched view of '
-            'one instance falls outside it)', read_only=True))
+            'one instance falls outside it)', ro))
         self.declare_parameter('category_min_sources', 2, d(
             "evidence sources (before the plan, the plan's new episodes) a category must "
-            'recur in', read_only=True))
+            'recur in', ro))
         self.declare_parameter('category_min_stability', 0.75, d(
-            'mean best Jaccard of the group over subsampled re-clusterings', read_only=True))
+            'mean best Jaccard of the group over subsampled re-clusterings', ro))
         self.declare_parameter('category_max_spread_ratio', 2.0, d(
-            'group spread over the median spread of the known categories', read_only=True))
+            'group spread over the median spread of the known categories, in the inputs of '
+            'M_t', ro))
         self.declare_parameter('category_min_recall', 0.9, d(
-            'held-out members the candidate model must call the new category', read_only=True))
+            'held-out members the candidate model must call the new category', ro))
         self.declare_parameter('category_max_forgetting', 0.05, d(
             'allowed mean loss of held-out accuracy on the known categories (one error in a '
-            'check split of 14 known episodes is 0.07)', read_only=True))
+            'check split of 14 known episodes is 0.07)', ro))
+        self.declare_parameter('initial_routine', '', d(
+            'A_0: the reactive routine as JSON of its list form (action names and {loop: [...], '
+            "max: n}); '' disables the action-routine branch (no PerformTask server)", ro))
+        self.declare_parameter('routine_strategy', '', d(
+            f'how A_t adapts: {", ".join(ROUTINE_STRATEGIES)}; empty: the strategy parameter',
+            ro))
+        self.declare_parameter('routine_min_support', 2, d(
+            'executions reaching the goal that must agree before learning proposes a routine',
+            ro, low=1))
+        self.declare_parameter('routine_verify_runs', 2, d(
+            'successful repeated executions a candidate routine needs before it replaces A_t',
+            ro, low=1))
+        self.declare_parameter('routine_min_efficiency', 0.5, d(
+            'a reactive routine whose acting steps are a smaller share of its steps is '
+            'inefficient', ro))
+        self.declare_parameter('routine_search_budget', 10, d(
+            'trials of random action search (Q-learning gets three times as many)', ro, low=1))
+        self.declare_parameter('action_timeout', 60.0, d(
+            '[s] wall time allowed for one ExecuteActions goal or display reading'))
 
-    # ------------------------------------------------------------------ publishing
-    def _replace_objects(self, objects: LearningObjectSet) -> None:
-        self._objects = objects
-        self._publish_objects()
+    def _config(self) -> Config:
+        gp = self.get_parameter
 
-    def _stamp(self):
+        def strings(name: str) -> tuple[str, ...]:
+            try:
+                return tuple(gp(name).value)
+            except ParameterUninitializedException:
+                return ()
+
+        protocol = Protocol(
+            repeats=int(gp('verify_repeats').value),
+            holdout_fraction=float(gp('verify_holdout_fraction').value),
+            min_improvement=float(gp('min_improvement').value),
+            min_win_fraction=float(gp('min_win_fraction').value),
+            confidence=float(gp('confidence').value),
+            use_fresh_holdout=int(gp('holdout_batch').value) > 0)
+        criteria = CategoryCriteria(
+            min_instances=int(gp('category_min_instances').value),
+            min_view_consistency=float(gp('category_min_view_consistency').value),
+            min_sources=int(gp('category_min_sources').value),
+            min_stability=float(gp('category_min_stability').value),
+            max_spread_ratio=float(gp('category_max_spread_ratio').value),
+            min_new_recall=float(gp('category_min_recall').value),
+            max_forgetting=float(gp('category_max_forgetting').value))
+        return Config(
+            strategy=gp('strategy').value, routine_strategy=gp('routine_strategy').value,
+            seed=int(gp('seed').value), initial_features=strings('initial_features'),
+            sufficient_accuracy=float(gp('sufficient_accuracy').value),
+            min_samples=int(gp('min_samples').value), cv_folds=int(gp('cv_folds').value),
+            evidence_batch=int(gp('evidence_batch').value),
+            holdout_batch=int(gp('holdout_batch').value), protocol=protocol,
+            reverify_growth=float(gp('reverify_growth').value),
+            budget=int(gp('evidence_budget').value), screening=bool(gp('screening').value),
+            min_screen=float(gp('min_screening').value),
+            control_sources=strings('control_sources'),
+            situation_window=int(gp('situation_window').value),
+            open_set=bool(gp('open_set').value), min_unexplained=int(gp('min_unexplained').value),
+            review_limit=int(gp('review_limit').value),
+            category_batch=int(gp('category_batch').value), criteria=criteria,
+            routine_min_support=int(gp('routine_min_support').value),
+            routine_verify_runs=int(gp('routine_verify_runs').value),
+            routine_min_efficiency=float(gp('routine_min_efficiency').value),
+            routine_search_budget=int(gp('routine_search_budget').value))
+
+    # ------------------------------------------------------------------ state
+    def stamp(self):
         return self.get_clock().now().to_msg()
 
     def _publish_objects(self) -> None:
-        msg = objects_to_msg(self._objects)
-        msg.header.stamp = self._stamp()
+        msg = convert.objects_to_msg(self.core.objects)
+        msg.header.stamp = self.stamp()
         self._save_state()
         self._pub_objects.publish(msg)
 
     def _restore(self) -> bool:
         """O_t and the kept rejections from the state file's last save (False: nothing)."""
-        saved = self._memory.extra.get('objects')
+        extra = self.core.memory.extra
+        saved = extra.get('objects')
         if not saved:
             return False
         msg = deserialize_message(base64.b64decode(saved), LearningObjects)
-        self._objects = objects_from_msg(msg)
-        self._book.rejected_ = {str(k): int(v)
-                                for k, v in self._memory.extra.get('rejected', {}).items()}
+        self.core.objects = convert.objects_from_msg(msg)
+        self.core.offered |= set(msg.input_features) | set(msg.candidate_features)
+        self.core.book.rejected_ = {str(k): int(v) for k, v in extra.get('rejected', {}).items()}
+        self.core.outputs.rejected_groups = {str(k): int(v) for k, v in
+                                             extra.get('rejected_groups', {}).items()}
+        self.core.outputs.names = set(extra.get('category_names', []))
+        self.core.actions.rejected_ = {str(k): (str(v[0]), int(v[1])) for k, v in
+                                       extra.get('rejected_routines', {}).items()}
         return True
 
     def _save_state(self) -> None:
-        """Write Phi_t, O_t and the kept rejections (atomically) before O_t is published: what
-        the graph has been told survives a kill."""
+        """Phi_t, O_t and the kept rejections, written atomically before O_t is published and
+        after every verification: what the graph has been told survives a kill."""
         if not self._state_file:
             return
-        self._memory.extra['objects'] = base64.b64encode(
-            serialize_message(objects_to_msg(self._objects))).decode()
-        self._memory.extra['rejected'] = dict(self._book.rejected_)
-        self._memory.save(self._state_file)
+        core = self.core
+        extra = core.memory.extra
+        extra['objects'] = base64.b64encode(
+            serialize_message(convert.objects_to_msg(core.objects))).decode()
+        extra['rejected'] = dict(core.book.rejected_)
+        extra['rejected_groups'] = dict(core.outputs.rejected_groups)
+        extra['category_names'] = sorted(core.outputs.names)
+        extra['rejected_routines'] = {k: list(v) for k, v in core.actions.rejected_.items()}
+        core.memory.save(self._state_file)
 
-    def _input_context(self) -> str:
-        return context_key('inputs', self._need.kind if self._need else 'insufficient_accuracy')
-
-    def _input_preferences(self, names) -> dict[str, float]:
-        context = self._input_context()
-        return {n: self._memory.sources.mean(context, n) for n in names}
+    def _on_phase(self, phase: int, detail: str) -> None:
+        self._publish_state()
+        if self._goal_handle is not None:
+            self._goal_handle.publish_feedback(Adapt.Feedback(
+                phase=phase, plan_id=self.core.plan_id, detail=detail))
 
     def _publish_state(self) -> None:
-        prefs = self._memory.sources.preferences()
-        rejected_at = {**self._book.rejected_, **self._rejected_groups}
-        if self.routines is not None:   # routine candidates: executions in the history then
-            rejected_at.update({k: n for k, (_, n) in self.routines.rejected.items()})
+        core = self.core
+        prefs = core.memory.sources.preferences()
+        rejected_at = {**core.book.rejected_, **core.outputs.rejected_groups,
+                       **{k: n for k, (_, n) in core.actions.rejected_.items()}}
         rejected = sorted(rejected_at)
         msg = ThinkingState(
-            phase=self._phase, strategy=self._strategy, active_plan_id=self._plan_id,
-            need=need_to_msg(self._need), evaluated_score=self._score, cycles=self._cycles,
-            accepted_updates=self._accepted, rejected_updates=self._rejected,
-            evidence_cost=self._cost, pending_candidates=list(self._pending),
+            phase=core.phase, strategy=core.config.strategy, active_plan_id=core.plan_id,
+            need=convert.need_to_msg(core.need), evaluated_score=float(core.score),
+            cycles=core.cycles, accepted_updates=core.accepted, rejected_updates=core.rejected,
+            evidence_cost=float(core.cost), pending_candidates=list(core.pending),
             rejected_candidates=rejected,
-            rejected_at_evidence=[rejected_at[n] for n in rejected],
-            preference_keys=list(prefs), preference_values=list(prefs.values()))
-        msg.header.stamp = self._stamp()
+            rejected_at_evidence=[int(rejected_at[n]) for n in rejected],
+            preference_keys=list(prefs), preference_values=[float(v) for v in prefs.values()])
+        msg.header.stamp = self.stamp()
         self._pub_state.publish(msg)
 
-    def _set_phase(self, phase: int, goal_handle=None, detail: str = '') -> None:
-        self._phase = phase
-        self._publish_state()
-        if goal_handle is not None:
-            goal_handle.publish_feedback(Adapt.Feedback(phase=phase, plan_id=self._plan_id,
-                                                        detail=detail))
-
-    # ------------------------------------------------------------------ triggers
-    def _on_goal(self, _goal) -> GoalResponse:
+    # ------------------------------------------------------------------ Adapt
+    def _on_goal(self, goal) -> GoalResponse:
         if self._busy:
             self.get_logger().warning('Adapt goal rejected: a cycle is already in progress')
+            return GoalResponse.REJECT
+        if goal.initial_features and not goal.restart:
+            self.get_logger().warning('Adapt goal rejected: initial_features without restart '
+                                      '(X_0 is set only when a new task starts)')
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
     async def _execute_adapt(self, goal_handle) -> Adapt.Result:
+        request = goal_handle.request
         result = Adapt.Result()
         if self._busy:
             goal_handle.abort()
             result.message = 'a cycle is already in progress'
             return result
-        max_cycles = goal_handle.request.max_cycles or int(self.get_parameter('max_cycles').value)
+        max_cycles = request.max_cycles or int(self.get_parameter('max_cycles').value)
         self._busy = True
+        self._goal_handle = goal_handle
+        core = self.core
+        core.problem_ids = []
         try:
+            if request.restart:
+                core.restart(tuple(request.initial_features))
+            situation = Situation(list(request.episode_ids) or None)
+            self.port.take_collected()
             for _ in range(max_cycles):
                 if goal_handle.is_cancel_requested:
                     goal_handle.canceled()
                     result.message = 'cancelled'
                     return self._fill_result(result)
-                if not await self._cycle(goal_handle):
+                outcome = await core.cycle(situation)
+                situation.add(self.port.take_collected())
+                if outcome not in (ACCEPTED, REJECTED, COLLECTED):
                     break
             goal_handle.succeed()
             result.success = True
-            result.message = 'objects sufficient' if self._need is None else (
-                'stopped with an open need: ' + self._need.description)
-        except (CycleError, TimeoutError, ValueError) as exc:
+            result.need_open = core.need is not None
+            result.message = 'objects sufficient' if core.need is None else (
+                'stopped with an open need: ' + core.need.description)
+        except (CycleError, PortError, TimeoutError, ValueError) as exc:
             self.get_logger().error(f'adaptation cycle failed: {exc}')
             goal_handle.abort()
             result.message = str(exc)
         finally:
             self._busy = False
-            self._set_phase(ThinkingState.PHASE_IDLE)
+            self._goal_handle = None
+            core.set_phase(IDLE)
         return self._fill_result(result)
 
     def _fill_result(self, result: Adapt.Result) -> Adapt.Result:
-        result.cycles = self._cycles
-        result.accepted_updates = self._accepted
-        result.rejected_updates = self._rejected
-        result.revision = self._objects.revision
-        result.evaluated_score = self._score
+        core = self.core
+        result.cycles = core.cycles
+        result.accepted_updates = core.accepted
+        result.rejected_updates = core.rejected
+        result.revision = core.objects.revision
+        result.evaluated_score = float(core.score)
+        result.problem_ids = list(core.problem_ids)
         return result
 
     def _on_timer(self) -> None:
@@ -350,588 +750,101 @@ class ThinkingNode(Node):
         ran = False
         try:
             every = int(self.get_parameter('evaluate_every').value)
-            response = await self._call(self._recall, Recall.Request(
-                kind=Recall.Request.KIND_OBSERVATIONS, labelled_only=True, max_results=1))
-            grown = int(response.total_observations) - max(self._last_total, 0)
-            if grown < every:
+            total = await self.port.count_labelled()
+            if total - max(self._last_total, 0) < every:
                 return
-            self._last_total = int(response.total_observations)
+            self._last_total = total
             ran = True
-            while await self._cycle(None):
-                pass
-        except (CycleError, TimeoutError, ValueError) as exc:
+            situation = Situation()
+            for _ in range(int(self.get_parameter('max_cycles').value)):
+                if await self.core.cycle(situation) not in (ACCEPTED, REJECTED, COLLECTED):
+                    break
+        except (CycleError, PortError, TimeoutError, ValueError) as exc:
             self.get_logger().error(f'autonomous cycle failed: {exc}')
         finally:
             self._busy = False
             if ran:
-                self._set_phase(ThinkingState.PHASE_IDLE)
+                self.core.set_phase(IDLE)
 
-    # ------------------------------------------------------------------ service helpers
-    async def _call(self, client, request):
-        response = await ros_async.call(self, client, request, self._timeout)
-        if hasattr(response, 'success') and not response.success:
-            raise CycleError(f'{client.srv_name}: {response.message}')
-        return response
+    # ------------------------------------------------------------------ PerformTask
+    def _on_description(self, msg: DeviceDescription) -> None:
+        self.core.actions.device_actions = tuple(a for a in msg.actions if kind_of(a) == ACT)
 
-    async def _recall_labelled(self) -> list[FeatureSet]:
-        response = await self._call(self._recall, Recall.Request(
-            kind=Recall.Request.KIND_OBSERVATIONS, labelled_only=True))
-        samples = []
-        for msg, label in zip(response.observations, response.labels):
-            try:
-                samples.append(observation_from_msg(msg, label))
-            except ValueError as exc:
-                self.get_logger().warning(f'ignoring a recalled observation: {exc}')
-        return samples
+    def _on_task_goal(self, goal) -> GoalResponse:
+        if self._busy:
+            self.get_logger().warning('PerformTask goal rejected: a task is in progress')
+            return GoalResponse.REJECT
+        if not goal.target:
+            self.get_logger().warning('PerformTask goal rejected: no target label')
+            return GoalResponse.REJECT
+        if not math.isfinite(goal.time_limit) or goal.time_limit < 0:
+            self.get_logger().warning(
+                f'PerformTask goal rejected: time_limit {goal.time_limit} is not a finite '
+                'number >= 0')
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
 
-    async def _learn(self, features, train_ids, check_ids=(), cv_folds=0, candidate_id='',
-                     changed=(), operation=CandidateUpdate.OP_REPLACE_MODEL, publish=False,
-                     evidence_ids=(), seed=None, model_type=None, select_model_type=False,
-                     assigned: dict[str, str] | None = None) -> Learn.Response:
-        assigned = assigned or {}
-        request = Learn.Request(
-            plan_id=self._plan_id, candidate_id=candidate_id, operation=operation,
-            features=list(features), changed_features=list(changed),
-            train_episode_ids=list(train_ids), check_episode_ids=list(check_ids),
-            evidence_ids=list(evidence_ids), cv_folds=cv_folds,
-            seed=self._seed if seed is None else seed, publish_candidate=publish,
-            model_type=self._objects.model.model_type if model_type is None else model_type,
-            select_model_type=select_model_type,
-            assigned_episode_ids=list(assigned), assigned_labels=list(assigned.values()))
-        return await self._call(self._learn_client, request)
+    async def _perform(self, goal_handle) -> PerformTask.Result:
+        request = goal_handle.request
+        result = PerformTask.Result()
+        done = tuple(request.done_labels) or (request.target,)
+        goal = goal_key(request.target, done)
+        core = self.core
+        self._busy = True
+        try:
+            if request.restart:
+                core.actions.reset(goal)
+            routine, purpose = core.actions.choose(goal)
+            revision = core.objects.revision
+            core.set_phase(4 if purpose != 'task' else 1)
+            execution = await self.runner.run(routine, request.target, done,
+                                              request.time_limit, purpose, goal, goal_handle)
+            self._pub_execution.publish(execution_to_msg(
+                execution, self.get_clock().now().nanoseconds, revision))
+            if goal_handle.is_cancel_requested:
+                goal_handle.canceled()
+                result.execution_id = execution.execution_id
+                result.message = f'cancelled after {len(execution.steps)} steps'
+                return result
+            await self._stored(execution.execution_id, routine.name, goal)
+            outcome = await core.actions.after_task(goal, routine, execution,
+                                                    learn=not request.skip_learning)
+        except (CycleError, PortError, TimeoutError, RuntimeError, RoutineError,
+                ValueError) as exc:
+            self.get_logger().error(f'task failed: {exc}')
+            goal_handle.abort()
+            result.message = str(exc)
+            return result
+        finally:
+            self._busy = False
+            core.set_phase(IDLE)
+        result.success = execution.success
+        result.goal_reached = execution.goal_reached
+        result.in_time = execution.in_time
+        result.duration = execution.duration
+        result.routine = routine.name
+        result.routine_length = len(execution.steps)
+        result.execution_id = execution.execution_id
+        result.revision = core.objects.revision
+        result.adapted = outcome.adapted
+        result.problem_id = outcome.problem_id
+        result.problem_open = outcome.problem_open
+        result.message = (f'{purpose} with {routine.name!r}: '
+                          + ('goal reached' if execution.goal_reached else 'goal not reached')
+                          + (' in time' if execution.in_time else ' too late'))
+        goal_handle.succeed()
+        return result
 
-    # ------------------------------------------------------------------ the loop
-    async def _cycle(self, goal_handle) -> bool:
-        """One pass of the loop. Returns True when an update was accepted (evaluate again)."""
-        self._cycles += 1
-        cycle_seed = self._seed * 1000 + self._cycles
-        self._plan_id = ''
-        self._pending = []
+    async def _stored(self, execution_id: str, routine: str, goal: str) -> None:
+        """Until memory holds the execution just published (the evaluation recalls it)."""
+        deadline = time.monotonic() + float(self.get_parameter('collect_timeout').value)
+        while time.monotonic() < deadline:
+            if any(e.execution_id == execution_id
+                   for e in await self.port.executions(routine=routine, goal=goal)):
+                return
+            await ros_async.sleep(self, _POLL)
+        self.get_logger().warning(f'execution {execution_id} not in memory yet')
 
-        # Evaluate: q_t from cross-validation of the current objects on the labelled evidence.
-        self._set_phase(ThinkingState.PHASE_EVALUATE, goal_handle)
-        samples = await self._recall_labelled()
-        self._last_evaluated_size = len(samples)
-        if not samples:
-            self._need = None
-            return False
-        offered = set.intersection(*(set(s.features) for s in samples))
-        self._objects = self._objects.with_offered(offered)
-        missing = [f for f in self._objects.input_features if f not in offered]
-        if missing:
-            raise CycleError(f'active features {missing} are not in the observations '
-                             f'(observed: {sorted(offered)})')
-        evaluation, model = await self._evaluate(samples, cycle_seed)
-        self._score = evaluation.accuracy
-        self._adopt_model(model, evaluation.accuracy)
-
-        # IdentifyNeed.
-        self._set_phase(ThinkingState.PHASE_IDENTIFY_NEED, goal_handle)
-        candidates = self._book.eligible(sorted(offered - set(self._objects.input_features)),
-                                         len(samples))
-        need = identify_need(evaluation, self._objects.input_features, candidates,
-                             float(self.get_parameter('sufficient_accuracy').value),
-                             int(self.get_parameter('min_samples').value))
-        if self._strategy == 'fixed':
-            need = None  # the fixed baseline never changes its inputs
-        if need is None and self._open_set and self._objects.model.model_id:
-            need = await self._identify_output_need()
-            if need is not None:
-                self._need = need
-                if self._strategy == 'fixed':
-                    # Open-set detection only: the need is reported, the objects stay.
-                    self._publish_state()
-                    return False
-                return await self._adapt_outputs(need, samples, cycle_seed, goal_handle)
-        self._need = need
-        if need is None:
-            self._publish_state()
-            return False
-
-        # PlanEvidence.
-        self._set_phase(ThinkingState.PHASE_PLAN_EVIDENCE, goal_handle)
-        plan = self._plan(need, samples, evaluation, candidates, cycle_seed)
-        self._pub_plan.publish(plan)
-
-        # Collect.
-        self._set_phase(ThinkingState.PHASE_COLLECT, goal_handle, f'{len(plan.evidence)} batches')
-        batches = []
-        for request in plan.evidence:
-            batches.append(await self._collect(request))
-        train_ids = [s.episode_id for s in samples]
-        evidence_ids = []
-        holdout_ids: list[str] = []
-        for request, (evidence_id, ids) in zip(plan.evidence, batches):
-            evidence_ids.append(evidence_id)
-            if request.purpose == EvidenceRequest.PURPOSE_HOLDOUT:
-                holdout_ids.extend(ids)
-            else:
-                train_ids.extend(ids)
-        everything = await self._recall_labelled()
-        held_out = set(holdout_ids)
-        pool = [s for s in everything if s.episode_id not in held_out]
-        labels = {s.episode_id: s.label for s in everything}
-        # Only labelled episodes can verify an input change (the teacher may not know some).
-        holdout_ids = [i for i in holdout_ids if i in labels]
-
-        if self._strategy == 'random':
-            return await self._expand_unverified(list(plan.candidate_features), pool,
-                                                 evidence_ids, goal_handle)
-        return await self._verify_in_order(list(plan.candidate_features), pool, holdout_ids,
-                                           labels, evidence_ids, cycle_seed, goal_handle)
-
-    async def _evaluate(self, samples: list[FeatureSet], seed: int):
-        folds = int(self.get_parameter('cv_folds').value)
-        response = await self._learn(self._objects.input_features,
-                                     [s.episode_id for s in samples], cv_folds=folds,
-                                     candidate_id=f'eval-{self._cycles}', seed=seed)
-        classes = tuple(response.classes)
-        n = len(classes)
-        confusion = (np.asarray(response.confusion, dtype=float).reshape(n, n)
-                     if n and len(response.confusion) == n * n else np.zeros((n, n)))
-        evaluation = Evaluation(accuracy=float(response.cv_accuracy), classes=classes,
-                                confusion=confusion, samples=len(samples))
-        return evaluation, response.candidate.model
-
-    def _adopt_model(self, model_msg, reliability: float) -> None:
-        """Refresh M_t with the model trained on all labelled evidence for the current X_t."""
-        model = model_from_msg(model_msg)
-        if model.model_id and model.model_id != self._objects.model.model_id:
-            self._objects = self._objects.with_model(
-                model, reliability if math.isfinite(reliability) else 0.0)
-            self._publish_objects()
-
-    def _plan(self, need: Need, samples, evaluation: Evaluation, candidates, seed) -> LearningPlan:
-        gp = self.get_parameter
-        self._plan_id = f'plan-{self._seed}-{self._cycles}'
-        plan = LearningPlan(plan_id=self._plan_id, strategy=self._strategy,
-                            need=need_to_msg(need), target=need.component)
-        plan.header.stamp = self._stamp()
-        if self._strategy == 'random':
-            chosen = random_expansion(candidates, self._rng)
-            plan.candidate_features = chosen
-            plan.candidate_scores = [float('nan')] * len(chosen)
-            plan.evidence = [EvidenceRequest(
-                source=EvidenceRequest.SOURCE_WORLD, count=int(gp('evidence_batch').value),
-                purpose=EvidenceRequest.PURPOSE_TRAIN, labelled=True,
-                description='training material for the expanded feature set')]
-            self._pending = list(chosen)
-            return plan
-        ranked = screen_candidates(samples, candidates, evaluation.confused_classes(), seed,
-                                   self._input_preferences(candidates),
-                                   float(gp('preference_weight').value))
-        plan.candidate_features = [name for name, _ in ranked]
-        plan.candidate_scores = [score for _, score in ranked]
-        plan.evidence = [EvidenceRequest(
-            source=EvidenceRequest.SOURCE_WORLD, count=int(gp('evidence_batch').value),
-            purpose=EvidenceRequest.PURPOSE_TRAIN, labelled=True,
-            description='more labelled episodes, all candidate features observed')]
-        if self._protocol.use_fresh_holdout:
-            plan.evidence.append(EvidenceRequest(
-                source=EvidenceRequest.SOURCE_WORLD, count=int(gp('holdout_batch').value),
-                purpose=EvidenceRequest.PURPOSE_HOLDOUT, labelled=True,
-                description='fresh episodes never used for training, to verify on'))
-        plan.verification = protocol_to_msg(self._protocol)
-        self._pending = list(plan.candidate_features)
-        return plan
-
-    async def _collect(self, request: EvidenceRequest) -> tuple[str, list[str]]:
-        """Collect: episodes from the world (new ones, or other views of earlier ones),
-        confirmed to be in memory (with their label when the world said one follows)."""
-        ids: list[str] = []
-        labelled: set[str] = set()
-        revisit_of: dict[str, str] = {}
-        limit = int(self.get_parameter('max_outstanding').value)
-        timeout = float(self.get_parameter('collect_timeout').value)
-        targets = list(request.episode_ids) or [''] * request.count
-        for target in targets:
-            await ros_async.wait_until(
-                self, lambda: sum(i not in self._observed for i in ids) < limit, timeout)
-            response = await ros_async.call(
-                self, self._place, PlaceObject.Request(provide_label=request.labelled,
-                                                       revisit_episode_id=target),
-                self._timeout)
-            if not response.success:
-                self.get_logger().warning(f'world could not present an object: '
-                                          f'{response.message}')
-                continue
-            ids.append(response.episode_id)
-            if response.labelled:
-                labelled.add(response.episode_id)
-            if target:
-                revisit_of[response.episode_id] = target
-        wanted = set(ids)
-        present: set[str] = set()
-
-        async def arrived() -> bool:
-            response = await self._call(self._recall, Recall.Request(
-                kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=sorted(wanted - present)))
-            present.update(m.episode_id for m, label in zip(response.observations,
-                                                            response.labels)
-                           if label or m.episode_id not in labelled)
-            return present >= wanted
-
-        deadline = self.get_parameter('collect_timeout').value
-        waited = 0.0
-        while not await arrived() and waited < deadline:
-            await ros_async.sleep(self, 0.02)
-            waited += 0.02
-        lost = sorted(wanted - present)
-        if lost:
-            self.get_logger().warning(f'{len(lost)} collected episodes never reached memory '
-                                      f'(rejected by perception?): {lost[:5]}')
-        ids = [i for i in ids if i in present]
-        kind = 'views' if request.episode_ids else ('holdout' if request.purpose else 'train')
-        evidence_id = f'{self._plan_id}-{kind}'
-        msg = Evidence(evidence_id=evidence_id, plan_id=self._plan_id, source=request.source,
-                       purpose=request.purpose, episode_ids=ids, cost=float(len(targets)),
-                       revisit_of=[revisit_of[i] for i in ids] if revisit_of else [])
-        msg.header.stamp = self._stamp()
-        self._pub_evidence.publish(msg)
-        self._cost += float(len(targets))
-        self._views.update({i: revisit_of[i] for i in ids if i in revisit_of})
-        for i in ids:
-            self._source_of.setdefault(i, evidence_id)
-        return evidence_id, ids
-
-    async def _verify_in_order(self, ranked: list[str], pool: list[FeatureSet],
-                               holdout_ids: list[str], labels: dict[str, str],
-                               evidence_ids: list[str], seed: int, goal_handle) -> bool:
-        active = list(self._objects.input_features)
-        pool_ids = [s.episode_id for s in pool]
-        pool_labels = [s.label for s in pool]
-        for name in ranked:
-            candidate_id = f'{self._plan_id}-add-{name}'
-            self._set_phase(ThinkingState.PHASE_LEARN, goal_handle, candidate_id)
-            splits = make_splits(pool_ids, pool_labels, self._protocol.repeats,
-                                 self._protocol.holdout_fraction, seed)
-            base_scores, cand_scores = [], []
-            for k, (train, check) in enumerate(splits):
-                for features, scores in ((active, base_scores), (active + [name], cand_scores)):
-                    r = await self._learn(features, train, check, seed=seed + k)
-                    scores.append(accuracy(list(r.check_predictions),
-                                           [labels[e] for e in r.check_episode_ids]))
-            self._set_phase(ThinkingState.PHASE_VERIFY, goal_handle, candidate_id)
-            hb = hc = float('nan')
-            final = None
-            if holdout_ids:
-                rb = await self._learn(active, pool_ids, holdout_ids, seed=seed)
-                hb = accuracy(list(rb.check_predictions),
-                              [labels[e] for e in rb.check_episode_ids])
-                final = await self._learn(
-                    active + [name], pool_ids, holdout_ids, candidate_id=candidate_id,
-                    changed=[name], operation=CandidateUpdate.OP_ADD_INPUT_FEATURES,
-                    publish=True, evidence_ids=evidence_ids, seed=seed)
-                hc = accuracy(list(final.check_predictions),
-                              [labels[e] for e in final.check_episode_ids])
-            verdict = verify(base_scores, cand_scores, self._protocol, hb, hc)
-            result = verdict_to_msg(verdict, candidate_id, self._plan_id, evidence_ids)
-            result.header.stamp = self._stamp()
-            self._pub_verification.publish(result)
-            self._memory.sources.update(self._input_context(), name, verdict.accepted)
-            self._save_state()
-            self._pending = [p for p in self._pending if p != name]
-            if verdict.accepted:
-                self._accepted += 1
-                self._book.accept(name)
-                self._set_phase(ThinkingState.PHASE_UPDATE, goal_handle, candidate_id)
-                self._objects = self._objects.with_inputs(tuple(active + [name]), candidate_id)
-                if final is not None:
-                    self._objects = self._objects.with_model(
-                        model_from_msg(final.candidate.model), hc, candidate_id)
-                self._publish_objects()
-                self.get_logger().info(f'accepted {candidate_id}: {verdict.reason}')
-                return True
-            self._rejected += 1
-            self._book.reject(name, len(pool_ids))
-            self.get_logger().info(f'rejected {candidate_id}: {verdict.reason}')
-            self._publish_state()
-        return False
-
-    async def _expand_unverified(self, chosen: list[str], pool: list[FeatureSet],
-                                 evidence_ids: list[str], goal_handle) -> bool:
-        """The random-expansion baseline: adopt the chosen features without verification."""
-        if not chosen:
-            return False
-        candidate_id = f'{self._plan_id}-add-{"+".join(chosen)}'
-        self._set_phase(ThinkingState.PHASE_LEARN, goal_handle, candidate_id)
-        features = list(self._objects.input_features) + chosen
-        response = await self._learn(features, [s.episode_id for s in pool], cv_folds=0,
-                                     candidate_id=candidate_id, changed=chosen,
-                                     operation=CandidateUpdate.OP_ADD_INPUT_FEATURES,
-                                     publish=True, evidence_ids=evidence_ids)
-        self._set_phase(ThinkingState.PHASE_UPDATE, goal_handle, candidate_id)
-        self._accepted += len(chosen)
-        self._objects = self._objects.with_inputs(tuple(features), candidate_id)
-        model = model_from_msg(response.candidate.model)
-        self._objects = self._objects.with_model(model, model.validation_score, candidate_id)
-        self._pending = []
-        self._publish_objects()
-        self._need = None
-        return False
-
-    # ------------------------------------------------------------------ outputs Y_t
-    async def _open_set_check(self) -> tuple[set[str], dict[str, FeatureSet]]:
-        """Open-set evaluation of every unlabelled observation in memory with M_t.
-
-        Returns the unexplained episode ids and the checked observations; the check is
-        published (and so recorded). Observations M_t cannot read (a missing feature, NaN) are
-        logged and left out.
-        """
-        response = await self._call(self._recall, Recall.Request(
-            kind=Recall.Request.KIND_OBSERVATIONS))
-        msgs, sets = [], {}
-        needed = set(self._objects.model.input_features)
-        for msg, label in zip(response.observations, response.labels):
-            if label:
-                continue
-            try:
-                fs = observation_from_msg(msg)
-            except ValueError as exc:
-                self.get_logger().warning(f'open-set check skips an observation: {exc}')
-                continue
-            if not needed <= set(fs.features):
-                self.get_logger().warning(
-                    f'open-set check skips {fs.episode_id}: it lacks '
-                    f'{sorted(needed - set(fs.features))}')
-                continue
-            msgs.append(msg)
-            sets[fs.episode_id] = fs
-        if not msgs:
-            return set(), {}
-        answer = await self._call(self._recognize, Recognize.Request(
-            observations=msgs, model_id=self._objects.model.model_id, open_set=True))
-        ids = [m.episode_id for m in msgs]
-        report = OpenSetCheck(model_id=answer.model_id, outputs=list(self._objects.outputs),
-                              episode_ids=ids, novelty_scores=list(answer.novelty_scores),
-                              explained=list(answer.explained),
-                              threshold=float(answer.novelty_threshold))
-        report.header.stamp = self._stamp()
-        self._pub_open_set.publish(report)
-        unexplained = {e for e, ok in zip(ids, answer.explained) if not ok}
-        self._unexplained, self._checked = unexplained, sets
-        return unexplained, sets
-
-    async def _identify_output_need(self) -> Need | None:
-        unexplained, checked = await self._open_set_check()
-        fresh = unexplained - self._examined
-        return identify_output_need(len(unexplained), len(fresh), len(checked),
-                                    self._objects.outputs,
-                                    int(self.get_parameter('min_unexplained').value))
-
-    def _output_plan(self, need: Need, views: list[str]) -> LearningPlan:
-        self._plan_id = f'plan-{self._seed}-{self._cycles}'
-        plan = LearningPlan(plan_id=self._plan_id, strategy=self._strategy,
-                            need=need_to_msg(need), target=LearningNeed.COMPONENT_OUTPUTS)
-        plan.header.stamp = self._stamp()
-        world, memory = EvidenceRequest.SOURCE_WORLD, EvidenceRequest.SOURCE_MEMORY
-        train = EvidenceRequest.PURPOSE_TRAIN
-        plan.evidence = [
-            EvidenceRequest(source=world, purpose=train, labelled=False,
-                            count=int(self.get_parameter('evidence_batch').value),
-                            description='more unlabelled episodes: does the unexplained kind '
-                                        'recur, and in how many instances?'),
-            EvidenceRequest(source=world, purpose=train, count=len(views), episode_ids=views,
-                            labelled=False,
-                            description='another view of every unexplained observation: a '
-                                        'transient anomaly does not persist (the list grows '
-                                        'with the unexplained episodes of the new batch)'),
-            EvidenceRequest(source=memory, purpose=train, count=0,
-                            description='the labelled known categories, to compare the groups '
-                                        'with and to check for forgetting')]
-        plan.verification = protocol_to_msg(self._protocol)
-        return plan
-
-    def _needs_view(self, unexplained: set[str]) -> list[str]:
-        seen = set(self._views.values()) | set(self._views)
-        limit = int(self.get_parameter('review_limit').value)
-        return sorted(e for e in unexplained if e not in seen)[:limit]
-
-    async def _adapt_outputs(self, need: Need, samples: list[FeatureSet], seed: int,
-                             goal_handle) -> bool:
-        """PlanEvidence -> Collect -> group -> Verify -> UpdateObject for a new category."""
-        self._set_phase(ThinkingState.PHASE_PLAN_EVIDENCE, goal_handle)
-        if self._strategy == 'random':
-            return await self._expand_outputs_unverified(samples, goal_handle)
-        plan = self._output_plan(need, self._needs_view(self._unexplained))
-        self._pub_plan.publish(plan)
-        before = {e for e in self._unexplained if e not in self._source_of}
-        for e in before:
-            self._source_of[e] = 'before-plan'
-
-        # Collect: new episodes, then other views of every unexplained episode without one.
-        self._set_phase(ThinkingState.PHASE_COLLECT, goal_handle, 'new episodes')
-        evidence_ids = [(await self._collect(plan.evidence[0]))[0]]
-        unexplained, _ = await self._open_set_check()
-        views = self._needs_view(unexplained)
-        self._set_phase(ThinkingState.PHASE_COLLECT, goal_handle, f'{len(views)} other views')
-        request = plan.evidence[1]
-        request.episode_ids = views
-        request.count = len(views)
-        if views:
-            evidence_ids.append((await self._collect(request))[0])
-        unexplained, checked = await self._open_set_check()
-
-        # ConstructData: persistent unexplained views against the known labelled categories.
-        self._set_phase(ThinkingState.PHASE_LEARN, goal_handle, 'grouping')
-        persistent, transient = split_persistent(
-            unexplained, {a: b for a, b in self._views.items() if a in checked and b in checked})
-        features = list(self._objects.model.input_features)
-        known = [s for s in samples if s.label]
-        reference = np.vstack([s.vector(features) for s in known])
-        pool = {e: checked[e].vector(features) for e in persistent}
-        keys = instance_keys(persistent, self._views)
-        source_of = {k: self._source_of.get(k, 'before-plan') for k in set(keys.values())}
-        groups = find_groups(pool, reference, [s.label for s in known], self._views, source_of,
-                             self._criteria, seed, prefix=f'{self._plan_id}-group')
-        self.get_logger().info(
-            f'{len(unexplained)} unexplained, {len(transient)} transient, {len(persistent)} '
-            f'persistent views in {len(groups)} group(s)')
-        grouped = {e for g in groups for e in g.members}
-        # Judged now: transient episodes, and persistent ones that belong to no group (noise).
-        self._examined |= set(transient) | (unexplained - grouped)
-        groups.sort(key=lambda g: (-len(g.instances), g.group_id))
-        for group in groups:
-            accepted = await self._verify_group(group, known, features, evidence_ids, seed,
-                                                goal_handle)
-            self._examined |= set(group.members)
-            if accepted:
-                return True
-        self._examined |= set(persistent)
-        self._publish_state()
-        return False
-
-    async def _verify_group(self, group, known: list[FeatureSet], features: list[str],
-                            evidence_ids: list[str], seed: int, goal_handle) -> bool:
-        candidate_id = f'{group.group_id}-add-output'
-        name = category_name(self._objects.outputs)
-        screen = screen_group(group, self._criteria)
-        recalls, base, cand = [], [], []
-        # The candidate category itself goes to memory (and the bag) before it is judged, so
-        # that rejected groups stay on record with their members for later evidence.
-        record = CandidateUpdate(candidate_id=candidate_id, plan_id=self._plan_id,
-                                 operation=CandidateUpdate.OP_ADD_OUTPUTS, outputs=[name],
-                                 episode_ids=list(group.members), evidence_ids=evidence_ids)
-        record.header.stamp = self._stamp()
-        self._pub_candidate.publish(record)
-        self._set_phase(ThinkingState.PHASE_VERIFY, goal_handle, candidate_id)
-        if all(c.passed for c in screen):
-            keys = instance_keys(group.members, self._views)
-            by_instance: dict[str, list[str]] = {}
-            for e in group.members:
-                by_instance.setdefault(keys[e], []).append(e)
-            assigned = {e: name for e in group.members}
-            labels = {s.episode_id: s.label for s in known}
-            splits = instance_splits([s.episode_id for s in known], [s.label for s in known],
-                                     by_instance, self._protocol.repeats,
-                                     self._protocol.holdout_fraction, seed)
-            members = set(group.members)
-            for k, (train, check) in enumerate(splits):
-                known_train = [e for e in train if e not in members]
-                known_check = [e for e in check if e not in members]
-                rb = await self._learn(features, known_train, known_check, seed=seed + k)
-                rc = await self._learn(features, train, check, seed=seed + k, assigned=assigned)
-                base.append(accuracy(list(rb.check_predictions),
-                                     [labels[e] for e in rb.check_episode_ids]))
-                predicted = dict(zip(rc.check_episode_ids, rc.check_predictions))
-                cand.append(accuracy([predicted[e] for e in known_check if e in predicted],
-                                     [labels[e] for e in known_check if e in predicted]))
-                held = [e for e in check if e in members and e in predicted]
-                recalls.append(float(np.mean([predicted[e] == name for e in held]))
-                               if held else 0.0)
-        verdict = category_verdict(screen, recalls, base, cand, self._criteria)
-        result = VerificationResult(
-            candidate_id=candidate_id, plan_id=self._plan_id, accepted=verdict.accepted,
-            baseline_scores=base, candidate_scores=cand,
-            mean_improvement=float(np.mean(np.subtract(cand, base))) if base else math.nan,
-            lower_bound=math.nan, win_fraction=math.nan, holdout_baseline=math.nan,
-            holdout_candidate=float(np.mean(recalls)) if recalls else math.nan,
-            reason=verdict.reason, evidence_ids=evidence_ids,
-            criteria=[c.name for c in verdict.criteria],
-            criterion_values=[float(c.value) for c in verdict.criteria],
-            criterion_thresholds=[float(c.threshold) for c in verdict.criteria],
-            criterion_passed=[bool(c.passed) for c in verdict.criteria])
-        result.header.stamp = self._stamp()
-        self._pub_verification.publish(result)
-        self._pending = []
-        if not verdict.accepted:
-            self._rejected += 1
-            self._rejected_groups[group.group_id] = len(group.members)
-            self.get_logger().info(f'rejected {candidate_id}: {verdict.reason}')
-            self._publish_state()
-            return False
-        self._accepted += 1
-        self.get_logger().info(f'accepted {candidate_id} as {name!r}: {verdict.reason}')
-        # One view per instance becomes a labelled member: two views of one object are not two
-        # samples, and twins would make every cross-validation (model selection, the novelty
-        # calibration) optimistic.
-        keys = instance_keys(group.members, self._views)
-        first: dict[str, str] = {}
-        for e in sorted(group.members, key=lambda e: (e != keys[e], e)):
-            first.setdefault(keys[e], e)
-        await self._add_category(name, sorted(first.values()), [s.episode_id for s in known],
-                                 features, candidate_id, evidence_ids,
-                                 float(np.mean(recalls)), goal_handle)
-        return True
-
-    async def _add_category(self, name: str, members: list[str], known_ids: list[str],
-                            features: list[str], candidate_id: str, evidence_ids: list[str],
-                            reliability: float, goal_handle) -> None:
-        """UpdateObject: Y_t + {name}, M_t retrained with the model type reselected by
-        validation, R_t rebuilt; the members' labels go to memory as thinking's feedback."""
-        self._set_phase(ThinkingState.PHASE_UPDATE, goal_handle, candidate_id)
-        assigned = {e: name for e in members}
-        response = await self._learn(
-            features, known_ids + members, cv_folds=int(self.get_parameter('cv_folds').value),
-            candidate_id=candidate_id, operation=CandidateUpdate.OP_ADD_OUTPUTS, publish=True,
-            evidence_ids=evidence_ids, model_type='', select_model_type=True, assigned=assigned)
-        for e in members:
-            label = LabelFeedback(episode_id=e, label=name, source=LabelFeedback.SOURCE_THINKING)
-            label.header.stamp = self._stamp()
-            self._pub_label.publish(label)
-        model = model_from_msg(response.candidate.model)
-        self._objects = self._objects.with_model(
-            model, model.validation_score if math.isfinite(model.validation_score)
-            else reliability, candidate_id)
-        self._publish_objects()
-        wanted = set(members)
-
-        async def stored() -> bool:
-            r = await self._call(self._recall, Recall.Request(
-                kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=sorted(wanted),
-                labelled_only=True))
-            return {m.episode_id for m in r.observations} >= wanted
-
-        waited, deadline = 0.0, float(self.get_parameter('collect_timeout').value)
-        while not await stored() and waited < deadline:
-            await ros_async.sleep(self, 0.02)
-            waited += 0.02
-        tried = ', '.join(f'{t} {a:.3f}' for t, a in zip(response.model_types_tried,
-                                                          response.model_type_scores))
-        self.get_logger().info(f'Y_t now {list(self._objects.outputs)}; model type '
-                               f'{model.model_type!r} selected by validation ({tried})')
-
-    async def _expand_outputs_unverified(self, samples: list[FeatureSet], goal_handle) -> bool:
-        """The random-expansion baseline: decide at random whether to create a category and
-        which first-look candidate becomes it, without more evidence and without verification."""
-        self._plan_id = f'plan-{self._seed}-{self._cycles}'
-        # The check IdentifyNeed just ran is what the baseline decides on: no more evidence.
-        unexplained, checked = self._unexplained, self._checked
-        features = list(self._objects.model.input_features)
-        known = [s for s in samples if s.label]
-        pool = {e: checked[e].vector(features) for e in unexplained}
-        groups = random_groups(pool, np.vstack([s.vector(features) for s in known]),
-                               [s.label for s in known], self._rng, self._criteria)
-        self._examined |= unexplained
-        self._need = None
-        for index, members in enumerate(groups):
-            name = category_name(self._objects.outputs)
-            candidate_id = f'{self._plan_id}-random-{index}-add-output'
-            self._accepted += 1
-            await self._add_category(name, members, [s.episode_id for s in known], features,
-                                     candidate_id, [], math.nan, goal_handle)
-        self._publish_state()
-        return False
 
 def main(args=None) -> None:
     run_node(ThinkingNode, args)
@@ -939,3 +852,4 @@ def main(args=None) -> None:
 
 if __name__ == '__main__':
     main()
+

@@ -1,0 +1,601 @@
+"""Algorithm 1 of the paper, one core for every learning object (no ROS).
+
+`ThinkingCore` owns O_t, Phi_t and the thinking state (the kept rejections, the open learning
+problems); the ten steps of the loop are the module-level functions below, each named as in the
+paper and each delegating what differs between the learning objects to a *branch*: inputs X_t
+(`tli_thinking.inputs`), outputs and model Y_t / M_t (`tli_thinking.outputs`) and action
+routines A_t / R_t^act (`tli_thinking.actions`). The graph is reached only through a `Port`
+(`tli_thinking.port`): the thinking node implements it with rclpy, tests with fakes.
+
+One pass (`ThinkingCore.cycle`):
+
+1. `evaluate`        q_t: how well O_t serves the situation s_t, component by component;
+2. `identify_need`   I_t: the first insufficient component (no evidence at all is a need too);
+3. `plan_evidence`   P_t: Phi_t selects an evidence source and a scope for the need's problem
+                     (memory is asked whether it holds anything for it: an empty recall is not
+                     a selection), the branch says what to collect and how to verify;
+4. `collect`         E_t: world episodes, memory recalls, related history;
+5. `construct_data`  D_t: the branch's learning material;
+6. `learn`           L_t: learning's Learn / ProposeRoutine (or thinking's grouping) on D_t;
+7. `verify`          v_t: the branch's one verification (pending until enough runs, routines);
+8. `update_knowledge` K_{t+1}: the verdict to memory (before O_t changes, so that nothing is
+                     ever in use unverified); rejected candidates kept;
+9. `update_object`   O_{t+1}: only after a positive verdict;
+10. `improve_thinking` Phi_{t+1}: the verdict updates the evidence-selection strategy.
+
+Strategies are chosen once: ``fixed`` never changes O_t (it still evaluates and reports the
+need), ``random`` expands without evidence or verification (the paper's random baselines), and
+the verified loop selects evidence as ``proposed`` (learns), ``no_improvement`` or
+``memory_only`` (see `tli_thinking.selection`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+import math
+from typing import Any, Protocol
+
+import numpy as np
+
+from tli_common.features import FeatureSet
+
+from tli_thinking.categories import CategoryCriteria
+from tli_thinking.evidence_policy import context_key, ThinkingMemory
+from tli_thinking.objects import LearningObjectSet
+from tli_thinking.policy import CandidateBook
+from tli_thinking.port import (CandidateRecord, DIRECT, EvidenceRecord, PastPlan, PlanRecord,
+                               Port, Request, Verdict, VerdictRecord)
+from tli_thinking.reasoning import Need, Protocol as VerificationProtocol
+from tli_thinking.selection import Choice, make_selection, Problem, SelectionStrategy
+
+# ThinkingState.PHASE_*
+IDLE, EVALUATE, IDENTIFY_NEED, PLAN_EVIDENCE, COLLECT, LEARN, VERIFY, UPDATE = range(8)
+
+COMPONENT_MODEL = 3
+COMPONENT_NAMES = {1: 'inputs', 2: 'outputs', 3: 'model', 4: 'actions'}
+
+# Cycle outcomes
+SUFFICIENT = 'sufficient'       # no need: O_t serves the situation
+ACCEPTED = 'accepted'           # a verified update changed O_t: evaluate again
+REJECTED = 'rejected'           # the selection's candidate was rejected (problem still open)
+COLLECTED = 'collected'         # evidence was collected for a need without candidates
+OPEN = 'open'                   # a need remains, nothing more to do for it now
+PENDING = 'pending'             # a candidate awaits more verification runs
+ADAPTED = 'adapted'             # O_t changed without verification (the random baselines)
+
+STRATEGIES = ('proposed', 'no_improvement', 'memory_only', 'fixed', 'random')
+ROUTINE_STRATEGIES = STRATEGIES + ('rl',)
+
+
+class CycleError(RuntimeError):
+    """A step of the loop could not be carried out (a service failed, bad objects)."""
+
+
+@dataclass(frozen=True)
+class Config:
+    """The thinking parameters the core uses (the node's ROS parameters, as plain values)."""
+
+    strategy: str = 'proposed'
+    routine_strategy: str = ''
+    seed: int = 0
+    initial_features: tuple[str, ...] = ()
+    sufficient_accuracy: float = 0.9
+    min_samples: int = 12
+    cv_folds: int = 5
+    evidence_batch: int = 40
+    holdout_batch: int = 20
+    protocol: VerificationProtocol = field(default_factory=VerificationProtocol)
+    reverify_growth: float = 2.0
+    budget: int = 3                 # evidence selections per learning problem
+    screening: bool = True          # use the branches' screening of sources (evidence at hand)
+    min_screen: float = 0.2
+    control_sources: tuple[str, ...] = ()
+    situation_window: int = 500     # most recent observations when a goal names none
+    open_set: bool = True
+    min_unexplained: int = 3
+    review_limit: int = 60
+    category_batch: int = -1        # unlabelled world episodes per category plan (-1: batch)
+    criteria: CategoryCriteria = field(default_factory=CategoryCriteria)
+    routine_min_support: int = 2
+    routine_verify_runs: int = 2
+    routine_min_efficiency: float = 0.5
+    routine_search_budget: int = 10
+
+    def __post_init__(self) -> None:
+        if self.strategy not in STRATEGIES:
+            raise ValueError(f'strategy {self.strategy!r} is not one of {STRATEGIES}')
+        if self.routine_strategy and self.routine_strategy not in ROUTINE_STRATEGIES:
+            raise ValueError(f'routine strategy {self.routine_strategy!r} is not one of '
+                             f'{ROUTINE_STRATEGIES}')
+        if self.budget < 1:
+            raise ValueError(f'the evidence budget must be >= 1, got {self.budget}')
+
+    def mode(self, component: str) -> str:
+        """'verified' (the loop with a selection), 'fixed' or 'random' / 'rl' for a component."""
+        name = self.routine_strategy or self.strategy if component == 'actions' \
+            else self.strategy
+        return name if name in ('fixed', 'random', 'rl') else 'verified'
+
+    def selection_name(self, component: str) -> str:
+        name = self.routine_strategy or self.strategy if component == 'actions' \
+            else self.strategy
+        return name if name in ('proposed', 'no_improvement', 'memory_only') else 'proposed'
+
+
+@dataclass
+class Situation:
+    """s_t: what a goal concerns. Observations by id (None: the most recent ones), or a task."""
+
+    episode_ids: list[str] | None = None
+    goal: str = ''                      # actions: the task's goal key
+    routine: Any = None                 # actions: the routine that served the task
+    execution_ids: list[str] = field(default_factory=list)   # actions: this task's history
+
+    def add(self, ids: Sequence[str]) -> None:
+        if self.episode_ids is not None:
+            self.episode_ids.extend(i for i in ids if i not in set(self.episode_ids))
+
+
+@dataclass
+class Retrieval:
+    """What memory holds for a (source, scope) before anything is collected (PlanEvidence)."""
+
+    records: int                        # records the evidence will hold (0: nothing)
+    related: tuple[str, ...] = ()       # ids the widened scope adds
+    payload: Any = None                 # branch-specific
+    candidates: tuple[str, ...] = ()    # candidate inputs the evidence bears (inputs)
+
+
+@dataclass
+class Plan:
+    """P_t inside the core (published as a PlanRecord)."""
+
+    plan_id: str
+    problem: Problem | None
+    need: Need
+    source: str = ''
+    scope: str = DIRECT
+    selection: str = ''
+    retrieval: Retrieval | None = None
+    requests: tuple[Request, ...] = ()
+    candidate_features: tuple[str, ...] = ()
+    candidate_scores: tuple[float, ...] = ()
+    collect_only: bool = False          # a need without candidates (no evidence yet)
+
+    def record(self, strategy: str, target: int, protocol: Any) -> PlanRecord:
+        return PlanRecord(plan_id=self.plan_id,
+                          problem_id=self.problem.problem_id if self.problem else '',
+                          strategy=strategy, need=self.need, target=target,
+                          evidence_source=self.source, scope=self.scope,
+                          selection=self.selection,
+                          candidate_features=self.candidate_features,
+                          candidate_scores=self.candidate_scores, requests=self.requests,
+                          protocol=protocol)
+
+
+@dataclass
+class Evidence:
+    """E_t inside the core: what was collected, per purpose."""
+
+    evidence_ids: list[str] = field(default_factory=list)
+    records: int = 0
+    related: tuple[str, ...] = ()
+    payload: Any = None                 # branch-specific
+
+
+@dataclass
+class Candidate:
+    """L_t: a candidate update (None payload: learning made nothing of the evidence)."""
+
+    candidate_id: str
+    payload: Any = None
+    reason: str = ''
+    inconclusive: bool = False   # nothing made for want of evidence (more may help)
+
+
+class Branch(Protocol):
+    """What differs between the learning objects; see the module docstring."""
+
+    component: str
+    target: int
+    waits: bool     # an unresolved problem waits for more direct evidence (else it closes)
+
+    async def evaluate(self, situation: Situation) -> Any: ...
+    def identify_need(self, evaluation: Any) -> Need | None: ...
+    def direct_records(self, evaluation: Any) -> int: ...
+    async def screen(self, need: Need, evaluation: Any,
+                     sources: Sequence[str]) -> dict[str, float]: ...
+    async def retrieve(self, need: Need, evaluation: Any, source: str,
+                       scope: str) -> Retrieval: ...
+    def requests(self, plan: Plan, evaluation: Any) -> tuple[Request, ...]: ...
+    async def collect(self, plan: Plan, evaluation: Any) -> Evidence: ...
+    async def construct_data(self, plan: Plan, evidence: Evidence,
+                             evaluation: Any) -> Any: ...
+    async def learn(self, plan: Plan, material: Any) -> Candidate: ...
+    async def verify(self, plan: Plan, candidate: Candidate, material: Any) -> Verdict: ...
+    async def update_object(self, plan: Plan, candidate: Candidate, material: Any,
+                            verdict: Verdict) -> None: ...
+    def rejected(self, plan: Plan, candidate: Candidate, material: Any,
+                 verdict: Verdict) -> None: ...
+
+
+class ThinkingCore:
+    """Owns O_t, Phi_t and the thinking state; runs Algorithm 1 through a Port."""
+
+    def __init__(self, config: Config, port: Port, memory: ThinkingMemory | None = None,
+                 objects: LearningObjectSet | None = None) -> None:
+        from tli_thinking.actions import ActionsBranch
+        from tli_thinking.inputs import InputsBranch
+        from tli_thinking.outputs import OutputsBranch
+
+        self.config = config
+        self.port = port
+        self.memory = memory if memory is not None else ThinkingMemory()
+        self.initial = LearningObjectSet(input_features=tuple(config.initial_features))
+        self.objects = objects if objects is not None else self.initial
+        self.rng = np.random.default_rng(config.seed)
+        self.book = CandidateBook(regrowth=config.reverify_growth)
+        self.offered: set[str] = set(self.objects.input_features) | set(
+            self.objects.candidate_features)
+        self.selections: dict[str, SelectionStrategy] = {}
+        self.problems: dict[str, Problem] = {}     # context/task -> the open problem
+        self.problem_ids: list[str] = []           # of the current goal
+        self.phase = IDLE
+        self.need: Need | None = None
+        self.score = math.nan
+        self.cycles = 0
+        self.accepted = 0
+        self.rejected = 0
+        self.cost = 0.0
+        self.plan_id = ''
+        self.pending: list[str] = []
+        self._plans = 0
+        self._problems = 0
+        self.on_objects: Callable[[], None] = lambda: None    # the node republishes O_t
+        self.on_phase: Callable[[int, str], None] = lambda phase, detail: None
+        self.on_state: Callable[[], None] = lambda: None    # the node keeps its state file
+        self.inputs = InputsBranch(self)
+        self.outputs = OutputsBranch(self)
+        self.actions = ActionsBranch(self)
+
+    # --- state -----------------------------------------------------------------------------
+
+    def selection(self, component: str) -> SelectionStrategy:
+        name = self.config.selection_name(component)
+        if name not in self.selections:
+            self.selections[name] = make_selection(
+                name, self.memory, self.config.seed, screening=self.config.screening,
+                min_screen=self.config.min_screen)
+        return self.selections[name]
+
+    def replace_objects(self, objects: LearningObjectSet) -> None:
+        """O_t changes (only the steps below call this); the node publishes it."""
+        self.objects = objects
+        self.on_objects()
+
+    def set_phase(self, phase: int, detail: str = '') -> None:
+        self.phase = phase
+        self.on_phase(phase, detail)
+
+    def next_plan_id(self) -> str:
+        self._plans += 1
+        return f'plan-{self.config.seed}-{self._plans}'
+
+    def restart(self, initial_features: Sequence[str] = ()) -> None:
+        """A new learning task: O_t back to O_0 (a new revision), K_t and Phi_t kept."""
+        for key in list(self.problems):
+            self.close_problem(self.problems[key])
+        features = tuple(initial_features) or tuple(self.config.initial_features)
+        routines = self.initial.routines or tuple(
+            r for r in self.objects.routines if not r.goal)
+        self.replace_objects(LearningObjectSet(
+            revision=self.objects.revision + 1, input_features=features, routines=routines))
+        self.outputs.reset()
+        self.actions.reset()
+
+    async def situation_observations(self, situation: Situation,
+                                     labelled_only: bool) -> list[FeatureSet]:
+        """The observations of s_t: the goal's, or the most recent `situation_window` ones (a
+        bounded window: what one cycle moves does not grow with K_t)."""
+        if situation.episode_ids is None:
+            return await self.port.observations(labelled_only=labelled_only,
+                                                max_results=self.config.situation_window)
+        if not situation.episode_ids:
+            return []
+        return await self.port.observations(list(situation.episode_ids),
+                                            labelled_only=labelled_only)
+
+    def sources(self, observations: Sequence[FeatureSet] = ()) -> list[str]:
+        """The evidence sources that exist at run time: the features perception offers (every
+        one observed so far), the kinds of history memory holds, the configured controls; the
+        same for every need: which helps which need is for Phi_t to learn."""
+        from tli_thinking.port import HISTORY_SOURCES
+
+        for sample in observations:
+            self.offered.update(sample.features)
+        return list(dict.fromkeys([*sorted(self.offered), *HISTORY_SOURCES,
+                                   *self.config.control_sources]))
+
+    def problem_for(self, need: Need, branch: Branch, direct_records: int,
+                    task: str = '') -> Problem:
+        """The open problem of this need (opened now if there is none)."""
+        context = context_key(branch.component, need.kind)
+        key = f'{context}@{task}'
+        problem = self.problems.get(key)
+        if problem is not None and not problem.closed:
+            problem.grow(direct_records)
+            return problem
+        self._problems += 1
+        from tli_thinking.port import RELATIONS
+        problem = Problem(problem_id=f'problem-{self.config.seed}-{self._problems}',
+                          context=context, direct_records=int(direct_records),
+                          budget=self.config.budget, relations=RELATIONS)
+        self.problems[key] = problem
+        self.selection(branch.component).opened(problem)
+        self.port.log('info', f'{problem.problem_id}: {need.description}')
+        return problem
+
+    def close_problem(self, problem: Problem, component: str | None = None) -> None:
+        if problem.closed:
+            return
+        problem.closed = True
+        component = component or problem.context.split('/')[0]
+        self.selection(component).closed(problem)
+        self.problems = {k: p for k, p in self.problems.items() if p is not problem}
+
+    def open_problems(self) -> list[Problem]:
+        return [p for p in self.problems.values() if not p.closed]
+
+    # --- one pass of the loop --------------------------------------------------------------
+
+    async def cycle(self, situation: Situation) -> str:
+        """One pass of Algorithm 1 for the observations of a situation (inputs, outputs)."""
+        self.cycles += 1
+        self.plan_id = ''
+        self.pending = []
+        quality = await evaluate(self, situation)
+        found = identify_need(self, quality)
+        if found is None:
+            for problem in self.open_problems():
+                if not problem.context.startswith('actions'):
+                    self.close_problem(problem)
+            return SUFFICIENT
+        branch, need, evaluation = found
+        mode = self.config.mode(branch.component)
+        if need.component != COMPONENT_MODEL:   # no evidence yet: every strategy collects it
+            if mode == 'fixed':
+                return OPEN     # the fixed baselines report the need and change nothing
+            if mode == 'random':
+                self.set_phase(PLAN_EVIDENCE)
+                return await branch.expand_unverified(need, evaluation)
+        return await self.select_and_learn(branch, need, evaluation)
+
+    async def select_and_learn(self, branch: Branch, need: Need, evaluation: Any,
+                               task: str = '') -> str:
+        """PlanEvidence -> ... -> ImproveThinking for one selection of a need's problem."""
+        problem = None
+        if need.component != COMPONENT_MODEL:   # no evidence: nothing to choose from
+            problem = self.problem_for(need, branch, branch.direct_records(evaluation), task)
+            if problem.problem_id not in self.problem_ids:
+                self.problem_ids.append(problem.problem_id)
+            if problem.spent:
+                self.close_problem(problem, branch.component)
+                return OPEN
+        plan = await plan_evidence(self, branch, need, evaluation, problem)
+        if plan is None:
+            if problem is not None and not branch.waits:
+                self.close_problem(problem, branch.component)
+            return OPEN
+        evidence = await collect(self, branch, plan, evaluation)
+        if plan.collect_only:
+            return COLLECTED
+        material = await construct_data(self, branch, plan, evidence, evaluation)
+        candidate = await learn(self, branch, plan, material)
+        verdict = await verify(self, branch, plan, candidate, material)
+        return await self.conclude(branch, plan, evidence, candidate, material, verdict)
+
+    async def conclude(self, branch: Branch, plan: Plan, evidence: Evidence,
+                       candidate: Candidate, material: Any, verdict: Verdict) -> str:
+        """Steps 8-10 once a verdict is known (routines: after their verification runs)."""
+        if verdict.pending:
+            return PENDING
+        # K_t (and every observer) holds v_t before O_t changes: nothing is used unverified
+        update_knowledge(self, branch, plan, evidence, candidate, material, verdict)
+        if verdict.accepted:
+            await update_object(self, branch, plan, candidate, material, verdict)
+        improve_thinking(self, branch, plan, evidence, verdict)
+        return ACCEPTED if verdict.accepted else REJECTED
+
+
+# --- the ten steps -----------------------------------------------------------------------------
+
+
+@dataclass
+class Quality:
+    """q_t: the evaluation of every component the situation concerned, in order."""
+
+    parts: list[tuple[Branch, Any]] = field(default_factory=list)
+
+
+async def evaluate(core: ThinkingCore, situation: Situation) -> Quality:
+    """Evaluate (step 1): q_t = Evaluate(s_t, O_t, K_t). The inputs first; the outputs only
+    once the inputs are sufficient and a model exists (an open-set check needs M_t)."""
+    core.set_phase(EVALUATE)
+    quality = Quality()
+    inputs = await core.inputs.evaluate(situation)
+    quality.parts.append((core.inputs, inputs))
+    core.score = inputs.accuracy
+    if core.inputs.identify_need(inputs) is None and core.config.open_set \
+            and core.objects.model.model_id:
+        quality.parts.append((core.outputs, await core.outputs.evaluate(situation)))
+    return quality
+
+
+def identify_need(core: ThinkingCore, quality: Quality) -> tuple[Branch, Need, Any] | None:
+    """IdentifyNeed (step 2): I_t, the first component whose evaluation shows a need."""
+    core.set_phase(IDENTIFY_NEED)
+    for branch, evaluation in quality.parts:
+        need = branch.identify_need(evaluation)
+        if need is not None:
+            core.need = need
+            return branch, need, evaluation
+    core.need = None
+    return None
+
+
+async def plan_evidence(core: ThinkingCore, branch: Branch, need: Need, evaluation: Any,
+                        problem: Problem | None) -> Plan | None:
+    """PlanEvidence (step 3): P_t = Think(I_t, O_t, K_t, Phi_t).
+
+    Phi_t (the component's selection strategy) chooses an evidence source and a scope for the
+    problem; memory is asked what it holds for that choice, and a choice for which it holds
+    nothing is not a selection (the strategy chooses again). None when nothing is left to
+    select, or the budget is spent."""
+    core.set_phase(PLAN_EVIDENCE)
+    plan_id = core.next_plan_id()
+    core.plan_id = plan_id
+    if problem is None:   # a need without sources to choose from: collect what it lacks
+        plan = Plan(plan_id=plan_id, problem=None, need=need, collect_only=True,
+                    selection='no evidence to choose from yet: collect it')
+        plan.requests = branch.requests(plan, evaluation)
+        core.port.publish(plan.record(core.config.strategy, branch.target,
+                                      core.config.protocol))
+        return plan
+    selection = core.selection(branch.component)
+    sources = branch.sources(need, evaluation)
+    screening = await branch.screen(need, evaluation, sources) \
+        if selection.learns and core.config.screening else {}
+    past = await core.port.past_plans() if selection.name == 'memory_only' else []
+    for _ in range(4 * len(sources) * (1 + len(problem.relations)) + 1):
+        if problem.spent:
+            return None
+        choice = selection.choose(problem, sources, screening, past)
+        if choice is None:
+            return None
+        source, scope, reason = choice
+        retrieval = await branch.retrieve(need, evaluation, source, scope)
+        if retrieval.records == 0:
+            problem.empty_at[(source, scope)] = problem.direct_records
+            selection.found_nothing(problem, source, scope)
+            core.port.log('info', f'{problem.problem_id}: memory holds nothing for {source}'
+                                  + (f' widened by {scope}' if scope else '')
+                                  + ' (not a selection)')
+            continue
+        problem.tried[(source, scope)] = problem.direct_records
+        plan = Plan(plan_id=plan_id, problem=problem, need=need, source=source, scope=scope,
+                    selection=reason, retrieval=retrieval)
+        plan.requests = branch.requests(plan, evaluation)
+        plan.candidate_features = retrieval.candidates
+        plan.candidate_scores = tuple(float(screening.get(f, math.nan))
+                                      for f in plan.candidate_features)
+        core.pending = list(plan.candidate_features)
+        core.port.publish(plan.record(selection.name if core.config.mode(branch.component)
+                                      == 'verified' else core.config.strategy,
+                                      branch.target, core.config.protocol))
+        core.port.log('info', f'{plan_id} for {problem.problem_id}: {source}'
+                              + (f' widened by {scope}' if scope else '') + f' ({reason})')
+        return plan
+    return None
+
+
+async def collect(core: ThinkingCore, branch: Branch, plan: Plan, evaluation: Any) -> Evidence:
+    """Collect (step 4): E_t = Collect(P_t, s_t, K_t, A_t) from the world and memory."""
+    core.set_phase(COLLECT, plan.plan_id)
+    return await branch.collect(plan, evaluation)
+
+
+async def construct_data(core: ThinkingCore, branch: Branch, plan: Plan, evidence: Evidence,
+                         evaluation: Any) -> Any:
+    """ConstructData (step 5): D_t = ConstructData(E_t, P_t, K_t)."""
+    core.set_phase(LEARN, plan.plan_id)
+    return await branch.construct_data(plan, evidence, evaluation)
+
+
+async def learn(core: ThinkingCore, branch: Branch, plan: Plan, material: Any) -> Candidate:
+    """Learn (step 6): L_t = Learn(D_t, O_t), through learning's services."""
+    core.set_phase(LEARN, plan.plan_id)
+    return await branch.learn(plan, material)
+
+
+async def verify(core: ThinkingCore, branch: Branch, plan: Plan, candidate: Candidate,
+                 material: Any) -> Verdict:
+    """Verify (step 7): v_t = Verify(L_t, E_t, K_t), the branch's one verification."""
+    core.set_phase(VERIFY, candidate.candidate_id)
+    if candidate.payload is None:
+        return Verdict(False, candidate.reason or 'learning made no candidate of this evidence',
+                       inconclusive=candidate.inconclusive)
+    return await branch.verify(plan, candidate, material)
+
+
+async def update_object(core: ThinkingCore, branch: Branch, plan: Plan, candidate: Candidate,
+                        material: Any, verdict: Verdict) -> None:
+    """UpdateObject (step 8): O_{t+1} = UpdateObject(O_t, L_t, v_t), after a positive v_t."""
+    if not verdict.accepted:
+        raise CycleError(f'{candidate.candidate_id}: UpdateObject without a positive verdict')
+    core.set_phase(UPDATE, candidate.candidate_id)
+    core.accepted += 1
+    await branch.update_object(plan, candidate, material, verdict)
+    core.port.log('info', f'accepted {candidate.candidate_id}: {verdict.reason}')
+
+
+def update_knowledge(core: ThinkingCore, branch: Branch, plan: Plan, evidence: Evidence,
+                     candidate: Candidate, material: Any, verdict: Verdict) -> None:
+    """UpdateKnowledge (step 9): K_{t+1}: the verdict goes to memory (and the bag) with the
+    evidence it rests on; a rejected candidate is kept for later evidence."""
+    core.port.publish(VerdictRecord(candidate.candidate_id, plan.plan_id, verdict,
+                                    tuple(evidence.evidence_ids)))
+    core.pending = [p for p in core.pending if p != candidate.candidate_id]
+    if not verdict.accepted and candidate.payload is not None:
+        core.rejected += 1
+        branch.rejected(plan, candidate, material, verdict)
+        core.port.log('info', f'rejected {candidate.candidate_id}: {verdict.reason}')
+
+
+def improve_thinking(core: ThinkingCore, branch: Branch, plan: Plan, evidence: Evidence,
+                     verdict: Verdict) -> None:
+    """ImproveThinking (step 10): Phi_{t+1} from the verdict: the selection's outcome, and
+    when the problem is solved or its budget spent, one outcome per source it tried."""
+    problem = plan.problem
+    if problem is None:
+        return
+    choice = Choice(source=plan.source, scope=plan.scope, records=evidence.records,
+                    related=len(evidence.related), useful=bool(verdict.accepted),
+                    inconclusive=bool(verdict.inconclusive), reason=verdict.reason,
+                    plan_id=plan.plan_id)
+    problem.choices.append(choice)
+    selection = core.selection(branch.component)
+    selection.selected(problem, choice)
+    if verdict.accepted:
+        problem.solved = True
+    if problem.solved or (problem.spent and not problem.widen):
+        core.close_problem(problem, branch.component)
+    core.on_state()
+
+
+def candidate_record(plan: Plan, candidate: Candidate, operation: int,
+                     **content: Any) -> CandidateRecord:
+    return CandidateRecord(candidate_id=candidate.candidate_id, plan_id=plan.plan_id,
+                           operation=operation, **content)
+
+
+def evidence_record(core: ThinkingCore, plan: Plan, kind: str, source: str, purpose: int,
+                    ids: Sequence[str], cost: float, records: int = 0,
+                    related: Sequence[str] = (), revisit_of: Sequence[str] = ()
+                    ) -> EvidenceRecord:
+    """Publish one evidence batch of a plan and account for its cost."""
+    record = EvidenceRecord(evidence_id=f'{plan.plan_id}-{kind}', plan_id=plan.plan_id,
+                            source=source, purpose=purpose, episode_ids=tuple(ids),
+                            cost=float(cost), evidence_source=plan.source, scope=plan.scope,
+                            records=int(records), related_ids=tuple(related),
+                            revisit_of=tuple(revisit_of))
+    core.port.publish(record)
+    core.cost += float(cost)
+    return record
+
+
+def past_plan_of(record: PlanRecord) -> PastPlan:
+    return PastPlan(plan_id=record.plan_id, problem_id=record.problem_id,
+                    context=context_key(COMPONENT_NAMES.get(record.target, 'model'),
+                                        record.need.kind), source=record.evidence_source,
+                    scope=record.scope)

@@ -1,0 +1,546 @@
+"""The outputs branch of the loop (no ROS): Y_t and M_t, new categories from evidence.
+
+Evaluate: the open-set check of the situation's unlabelled observations with M_t (learning's
+criterion: is an observation explained by the known classes?), published as an OpenSetCheck.
+IdentifyNeed: at least `min_unexplained` unexplained observations not judged before
+(``outputs/unexplained_observations``); one odd observation never is a need.
+
+What a selected evidence source gives an outputs need: a pool of unexplained observations and
+a space to group them in.
+
+* a feature perception offers: the pool grouped on that feature alone;
+* unknown sample clusters: the pool grouped on M_t's inputs;
+* partial input matches: the pool plus unexplained observations of K_t near it in M_t's inputs;
+* past similar tasks: the pool members lying in a category a past problem of this kind
+  verified (its members' region in M_t's inputs);
+* a noise control: a random subset of the pool;
+* executions: nothing to group.
+
+For every source that gives a pool the plan then collects what the category criteria need:
+more unlabelled world episodes (does the kind recur?), another view of every pooled
+observation (a transient anomaly does not persist), the known labelled categories. A widened
+scope adds related unexplained history (shared inputs). Verify (`categories`): enough distinct
+instances; both views of an instance in the group; seen before the plan and in its new episodes;
+stable under subsampling; no wider than a known category *in M_t's input space*, whatever the
+grouping space; and, through learning on instance-grouped train/check splits, held-out members
+recalled without forgetting the known categories. UpdateObject: a generated name, the members'
+labels to memory, M_t retrained with the model type reselected by validation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+import math
+
+import numpy as np
+
+from tli_common.features import FeatureSet
+
+from tli_thinking.categories import (assess_group, category_name, category_verdict, Group,
+                                     GroupSpace, find_groups, instance_keys, instance_splits,
+                                     random_groups, screen_group, split_persistent)
+from tli_thinking.loop import (ADAPTED, Candidate, candidate_record, Evidence, evidence_record,
+                               OPEN, Plan, Retrieval, Situation)
+from tli_thinking.port import (Criterion, DIRECT, FAILED, LabelRecord, LearnSpec, MEMORY,
+                               OP_ADD_OUTPUTS, OpenSetRecord, PARTIAL_MATCHES, PAST_TASKS,
+                               RANDOM_NOISE, Request, SHARED_INPUTS, SHARED_OUTPUTS, SUCCESSFUL,
+                               TRAIN, Verdict, VerdictRecord, WORLD)
+from tli_thinking.reasoning import (accuracy, COMPONENT_OUTPUTS, identify_output_need, Need)
+
+NEIGHBOURS = 4
+BEFORE_PLAN = 'before-plan'
+
+
+@dataclass
+class OutputsEvaluation:
+    known: list[FeatureSet]                 # the situation's labelled observations
+    checked: dict[str, FeatureSet]          # unlabelled observations M_t could judge
+    unexplained: set[str]
+    fresh: set[str]                         # unexplained, not judged before
+
+
+@dataclass
+class OutputsRetrieval:
+    space: tuple[str, ...] = ()             # the grouping space (feature names)
+    pool: dict[str, FeatureSet] = field(default_factory=dict)
+    regions: list[tuple[np.ndarray, float]] = field(default_factory=list)   # past categories
+    noise: bool = False
+    groups: bool = True                     # the source gives something to group
+
+
+@dataclass
+class OutputsMaterial:
+    groups: list[Group]
+    known: list[FeatureSet]
+    features: list[str]
+    evidence_ids: tuple[str, ...]
+
+
+class OutputsBranch:
+    component = 'outputs'
+    target = COMPONENT_OUTPUTS
+    waits = False
+
+    def __init__(self, core) -> None:
+        self.core = core
+        self.views: dict[str, str] = {}        # other-view episode -> the episode it shows again
+        self.source_of: dict[str, str] = {}    # episode -> evidence it was collected as
+        self.examined: set[str] = set()        # unexplained episodes already judged
+        self.rejected_groups: dict[str, int] = {}   # rejected group -> its size
+        self.names: set[str] = set()           # every category name generated so far
+        self._last: OutputsEvaluation | None = None
+
+    @property
+    def port(self):
+        return self.core.port
+
+    def reset(self) -> None:
+        """A new task: nothing of it has been judged yet."""
+        self.examined = set()
+
+    def _features(self) -> list[str]:
+        return list(self.core.objects.model.input_features)
+
+    def _seed(self) -> int:
+        return self.core.config.seed * 1000 + self.core.cycles
+
+    # --- Evaluate / IdentifyNeed -----------------------------------------------------------
+
+    async def _open_set(self, samples: Sequence[FeatureSet]) -> tuple[set[str], dict]:
+        """Open-set check of unlabelled observations with M_t (published); observations M_t
+        cannot read are logged and left out."""
+        needed = set(self._features())
+        usable = {}
+        for fs in samples:
+            if fs.label:
+                continue
+            if not needed <= set(fs.features):
+                self.port.log('warning', f'open-set check skips {fs.episode_id}: it lacks '
+                                         f'{sorted(needed - set(fs.features))}')
+                continue
+            if not all(np.all(np.isfinite(fs.features[n])) for n in needed):
+                self.port.log('warning', f'open-set check skips {fs.episode_id}: non-finite')
+                continue
+            usable[fs.episode_id] = fs
+        if not usable:
+            return set(), {}
+        objects = self.core.objects
+        answer = await self.port.recognize_open(list(usable.values()), objects.model.model_id)
+        self.port.publish(OpenSetRecord(answer.model_id, tuple(objects.outputs), answer))
+        return {e for e, ok in zip(answer.episode_ids, answer.explained) if not ok}, usable
+
+    async def evaluate(self, situation: Situation) -> OutputsEvaluation:
+        everything = await self.core.situation_observations(situation, labelled_only=False)
+        known = [s for s in everything if s.label]
+        unexplained, checked = await self._open_set([s for s in everything if not s.label])
+        self._last = OutputsEvaluation(known, checked, unexplained, unexplained - self.examined)
+        return self._last
+
+    def identify_need(self, ev: OutputsEvaluation) -> Need | None:
+        return identify_output_need(len(ev.unexplained), len(ev.fresh), len(ev.checked),
+                                    self.core.objects.outputs, self.core.config.min_unexplained)
+
+    def direct_records(self, ev: OutputsEvaluation) -> int:
+        return len(ev.unexplained)
+
+    def sources(self, need: Need, ev: OutputsEvaluation) -> list[str]:
+        return self.core.sources(ev.known + list(ev.checked.values()))
+
+    # --- PlanEvidence ----------------------------------------------------------------------
+
+    def _space_of(self, source: str, ev: OutputsEvaluation) -> tuple[str, ...]:
+        offered = set.intersection(*(set(s.features) for s in ev.known)) if ev.known else set()
+        if source in offered:
+            return (source,)
+        return tuple(self._features())
+
+    async def screen(self, need: Need, ev: OutputsEvaluation,
+                     sources: Sequence[str]) -> dict[str, float]:
+        """The evidence at hand: a first look at the pool grouped in each source's space (no
+        other views yet): the share of the first-look criteria (instances, stability, spread in
+        M_t's inputs) its largest group passes."""
+        pool = {e: ev.checked[e] for e in ev.unexplained}
+        if len(pool) < self.core.config.criteria.min_instances or not ev.known:
+            return {}
+        scores = {}
+        model = self._model_space(pool, ev)
+        for source in sources:
+            if source in (SUCCESSFUL, FAILED, PAST_TASKS, RANDOM_NOISE, PARTIAL_MATCHES):
+                continue
+            space = self._space_of(source, ev)
+            groups = self._group(pool, ev, space, {e: e for e in pool}, self._seed(), model)
+            if not groups:
+                scores[source] = 0.0
+                continue
+            best = max(groups, key=lambda g: len(g.instances))
+            passed = {c.name for c in screen_group(best, self.core.config.criteria) if c.passed}
+            scores[source] = len(passed & {'instances', 'stability', 'spread_ratio'}) / 3.0
+        return scores
+
+    def _model_space(self, pool: Mapping[str, FeatureSet], ev: OutputsEvaluation) -> GroupSpace:
+        features = self._features()
+        return GroupSpace({e: s.vector(features) for e, s in pool.items()},
+                          np.vstack([s.vector(features) for s in ev.known]),
+                          [s.label for s in ev.known])
+
+    def _group(self, pool: Mapping[str, FeatureSet], ev: OutputsEvaluation,
+               space: Sequence[str], views: Mapping[str, str], seed: int,
+               model: GroupSpace, prefix: str = 'group') -> list[Group]:
+        names = list(space)
+        return find_groups({e: s.vector(names) for e, s in pool.items()},
+                           np.vstack([s.vector(names) for s in ev.known]),
+                           [s.label for s in ev.known], views,
+                           {e: self.source_of.get(e, BEFORE_PLAN) for e in pool},
+                           self.core.config.criteria, seed, prefix=prefix, model_space=model)
+
+    async def retrieve(self, need: Need, ev: OutputsEvaluation, source: str,
+                       scope: str) -> Retrieval:
+        pool = {e: ev.checked[e] for e in sorted(ev.unexplained)}
+        related: list[FeatureSet] = []
+        if scope != DIRECT:
+            related = await self._related(ev, pool, scope)
+            if not related:
+                return Retrieval(records=0)
+        payload = OutputsRetrieval(space=self._space_of(source, ev))
+        payload.pool = {**pool, **{s.episode_id: s for s in related}}
+        if source in (SUCCESSFUL, FAILED):
+            executions = await self.port.executions()
+            n = sum(e.goal_reached == (source == SUCCESSFUL) for e in executions)
+            return Retrieval(records=n, payload=OutputsRetrieval(groups=False))
+        if source == PARTIAL_MATCHES:
+            extra = [s for s in await self._related(ev, payload.pool, SHARED_INPUTS)
+                     if s.episode_id not in payload.pool]
+            if not extra and not related:
+                return Retrieval(records=0)
+            payload.pool.update({s.episode_id: s for s in extra})
+        elif source == PAST_TASKS:
+            payload.regions = await self._past_regions(need)
+            if not payload.regions:
+                return Retrieval(records=0)
+        elif source == RANDOM_NOISE:
+            payload.noise = True
+        return Retrieval(records=len(payload.pool),
+                         related=tuple(s.episode_id for s in related), payload=payload)
+
+    async def _related(self, ev: OutputsEvaluation, pool: Mapping[str, FeatureSet],
+                       relation: str) -> list[FeatureSet]:
+        """Unexplained observations of K_t related to the pool (not in the situation)."""
+        features = self._features()
+        own = set(ev.checked) | {s.episode_id for s in ev.known}
+        if relation == SHARED_INPUTS and pool:
+            rows = np.vstack([s.vector(features) for s in pool.values()])
+            found = await self.port.related_observations(features=features, rows=rows,
+                                                         max_results=NEIGHBOURS + len(own))
+        elif relation == SHARED_OUTPUTS and pool:
+            # observations with the labels of categories thinking formed before
+            found = await self.port.related_observations(labels=sorted(self.names))
+        else:
+            return []
+        fresh = {s.episode_id: s for s in found if s.episode_id not in own
+                 and s.episode_id not in pool and s.label not in set(self.core.objects.outputs)}
+        unexplained, checked = await self._open_set(
+            [FeatureSet(s.episode_id, s.stamp_ns, s.features) for s in fresh.values()])
+        return [checked[e] for e in sorted(unexplained)]
+
+    async def _past_regions(self, need: Need) -> list[tuple[np.ndarray, float]]:
+        """Where the categories past problems of this kind verified lie in M_t's inputs."""
+        context = f'{self.component}/{need.kind}'
+        features = self._features()
+        regions = []
+        for update in await self.port.past_updates():
+            if update.context != context or not update.episode_ids:
+                continue
+            members = [s for s in await self.port.observations(list(update.episode_ids))
+                       if all(n in s.features for n in features)]
+            if len(members) < 2:
+                continue
+            X = np.vstack([s.vector(features) for s in members])
+            centre = X.mean(axis=0)
+            regions.append((centre, float(2.0 * np.max(np.linalg.norm(X - centre, axis=1)))))
+        return regions
+
+    def requests(self, plan: Plan, ev: OutputsEvaluation) -> tuple[Request, ...]:
+        payload = plan.retrieval.payload
+        if not payload.groups:
+            return (Request(plan.source, plan.retrieval.records, TRAIN,
+                            f'{plan.source} from memory'),)
+        config = self.core.config
+        batch = config.evidence_batch if config.category_batch < 0 else config.category_batch
+        views = self._needs_view(set(payload.pool))
+        out = [Request(WORLD, batch, TRAIN, 'more unlabelled episodes: does the unexplained '
+                                            'kind recur, and in how many instances?'),
+               Request(WORLD, len(views), TRAIN, 'another view of every pooled observation: a '
+                                                  'transient anomaly does not persist (the list '
+                                                  'grows with the new unexplained ones)',
+                       episode_ids=tuple(views)),
+               Request(MEMORY, len(ev.known), TRAIN, 'the labelled known categories, to '
+                                                      'compare the groups with and to check '
+                                                      'for forgetting')]
+        if plan.retrieval.related:
+            out.append(Request(MEMORY, len(plan.retrieval.related), TRAIN,
+                               'related unexplained history'))
+        return tuple(out)
+
+    def _needs_view(self, unexplained: set[str]) -> list[str]:
+        seen = set(self.views.values()) | set(self.views)
+        return sorted(e for e in unexplained if e not in seen)[:self.core.config.review_limit]
+
+    # --- Collect / ConstructData -----------------------------------------------------------
+
+    async def collect(self, plan: Plan, ev: OutputsEvaluation) -> Evidence:
+        core = self.core
+        payload: OutputsRetrieval = plan.retrieval.payload
+        evidence = Evidence(records=plan.retrieval.records, related=plan.retrieval.related)
+        if not payload.groups:
+            evidence.evidence_ids.append(evidence_record(
+                core, plan, 'history', MEMORY, TRAIN, [], cost=0.1 * plan.retrieval.records,
+                records=plan.retrieval.records).evidence_id)
+            evidence.payload = {}
+            return evidence
+        for e in payload.pool:
+            self.source_of.setdefault(e, BEFORE_PLAN)
+        if plan.retrieval.related:
+            evidence.evidence_ids.append(evidence_record(
+                core, plan, 'related', MEMORY, TRAIN, plan.retrieval.related,
+                cost=0.1 * len(plan.retrieval.related), records=len(plan.retrieval.related),
+                related=plan.retrieval.related).evidence_id)
+        pool = dict(payload.pool)
+        batch = next(r for r in plan.requests if r.source == WORLD and not r.episode_ids)
+        if batch.count > 0:
+            got = await self.port.collect_episodes(batch.count, labelled=False)
+            record = evidence_record(core, plan, 'train', WORLD, TRAIN, got.episode_ids,
+                                     cost=got.requested, records=len(got.episode_ids))
+            evidence.evidence_ids.append(record.evidence_id)
+            for e in got.episode_ids:
+                self.source_of.setdefault(e, record.evidence_id)
+            fresh = await self.port.observations(list(got.episode_ids))
+            unexplained, checked = await self._open_set(fresh)
+            pool.update({e: checked[e] for e in unexplained})
+        views = self._needs_view(set(pool))
+        if views:
+            got = await self.port.collect_episodes(len(views), labelled=False,
+                                                   revisit_ids=views)
+            record = evidence_record(core, plan, 'views', WORLD, TRAIN, got.episode_ids,
+                                     cost=got.requested, records=len(got.episode_ids),
+                                     revisit_of=[got.revisit_of[e] for e in got.episode_ids])
+            evidence.evidence_ids.append(record.evidence_id)
+            self.views.update(got.revisit_of)
+            for e in got.episode_ids:
+                self.source_of.setdefault(e, record.evidence_id)
+            again = await self.port.observations(list(got.episode_ids))
+            unexplained, checked = await self._open_set(again)
+            pool.update(checked)
+            evidence.payload = {'pool': pool, 'unexplained': (set(pool) - set(checked))
+                                | unexplained}
+        else:
+            evidence.payload = {'pool': pool, 'unexplained': set(pool)}
+        evidence.records = len(pool)
+        return evidence
+
+    async def construct_data(self, plan: Plan, evidence: Evidence,
+                             ev: OutputsEvaluation) -> OutputsMaterial:
+        """D_t: the persistent unexplained views (in both views unexplained) grouped in the
+        source's space, against the known labelled categories."""
+        features = self._features()
+        if not evidence.payload:
+            return OutputsMaterial([], ev.known, features, tuple(evidence.evidence_ids))
+        pool: dict[str, FeatureSet] = evidence.payload['pool']
+        unexplained: set[str] = evidence.payload['unexplained']
+        persistent, transient = split_persistent(
+            unexplained, {a: b for a, b in self.views.items() if a in pool and b in pool})
+        payload: OutputsRetrieval = plan.retrieval.payload
+        kept = {e: pool[e] for e in persistent}
+        if payload.regions:
+            kept = {e: s for e, s in kept.items()
+                    if any(np.linalg.norm(s.vector(features) - c) <= r
+                           for c, r in payload.regions)}
+        seed = self._seed()
+        groups: list[Group] = []
+        if kept and ev.known:
+            model = self._model_space(kept, ev)
+            prefix = f'{plan.plan_id}-group'
+            if payload.noise or payload.regions:
+                members = sorted(kept)
+                if payload.noise:
+                    rng = np.random.default_rng([seed, 0x0715])
+                    size = int(rng.integers(1, len(members) + 1))
+                    members = sorted(rng.choice(members, size=size, replace=False).tolist())
+                space = GroupSpace({e: s.vector(features) for e, s in kept.items()},
+                                   np.vstack([s.vector(features) for s in ev.known]),
+                                   [s.label for s in ev.known])
+                groups = [assess_group(f'{prefix}-0', members, space, self.views,
+                                       {e: self.source_of.get(e, BEFORE_PLAN) for e in kept},
+                                       self.core.config.criteria, seed, model)]
+            else:
+                groups = self._group(kept, ev, payload.space, self.views, seed, model, prefix)
+        grouped = {e for g in groups for e in g.members}
+        self.examined |= set(transient) | (unexplained - grouped)
+        self.port.log('info', f'{len(unexplained)} unexplained, {len(transient)} transient, '
+                              f'{len(persistent)} persistent views in {len(groups)} group(s)')
+        groups.sort(key=lambda g: (-len(g.instances), g.group_id))
+        return OutputsMaterial(groups, ev.known, features, tuple(evidence.evidence_ids))
+
+    # --- Learn / Verify / UpdateObject -----------------------------------------------------
+
+    async def learn(self, plan: Plan, material: OutputsMaterial) -> Candidate:
+        if not material.groups:
+            few = plan.retrieval.records < 2 * self.core.config.criteria.min_instances
+            return Candidate(f'{plan.plan_id}-none', None,
+                             'no group among the unexplained observations of this evidence'
+                             if plan.retrieval.payload.groups
+                             else 'nothing in this evidence to form a category from',
+                             inconclusive=few and plan.retrieval.payload.groups)
+        name = category_name(tuple(self.core.objects.outputs) + tuple(sorted(self.names)))
+        return Candidate(f'{material.groups[0].group_id}-add-output', (name, material.groups))
+
+    async def verify(self, plan: Plan, candidate: Candidate,
+                     material: OutputsMaterial) -> Verdict:
+        """Every group in turn (largest first) until one passes all criteria; the verdicts of
+        the groups before it are published here, the last one by UpdateKnowledge."""
+        name, groups = candidate.payload
+        verdict = None
+        short = False
+        for index, group in enumerate(groups):
+            if verdict is not None:   # the previous group was rejected
+                self.core.port.publish(VerdictRecord(candidate.candidate_id, plan.plan_id,
+                                                     verdict, material.evidence_ids))
+                self.core.rejected += 1
+                self.rejected_groups[candidate.candidate_id.removesuffix('-add-output')] = \
+                    len(groups[index - 1].members)
+                self.examined |= set(groups[index - 1].members)
+            candidate.candidate_id = f'{group.group_id}-add-output'
+            candidate.payload = (name, groups, group)
+            self.port.publish(candidate_record(
+                plan, candidate, OP_ADD_OUTPUTS, outputs=(name,), episode_ids=group.members,
+                evidence_ids=material.evidence_ids))
+            verdict = await self._verify_group(plan, group, name, material)
+            failed = {c.name for c in verdict.criteria if not c.passed}
+            short = short or failed == {'instances'}
+            if verdict.accepted:
+                return verdict
+        few = plan.retrieval.records < 2 * self.core.config.criteria.min_instances
+        return replace(verdict, inconclusive=short or few)
+
+    async def _verify_group(self, plan: Plan, group: Group, name: str,
+                            material: OutputsMaterial) -> Verdict:
+        criteria = self.core.config.criteria
+        protocol = self.core.config.protocol
+        screen = screen_group(group, criteria)
+        recalls, base, cand = [], [], []
+        known = material.known
+        features = material.features
+        seed = self._seed()
+        if all(c.passed for c in screen):
+            keys = instance_keys(group.members, self.views)
+            by_instance: dict[str, list[str]] = {}
+            for e in group.members:
+                by_instance.setdefault(keys[e], []).append(e)
+            assigned = {e: name for e in group.members}
+            labels = {s.episode_id: s.label for s in known}
+            splits = instance_splits([s.episode_id for s in known], [s.label for s in known],
+                                     by_instance, protocol.repeats, protocol.holdout_fraction,
+                                     seed)
+            members = set(group.members)
+            model_type = self.core.objects.model.model_type
+            for k, (train, check) in enumerate(splits):
+                known_train = [e for e in train if e not in members]
+                known_check = [e for e in check if e not in members]
+                rb = await self.port.learn(LearnSpec(
+                    features=tuple(features), train_ids=tuple(known_train),
+                    check_ids=tuple(known_check), seed=seed + k, model_type=model_type,
+                    plan_id=plan.plan_id))
+                rc = await self.port.learn(LearnSpec(
+                    features=tuple(features), train_ids=tuple(train), check_ids=tuple(check),
+                    seed=seed + k, model_type=model_type, assigned=assigned,
+                    plan_id=plan.plan_id))
+                base.append(accuracy(list(rb.predictions), [labels[e] for e in rb.check_ids]))
+                predicted = dict(zip(rc.check_ids, rc.predictions))
+                cand.append(accuracy([predicted[e] for e in known_check if e in predicted],
+                                     [labels[e] for e in known_check if e in predicted]))
+                held = [e for e in check if e in members and e in predicted]
+                recalls.append(float(np.mean([predicted[e] == name for e in held]))
+                               if held else 0.0)
+        verdict = category_verdict(screen, recalls, base, cand, criteria)
+        return Verdict(
+            accepted=verdict.accepted, reason=verdict.reason,
+            criteria=tuple(Criterion(c.name, float(c.value), float(c.threshold), bool(c.passed))
+                           for c in verdict.criteria),
+            baseline_scores=tuple(base), candidate_scores=tuple(cand),
+            mean_improvement=float(np.mean(np.subtract(cand, base))) if base else math.nan,
+            holdout_candidate=float(np.mean(recalls)) if recalls else math.nan)
+
+    async def update_object(self, plan: Plan, candidate: Candidate, material: OutputsMaterial,
+                            verdict: Verdict) -> None:
+        name, _, group = candidate.payload
+        self.examined |= set(group.members)
+        # One view per instance becomes a labelled member: two views of one object are not two
+        # samples, and twins would make every cross-validation (model selection, the novelty
+        # calibration) optimistic.
+        keys = instance_keys(group.members, self.views)
+        first: dict[str, str] = {}
+        for e in sorted(group.members, key=lambda e: (e != keys[e], e)):
+            first.setdefault(keys[e], e)
+        await self.add_category(name, sorted(first.values()),
+                                [s.episode_id for s in material.known], material.features,
+                                plan.plan_id, candidate.candidate_id, material.evidence_ids,
+                                verdict.holdout_candidate)
+
+    async def add_category(self, name: str, members: list[str], known_ids: list[str],
+                           features: list[str], plan_id: str, candidate_id: str,
+                           evidence_ids: Sequence[str], reliability: float) -> None:
+        """Y_t + {name}, M_t retrained with the model type reselected by validation, R_t
+        rebuilt; the members' labels go to memory as thinking's feedback."""
+        core = self.core
+        self.names.add(name)
+        answer = await self.port.learn(LearnSpec(
+            features=tuple(features), train_ids=tuple(known_ids + members),
+            cv_folds=core.config.cv_folds, candidate_id=candidate_id, plan_id=plan_id,
+            operation=OP_ADD_OUTPUTS, publish=True, evidence_ids=tuple(evidence_ids),
+            model_type='', select_model_type=True, seed=self._seed(),
+            assigned={e: name for e in members}))
+        self.port.publish(LabelRecord(tuple(members), name))
+        model = answer.model
+        core.replace_objects(core.objects.with_model(
+            model, model.validation_score if math.isfinite(model.validation_score)
+            else reliability, candidate_id))
+        await self.port.wait_labelled(members)
+        tried = ', '.join(f'{t} {a:.3f}' for t, a in answer.model_types.items())
+        self.port.log('info', f'Y_t now {list(core.objects.outputs)}; model type '
+                              f'{model.model_type!r} selected by validation ({tried})')
+
+    def rejected(self, plan: Plan, candidate: Candidate, material: OutputsMaterial,
+                 verdict: Verdict) -> None:
+        if candidate.payload is not None:
+            group = candidate.payload[2] if len(candidate.payload) > 2 else None
+            if group is not None:
+                self.rejected_groups[group.group_id] = len(group.members)
+                self.examined |= set(group.members)
+        for group in material.groups:
+            self.examined |= set(group.members)
+
+    # --- the random-expansion baseline -----------------------------------------------------
+
+    async def expand_unverified(self, need: Need, ev: OutputsEvaluation) -> str:
+        """Decide at random whether to create a category and which first-look candidate
+        becomes it, without more evidence and without verification."""
+        core = self.core
+        plan = Plan(plan_id=core.next_plan_id(), problem=None, need=need,
+                    selection='random expansion (no evidence, no verification)')
+        core.plan_id = plan.plan_id
+        core.port.publish(plan.record(core.config.strategy, self.target, core.config.protocol))
+        features = self._features()
+        pool = {e: ev.checked[e].vector(features) for e in ev.unexplained}
+        groups = random_groups(pool, np.vstack([s.vector(features) for s in ev.known]),
+                               [s.label for s in ev.known], core.rng, core.config.criteria)
+        self.examined |= ev.unexplained
+        core.need = None
+        if not groups:
+            return OPEN
+        for index, members in enumerate(groups):
+            name = category_name(tuple(core.objects.outputs) + tuple(sorted(self.names)))
+            core.accepted += 1
+            await self.add_category(name, members, [s.episode_id for s in ev.known], features,
+                                    plan.plan_id, f'{plan.plan_id}-random-{index}-add-output',
+                                    [], math.nan)
+        return ADAPTED
