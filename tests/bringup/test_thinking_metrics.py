@@ -18,8 +18,8 @@ def pick(useful=False, scope='', widening_helped=False, repeated_error=False):
 
 def row(selections, phase='test', kind='inputs', solved=None):
     solved = any(s['useful'] for s in selections) if solved is None else solved
-    return {'problem': 0, 'kind': kind, 'short': False, 'phase': phase, 'direct_records': 5,
-            'solved': solved, 'cost': float(len(selections)), 'selections': selections}
+    return {'problem': 0, 'kind': kind, 'short': False, 'phase': phase, 'solved': solved,
+            'cost': float(len(selections)), 'selections': selections, 'wrong': []}
 
 
 TEST_ROWS = [

@@ -143,3 +143,22 @@ def test_autonomous_thinking_adapts_without_a_goal():
                           'thinking to settle')
         assert set(driver.objects[-1].input_features) - useful == \
             set(world.perception.initial_features)
+
+
+def test_adapt_on_an_empty_graph_collects_evidence_and_adopts_a_feature():
+    """No evidence is a need of its own: the plan collects labelled episodes from the world,
+    then the loop goes on as usual (the useful feature is found and verified)."""
+    world = load_scenario('feature_adaptation')
+    with composed_graph(GraphConfig(seed=14, thinking_overrides=SMALL)) as driver:
+        driver.wait_for_graph()
+        result = driver.adapt(max_cycles=4)
+        first = driver.plans[0]
+        assert first.need.kind == 'no_evidence' and not first.evidence_source
+        collected = [e for e in driver.evidence if e.plan_id == first.plan_id]
+        assert collected and len(collected[0].episode_ids) >= SMALL['evidence_batch']
+        assert result.cycles >= 3 and result.accepted_updates == 1 and not result.need_open
+        added = set(driver.objects[-1].input_features) - set(world.perception.initial_features)
+        assert added == set(world.evaluation.useful_features)
+        selected = [p for p in driver.plans if p.evidence_source]
+        assert selected[0].need.kind == 'insufficient_accuracy'
+        assert selected[0].evidence_source in world.evaluation.useful_features

@@ -284,21 +284,26 @@ def run_thinking(args, out: pathlib.Path) -> list[str]:
     from tli_bringup.experiments import thinking_adaptation as exp4
     from tli_thinking.evidence_policy import ThinkingMemory
 
-    phi_file = args.state_path / 'phi.json' if args.state_path else None
+    state_dir = args.state_path / 'thinking_problems' if args.state_path else None
+    phi_file = state_dir / 'thinking.json' if state_dir else None
     memory = ThinkingMemory.load(phi_file) if phi_file else ThinkingMemory()
     known = len(memory.sources.preferences())
-    print(f'learning-enhanced thinking: {3 * THINKING_PROBLEMS_PER_KIND} learning problems, '
+    print(f'learning-enhanced thinking: {3 * THINKING_PROBLEMS_PER_KIND} learning problems '
+          'posed to the node graph, '
           + (f'Phi_t from {phi_file} ({known} learned preferences)' if known
              else 'Phi_t from scratch'))
     started = time.monotonic()
-    result = exp4.run_round('proposed', 0, base_seed=args.seed, memory=memory, cache_dir='',
+    result = exp4.run_round('proposed', 0, base_seed=args.seed,
                             per_kind=THINKING_PROBLEMS_PER_KIND,
-                            adaptation=THINKING_PROBLEMS_PER_KIND)
+                            adaptation=THINKING_PROBLEMS_PER_KIND,
+                            bag_dir=str(out / 'thinking_bags'),
+                            state_dir=str(state_dir) if state_dir else '')
+    if phi_file:
+        memory = ThinkingMemory.load(phi_file)
     elapsed = time.monotonic() - started
     curve = exp4.useful_curve([result['problems']]).tolist()
     history = []
     if phi_file:
-        memory.save(phi_file)
         history_file = args.state_path / 'phi_history.json'
         if history_file.exists():
             history = json.loads(history_file.read_text())
@@ -319,7 +324,7 @@ def run_thinking(args, out: pathlib.Path) -> list[str]:
              f'{exp4.round_metrics(rows[half:])["useful_evidence_selection_rate"]:.2f} in the '
              f'last {len(rows) - half}; evidence cost {result["average_evidence_cost"]:.2f} '
              'batches per problem',
-             f'- plot over all runs: {plot}', '',
+             f'- plot over all runs: {plot}; the events are in {result["bag"]}', '',
              '| # | need | short | selections (source / scope: verified?) |', '|---|---|---|---|']
     for row in rows:
         picks = '; '.join(f'{s["source"]} / {s["scope"] or "direct"}: '

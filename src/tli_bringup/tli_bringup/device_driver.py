@@ -104,10 +104,15 @@ class WorldDeviceDriver(WorldDriver, DeviceTasks):
         from tli_bringup.graph import DEVICE_RESET_BESIDE_TABLETOP
         self._setup_device(DEVICE_RESET_BESIDE_TABLETOP)
         self._select = self.create_client(SelectWorld, topics.SELECT_WORLD)
+        self._reseed = self.create_client(ResetWorld, topics.RESET_WORLD)
 
     def wait_for_graph(self, timeout: float = 60.0) -> None:
         self.wait_for_device(timeout)
         super().wait_for_graph(timeout)
+
+    def reseed_world(self, seed: int) -> None:
+        """The tabletop's next draws from `seed`, whatever was presented before."""
+        self.call(self._reseed, ResetWorld.Request(seed=int(seed), reseed_only=True))
 
     def select_world(self, scenario: str, seed: int) -> bool:
         """Present from this scenario's world from now on; True when it was built now."""

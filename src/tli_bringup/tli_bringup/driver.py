@@ -164,10 +164,13 @@ class WorldDriver(GraphDriver):
         self.spin_until(stored, timeout, f'{len(ids)} episodes in memory')
 
     def adapt(self, max_cycles: int = 0, feedback: Callable[[Adapt.Feedback], None] | None = None,
-              timeout: float = 900.0) -> Adapt.Result:
+              timeout: float = 900.0, episode_ids: Sequence[str] = (), restart: bool = False,
+              initial_features: Sequence[str] = (), max_problems: int = 0) -> Adapt.Result:
+        """Send an Adapt goal and wait for its result (and the O_t it ends with)."""
         self.spin_until(self._adapt.server_is_ready, 60.0, 'the Adapt action server')
         goal_future = self._adapt.send_goal_async(
-            Adapt.Goal(max_cycles=max_cycles),
+            Adapt.Goal(max_cycles=max_cycles, episode_ids=list(episode_ids), restart=restart,
+                       initial_features=list(initial_features), max_problems=max_problems),
             feedback_callback=(lambda fb: feedback(fb.feedback)) if feedback else None)
         self.spin_until(goal_future.done, 60.0, 'the Adapt goal to be accepted')
         handle = goal_future.result()

@@ -49,6 +49,7 @@ class GraphConfig:
     record_sensors: bool = False
     use_sim_time: bool = True
     thinking_overrides: Mapping[str, Any] | None = None
+    learning_overrides: Mapping[str, Any] | None = None
     state_dir: str = ''          # '' : K_t and Phi_t in RAM only; else kept there (restarts)
     device: str = ''             # a device scenario run beside a tabletop world (experiment 4)
 
@@ -63,7 +64,11 @@ BESIDE_TABLETOP = {
                         '/clock': '/device/clock', '/tli/world/reset': '/tli/device/reset'},
     'display_node': {'/camera/color/image_raw': f'{DEVICE_CAMERA}/color/image_raw',
                      '/clock': '/device/clock'},
-    'sim_node': {'/tli/robot/execute_actions': '/tli/tabletop/execute_actions'},
+    # an action's name is remapped through its services and topics (rcl does not apply a
+    # remapping of the action name itself to them)
+    'sim_node': {f'/tli/robot/execute_actions/_action/{part}':
+                 f'/tli/tabletop/execute_actions/_action/{part}'
+                 for part in ('send_goal', 'cancel_goal', 'get_result', 'feedback', 'status')},
 }
 DEVICE_RESET_BESIDE_TABLETOP = '/tli/device/reset'
 
@@ -166,6 +171,7 @@ def node_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
         'learning_node': {'seed': int(config.seed), 'max_models': 500, **sim_time},
         'thinking_node': thinking,
     }
+    params['learning_node'].update(dict(config.learning_overrides or {}))
     if config.device:
         params['device_sim_node'] = device['device_sim_node']
         params['display_node'] = {**device['display_node'], 'use_sim_time': False}

@@ -165,6 +165,15 @@ class SimulatorNode(Node):
 
     def _reset_world(self, request: ResetWorld.Request,
                      response: ResetWorld.Response) -> ResetWorld.Response:
+        if request.reseed_only:
+            if not hasattr(self.world, 'reseed'):
+                response.success = False
+                response.message = 'this world cannot be reseeded without a reset'
+                return response
+            self.world.reseed(int(request.seed))
+            response.success = True
+            response.message = f'world reseeded with {request.seed}'
+            return response
         try:
             restart_ns = self._time_offset_ns + self.world.sim_time_ns + self.world.time_step_ns
             self.world.reset(int(request.seed))

@@ -302,11 +302,24 @@ class World(PhysicsWorld):
         self._object: int | None = None
         self._steps = 0
         self._seq = 0
+        self._base = 0          # episodes before the last reseed (the draws count from there)
         self.seed = int(seed)
         self.session = int(np.random.SeedSequence([self.seed, 0x7715]).generate_state(1)[0])
         self.episode_id = ''
         self._noise_rng = np.random.default_rng([self.seed, 0, 1])
         self._colour_gain: np.ndarray | None = None  # anomaly pending for the next render
+
+    def reseed(self, seed: int) -> None:
+        """Restart the random draws from `seed` and keep the scene's history (episode count,
+        every episode's object): what is presented next no longer depends on what was presented
+        before. New episodes get ids of a new session."""
+        if seed < 0:
+            raise ValueError(f'seed must be >= 0, got {seed}')
+        self.seed = int(seed)
+        self._base = self._seq
+        self.session = int(np.random.SeedSequence([self.seed, 0x7715, self._seq])
+                           .generate_state(1)[0])
+        self._noise_rng = np.random.default_rng([self.seed, 0, 1])
 
     # -- time ---------------------------------------------------------------------------------
 
@@ -338,7 +351,7 @@ class World(PhysicsWorld):
                                  f'not {spec.name!r}')
             spec = self.scenario.object(previous.object_name)
         self._seq += 1
-        rng = np.random.default_rng([self.seed, self._seq, 0])
+        rng = np.random.default_rng([self.seed, self._seq - self._base, 0])
         if previous is not None:
             instance = redraw_pose(previous.instance, spec, rng)
         else:

@@ -114,10 +114,14 @@ class ActionsBranch:
             self.searches.pop(g, None)
             self.since[g] = []
         if goal:
+            self._last_problem.pop(goal, None)
             self.core.replace_objects(self.core.objects.without_routine_for(goal))
             for key, problem in list(self.core.problems.items()):
                 if key.endswith(f'@{goal}'):
                     self.core.close_problem(problem, self.component)
+
+    def closed(self, problem) -> None:
+        """Nothing to do when a problem closes."""
 
     # --- which routine serves a task -------------------------------------------------------
 

@@ -13,7 +13,10 @@ A new category is never created from one odd observation. The steps, all on runt
 3. Verification of each group (`CategoryCriteria`): enough distinct instances; both views of an
    instance in the same group; seen in at least two evidence sources (before the plan and in the
    plan's new episodes: it recurs); clusterwise stability under subsampling (mean best Jaccard,
-   Hennig 2007); compactness relative to the known categories; and, through learning, separable
+   Hennig 2007); compactness relative to the known categories; clearly outside the known ones
+   (the members' median novelty score at least `min_novelty` times the open-set threshold: the
+   known categories' own odd observations lie just beyond it, median 1.3x, a new object kind
+   far beyond, 1.7x at the least: `scripts/novelty_ratio.py`); and, through learning, separable
    from the known categories without forgetting them on held-out splits (`category_verdict`).
 """
 
@@ -40,6 +43,7 @@ class CategoryCriteria:
     min_stability: float = 0.75       # mean best Jaccard over subsampled re-clusterings
     max_spread_ratio: float = 2.0     # group spread / median spread of the known categories
     link_ratio: float = 2.0           # grouping distance / median spread of the known categories
+    min_novelty: float = 1.5          # median novelty score of the members / the threshold
     min_new_recall: float = 0.9       # held-out members recognised as the new category
     max_forgetting: float = 0.05      # allowed loss of known-category accuracy on held-out data
     resamples: int = 20
@@ -57,6 +61,7 @@ class Group:
     sources: int
     stability: float
     spread_ratio: float
+    novelty: float = math.inf          # median novelty of the members / the open-set threshold
 
 
 @dataclass(frozen=True)
@@ -241,6 +246,7 @@ def screen_group(group: Group, criteria: CategoryCriteria) -> list[Criterion]:
                   group.stability >= c.min_stability),
         Criterion('spread_ratio', group.spread_ratio, c.max_spread_ratio,
                   group.spread_ratio <= c.max_spread_ratio),
+        Criterion('novelty', group.novelty, c.min_novelty, group.novelty >= c.min_novelty),
     ]
 
 

@@ -86,6 +86,9 @@ class InputsBranch:
     def _seed(self) -> int:
         return self.core.config.seed * 1000 + self.core.cycles
 
+    def closed(self, problem) -> None:
+        """Nothing to do when a problem closes."""
+
     # --- Evaluate / IdentifyNeed -----------------------------------------------------------
 
     async def evaluate(self, situation: Situation) -> InputsEvaluation:
@@ -189,8 +192,16 @@ class InputsBranch:
             past = [u for u in await self.port.past_updates() if u.context == context]
             if not past:
                 return Retrieval(records=0)
-            candidates = tuple(dict.fromkeys(f for u in past for f in u.features
-                                             if f not in active and f in ev.offered))
+            # the input past problems of this kind added most often (one: an input that rode
+            # along with a useful one in a past update must not ride along again)
+            counts: dict[str, int] = {}
+            for u in past:
+                for f in u.features:
+                    if f not in active and f in ev.offered:
+                        counts[f] = counts.get(f, 0) + 1
+            if counts:
+                top = max(counts.values())
+                candidates = (min(f for f, n in counts.items() if n == top),)
         elif source == PARTIAL_MATCHES:
             payload.extra = [s for s in await self._related(ev, SHARED_INPUTS)
                              if s.episode_id not in {r.episode_id for r in payload.related}]

@@ -44,8 +44,9 @@ from tli_thinking.categories import CategoryCriteria
 from tli_thinking.evidence_policy import context_key, ThinkingMemory
 from tli_thinking.objects import LearningObjectSet
 from tli_thinking.policy import CandidateBook
-from tli_thinking.port import (CandidateRecord, DIRECT, EvidenceRecord, PastPlan, PlanRecord,
-                               Port, Request, Verdict, VerdictRecord)
+from tli_thinking.port import (CandidateRecord, DIRECT, EvidenceRecord, PlanRecord, Port,
+                               HISTORY_SOURCES, RELATIONS, Request, Verdict,
+                               VerdictRecord)
 from tli_thinking.reasoning import Need, Protocol as VerificationProtocol
 from tli_thinking.selection import Choice, make_selection, Problem, SelectionStrategy
 
@@ -218,6 +219,7 @@ class Branch(Protocol):
                             verdict: Verdict) -> None: ...
     def rejected(self, plan: Plan, candidate: Candidate, material: Any,
                  verdict: Verdict) -> None: ...
+    def closed(self, problem: Problem) -> None: ...
 
 
 class ThinkingCore:
@@ -241,6 +243,7 @@ class ThinkingCore:
         self.selections: dict[str, SelectionStrategy] = {}
         self.problems: dict[str, Problem] = {}     # context/task -> the open problem
         self.problem_ids: list[str] = []           # of the current goal
+        self.closed_problems: list[str] = []       # every problem closed, in order
         self.phase = IDLE
         self.need: Need | None = None
         self.score = math.nan
@@ -310,8 +313,6 @@ class ThinkingCore:
         """The evidence sources that exist at run time: the features perception offers (every
         one observed so far), the kinds of history memory holds, the configured controls; the
         same for every need: which helps which need is for Phi_t to learn."""
-        from tli_thinking.port import HISTORY_SOURCES
-
         for sample in observations:
             self.offered.update(sample.features)
         return list(dict.fromkeys([*sorted(self.offered), *HISTORY_SOURCES,
@@ -324,10 +325,10 @@ class ThinkingCore:
         key = f'{context}@{task}'
         problem = self.problems.get(key)
         if problem is not None and not problem.closed:
-            problem.grow(direct_records)
+            if branch.waits:   # it waited for more direct evidence: earlier tries may be redone
+                problem.grow(direct_records)
             return problem
         self._problems += 1
-        from tli_thinking.port import RELATIONS
         problem = Problem(problem_id=f'problem-{self.config.seed}-{self._problems}',
                           context=context, direct_records=int(direct_records),
                           budget=self.config.budget, relations=RELATIONS)
@@ -342,7 +343,13 @@ class ThinkingCore:
         problem.closed = True
         component = component or problem.context.split('/')[0]
         self.selection(component).closed(problem)
+        self.closed_problems.append(problem.problem_id)
+        self.branch(component).closed(problem)
         self.problems = {k: p for k, p in self.problems.items() if p is not problem}
+
+    def branch(self, component: str) -> Branch:
+        return {'inputs': self.inputs, 'outputs': self.outputs, 'actions': self.actions,
+                'model': self.inputs}[component]
 
     def open_problems(self) -> list[Problem]:
         return [p for p in self.problems.values() if not p.closed]
@@ -405,7 +412,9 @@ class ThinkingCore:
         if verdict.accepted:
             await update_object(self, branch, plan, candidate, material, verdict)
         improve_thinking(self, branch, plan, evidence, verdict)
-        return ACCEPTED if verdict.accepted else REJECTED
+        if verdict.accepted:
+            return ACCEPTED
+        return REJECTED if plan.problem is None or not plan.problem.closed else OPEN
 
 
 # --- the ten steps -----------------------------------------------------------------------------
@@ -592,10 +601,3 @@ def evidence_record(core: ThinkingCore, plan: Plan, kind: str, source: str, purp
     core.port.publish(record)
     core.cost += float(cost)
     return record
-
-
-def past_plan_of(record: PlanRecord) -> PastPlan:
-    return PastPlan(plan_id=record.plan_id, problem_id=record.problem_id,
-                    context=context_key(COMPONENT_NAMES.get(record.target, 'model'),
-                                        record.need.kind), source=record.evidence_source,
-                    scope=record.scope)

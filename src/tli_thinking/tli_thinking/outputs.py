@@ -87,8 +87,10 @@ class OutputsBranch:
         self.views: dict[str, str] = {}        # other-view episode -> the episode it shows again
         self.source_of: dict[str, str] = {}    # episode -> evidence it was collected as
         self.examined: set[str] = set()        # unexplained episodes already judged
+        self.judged: set[str] = set()          # ... by the open problem (examined once closed)
         self.rejected_groups: dict[str, int] = {}   # rejected group -> its size
         self.names: set[str] = set()           # every category name generated so far
+        self.novelty: dict[str, float] = {}    # episode -> novelty score / threshold (M_t's)
         self._last: OutputsEvaluation | None = None
 
     @property
@@ -98,6 +100,14 @@ class OutputsBranch:
     def reset(self) -> None:
         """A new task: nothing of it has been judged yet."""
         self.examined = set()
+        self.judged = set()
+        self.novelty = {}
+
+    def closed(self, problem) -> None:
+        """A problem is closed: what it judged is examined (a need again only with new
+        unexplained evidence); while it is open, its pool is the need it works on."""
+        self.examined |= self.judged
+        self.judged = set()
 
     def _features(self) -> list[str]:
         return list(self.core.objects.model.input_features)
@@ -128,6 +138,9 @@ class OutputsBranch:
         objects = self.core.objects
         answer = await self.port.recognize_open(list(usable.values()), objects.model.model_id)
         self.port.publish(OpenSetRecord(answer.model_id, tuple(objects.outputs), answer))
+        if answer.threshold > 0 and math.isfinite(answer.threshold):
+            self.novelty.update({e: s / answer.threshold
+                                 for e, s in zip(answer.episode_ids, answer.scores)})
         return {e for e, ok in zip(answer.episode_ids, answer.explained) if not ok}, usable
 
     async def evaluate(self, situation: Situation) -> OutputsEvaluation:
@@ -233,12 +246,21 @@ class OutputsBranch:
             found = await self.port.related_observations(features=features, rows=rows,
                                                          max_results=NEIGHBOURS + len(own))
         elif relation == SHARED_OUTPUTS and pool:
-            # observations with the labels of categories thinking formed before
-            found = await self.port.related_observations(labels=sorted(self.names))
+            # observations M_t gives the same labels as the pool's (the ones it forces them into)
+            answer = await self.port.recognize_open(list(pool.values()),
+                                                    self.core.objects.model.model_id)
+            found = await self.port.related_observations(
+                features=features, rows=np.vstack([s.vector(features) for s in pool.values()]),
+                max_results=NEIGHBOURS * 4 + len(own))
+            predicted = set(answer.labels)
+            if found:
+                again = await self.port.recognize_open(found, self.core.objects.model.model_id)
+                found = [s for s, label in zip(found, again.labels) if label in predicted]
         else:
             return []
+        # unlabelled ones only: a labelled observation has its category already
         fresh = {s.episode_id: s for s in found if s.episode_id not in own
-                 and s.episode_id not in pool and s.label not in set(self.core.objects.outputs)}
+                 and s.episode_id not in pool and not s.label}
         unexplained, checked = await self._open_set(
             [FeatureSet(s.episode_id, s.stamp_ns, s.features) for s in fresh.values()])
         return [checked[e] for e in sorted(unexplained)]
@@ -374,12 +396,39 @@ class OutputsBranch:
                                        self.core.config.criteria, seed, model)]
             else:
                 groups = self._group(kept, ev, payload.space, self.views, seed, model, prefix)
+                if tuple(payload.space) != tuple(features):
+                    groups = [self._consolidate(g, kept, ev, payload.space, model, seed)
+                              for g in groups]
+        groups = [replace(g, novelty=float(np.median([self.novelty.get(e, 0.0)
+                                                      for e in g.members])))
+                  for g in groups]
         grouped = {e for g in groups for e in g.members}
-        self.examined |= set(transient) | (unexplained - grouped)
+        self.judged |= set(transient) | (unexplained - grouped)
         self.port.log('info', f'{len(unexplained)} unexplained, {len(transient)} transient, '
                               f'{len(persistent)} persistent views in {len(groups)} group(s)')
         groups.sort(key=lambda g: (-len(g.instances), g.group_id))
         return OutputsMaterial(groups, ev.known, features, tuple(evidence.evidence_ids))
+
+    def _consolidate(self, group: Group, kept: Mapping[str, FeatureSet],
+                     ev: OutputsEvaluation, space: Sequence[str], model: GroupSpace,
+                     seed: int) -> Group:
+        """A group found in another space than M_t's inputs, made a category of the
+        recognition relation: members farther from its median in M_t's inputs than the
+        grouping distance (a stray that only the one feature put there) leave it."""
+        rows = np.array([model.row[e] for e in group.members])
+        Z = model.Z[rows]
+        distance = np.linalg.norm(Z - np.median(Z, axis=0), axis=1)
+        limit = self.core.config.criteria.link_ratio * model.typical
+        members = [e for e, d in zip(group.members, distance) if d <= limit]
+        if len(members) == len(group.members):
+            return group
+        names = list(space)
+        source = GroupSpace({e: s.vector(names) for e, s in kept.items()},
+                            np.vstack([s.vector(names) for s in ev.known]),
+                            [s.label for s in ev.known])
+        return assess_group(group.group_id, members, source, self.views,
+                            {e: self.source_of.get(e, BEFORE_PLAN) for e in kept},
+                            self.core.config.criteria, seed, model)
 
     # --- Learn / Verify / UpdateObject -----------------------------------------------------
 
@@ -408,7 +457,7 @@ class OutputsBranch:
                 self.core.rejected += 1
                 self.rejected_groups[candidate.candidate_id.removesuffix('-add-output')] = \
                     len(groups[index - 1].members)
-                self.examined |= set(groups[index - 1].members)
+                self.judged |= set(groups[index - 1].members)
             candidate.candidate_id = f'{group.group_id}-add-output'
             candidate.payload = (name, groups, group)
             self.port.publish(candidate_record(
@@ -473,7 +522,7 @@ class OutputsBranch:
     async def update_object(self, plan: Plan, candidate: Candidate, material: OutputsMaterial,
                             verdict: Verdict) -> None:
         name, _, group = candidate.payload
-        self.examined |= set(group.members)
+        self.judged |= set(group.members)
         # One view per instance becomes a labelled member: two views of one object are not two
         # samples, and twins would make every cross-validation (model selection, the novelty
         # calibration) optimistic.
@@ -515,9 +564,9 @@ class OutputsBranch:
             group = candidate.payload[2] if len(candidate.payload) > 2 else None
             if group is not None:
                 self.rejected_groups[group.group_id] = len(group.members)
-                self.examined |= set(group.members)
+                self.judged |= set(group.members)
         for group in material.groups:
-            self.examined |= set(group.members)
+            self.judged |= set(group.members)
 
     # --- the random-expansion baseline -----------------------------------------------------
 

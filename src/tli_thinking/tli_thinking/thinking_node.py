@@ -148,6 +148,8 @@ class RosPort:
                                    rows: np.ndarray | None = None, labels: Sequence[str] = (),
                                    max_results: int = 0) -> list[FeatureSet]:
         values = [] if rows is None else [float(v) for v in np.asarray(rows).ravel()]
+        if not (labels or (features and values)):
+            return []   # nothing to relate to
         answer = await self._call(self._recall, Recall.Request(
             kind=Recall.Request.KIND_RELATED, query_features=list(features),
             query_values=values, query_labels=list(labels), max_results=int(max_results)))
@@ -161,6 +163,8 @@ class RosPort:
 
     async def related_executions(self, goal: str = '', actions: Sequence[str] = (),
                                  max_results: int = 0) -> list[Execution]:
+        if not (goal or actions):
+            return []
         answer = await self._call(self._recall, Recall.Request(
             kind=Recall.Request.KIND_RELATED, goal=goal, query_actions=list(actions),
             max_results=int(max_results)))
@@ -416,6 +420,8 @@ class ThinkingNode(Node):
         config = self._config()
         self._state_file = str(self.get_parameter('state_file').value)
         memory = ThinkingMemory.load(self._state_file) if self._state_file else ThinkingMemory()
+        if not memory.sources.counts_:   # a fresh Phi_0: its satisficing level from the parameter
+            memory.sources.aspiration = float(self.get_parameter('evidence_aspiration').value)
         self.port = RosPort(self)
         self.core = ThinkingCore(config, self.port, memory)
         restored = self._restore()
@@ -505,6 +511,9 @@ class ThinkingNode(Node):
         self.declare_parameter('screening', True, d(
             "Phi_t also weighs the evidence at hand (e.g. a candidate feature's mutual "
             'information with the labels) where verification has taught nothing yet', ro))
+        self.declare_parameter('evidence_aspiration', 0.4, d(
+            "Phi_t's satisficing level: a source whose posterior usefulness reaches it is "
+            'exploited rather than searching on (a new state file starts with it)', ro))
         self.declare_parameter('min_screening', 0.2, d(
             'screening score a source needs to be preferred on it', ro))
         self.declare_parameter('control_sources', Parameter.Type.STRING_ARRAY, d(
@@ -543,6 +552,9 @@ class ThinkingNode(Node):
         self.declare_parameter('category_max_spread_ratio', 2.0, d(
             'group spread over the median spread of the known categories, in the inputs of '
             'M_t', ro))
+        self.declare_parameter('category_min_novelty', 1.5, d(
+            "members' median novelty score over the open-set threshold (the known categories' "
+            'own odd observations lie just beyond the threshold)', ro))
         self.declare_parameter('category_min_recall', 0.9, d(
             'held-out members the candidate model must call the new category', ro))
         self.declare_parameter('category_max_forgetting', 0.05, d(
@@ -590,6 +602,7 @@ class ThinkingNode(Node):
             min_sources=int(gp('category_min_sources').value),
             min_stability=float(gp('category_min_stability').value),
             max_spread_ratio=float(gp('category_max_spread_ratio').value),
+            min_novelty=float(gp('category_min_novelty').value),
             min_new_recall=float(gp('category_min_recall').value),
             max_forgetting=float(gp('category_max_forgetting').value))
         return Config(
@@ -705,6 +718,7 @@ class ThinkingNode(Node):
                 core.restart(tuple(request.initial_features))
             situation = Situation(list(request.episode_ids) or None)
             self.port.take_collected()
+            closed_before = len(core.closed_problems)
             for _ in range(max_cycles):
                 if goal_handle.is_cancel_requested:
                     goal_handle.canceled()
@@ -713,6 +727,9 @@ class ThinkingNode(Node):
                 outcome = await core.cycle(situation)
                 situation.add(self.port.take_collected())
                 if outcome not in (ACCEPTED, REJECTED, COLLECTED):
+                    break
+                if request.max_problems and \
+                        len(core.closed_problems) - closed_before >= request.max_problems:
                     break
             goal_handle.succeed()
             result.success = True

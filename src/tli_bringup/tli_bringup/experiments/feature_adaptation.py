@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from tli_bringup.experiments.protocol import ExperimentSpec, Metric
+from tli_bringup.experiments.protocol import ExperimentSpec, Metric, round_bag
 from tli_bringup.graph import composed_graph, GraphConfig
 
 SPEC = ExperimentSpec(
@@ -39,14 +39,15 @@ DEFAULT_SCENARIO = 'feature_adaptation'
 
 
 def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
-              base_seed: int = 1000) -> dict[str, Any]:
+              base_seed: int = 1000, bag_dir: str = '') -> dict[str, Any]:
     """One round of one method; every method of a round sees the same world seed."""
     from tli_sim.scenario import load_scenario
 
     world = load_scenario(scenario)
     seed = base_seed + index
     started = time.monotonic()
-    config = GraphConfig(scenario=scenario, seed=seed, strategy=method)
+    bag = round_bag(bag_dir, method, index) if bag_dir else ''
+    config = GraphConfig(scenario=scenario, seed=seed, strategy=method, bag=bag)
     with composed_graph(config, quiet=True) as driver:
         driver.wait_for_graph()
         initial = list(driver.objects[-1].input_features)
@@ -61,6 +62,7 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
         useful = list(world.evaluation.useful_features)
         return {
             'seed': seed,
+            'bag': bag,
             'scenario': scenario,
             'accuracy_after_adaptation': float(np.mean([p == t
                                                         for p, t in zip(predicted, truth)])),

@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from tli_bringup.experiments.protocol import ExperimentSpec, Metric
+from tli_bringup.experiments.protocol import ExperimentSpec, Metric, round_bag
 from tli_bringup.graph import composed_graph, GraphConfig
 
 # method -> (thinking strategy, open-set evaluation)
@@ -132,7 +132,7 @@ def round_metrics(created: Sequence[str], new_categories: Sequence[str], truth: 
 
 
 def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
-              base_seed: int = 1000) -> dict[str, Any]:
+              base_seed: int = 1000, bag_dir: str = '') -> dict[str, Any]:
     """One round of one method; every method of a round sees the same world seed."""
     from tli_sim.scenario import load_scenario
 
@@ -145,7 +145,8 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
     strategy, open_set = METHODS[method]
     seed = base_seed + index
     started = time.monotonic()
-    config = GraphConfig(scenario=scenario, seed=seed, strategy=strategy,
+    bag = round_bag(bag_dir, method, index) if bag_dir else ''
+    config = GraphConfig(scenario=scenario, seed=seed, strategy=strategy, bag=bag,
                          thinking_overrides={'open_set': open_set})
     with composed_graph(config, quiet=True) as driver:
         driver.wait_for_graph()
@@ -178,6 +179,7 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
                     flagged[category] = flagged.get(category, 0) + 1
         return {
             'seed': seed,
+            'bag': bag,
             'scenario': scenario,
             **metrics,
             'initial_outputs': list(initial.outputs),

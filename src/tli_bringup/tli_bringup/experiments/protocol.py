@@ -41,6 +41,18 @@ def round_path(out: pathlib.Path, method: str, index: int) -> pathlib.Path:
     return out / 'rounds' / method / f'round_{index:02d}.json'
 
 
+def round_bag(bag_dir: str | pathlib.Path, method: str, index: int) -> str:
+    """Where a round records its events (rosbag2, MCAP): <bag_dir>/<method>/round_NN. A bag an
+    interrupted run left there is removed first: the round starts again from nothing."""
+    import shutil
+
+    path = pathlib.Path(bag_dir) / method / f'round_{index:02d}'
+    if path.exists():
+        shutil.rmtree(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return str(path.resolve())
+
+
 def load_round(path: pathlib.Path) -> dict[str, Any] | None:
     """A complete round's result, or None when missing, partial or unreadable."""
     try:

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from tli_bringup.device_driver import task_succeeded
-from tli_bringup.experiments.protocol import ExperimentSpec, Metric
+from tli_bringup.experiments.protocol import ExperimentSpec, Metric, round_bag
 from tli_bringup.graph import composed_graph, GraphConfig
 
 METHODS = ('fixed', 'random', 'rl', 'proposed')
@@ -97,7 +97,7 @@ def round_metrics(method: str, tasks: list[dict[str, Any]],
 
 
 def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
-              base_seed: int = 1000) -> dict[str, Any]:
+              base_seed: int = 1000, bag_dir: str = '') -> dict[str, Any]:
     """One round of one method; every method of a round sees the same world seeds."""
     from tli_sim.device import load_device_scenario
 
@@ -105,7 +105,8 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
     task = device.robot.task
     seed = base_seed + index
     started = time.monotonic()
-    config = GraphConfig(scenario=scenario, seed=seed, strategy=method)
+    bag = round_bag(bag_dir, method, index) if bag_dir else ''
+    config = GraphConfig(scenario=scenario, seed=seed, strategy=method, bag=bag)
     records: list[dict[str, Any]] = []
     with composed_graph(config, quiet=True) as driver:
         driver.wait_for_graph()
@@ -142,6 +143,7 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
     return {
         'seed': seed,
         'scenario': scenario,
+        'bag': bag,
         **round_metrics(method, adaptation, test),
         'final_routines': [{'name': r.name, 'origin': r.origin,
                             'actions': [s.action for s in r.steps]} for r in final.routines],

@@ -33,6 +33,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--seed', type=int, default=1000, help='base seed (round i: seed+i)')
     parser.add_argument('--jobs', type=int, default=min(2, os.cpu_count() or 1),
                         help='rounds run in parallel worker processes (own ROS domain each)')
+    parser.add_argument('--no-bags', dest='bags', action='store_false',
+                        help="do not record each round's events to output/<experiment>/bags")
     args = parser.parse_args(argv)
     for name in args.experiments:
         if name not in EXPERIMENTS:
@@ -42,7 +44,8 @@ def main(argv: list[str] | None = None) -> int:
         methods = [m for m in args.methods.split(',') if m] or list(spec.methods)
         scenario = args.scenario or module.DEFAULT_SCENARIO
         out = pathlib.Path(args.output) / spec.name
-        run_one = functools.partial(module.run_round, scenario=scenario, base_seed=args.seed)
+        run_one = functools.partial(module.run_round, scenario=scenario, base_seed=args.seed,
+                                    bag_dir=str(out / 'bags') if args.bags else '')
         bar = tqdm(total=args.rounds * len(methods), desc=spec.name, unit='round')
 
         def progress(method: str, index: int, resumed: bool) -> None:

@@ -1,51 +1,58 @@
-"""Experiment 4: learning-enhanced thinking (which evidence helps which learning need).
+"""Experiment 4: learning-enhanced thinking (which evidence helps which learning need), through
+the node graph.
 
-Per round, with the round's seed, the robot meets `PER_KIND` instances of each learning need of
-experiments 1-3 on their worlds (a recognition need on experiment 1's tabletop: the initial
-inputs do not tell the objects apart; a category need on experiment 2's: observations the model
-does not explain; a routine need on experiment 3's washing machine: the reactive routine is
-slow), interleaved in a seeded order, all sharing the round's K_t. For every problem thinking
-selects evidence sources (up to `BUDGET`), learning learns from what the source gave, and
-verification decides; a failed direct selection may be widened to related history (scope
-expansion). The first `ADAPTATION` problems of each kind are where Phi_t may learn;
-the metrics are measured on the rest. In a third of the problems of each kind and phase
-(`SHORT_SHARE`) the direct evidence is short (few samples, few unexplained observations, one
-execution): there widening the scope is what helps. See `tli_bringup.experiments.problems`
-for the sources and `tli_thinking.evidence_loop` for the methods.
+Per round, one graph (memory, learning, thinking, perception, the tabletop simulator with the
+worlds of experiments 1 and 2, the washing machine of experiment 3 beside it, the recorder) with
+the round's seed and thinking's strategy as the method. The evaluator poses `PER_KIND` learning
+problems of each kind of experiments 1-3, interleaved in a seeded order, through thinking's
+actions; all share the round's K_t (memory_node) and Phi_t (thinking_node):
 
-Metrics (per round, over the test problems; the tables average them):
+* recognition (an inputs need, experiment 1's world): the evaluator presents labelled
+  episodes, then sends Adapt with ``restart`` (a new task from X_0) and the episodes as the
+  situation; thinking evaluates, finds the inputs insufficient and selects evidence;
+* new category (an outputs need, experiment 2's world): labelled known objects and unlabelled
+  ones with new objects and distractors among them, then Adapt as above (X_0 of that world);
+* routine (an actions need, experiment 3's device): PerformTask with ``restart`` (A_0 for the
+  goal again), then tasks until thinking's problem is closed (its candidate verified or
+  rejected, or its budget spent); the device is reset before every task, as in experiment 3.
+
+Every method starts from the same Phi_0 (nothing known: no screening of sources, the same
+sources, among them a noise control); thinking selects up to `BUDGET` evidence sources per
+problem, collects, has learning learn and verifies with the criteria of experiments 1-3 (its
+one verification). A third of each kind's problems (`SHORT_SHARE`) come with short direct
+evidence, where widening the scope to related history helps. The first `ADAPTATION` problems
+of each kind are where Phi_t may learn; the metrics are measured on the rest.
+
+Metrics (per round, over the test problems; the tables average them), all computed from the
+plans, evidence and verdicts thinking published (the round's bag holds them too):
 * useful_evidence_selection_rate: selections (direct or widened) from which learning made a
   verified update, over all selections;
-* average_evidence_cost: evidence batches collected per problem (one per selection);
+* average_evidence_cost: evidence selections per problem (each one evidence batch);
 * repeated_error_rate: failed selections of a (source, scope) that had already failed for the
   same kind of need in this round (an invalid choice made again), over all selections;
-* thinking_success_rate: problems whose first plan (first selection) led to a verified update;
-* scope_expansion_success_rate: widened selections that found related records and led to a
-  verified update, over widened selections (rounds without any are left out of the mean);
-* problem_success_rate: problems solved within the budget (reported, not in the paper).
+* thinking_success_rate: problems whose first selection led to a verified update;
+* scope_expansion_success_rate: widened selections leading to a verified update, over widened
+  selections (a widening for which memory found nothing is no selection; rounds without any
+  widened selection are left out of the mean);
+* problem_success_rate: problems solved within the budget (not in the paper);
+* accepted_wrong_updates: accepted updates the evaluator finds wrong against the world's
+  ground truth (a feature that is not one of the world's useful ones, a category that is not
+  >= 90 % one new object kind, a routine whose verification runs did not really start the
+  target program in time), over all problems of the round.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
-import os
-import pathlib
-import pickle
 import time
 from typing import Any
 
 import numpy as np
 
-from tli_bringup.experiments.problems import (all_sources, Camera, CategoryProblem, Device,
-                                              RecognitionProblem, Round, RoutineProblem)
-from tli_bringup.experiments.protocol import ExperimentSpec, Metric
-from tli_thinking.categories import CategoryCriteria
-from tli_thinking.evidence_loop import DIRECT, EvidenceThinking, METHODS
-from tli_thinking.evidence_policy import ThinkingMemory
-from tli_thinking.reasoning import Protocol
+from tli_bringup.experiments.protocol import ExperimentSpec, Metric, round_bag
+from tli_bringup.graph import composed_graph, GraphConfig
 
 DEFAULT_SCENARIO = 'feature_adaptation,output_adaptation,washing_machine'
+METHODS = ('no_improvement', 'memory_only', 'proposed')
 KINDS = ('inputs', 'outputs', 'actions')
 PER_KIND = 12
 ADAPTATION = 8          # per kind; the rest are test problems
@@ -53,11 +60,26 @@ SHORT_SHARE = 1 / 3     # problems whose direct evidence is short
 BUDGET = 3
 SIZES = {
     'recognition_batch': 30, 'recognition_short': 8, 'recognition_holdout': 16,
-    'category_known': 24, 'category_new': 8, 'category_short': 3, 'category_distractors': 3,
+    'category_known': 45, 'category_known_unlabelled': 12, 'category_new': 8,
+    'category_short': 3, 'category_distractors': 3, 'category_batch': 16,
     'routine_executions': 2, 'routine_short': 1,
 }
-CACHE_DIR = 'output/thinking_adaptation/world_cache'
-CRITERIA = CategoryCriteria(min_instances=6, min_sources=1, resamples=10)
+PURITY = 0.9            # an accepted category must be this much one new object kind
+# Thinking's parameters for the experiment: the problems' sizes, Phi_0 for every method.
+THINKING = {
+    'evidence_batch': 0,                     # direct evidence: the situation the task gives
+    'holdout_batch': SIZES['recognition_holdout'],
+    'category_batch': SIZES['category_batch'],
+    'evidence_budget': BUDGET,
+    'screening': False,                      # Phi_0: nothing known of any source
+    'control_sources': ['random_noise'],
+    'min_samples': 6,
+    'max_cycles': BUDGET + 2,
+}
+
+# Learning's parameters for the experiment: a forest of 25 trees instead of 100 (its fits are
+# most of a round's time; the README gives the figures before and after).
+LEARNING: dict[str, Any] = {'n_estimators': 25}
 
 SPEC = ExperimentSpec(
     name='thinking_adaptation',
@@ -68,7 +90,8 @@ SPEC = ExperimentSpec(
              Metric('repeated_error_rate', 'Repeat'),
              Metric('thinking_success_rate', 'Think'),
              Metric('scope_expansion_success_rate', 'Scope'),
-             Metric('problem_success_rate', 'Solved')),
+             Metric('problem_success_rate', 'Solved'),
+             Metric('accepted_wrong_updates', 'Wrong', 2)),
     paper={'no_improvement': {'useful_evidence_selection_rate': 0.272,
                               'average_evidence_cost': 2.456, 'repeated_error_rate': 0.408,
                               'thinking_success_rate': 0.272,
@@ -103,141 +126,210 @@ def schedule(rng: np.random.Generator, per_kind: int = PER_KIND,
     return order
 
 
-class Worlds:
-    """The three simulated worlds of a round and the problem factories on them."""
+class Evaluator:
+    """The world side of a round: poses the problems through the graph's actions and judges
+    what came of them with the ground truth (thinking never sees it)."""
 
-    def __init__(self, scenario: str, round_: Round, replay: dict | None = None) -> None:
+    def __init__(self, driver, names: list[str], seed: int) -> None:
         from tli_sim.device import load_device_scenario
-        from tli_sim.device_world import DeviceWorld
         from tli_sim.scenario import load_scenario
-        from tli_sim.world import World
 
-        names = [n.strip() for n in scenario.split(',')]
-        if len(names) != 3:
-            raise ValueError(f'experiment 4 needs three scenarios (recognition, category, '
-                             f'device), comma-separated; got {scenario!r}')
-        self.round = round_
-        recognition, category = load_scenario(names[0]), load_scenario(names[1])
-        self._worlds = [World(recognition, round_.seed), World(category, round_.seed + 1),
-                        DeviceWorld(load_device_scenario(names[2]), round_.seed + 2)]
-        replay = replay or {}
-        self.recognition = Camera(self._worlds[0], round_, replay.get('recognition', ()))
-        self.category = Camera(self._worlds[1], round_, replay.get('category', ()))
-        self.device = Device(self._worlds[2], round_)
-        objects = category.objects
-        self.new = list(category.evaluation.new_categories)
-        self.distractors = list(category.evaluation.distractors)
-        self.known = [o.name for o in objects
-                      if o.labelled and o.category not in self.new + self.distractors]
-        self.sources = all_sources(list(recognition.perception.offered_features))
+        self.driver = driver
+        self.seed = seed
+        self.recognition = load_scenario(names[0])
+        self.category = load_scenario(names[1])
+        self.device = load_device_scenario(names[2])
+        self.new = set(self.category.evaluation.new_categories)
+        distractors = set(self.category.evaluation.distractors)
+        self.known = [o.name for o in self.category.objects
+                      if o.labelled and o.category not in self.new | distractors]
+        self.novel = [o.name for o in self.category.objects if o.category in self.new]
+        self.distractors = [o.name for o in self.category.objects if o.category in distractors]
+        self.labelled = [o.name for o in self.recognition.objects if o.labelled]
+        self.task_success: dict[str, bool] = {}   # execution id -> the device's verdict
+        self._tasks = 0
 
-    def made(self) -> dict:
-        return {'recognition': self.recognition.made, 'category': self.category.made}
+    def rng(self, problem: int, purpose: int) -> np.random.Generator:
+        return np.random.default_rng([self.seed, problem, purpose])
 
-    def close(self) -> None:
-        for world in self._worlds:
-            world.close()
+    def _problem_seed(self, problem: int) -> int:
+        """The world's draws for a problem: the same whatever the method did before."""
+        return int(self.rng(problem, 1).integers(2**31))
 
-    def problem(self, kind: str, short: bool):
-        s = SIZES
-        if kind == 'inputs':
-            scenario = self.recognition.world.scenario
-            return RecognitionProblem(
-                self.recognition, scenario.perception.initial_features,
-                s['recognition_short'] if short else s['recognition_batch'],
-                s['recognition_holdout'], self.sources, Protocol())
-        if kind == 'outputs':
-            scenario = self.category.world.scenario
-            return CategoryProblem(
-                self.category, scenario.perception.initial_features, self.known, self.new,
-                self.distractors, s['category_known'],
-                s['category_short'] if short else s['category_new'],
-                s['category_distractors'], self.sources, CRITERIA)
-        return RoutineProblem(self.device, self.device.scenario.robot.initial_routine,
-                              s['routine_short'] if short else s['routine_executions'],
-                              self.sources)
+    # --- posing the problems ---------------------------------------------------------------
 
+    def recognition_problem(self, number: int, short: bool) -> tuple[list[str], list[str]]:
+        d = self.driver
+        d.select_world(str(self.recognition.path), self.seed)
+        d.reseed_world(self._problem_seed(number))
+        n = SIZES['recognition_short' if short else 'recognition_batch']
+        names = [self.labelled[i % len(self.labelled)] for i in range(n)]
+        ids = [e for name in names for e in d.present(1, labelled=True, object_name=name)]
+        d.wait_in_memory(ids, labelled=True)
+        result = d.adapt(episode_ids=ids, restart=True,
+                         initial_features=list(self.recognition.perception.initial_features),
+                         max_problems=1)
+        return list(result.problem_ids), ids
 
-def _cache_file(cache_dir: str, scenario: str, seed: int) -> pathlib.Path | None:
-    """Where the tabletop observations of a round are kept for the other methods' runs: keyed
-    by everything that decides them (scenario files, sizes, the problem and perception code)."""
-    if not cache_dir:
-        return None
-    from tli_bringup.experiments import problems
-    from tli_perception import features
-    from tli_sim.scenario import resolve_scenario
+    def category_problem(self, number: int, short: bool) -> tuple[list[str], list[str]]:
+        d = self.driver
+        d.select_world(str(self.category.path), self.seed + 1)
+        d.reseed_world(self._problem_seed(number))
+        rng = self.rng(number, 2)
+        known = [d.present(1, labelled=True, object_name=self.known[i % len(self.known)])[0]
+                 for i in range(SIZES['category_known'])]
+        names = [self.known[int(rng.integers(len(self.known)))]
+                 for _ in range(SIZES['category_known_unlabelled'])]
+        names += [self.novel[int(rng.integers(len(self.novel)))]
+                  for _ in range(SIZES['category_short' if short else 'category_new'])]
+        names += [self.distractors[int(rng.integers(len(self.distractors)))]
+                  for _ in range(SIZES['category_distractors'])] if self.distractors else []
+        unlabelled = [d.present(1, labelled=False, object_name=names[i])[0]
+                      for i in rng.permutation(len(names))]
+        d.wait_in_memory(known, labelled=True)
+        d.wait_in_memory(unlabelled, labelled=False)
+        result = d.adapt(episode_ids=known + unlabelled, restart=True,
+                         initial_features=list(self.category.perception.initial_features),
+                         max_problems=1)
+        return list(result.problem_ids), known + unlabelled
 
-    key = hashlib.sha1()
-    for name in scenario.split(',')[:2]:
-        key.update(resolve_scenario(name.strip()).read_bytes())
-    for module in (problems, features):
-        key.update(pathlib.Path(module.__file__).read_bytes())
-    key.update(json.dumps([SIZES, PER_KIND, ADAPTATION, sorted(KINDS)]).encode())
-    return pathlib.Path(cache_dir) / f'round_{seed}_{key.hexdigest()[:12]}.pickle'
+    def routine_problem(self, number: int, short: bool) -> tuple[list[str], list[str]]:
+        d = self.driver
+        task = self.device.robot.task
+        direct = SIZES['routine_short' if short else 'routine_executions']
+        problems: list[str] = []
+        executed: list[str] = []
+        cap = direct + 2 * BUDGET + 1
+        for k in range(cap):
+            self._tasks += 1
+            d.reset(int(self.rng(number, 4 + k).integers(2**31)))
+            result = d.perform(task.target, task.done_labels, task.time_limit_s,
+                               restart=k == 0, skip_learning=k < direct - 1)
+            truth = d.device_truth()
+            from tli_bringup.device_driver import task_succeeded
+            self.task_success[result.execution_id] = task_succeeded(truth, task.target,
+                                                                    task.time_limit_s)
+            executed.append(result.execution_id)
+            if result.problem_id and result.problem_id not in problems:
+                problems.append(result.problem_id)
+            if k >= direct - 1 and not result.problem_open:
+                break
+        return problems, executed
+
+    # --- judging ---------------------------------------------------------------------------
+
+    def selections(self, problem_ids: list[str]) -> list[dict[str, Any]]:
+        """The evidence selections thinking made for these problems, with their outcomes."""
+        d = self.driver
+        plans = [p for p in d.plans if p.problem_id in set(problem_ids) and p.evidence_source]
+        out = []
+        for plan in plans:
+            verdicts = [v for v in d.verifications if v.plan_id == plan.plan_id]
+            related = sum(len(e.related_ids) for e in d.evidence if e.plan_id == plan.plan_id)
+            records = max([e.records for e in d.evidence if e.plan_id == plan.plan_id],
+                          default=0)
+            useful = any(v.accepted for v in verdicts)
+            related_ids = sorted({i for e in d.evidence if e.plan_id == plan.plan_id
+                                  for i in e.related_ids})
+            out.append({'plan_id': plan.plan_id, 'problem_id': plan.problem_id,
+                        'context': f'{plan.target}/{plan.need.kind}',
+                        'source': plan.evidence_source, 'scope': plan.scope,
+                        'selection': plan.selection, 'records': int(records),
+                        'related': int(related), 'related_ids': related_ids,
+                        'useful': bool(useful),
+                        'widening_helped': bool(plan.scope) and useful,
+                        'inconclusive': any(v.inconclusive for v in verdicts),
+                        'reason': verdicts[-1].reason if verdicts else 'no verdict'})
+        return out
+
+    def wrong(self, kind: str, selections: list[dict[str, Any]]) -> list[str]:
+        """Accepted updates that the world's ground truth says are wrong."""
+        d = self.driver
+        out = []
+        for s in selections:
+            if not s['useful']:
+                continue
+            accepted = [v for v in d.verifications if v.plan_id == s['plan_id'] and v.accepted]
+            for v in accepted:
+                records = [c for c in d.candidates if c.candidate_id == v.candidate_id]
+                if kind == 'inputs':
+                    added = {f for c in records for f in c.features}
+                    useful = set(self.recognition.evaluation.useful_features)
+                    if not added or not added <= useful:
+                        out.append(f'{v.candidate_id}: added {sorted(added)}')
+                elif kind == 'outputs':
+                    members = next((c.episode_ids for c in records if c.episode_ids), [])
+                    truth = d.truth(list(members))
+                    top = max(set(truth), key=truth.count) if truth else ''
+                    share = truth.count(top) / len(truth) if truth else 0.0
+                    if top not in self.new or share < PURITY:
+                        out.append(f'{v.candidate_id}: {share:.2f} {top}')
+                else:
+                    runs = [e for e in v.evidence_ids if e in self.task_success]
+                    if not runs or not all(self.task_success[e] for e in runs):
+                        out.append(f'{v.candidate_id}: verification runs {runs} failed on the '
+                                   'device')
+        return out
 
 
 def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
-              base_seed: int = 1000, memory: ThinkingMemory | None = None,
-              cache_dir: str = CACHE_DIR, per_kind: int = PER_KIND,
-              adaptation: int = ADAPTATION) -> dict[str, Any]:
+              base_seed: int = 1000, per_kind: int = PER_KIND, adaptation: int = ADAPTATION,
+              bag_dir: str = '', state_dir: str = '') -> dict[str, Any]:
     """One round of one method; every method of a round meets the same problems.
 
-    ``memory``: Phi_t to start from (the demo's persisted one); a fresh one when None.
-    ``cache_dir``: where the round's tabletop observations are kept for the other methods
-    ('' : render them every time; the results are the same either way). ``per_kind`` and
-    ``adaptation``: a shorter round (the demo's).
+    ``per_kind`` and ``adaptation``: a shorter round (the demo's); ``state_dir``: keep K_t and
+    Phi_t there (the demo's runs build on each other); ``bag_dir``: record the round's events.
     """
-    from tli_memory.store import KnowledgeStore
-
+    names = [n.strip() for n in scenario.split(',')]
+    if len(names) != 3:
+        raise ValueError(f'experiment 4 needs three scenarios (recognition, category, '
+                         f'device), comma-separated; got {scenario!r}')
+    if method not in METHODS:
+        raise ValueError(f'unknown method {method!r}; known: {list(METHODS)}')
     seed = base_seed + index
     started = time.monotonic()
-    round_ = Round(KnowledgeStore(), seed)
-    thinking = EvidenceThinking(method, seed=seed, budget=BUDGET,
-                                memory=memory if memory is not None else ThinkingMemory())
-    cache = _cache_file(cache_dir, scenario, seed) if (per_kind, adaptation) == (
-        PER_KIND, ADAPTATION) else None
-    replay = None
-    if cache is not None and cache.exists():
-        with open(cache, 'rb') as f:
-            replay = pickle.load(f)
-    worlds = Worlds(scenario, round_, replay)
+    bag = round_bag(bag_dir, method, index) if bag_dir else ''
+    config = GraphConfig(scenario=names[0], device=names[2], seed=seed, strategy=method,
+                         bag=bag, thinking_overrides=THINKING, learning_overrides=LEARNING,
+                         state_dir=state_dir)
     rows = []
-    try:
+    with composed_graph(config, quiet=True) as driver:
+        driver.wait_for_graph()
+        judge = Evaluator(driver, names, seed)
         order = schedule(np.random.default_rng(seed), per_kind, adaptation)
+        failed: dict[str, set[tuple[str, str]]] = {}
         for number, (kind, short, phase) in enumerate(order):
-            round_.problem = number
-            problem = worlds.problem(kind, short)
-            result = thinking.solve(problem)
-            rows.append({
-                'problem': number, 'kind': kind, 'short': short, 'phase': phase,
-                'direct_records': int(problem.direct_records()), 'solved': result.solved,
-                'cost': result.cost,
-                'selections': [{'source': s.source, 'scope': s.scope, 'expansion': s.expansion,
-                                'records': s.records, 'related': s.related, 'useful': s.useful,
-                                'widening_helped': s.widening_helped,
-                                'repeated_error': s.repeated_error, 'reason': s.reason}
-                               for s in result.selections]})
-        if cache is not None and replay is None:
-            cache.parent.mkdir(parents=True, exist_ok=True)
-            tmp = cache.with_name(f'{cache.name}.{os.getpid()}.tmp')
-            with open(tmp, 'wb') as f:
-                pickle.dump(worlds.made(), f)
-            os.replace(tmp, cache)
-    finally:
-        worlds.close()
-    return {'seed': seed, 'scenario': scenario, **round_metrics(rows),
-            'adaptation': round_metrics([r for r in rows if r['phase'] == 'adaptation']),
-            'per_kind': {k: round_metrics([r for r in rows if r['kind'] == k
-                                           and r['phase'] == 'test']) for k in KINDS},
-            'phi': thinking.memory.to_dict(), 'problems': rows,
-            'elapsed_s': round(time.monotonic() - started, 2)}
+            pose = {'inputs': judge.recognition_problem, 'outputs': judge.category_problem,
+                    'actions': judge.routine_problem}[kind]
+            began = time.monotonic()
+            problem_ids, direct = pose(number, short)
+            selections = judge.selections(problem_ids)
+            seen = failed.setdefault(kind, set())
+            for s in selections:
+                key = (s['source'], s['scope'])
+                s['repeated_error'] = not s['useful'] and key in seen
+                if not s['useful']:
+                    seen.add(key)
+            rows.append({'problem': number, 'kind': kind, 'short': short, 'phase': phase,
+                         'problem_ids': problem_ids, 'direct': direct, 'solved': any(s['useful']
+                                                                   for s in selections),
+                         'cost': float(len(selections)), 'selections': selections,
+                         'wrong': judge.wrong(kind, selections),
+                         'elapsed_s': round(time.monotonic() - began, 2)})
+        state = driver.state
+        phi = dict(zip(state.preference_keys, state.preference_values)) if state else {}
+    return {'seed': seed, 'scenario': scenario, 'bag': bag, **round_metrics(rows),
+            'adaptation': round_metrics(rows, 'adaptation'),
+            'per_kind': {k: round_metrics([r for r in rows if r['kind'] == k]) for k in KINDS},
+            'phi': phi, 'problems': rows, 'elapsed_s': round(time.monotonic() - started, 2)}
 
 
 def round_metrics(rows: list[dict[str, Any]], phase: str = 'test') -> dict[str, float]:
-    """The metrics of the module docstring over the rows of one phase (all when none match)."""
+    """The metrics of the module docstring over the rows of one phase (all when none match);
+    accepted_wrong_updates always over every problem given."""
     chosen = [r for r in rows if r['phase'] == phase] or rows
     selections = [s for r in chosen for s in r['selections']]
-    widened = [s for s in selections if s['scope'] != DIRECT]
+    widened = [s for s in selections if s['scope']]
 
     def rate(items, key) -> float:
         return float(np.mean([bool(i[key]) for i in items])) if items else float('nan')
@@ -252,6 +344,7 @@ def round_metrics(rows: list[dict[str, Any]], phase: str = 'test') -> dict[str, 
                                                 for r in chosen])) if chosen else float('nan'),
         'scope_expansion_success_rate': rate(widened, 'widening_helped'),
         'problem_success_rate': rate(chosen, 'solved'),
+        'accepted_wrong_updates': float(sum(len(r['wrong']) for r in rows)),
         'selections': len(selections),
         'problems': len(chosen),
     }
