@@ -42,6 +42,24 @@ async def wait_until(node: Node, predicate: Callable[[], bool], timeout: float,
     return True
 
 
+async def _await(node: Node, future: Future, timeout: float) -> bool:
+    """Await a future with a deadline (one wall-clock timer, no polling); False on timeout."""
+    expired = []
+
+    def _expire() -> None:
+        if not future.done():
+            expired.append(True)
+            future.cancel()
+
+    timer = node.create_timer(max(timeout, 1e-3), _expire,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+    try:
+        await future
+    finally:
+        node.destroy_timer(timer)
+    return not expired
+
+
 async def call(node: Node, client: Client, request: Any, timeout: float) -> Any:
     """Call a service from a coroutine; raises TimeoutError naming the service."""
     if not client.service_is_ready():
@@ -49,8 +67,7 @@ async def call(node: Node, client: Client, request: Any, timeout: float) -> Any:
         if not ready:
             raise TimeoutError(f'service {client.srv_name} is not available')
     future = client.call_async(request)
-    done = await wait_until(node, future.done, timeout)
-    if not done:
+    if not await _await(node, future, timeout):
         client.remove_pending_request(future)
         raise TimeoutError(f'service {client.srv_name} did not answer within {timeout:.1f} s')
     return future.result()
@@ -65,12 +82,12 @@ async def run_action(node: Node, client: Any, goal: Any, timeout: float,
         if not await wait_until(node, client.server_is_ready, timeout):
             raise TimeoutError(f'action server {name} is not available')
     sent = client.send_goal_async(goal, feedback_callback=feedback)
-    if not await wait_until(node, sent.done, timeout):
+    if not await _await(node, sent, timeout):
         raise TimeoutError(f'action server {name} did not answer the goal within {timeout:.1f} s')
     handle = sent.result()
     if not handle.accepted:
         raise RuntimeError(f'action server {name} rejected the goal')
     result = handle.get_result_async()
-    if not await wait_until(node, result.done, timeout):
+    if not await _await(node, result, timeout):
         raise TimeoutError(f'action {name} did not finish within {timeout:.1f} s')
     return result.result()

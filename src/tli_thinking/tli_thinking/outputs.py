@@ -400,7 +400,8 @@ class OutputsBranch:
                     groups = [self._consolidate(g, kept, ev, payload.space, model, seed)
                               for g in groups]
         groups = [replace(g, novelty=float(np.median([self.novelty.get(e, 0.0)
-                                                      for e in g.members])))
+                                                      for e in g.members]))
+                          if g.members else 0.0)
                   for g in groups]
         grouped = {e for g in groups for e in g.members}
         self.judged |= set(transient) | (unexplained - grouped)
