@@ -63,6 +63,10 @@ def _verification_lines(plans, verifications, evidence) -> list[str]:
     lines = []
     for plan in plans:
         lines.append(f'## {plan.plan_id}: {plan.need.description}')
+        if plan.evidence_source:
+            lines.append(f'- evidence source {plan.evidence_source}'
+                         + (f' widened by {plan.scope}' if plan.scope else '')
+                         + f' ({plan.selection})')
         if plan.candidate_features:
             ranked = ', '.join(f'{n} ({s:.2f})' for n, s in zip(plan.candidate_features,
                                                                plan.candidate_scores))
@@ -71,7 +75,8 @@ def _verification_lines(plans, verifications, evidence) -> list[str]:
             lines.append(f'- evidence: {request.source}, {request.count or "all"}: '
                          f'{request.description}')
         for v in (v for v in verifications if v.plan_id == plan.plan_id):
-            verdict = 'ACCEPTED' if v.accepted else 'rejected'
+            verdict = 'ACCEPTED' if v.accepted else (
+                'inconclusive' if v.inconclusive else 'rejected')
             used = sum(len(evidence[e].episode_ids) for e in v.evidence_ids if e in evidence)
             figures = (f'repeats {[round(b, 2) for b in v.baseline_scores]} -> '
                        f'{[round(c, 2) for c in v.candidate_scores]}')

@@ -60,17 +60,29 @@ async def _await(node: Node, future: Future, timeout: float) -> bool:
     return not expired
 
 
-async def call(node: Node, client: Client, request: Any, timeout: float) -> Any:
-    """Call a service from a coroutine; raises TimeoutError naming the service."""
+async def call(node: Node, client: Client, request: Any, timeout: float,
+               retry_after: float = 0.0) -> Any:
+    """Call a service from a coroutine; raises TimeoutError naming the service.
+
+    ``retry_after`` > 0 (idempotent services only): a request not answered within that time is
+    sent again until `timeout` has passed. Right after discovery a server can receive a request
+    before its response writer has matched the client (rmw: "failed to send response"); the
+    answer is then lost, not late."""
+    started = time.monotonic()
     if not client.service_is_ready():
         ready = await wait_until(node, client.service_is_ready, timeout)
         if not ready:
             raise TimeoutError(f'service {client.srv_name} is not available')
-    future = client.call_async(request)
-    if not await _await(node, future, timeout):
+    while True:
+        left = timeout - (time.monotonic() - started)
+        attempt = min(left, retry_after) if retry_after > 0 else left
+        future = client.call_async(request)
+        if await _await(node, future, attempt):
+            return future.result()
         client.remove_pending_request(future)
-        raise TimeoutError(f'service {client.srv_name} did not answer within {timeout:.1f} s')
-    return future.result()
+        if time.monotonic() - started >= timeout - 1e-3:
+            raise TimeoutError(f'service {client.srv_name} did not answer within '
+                               f'{timeout:.1f} s')
 
 
 async def run_action(node: Node, client: Any, goal: Any, timeout: float,

@@ -33,8 +33,10 @@ from tli_learning.routines import reconstruct
 
 # Pause between Recall attempts while memory catches up with the topics [s].
 _RECALL_RETRY_PERIOD = 0.02
-# Least time given to memory to answer one Recall [s].
+# Least time given to memory to answer one Recall [s]; a Recall unanswered after
+# _RETRY_AFTER is sent again (an answer lost right after discovery, see ros_async.call).
 _ANSWER_TIMEOUT = 10.0
+_RETRY_AFTER = 3.0
 
 
 def feature_sets_from_recall(response: Recall.Response) -> tuple[list[FeatureSet], dict[str, str]]:
@@ -146,7 +148,8 @@ class LearningNode(Node):
         """One Recall of whole observations (the retraining of a model O_t names)."""
         response = await ros_async.call(self, self._recall, Recall.Request(
             kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=list(episode_ids),
-            labelled_only=labelled_only), max(self._recall_timeout(), _ANSWER_TIMEOUT))
+            labelled_only=labelled_only), max(self._recall_timeout(), _ANSWER_TIMEOUT),
+            retry_after=_RETRY_AFTER)
         if response is None or not response.success:
             message = response.message if response is not None else 'no response'
             raise RuntimeError(f'memory refused the recall: {message}')
@@ -171,7 +174,8 @@ class LearningNode(Node):
             # busy memory): each call gets at least _ANSWER_TIMEOUT
             answer = await ros_async.call(self, self._recall, Recall.Request(
                 kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=wanted,
-                without_features=True), max(deadline - time.monotonic(), _ANSWER_TIMEOUT))
+                without_features=True), max(deadline - time.monotonic(), _ANSWER_TIMEOUT),
+                retry_after=_RETRY_AFTER)
             if answer is None or not answer.success:
                 message = answer.message if answer is not None else 'no response'
                 raise RuntimeError(f'memory refused the recall: {message}')
@@ -180,7 +184,7 @@ class LearningNode(Node):
             if fetch:
                 response = await ros_async.call(self, self._recall, Recall.Request(
                     kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=fetch),
-                    max(deadline - time.monotonic(), _ANSWER_TIMEOUT))
+                    max(deadline - time.monotonic(), _ANSWER_TIMEOUT), retry_after=_RETRY_AFTER)
                 if response is None or not response.success:
                     message = response.message if response is not None else 'no response'
                     raise RuntimeError(f'memory refused the recall: {message}')

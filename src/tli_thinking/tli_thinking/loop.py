@@ -112,15 +112,19 @@ class Config:
         if self.budget < 1:
             raise ValueError(f'the evidence budget must be >= 1, got {self.budget}')
 
+    def _strategy(self, component: str) -> str:
+        if component == 'actions':
+            return self.routine_strategy or self.strategy
+        return self.strategy
+
     def mode(self, component: str) -> str:
         """'verified' (the loop with a selection), 'fixed' or 'random' / 'rl' for a component."""
-        name = self.routine_strategy or self.strategy if component == 'actions' \
-            else self.strategy
+        name = self._strategy(component)
         return name if name in ('fixed', 'random', 'rl') else 'verified'
 
     def selection_name(self, component: str) -> str:
-        name = self.routine_strategy or self.strategy if component == 'actions' \
-            else self.strategy
+        """How the verified loop of a component selects evidence (`tli_thinking.selection`)."""
+        name = self._strategy(component)
         return name if name in ('proposed', 'no_improvement', 'memory_only') else 'proposed'
 
 
@@ -131,11 +135,12 @@ class Situation:
     episode_ids: list[str] | None = None
     goal: str = ''                      # actions: the task's goal key
     routine: Any = None                 # actions: the routine that served the task
-    execution_ids: list[str] = field(default_factory=list)   # actions: this task's history
 
     def add(self, ids: Sequence[str]) -> None:
+        """Episodes the goal's plans collected join an explicit situation."""
         if self.episode_ids is not None:
-            self.episode_ids.extend(i for i in ids if i not in set(self.episode_ids))
+            held = set(self.episode_ids)
+            self.episode_ids.extend(i for i in dict.fromkeys(ids) if i not in held)
 
 
 @dataclass
@@ -205,6 +210,7 @@ class Branch(Protocol):
     async def evaluate(self, situation: Situation) -> Any: ...
     def identify_need(self, evaluation: Any) -> Need | None: ...
     def direct_records(self, evaluation: Any) -> int: ...
+    def sources(self, need: Need, evaluation: Any) -> list[str]: ...
     async def screen(self, need: Need, evaluation: Any,
                      sources: Sequence[str]) -> dict[str, float]: ...
     async def retrieve(self, need: Need, evaluation: Any, source: str,
@@ -220,6 +226,7 @@ class Branch(Protocol):
     def rejected(self, plan: Plan, candidate: Candidate, material: Any,
                  verdict: Verdict) -> None: ...
     def closed(self, problem: Problem) -> None: ...
+    async def expand_unverified(self, need: Need, evaluation: Any) -> str: ...
 
 
 class ThinkingCore:

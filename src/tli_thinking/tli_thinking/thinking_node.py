@@ -61,6 +61,8 @@ MONITOR = ('wait', 'observe')   # the outcome check after an open-loop routine (
 OBSERVE_RETRIES = 2             # looks again when a reading is invalid (lamps hidden)
 _READINGS_KEPT = 64
 _POLL = 0.02                    # [s] between checks that collected episodes reached memory
+_RETRY_AFTER = 5.0              # [s] an idempotent service's request unanswered this long is
+                                # sent again (an answer lost right after discovery)
 
 
 def parse_routine_parameter(text: str, name: str = 'initial') -> Routine:
@@ -104,9 +106,11 @@ class RosPort:
     def _timeout(self) -> float:
         return float(self.node.get_parameter('service_timeout').value)
 
-    async def _call(self, client, request):
+    async def _call(self, client, request, retry_after: float = _RETRY_AFTER):
+        """A call of an idempotent service (memory, learning), sent again when unanswered."""
         try:
-            response = await ros_async.call(self.node, client, request, self._timeout())
+            response = await ros_async.call(self.node, client, request, self._timeout(),
+                                            retry_after=retry_after)
         except TimeoutError as exc:
             raise PortError(str(exc)) from exc
         if hasattr(response, 'success') and not response.success:
@@ -262,7 +266,8 @@ class RosPort:
 
     async def learn(self, spec: LearnSpec) -> LearnAnswer:
         default = self.node.core.objects.model.model_type
-        response = await self._call(self._learn, convert.learn_request(spec, default))
+        response = await self._call(self._learn, convert.learn_request(spec, default),
+                                    retry_after=4 * _RETRY_AFTER)
         return convert.learn_answer(response)
 
     async def recognize_open(self, samples: Sequence[FeatureSet],
@@ -281,7 +286,8 @@ class RosPort:
                                          min_support=int(min_support))
         request.executions = [execution_to_msg(e) for e in executions]
         try:
-            response = await ros_async.call(self.node, self._propose, request, self._timeout())
+            response = await ros_async.call(self.node, self._propose, request, self._timeout(),
+                                            retry_after=_RETRY_AFTER)
         except TimeoutError as exc:
             raise PortError(str(exc)) from exc
         candidate = convert.routine_from_msg(response.candidate) if response.success else None
