@@ -80,3 +80,26 @@ def test_writing_an_undeclared_topic_or_a_closed_bag_fails_clearly(tmp_path):
             bag.write('/b', 1, b'')
     with pytest.raises(Exception, match='exists'):
         BagWriter(tmp_path / 'bag', {}).open()
+
+
+def test_every_interface_opens_from_the_bag_alone(tmp_path):
+    """Readers that know only what the bag holds parse every connection's definition text
+    (rosbags' AnyReader, as `ros2 bag` or Foxglove would) and decode a message of every
+    tli_msgs type (mcap's ros2 decoder, byte-compatible with Fast CDR)."""
+    import importlib
+
+    from rosbags.highlevel import AnyReader
+
+    msgs = importlib.import_module('tli_msgs.msg')
+    store = build_typestore()
+    types = sorted(t for t in store.fielddefs if t.startswith('tli_msgs/msg/'))
+    assert len(types) > 20
+    topics = {f'/t{i}': (t, EVENT_QOS) for i, t in enumerate(types)}
+    with BagWriter(tmp_path / 'bag', topics) as bag:
+        for topic, (msgtype, _) in topics.items():
+            bag.write(topic, 1, serialize_message(getattr(msgs, msgtype.split('/')[-1])()))
+    with AnyReader([tmp_path / 'bag']) as reader:
+        assert sorted(c.msgtype for c in reader.connections) == types
+    mcap_file = next((tmp_path / 'bag').glob('*.mcap'))
+    decoded = {m.schema.name for m in read_ros2_messages(str(mcap_file))}
+    assert sorted(decoded) == types

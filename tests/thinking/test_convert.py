@@ -23,8 +23,9 @@ def test_core_constants_mirror_the_interfaces():
         EvidenceRequest.SOURCE_UNKNOWN_CLUSTERS, EvidenceRequest.SOURCE_PARTIAL_MATCHES,
         EvidenceRequest.SOURCE_PAST_TASKS, EvidenceRequest.SOURCE_SUCCESSFUL_EXECUTIONS,
         EvidenceRequest.SOURCE_FAILED_EXECUTIONS, EvidenceRequest.SOURCE_RANDOM_NOISE}
-    assert (port.DIRECT, *port.RELATIONS) == (
-        LearningPlan.SCOPE_DIRECT, LearningPlan.SCOPE_SHARED_INPUTS,
+    assert port.DIRECT == ''
+    assert port.RELATIONS == (
+        LearningPlan.SCOPE_SHARED_INPUTS,
         LearningPlan.SCOPE_SHARED_OUTPUTS, LearningPlan.SCOPE_SHARED_GOAL,
         LearningPlan.SCOPE_SHARED_ACTIONS)
     assert (loop.IDLE, loop.EVALUATE, loop.UPDATE) == (

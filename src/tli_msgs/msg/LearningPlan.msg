@@ -1,7 +1,8 @@
 # P_t: what thinking wants learned, which evidence to collect and how to verify the result.
 
-# Scopes of the selected evidence: direct, or widened to related history by one relation.
-string SCOPE_DIRECT=""
+# Scopes of the selected evidence: direct (the empty string; no constant, as an empty string
+# constant does not survive some bag readers' definition parsers), or widened to related history
+# by one relation.
 string SCOPE_SHARED_INPUTS="shared_inputs"     # observations near the situation's in X_t
 string SCOPE_SHARED_OUTPUTS="shared_outputs"   # observations with the situation's labels
 string SCOPE_SHARED_GOAL="shared_goal"         # executions for the same goal
@@ -20,7 +21,7 @@ string evidence_source            # the evidence source thinking selected for th
                                   # perception offers, a kind of history memory holds
                                   # (EvidenceRequest.SOURCE_*) or a control; '' for the plan of a
                                   # need without sources to choose from (e.g. no evidence yet)
-string scope                      # '' (SCOPE_DIRECT) or the relation that widens the source to
+string scope                      # '' (direct) or the relation that widens the source to
                                   # related history in memory (SCOPE_*)
 string selection                  # how the source and scope were chosen (policy, belief, screening)
 EvidenceRequest[] evidence        # evidence to collect
