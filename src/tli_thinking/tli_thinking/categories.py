@@ -5,18 +5,21 @@ A new category is never created from one odd observation. The steps, all on runt
 1. Persistence over views: every unexplained episode is looked at again (the world presents the
    same object once more). An episode whose other view is explained was a transient anomaly
    (a sensor glitch) and leaves the pool; only instances unexplained in both views stay.
-2. Grouping: agglomerative clustering (scikit-learn, average linkage) of the pooled views,
-   standardised on the known labelled data, cut at a distance of `link_ratio` times the spread
-   of a typical known category: a group is as tight as the categories the robot already knows.
-   Groups smaller than `min_instances` are noise, which is what unrelated odd objects are. (HDBSCAN
-   was tried first; on a few dozen points it keeps only the densest core of a group.)
+2. Grouping: only views clearly outside the known categories are grouped (each view's novelty
+   score at least `min_novelty` times the open-set threshold; the known categories' own odd
+   observations lie just beyond it, median 1.3x, a new object kind far beyond, 1.7x at the
+   least: `scripts/novelty_ratio.py`), by agglomerative clustering (scikit-learn, average
+   linkage), standardised on the known labelled data, cut at a distance of `link_ratio` times
+   the spread of a typical known category: a group is as tight as the categories the robot
+   already knows. Groups smaller than `min_instances` are noise, which is what unrelated odd
+   objects are. (HDBSCAN was tried first; on a few dozen points it keeps only the densest core
+   of a group.)
 3. Verification of each group (`CategoryCriteria`): enough distinct instances; both views of an
    instance in the same group; seen in at least two evidence sources (before the plan and in the
    plan's new episodes: it recurs); clusterwise stability under subsampling (mean best Jaccard,
    Hennig 2007); compactness relative to the known categories; clearly outside the known ones
-   (the members' median novelty score at least `min_novelty` times the open-set threshold: the
-   known categories' own odd observations lie just beyond it, median 1.3x, a new object kind
-   far beyond, 1.7x at the least: `scripts/novelty_ratio.py`); and, through learning, separable
+   (the members' median novelty score at least `min_novelty` times the open-set threshold, which
+   the grouping floor already ensures for groups thinking forms); and, through learning, separable
    from the known categories without forgetting them on held-out splits (`category_verdict`).
 """
 

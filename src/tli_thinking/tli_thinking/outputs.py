@@ -372,7 +372,12 @@ class OutputsBranch:
         persistent, transient = split_persistent(
             unexplained, {a: b for a, b in self.views.items() if a in pool and b in pool})
         payload: OutputsRetrieval = plan.retrieval.payload
-        kept = {e: pool[e] for e in persistent}
+        # A category is made of observations clearly outside the known categories: a view
+        # just beyond the open-set threshold (below `min_novelty` times it, where the known
+        # categories' own odd observations lie) joins no group.
+        floor = self.core.config.criteria.min_novelty
+        faint = {e for e in persistent if self.novelty.get(e, 0.0) < floor}
+        kept = {e: pool[e] for e in persistent if e not in faint}
         if payload.regions:
             kept = {e: s for e, s in kept.items()
                     if any(np.linalg.norm(s.vector(features) - c) <= r
@@ -406,7 +411,8 @@ class OutputsBranch:
         grouped = {e for g in groups for e in g.members}
         self.judged |= set(transient) | (unexplained - grouped)
         self.port.log('info', f'{len(unexplained)} unexplained, {len(transient)} transient, '
-                              f'{len(persistent)} persistent views in {len(groups)} group(s)')
+                              f'{len(persistent)} persistent views ({len(faint)} of them '
+                              f'faint) in {len(groups)} group(s)')
         groups.sort(key=lambda g: (-len(g.instances), g.group_id))
         return OutputsMaterial(groups, ev.known, features, tuple(evidence.evidence_ids))
 

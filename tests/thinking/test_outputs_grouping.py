@@ -1,0 +1,60 @@
+"""The outputs branch's D_t (no ROS): which unexplained views a category may be formed from."""
+
+import asyncio
+
+import numpy as np
+
+from tli_common.features import FeatureSet
+from tli_thinking import loop
+from tli_thinking.evidence_policy import ThinkingMemory
+from tli_thinking.objects import LearningObjectSet, ModelRecord
+from tli_thinking.outputs import OutputsEvaluation, OutputsRetrieval
+from tli_thinking.reasoning import COMPONENT_OUTPUTS, Need
+
+
+class QuietPort:
+    def log(self, level, text):
+        pass
+
+
+def _material(stray_novelty: float):
+    """Three known classes, eight new instances (two views each, far outside the known ones)
+    and one stray instance among them whose views are only just unexplained."""
+    rng = np.random.default_rng(0)
+    objects = LearningObjectSet(revision=1, input_features=('f',), outputs=('a', 'b', 'c'),
+                                model=ModelRecord('m1', 'random_forest', ('f',),
+                                                  ('a', 'b', 'c')))
+    core = loop.ThinkingCore(loop.Config(initial_features=('f',), seed=1), QuietPort(),
+                             ThinkingMemory(), objects)
+    branch = core.outputs
+    known = [FeatureSet(f'k{c}{i}', i, {'f': rng.normal([3.0 * c, 0.0], 0.3)}, label)
+             for c, label in enumerate('abc') for i in range(10)]
+    pool = {}
+    for i in range(9):
+        centre = [4.5, 4.0]
+        for view in (0, 1):
+            e = f'n{i}v{view}'
+            pool[e] = FeatureSet(e, 100 + 2 * i + view, {'f': rng.normal(centre, 0.15)})
+            branch.novelty[e] = 3.0 if i < 8 else stray_novelty
+            branch.source_of[e] = 'before-plan' if i % 2 else 'world'
+        branch.views[f'n{i}v1'] = f'n{i}v0'
+    ev = OutputsEvaluation(known, dict(pool), set(pool), set(pool))
+    need = Need(COMPONENT_OUTPUTS, 'unexplained_observations', '', 18.0, 6.0)
+    retrieval = loop.Retrieval(records=len(pool), payload=OutputsRetrieval(space=('f',)))
+    plan = loop.Plan('plan-1', None, need, source='f', retrieval=retrieval)
+    evidence = loop.Evidence(list(pool), len(pool), payload={'pool': pool,
+                                                             'unexplained': set(pool)})
+    return asyncio.run(branch.construct_data(plan, evidence, ev))
+
+
+def test_a_view_just_beyond_the_threshold_joins_no_group():
+    material = _material(stray_novelty=1.1)
+    assert len(material.groups) == 1
+    members = set(material.groups[0].members)
+    assert members == {f'n{i}v{v}' for i in range(8) for v in (0, 1)}
+    assert len(material.groups[0].instances) == 8
+
+
+def test_a_view_clearly_outside_the_known_categories_does():
+    material = _material(stray_novelty=2.0)
+    assert {'n8v0', 'n8v1'} <= set(material.groups[0].members)
