@@ -43,7 +43,7 @@ def test_a_short_round_is_deterministic_and_recorded(tmp_path):
     plans = {s_plan for p in first['problems'] for s_plan in
              (s['plan_id'] for s in p['selections'])}
     with Reader(first['bag']) as bag:
-        counts = {c.topic: c.msgcount for c in bag.connections}
+        counts = {topics.relative(c.topic): c.msgcount for c in bag.connections}
         assert counts[topics.PLANS] >= len(plans)
         for topic in (topics.EVIDENCE, topics.VERIFICATIONS, topics.CANDIDATES,
                       topics.LEARNING_OBJECTS, topics.EXECUTIONS, topics.OBSERVATIONS):

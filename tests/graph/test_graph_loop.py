@@ -49,7 +49,8 @@ def _check_adaptation(driver: WorldDriver, result, useful: set[str]) -> None:
 def _check_bag(bag: pathlib.Path) -> None:
     store = build_typestore()
     with Reader(bag) as reader:
-        counts = {c.topic: c.msgcount for c in reader.connections}
+        counts = {topics.relative(c.topic): c.msgcount
+                  for c in reader.connections}
         # Every event of an input adaptation; the open-set check runs only when memory holds
         # unlabelled observations, which this run never gives it; no device in this world.
         expected = set(topics.RECORDED_EVENTS) - {topics.OPEN_SET_CHECKS} - topics.DEVICE_EVENTS
@@ -57,7 +58,7 @@ def _check_bag(bag: pathlib.Path) -> None:
             assert counts.get(topic, 0) > 0, f'no {topic} in the bag: {counts}'
         last_objects = None
         for conn, _, raw in reader.messages():
-            if conn.topic == topics.LEARNING_OBJECTS:
+            if conn.topic == topics.resolve(topics.LEARNING_OBJECTS):
                 last_objects = store.deserialize_cdr(raw, conn.msgtype)
     assert last_objects is not None and last_objects.revision >= 2
 

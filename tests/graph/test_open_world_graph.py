@@ -17,8 +17,9 @@ def _bag_events(bag):
     events = []
     with Reader(bag) as reader:
         for conn, stamp, raw in reader.messages():
-            if conn.topic in topics.RECORDED_EVENTS:
-                events.append((stamp, conn.topic, store.deserialize_cdr(raw, conn.msgtype)))
+            topic = topics.relative(conn.topic)
+            if topic in topics.RECORDED_EVENTS:
+                events.append((stamp, topic, store.deserialize_cdr(raw, conn.msgtype)))
     return sorted(events, key=lambda e: e[0])
 
 

@@ -146,12 +146,13 @@ def test_device_graph_records_every_event_and_survives_bad_input(tmp_path):
             e.execution_id for e in driver.executions if e.execution_id]
     store = build_typestore()
     with Reader(bag) as reader:
-        counts = {c.topic: c.msgcount for c in reader.connections}
+        counts = {topics.relative(c.topic): c.msgcount
+                  for c in reader.connections}
         for topic in topics.DEVICE_EVENTS | {topics.PLANS, topics.EVIDENCE, topics.CANDIDATES,
                                              topics.VERIFICATIONS, topics.LEARNING_OBJECTS}:
             assert counts.get(topic, 0) > 0, f'no {topic} in the bag: {counts}'
         executions = [store.deserialize_cdr(raw, c.msgtype) for c, _, raw in reader.messages()
-                      if c.topic == topics.EXECUTIONS]
+                      if c.topic == topics.resolve(topics.EXECUTIONS)]
     executions = [e for e in executions if e.execution_id]
     assert [e.purpose for e in executions] == ['task', 'task', 'task', 'verification',
                                                'verification']

@@ -209,9 +209,10 @@ def test_memory_refuses_to_start_on_a_file_that_is_no_journal(ros_graph, tmp_pat
     assert path.read_text() == 'my notes'
 
 
-def _bag(path) -> list[tuple[str, bytes]]:
+def _bag(path, namespace: str = '/') -> list[tuple[str, bytes]]:
     """A bag as the recorder writes it; returns memory's (topic, data) in bag time order."""
-    wanted = {topic: (msgtype, LATCHED_QOS if topic == topics.LEARNING_OBJECTS else EVENT_QOS)
+    wanted = {topics.resolve(topic, namespace):
+              (msgtype, LATCHED_QOS if topic == topics.LEARNING_OBJECTS else EVENT_QOS)
               for topic, msgtype in topics.RECORDED_EVENTS.items()}
     messages = [
         (30, topics.OBSERVATIONS, observation('e2', stamp_sec=2)),
@@ -224,11 +225,13 @@ def _bag(path) -> list[tuple[str, bytes]]:
         (80, topics.ACTION_STEPS, ActionStep(execution_id='x1', index=0, action='press:a')),
     ]
     # serialized once: CDR padding bytes are not deterministic between serializations
-    written = [(stamp, topic, serialize_message(msg)) for stamp, topic, msg in messages]
+    written = [(stamp, topics.resolve(topic, namespace), serialize_message(msg))
+               for stamp, topic, msg in messages]
     with BagWriter(path, wanted) as bag:
         for stamp, topic, data in written:
             bag.write(topic, stamp, data)
-    return [(t, d) for _, t, d in sorted(written) if t in topics.MEMORY_INPUTS]
+    return [(t, d) for _, t, d in sorted(written)
+            if topics.relative(t, namespace) in topics.MEMORY_INPUTS]
 
 
 def test_rebuild_from_a_bag_gives_memory_the_bags_content(ros_graph, tmp_path, capsys):
@@ -249,3 +252,14 @@ def test_rebuild_from_a_bag_gives_memory_the_bags_content(ros_graph, tmp_path, c
     assert [r.episode_id for r in memory.store.observations().records] == ['e1', 'e2']
     assert {k: v for k, v in totals.events.items() if v} == \
         {'plan': 1, 'learning_objects': 1, 'execution': 1, 'action_step': 1}
+
+
+def test_rebuild_takes_the_namespace_the_graph_ran_in(tmp_path):
+    # a graph in /robot1 records /robot1/tli/...: rebuilt with that namespace, not without it
+    expected = _bag(tmp_path / 'bag', namespace='/robot1')
+    assert expected and all(t.startswith('/robot1/tli/') for t, _ in expected)
+    assert rebuild.rebuild(tmp_path / 'root.sqlite', [tmp_path / 'bag']) == 0
+    assert rebuild.rebuild(tmp_path / 'ns.sqlite', [tmp_path / 'bag'],
+                           namespace='/robot1') == len(expected)
+    with Journal(tmp_path / 'ns.sqlite') as journal:
+        assert [(r.topic, r.data) for r in journal.replay()] == expected

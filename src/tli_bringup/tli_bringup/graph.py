@@ -56,21 +56,21 @@ class GraphConfig:
 
 # A device world beside a tabletop one: its camera, clock and reset move out of the tabletop's
 # way (remapped), and the tabletop's ExecuteActions server leaves the robot's name to the device.
-DEVICE_CAMERA = '/device/camera'
+DEVICE_CAMERA = 'device/camera'
 BESIDE_TABLETOP = {
-    'device_sim_node': {'/camera/color/image_raw': f'{DEVICE_CAMERA}/color/image_raw',
-                        '/camera/depth/image_raw': f'{DEVICE_CAMERA}/depth/image_raw',
-                        '/camera/color/camera_info': f'{DEVICE_CAMERA}/color/camera_info',
-                        '/clock': '/device/clock', '/tli/world/reset': '/tli/device/reset'},
-    'display_node': {'/camera/color/image_raw': f'{DEVICE_CAMERA}/color/image_raw',
-                     '/clock': '/device/clock'},
+    'device_sim_node': {'camera/color/image_raw': f'{DEVICE_CAMERA}/color/image_raw',
+                        'camera/depth/image_raw': f'{DEVICE_CAMERA}/depth/image_raw',
+                        'camera/color/camera_info': f'{DEVICE_CAMERA}/color/camera_info',
+                        '/clock': 'device/clock', 'tli/world/reset': 'tli/device/reset'},
+    'display_node': {'camera/color/image_raw': f'{DEVICE_CAMERA}/color/image_raw',
+                     '/clock': 'device/clock'},
     # an action's name is remapped through its services and topics (rcl does not apply a
     # remapping of the action name itself to them)
-    'sim_node': {f'/tli/robot/execute_actions/_action/{part}':
-                 f'/tli/tabletop/execute_actions/_action/{part}'
+    'sim_node': {f'tli/robot/execute_actions/_action/{part}':
+                 f'tli/tabletop/execute_actions/_action/{part}'
                  for part in ('send_goal', 'cancel_goal', 'get_result', 'feedback', 'status')},
 }
-DEVICE_RESET_BESIDE_TABLETOP = '/tli/device/reset'
+DEVICE_RESET_BESIDE_TABLETOP = 'tli/device/reset'
 
 
 def node_remaps(config: GraphConfig) -> dict[str, dict[str, str]]:
@@ -195,20 +195,25 @@ def node_classes() -> dict[str, type]:
 
 
 def compose(context, executor, params: Mapping[str, Mapping[str, Any]],
-            remaps: Mapping[str, Mapping[str, str]] | None = None) -> list:
-    """Create every node of `params` in `context` and add it to `executor` (one process)."""
+            remaps: Mapping[str, Mapping[str, str]] | None = None,
+            overrides: bool = True) -> list:
+    """Create every node of `params` in `context` and add it to `executor` (one process).
+
+    overrides: the parameters are given to each node as overrides (they win over any parameter
+    file); False: the context's arguments carry them (a parameters file the user's own
+    ``--ros-args`` may override, as in processes mode)."""
     from rclpy.parameter import Parameter
 
     classes = node_classes()
     nodes = []
     order = [n for _, _, n in (RECORDER,) + NODES if n in params]
     for name in order:
-        overrides = [Parameter(k, value=v) for k, v in params[name].items()]
+        given = [Parameter(k, value=v) for k, v in params[name].items()] if overrides else []
         extra = {}
         if remaps and remaps.get(name):
-            extra = {'cli_args': ['--ros-args', *remap_args(remaps[name])],
-                     'use_global_arguments': False}
-        node = classes[name](context=context, parameter_overrides=overrides, **extra)
+            # node-local remaps; the context's global arguments (a namespace) still apply
+            extra = {'cli_args': ['--ros-args', *remap_args(remaps[name])]}
+        node = classes[name](context=context, parameter_overrides=given, **extra)
         executor.add_node(node)
         nodes.append(node)
     return nodes
@@ -270,11 +275,42 @@ def executable(package: str, name: str) -> pathlib.Path:
     return path
 
 
+def params_yaml(params: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """A ROS parameters file's content: each node's section keyed ``/**/<node>`` so that it
+    applies in whatever namespace the node runs."""
+    return {f'/**/{name}': {'ros__parameters': dict(values)} for name, values in params.items()}
+
+
+def namespace_args(namespace: str) -> list[str]:
+    """ROS arguments that put a node in `namespace`, its simulated clock with it ('' : none)."""
+    namespace = namespace.strip()
+    if not namespace or namespace == '/':
+        return []
+    if not namespace.startswith('/'):
+        namespace = '/' + namespace
+    return ['-r', f'__ns:={namespace.rstrip("/")}', '-r', f'/clock:={namespace.rstrip("/")}/clock']
+
+
+def user_ros_args(args: list[str]) -> list[str]:
+    """The arguments after ``--ros-args`` (without it); anything else is refused by name."""
+    if not args:
+        return []
+    if args[0] != '--ros-args':
+        raise SystemExit(f'tli_graph: unknown arguments {args} (ROS arguments go after '
+                         f'--ros-args)')
+    return [a for a in args[1:] if a != '--ros-args']
+
+
 def start_processes(params: Mapping[str, Mapping[str, Any]], log_dir: pathlib.Path,
                     env: Mapping[str, str] | None = None,
-                    remaps: Mapping[str, Mapping[str, str]] | None = None
-                    ) -> dict[str, subprocess.Popen]:
-    """Start each node as its own process with a ROS parameters file; logs go to log_dir."""
+                    remaps: Mapping[str, Mapping[str, str]] | None = None,
+                    ros_args: list[str] | None = None) -> dict[str, subprocess.Popen]:
+    """Start each node as its own process with a ROS parameters file; logs go to log_dir.
+
+    ``ros_args`` (namespace, remaps, ``-p``, ``--params-file``) go to every node after its own
+    parameters file, so they override it, as with ``ros2 run ... --ros-args``. Each node runs in
+    its own session: a terminal's Ctrl-C reaches only this process, which stops every node
+    once (`stop_processes`)."""
     log_dir.mkdir(parents=True, exist_ok=True)
     processes = {}
     environment = dict(os.environ if env is None else env)
@@ -283,16 +319,17 @@ def start_processes(params: Mapping[str, Mapping[str, Any]], log_dir: pathlib.Pa
         if name not in params:
             continue
         param_file = log_dir / f'{name}.params.yaml'
-        param_file.write_text(yaml.safe_dump({name: {'ros__parameters': dict(params[name])}}))
+        param_file.write_text(yaml.safe_dump(params_yaml({name: params[name]})))
         log = open(log_dir / f'{name}.log', 'w')  # noqa: SIM115 (kept open for the process)
         processes[name] = subprocess.Popen(
             [str(executable(package, exe)), '--ros-args', '--params-file', str(param_file),
-             *remap_args((remaps or {}).get(name, {}))],
-            stdout=log, stderr=subprocess.STDOUT, env=environment)
+             *remap_args((remaps or {}).get(name, {})), *(ros_args or [])],
+            stdout=log, stderr=subprocess.STDOUT, env=environment, start_new_session=True)
     return processes
 
 
-def stop_processes(processes: Mapping[str, subprocess.Popen], timeout: float = 10.0) -> None:
+def stop_processes(processes: Mapping[str, subprocess.Popen], timeout: float = 5.0) -> None:
+    """SIGINT to every node once; whoever has not exited after `timeout` s is killed."""
     for proc in processes.values():
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
@@ -305,40 +342,72 @@ def stop_processes(processes: Mapping[str, subprocess.Popen], timeout: float = 1
             proc.wait()
 
 
+class _Stop(Exception):
+    """SIGTERM / SIGINT reached tli_graph."""
+
+
+def _raise_stop(signum, frame) -> None:
+    raise _Stop(signal.Signals(signum).name)
+
+
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description='Run the TLI node graph until Ctrl-C.')
+    parser = argparse.ArgumentParser(
+        description='Run the TLI node graph until Ctrl-C or SIGTERM. Arguments after '
+                    '--ros-args (remaps, -p, --params-file) go to every node.')
     parser.add_argument('--scenario', default='feature_adaptation')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--strategy', default='proposed',
                         help='thinking strategy (device worlds: also rl)')
     parser.add_argument('--mode', choices=('processes', 'composed'), default='processes')
+    parser.add_argument('--namespace', default='',
+                        help='namespace of every node (and its /clock), e.g. /robot1')
     parser.add_argument('--bag', default='', help='record events to this new bag directory')
     parser.add_argument('--record-sensors', action='store_true')
     parser.add_argument('--autonomous', action='store_true',
                         help='let thinking start cycles by itself as labelled evidence arrives')
-    args, ros_args = parser.parse_known_args(argv)
+    parser.add_argument('--log-dir', default=str(pathlib.Path('output') / 'logs' / 'graph'),
+                        help='processes mode: where each node logs')
+    argv = sys.argv[1:] if argv is None else argv
+    ours, ros = (argv[:argv.index('--ros-args')], argv[argv.index('--ros-args'):]) \
+        if '--ros-args' in argv else (argv, [])
+    args = parser.parse_args(ours)
+    ros_args = namespace_args(args.namespace) + user_ros_args(ros)
     config = GraphConfig(scenario=args.scenario, seed=args.seed, strategy=args.strategy,
                          bag=args.bag, record_sensors=args.record_sensors,
                          thinking_overrides={'autonomous': args.autonomous})
     params = node_parameters(config)
     if args.mode == 'processes':
-        processes = start_processes(params, pathlib.Path('output') / 'logs' / 'graph',
-                                    remaps=node_remaps(config))
-        print(f'started {", ".join(processes)}; logs in output/logs/graph; Ctrl-C stops')
+        log_dir = pathlib.Path(args.log_dir)
+        previous = {s: signal.signal(s, _raise_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+        processes = {}
         try:
+            processes = start_processes(params, log_dir, remaps=node_remaps(config),
+                                        ros_args=ros_args)
+            print(f'started {", ".join(processes)}; logs in {log_dir}; Ctrl-C stops',
+                  flush=True)
             while all(p.poll() is None for p in processes.values()):
-                time.sleep(0.5)
-        except KeyboardInterrupt:
+                time.sleep(0.2)
+            failed = [n for n, p in processes.items() if p.poll() is not None]
+            print(f'tli_graph: {", ".join(failed)} exited; stopping the graph', file=sys.stderr)
+        except _Stop:
             pass
         finally:
+            for s in previous:   # a second signal must not interrupt the stopping
+                signal.signal(s, signal.SIG_IGN)
             stop_processes(processes)
         return
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    rclpy.init(args=ros_args)
+    log_dir = pathlib.Path(args.log_dir)
+    log_dir.mkdir(parents=True, exist_ok=True)
+    param_file = log_dir / 'graph.params.yaml'
+    param_file.write_text(yaml.safe_dump(params_yaml(params)))
+    rclpy.init(args=['--ros-args', '--params-file', str(param_file), *ros_args])
     executor = SingleThreadedExecutor()
-    nodes = compose(rclpy.get_default_context(), executor, params, node_remaps(config))
+    nodes = compose(rclpy.get_default_context(), executor, params, node_remaps(config),
+                    overrides=False)
+    print(f'composed {", ".join(n.get_name() for n in nodes)}; Ctrl-C stops', flush=True)
     try:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

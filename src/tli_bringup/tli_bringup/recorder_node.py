@@ -50,13 +50,16 @@ class RecorderNode(Node):
         if self.get_parameter('record_sensors').value:
             for topic, msgtype in topics.RECORDED_SENSORS.items():
                 wanted[topic] = (msgtype, SENSOR_QOS)
-        self.bag = BagWriter(output, wanted)
+        # the bag holds the names as resolved in this node's namespace (and remappings), as
+        # rosbag2 records them: '/robot1/tli/observations'
+        resolved = {self.resolve_topic_name(topic): spec for topic, spec in wanted.items()}
+        self.bag = BagWriter(output, resolved)
         self.bag.open()
         self._subs = [
             self.create_subscription(message_class(msgtype), topic,
                                      lambda data, t=topic: self._on_message(t, data), qos,
                                      raw=True)
-            for topic, (msgtype, qos) in wanted.items()]
+            for topic, (msgtype, qos) in resolved.items()]
         self.get_logger().info(f'recording {len(wanted)} topics to {output}')
 
     def _on_message(self, topic: str, data: bytes) -> None:

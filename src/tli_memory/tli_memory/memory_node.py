@@ -229,7 +229,8 @@ class MemoryNode(Node):
         self._subscriptions_by_topic = {
             topic: self.create_subscription(
                 get_message(msgtype), topic,
-                lambda msg, t=topic, m=msgtype: self._on_message(t, m, msg),
+                lambda msg, t=self.resolve_topic_name(topic), m=msgtype:
+                self._on_message(t, m, msg),
                 LATCHED_QOS if topic in LATCHED_INPUTS else EVENT_QOS)
             for topic, msgtype in INPUT_TOPICS}
         self.create_service(Recall, topics.RECALL, self._on_recall)

@@ -1,10 +1,11 @@
 """Rebuild the memory journal (the durable K_t) from rosbag2 MCAP bags.
 
-    python -m tli_memory.rebuild --store FILE BAG [BAG ...] [--append]
+    python -m tli_memory.rebuild --store FILE BAG [BAG ...] [--append] [--namespace NS]
 
-Every message on a topic memory ingests (tli_common.topics.MEMORY_INPUTS) is appended as its raw
-CDR bytes in bag time order (over all bags); a memory node started with ``store:=FILE`` replays
-them exactly like messages it had received. An existing non-empty journal is refused unless
+Every message on a topic memory ingests (tli_common.topics.MEMORY_INPUTS, resolved in the
+namespace the graph ran in: ``/robot1/tli/observations`` with ``--namespace /robot1``) is
+appended as its raw CDR bytes in bag time order (over all bags); a memory node started with
+``store:=FILE`` replays them exactly like messages it had received. An existing non-empty journal is refused unless
 --append is given.
 """
 
@@ -23,14 +24,16 @@ from tli_common import topics
 from tli_memory.journal import Journal
 
 
-def bag_rows(bags: list[pathlib.Path]):
-    """(timestamp [ns], topic, msgtype, data) of memory's topics over all bags, in time order."""
+def bag_rows(bags: list[pathlib.Path], namespace: str = '/'):
+    """(timestamp [ns], topic, msgtype, data) of memory's topics (in `namespace`) over all bags,
+    in time order."""
     with contextlib.ExitStack() as stack:
         streams = []
         for index, path in enumerate(bags):
             reader = stack.enter_context(Reader(path))
             connections = [c for c in reader.connections
-                           if topics.MEMORY_INPUTS.get(c.topic) == c.msgtype]
+                           if topics.MEMORY_INPUTS.get(topics.relative(c.topic, namespace))
+                           == c.msgtype]
             if connections:
                 # (time, bag index, order in the bag) keeps equal timestamps in a stable order
                 streams.append(((timestamp, index, n, c.topic, c.msgtype, bytes(data))
@@ -41,7 +44,7 @@ def bag_rows(bags: list[pathlib.Path]):
 
 
 def rebuild(store: str | pathlib.Path, bags: list[str | pathlib.Path],
-            append: bool = False) -> int:
+            append: bool = False, namespace: str = '/') -> int:
     """Append memory's messages of ``bags`` to the journal ``store``; returns how many."""
     paths = [pathlib.Path(b) for b in bags]
     for path in paths:
@@ -52,7 +55,7 @@ def rebuild(store: str | pathlib.Path, bags: list[str | pathlib.Path],
             raise ValueError(f'journal {store} already holds {len(journal)} message(s); give '
                              f'--append to add to it, or a new path')
         batch, total = [], 0
-        for timestamp, topic, msgtype, data in bag_rows(paths):
+        for timestamp, topic, msgtype, data in bag_rows(paths, namespace):
             batch.append((topic, msgtype, data, timestamp))
             if len(batch) >= 10_000:
                 total += journal.append_many(batch)
@@ -66,11 +69,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--store', required=True, help='journal file to write (memory `store`)')
     parser.add_argument('--append', action='store_true',
                         help='add to an existing non-empty journal')
+    parser.add_argument('--namespace', default='/',
+                        help='namespace the recorded graph ran in (default: /)')
     parser.add_argument('bags', nargs='+', help='rosbag2 MCAP bag directories')
     args = parser.parse_args(argv)
     started = time.perf_counter()
     try:
-        count = rebuild(args.store, args.bags, args.append)
+        count = rebuild(args.store, args.bags, args.append, args.namespace)
     except (ValueError, FileNotFoundError) as err:
         print(f'rebuild: {err}', file=sys.stderr)
         return 2
