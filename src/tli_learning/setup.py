@@ -19,6 +19,7 @@ setup(
     entry_points={
         'console_scripts': [
             'learning_node = tli_learning.learning_node:main',
+            'recognition_node = tli_learning.recognition_node:main',
         ],
     },
 )

@@ -30,6 +30,7 @@ set(msg_files
   "msg/LearningObjects.msg"
   "msg/ThinkingState.msg"
   "msg/OpenSetCheck.msg"
+  "msg/Recognition.msg"
 )
 set(srv_files
   "srv/Recognize.srv"

@@ -28,6 +28,7 @@ from ament_index_python.packages import get_package_prefix
 NODES = (
     ('tli_memory', 'memory_node', 'memory_node'),
     ('tli_learning', 'learning_node', 'learning_node'),
+    ('tli_learning', 'recognition_node', 'recognition_node'),
     ('tli_thinking', 'thinking_node', 'thinking_node'),
     ('tli_perception', 'perception_node', 'perception_node'),
     ('tli_sim', 'sim_node', 'sim_node'),
@@ -52,6 +53,8 @@ class GraphConfig:
     learning_overrides: Mapping[str, Any] | None = None
     state_dir: str = ''          # '' : K_t and Phi_t in RAM only; else kept there (restarts)
     device: str = ''             # a device scenario run beside a tabletop world (experiment 4)
+    recognition: bool = True     # the live recognition stream (the experiments leave it out:
+                                 # it adds a Recognize call per observation and no evidence)
 
 
 # A device world beside a tabletop one: its camera, clock and reset move out of the tabletop's
@@ -171,6 +174,8 @@ def node_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
         'learning_node': {'seed': int(config.seed), 'max_models': 500, **sim_time},
         'thinking_node': thinking,
     }
+    if config.recognition:
+        params['recognition_node'] = dict(sim_time)
     params['learning_node'].update(dict(config.learning_overrides or {}))
     if config.device:
         params['device_sim_node'] = device['device_sim_node']
@@ -181,6 +186,7 @@ def node_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
 def node_classes() -> dict[str, type]:
     from tli_bringup.recorder_node import RecorderNode
     from tli_learning.learning_node import LearningNode
+    from tli_learning.recognition_node import RecognitionNode
     from tli_memory.memory_node import MemoryNode
     from tli_perception.display_node import DisplayNode
     from tli_perception.perception_node import PerceptionNode
@@ -190,6 +196,7 @@ def node_classes() -> dict[str, type]:
 
     return {'memory_node': MemoryNode, 'learning_node': LearningNode,
             'thinking_node': ThinkingNode, 'perception_node': PerceptionNode,
+            'recognition_node': RecognitionNode,
             'sim_node': SimNode, 'display_node': DisplayNode,
             'device_sim_node': DeviceSimNode, 'recorder_node': RecorderNode}
 

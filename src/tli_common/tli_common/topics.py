@@ -25,6 +25,7 @@ VERIFICATIONS = 'tli/thinking/verification'
 LEARNING_OBJECTS = 'tli/learning_objects'
 THINKING_STATE = 'tli/thinking/state'
 OPEN_SET_CHECKS = 'tli/thinking/open_set'
+RECOGNITIONS = 'tli/recognition'
 DEVICE_DESCRIPTION = 'tli/device/description'
 DISPLAY_READINGS = 'tli/perception/display'
 ACTION_STEPS = 'tli/robot/steps'
@@ -55,6 +56,7 @@ RECORDED_EVENTS = {
     LEARNING_OBJECTS: 'tli_msgs/msg/LearningObjects',
     THINKING_STATE: 'tli_msgs/msg/ThinkingState',
     OPEN_SET_CHECKS: 'tli_msgs/msg/OpenSetCheck',
+    RECOGNITIONS: 'tli_msgs/msg/Recognition',
     DEVICE_DESCRIPTION: 'tli_msgs/msg/DeviceDescription',
     DISPLAY_READINGS: 'tli_msgs/msg/DisplayReading',
     ACTION_STEPS: 'tli_msgs/msg/ActionStep',
@@ -76,7 +78,7 @@ MEMORY_INPUTS = {topic: RECORDED_EVENTS[topic] for topic in (
 
 
 def resolve(name: str, namespace: str = '/') -> str:
-    """The fully qualified name of a relative `name` in `namespace` (absolute names as they are)."""
+    """The fully qualified name of a relative `name` in `namespace` (absolute ones as given)."""
     if not name:
         raise ValueError('an empty name has no resolution')
     if name.startswith('/'):

@@ -5,8 +5,8 @@
 Every message on a topic memory ingests (tli_common.topics.MEMORY_INPUTS, resolved in the
 namespace the graph ran in: ``/robot1/tli/observations`` with ``--namespace /robot1``) is
 appended as its raw CDR bytes in bag time order (over all bags); a memory node started with
-``store:=FILE`` replays them exactly like messages it had received. An existing non-empty journal is refused unless
---append is given.
+``store:=FILE`` replays them exactly like messages it had received. An existing non-empty
+journal is refused unless --append is given.
 """
 
 from __future__ import annotations

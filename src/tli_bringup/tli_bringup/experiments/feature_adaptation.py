@@ -47,7 +47,8 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
     seed = base_seed + index
     started = time.monotonic()
     bag = round_bag(bag_dir, method, index) if bag_dir else ''
-    config = GraphConfig(scenario=scenario, seed=seed, strategy=method, bag=bag)
+    config = GraphConfig(scenario=scenario, seed=seed, strategy=method, bag=bag,
+                         recognition=False)
     with composed_graph(config, quiet=True) as driver:
         driver.wait_for_graph()
         initial = list(driver.objects[-1].input_features)

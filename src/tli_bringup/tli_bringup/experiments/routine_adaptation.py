@@ -106,7 +106,8 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
     seed = base_seed + index
     started = time.monotonic()
     bag = round_bag(bag_dir, method, index) if bag_dir else ''
-    config = GraphConfig(scenario=scenario, seed=seed, strategy=method, bag=bag)
+    config = GraphConfig(scenario=scenario, seed=seed, strategy=method, bag=bag,
+                         recognition=False)
     records: list[dict[str, Any]] = []
     with composed_graph(config, quiet=True) as driver:
         driver.wait_for_graph()
