@@ -4,8 +4,10 @@ from geometry_msgs.msg import WrenchStamped
 import numpy as np
 from perception_scenes import Box, render
 import pytest
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
+from std_srvs.srv import Trigger
 from tli_common import qos, topics
 from tli_common.conversions import ns_to_stamp, stamp_to_ns
 from tli_msgs.msg import Episode, Observation
@@ -183,7 +185,7 @@ def test_no_object_is_rejected(robot, capfd):
 
 
 def test_stamp_id_without_episodes_and_no_scale(ros_graph):
-    ros_graph.add(PerceptionNode, require_episode=False, use_scale=False,
+    ros_graph.add(PerceptionNode, episode_source='every', use_scale=False,
                   features=['size', 'colour', 'weight'])
     robot = Robot(ros_graph)
     robot.wait_connected([robot.color, robot.depth, robot.info])
@@ -207,3 +209,95 @@ def test_missing_scale_reading_times_out_without_weight(ros_graph):
 def test_unknown_feature_parameter_fails_at_start(ros_graph):
     with pytest.raises(ValueError, match='known features'):
         ros_graph.add(PerceptionNode, features=['size', 'smell'])
+
+
+class Camera(Robot):
+    """A camera driver as real robots have: sensor-data QoS (best effort), no scale, no
+    Episode topic; colour and depth optionally stamped apart."""
+
+    def __init__(self, graph, qos_profile=qos_profile_sensor_data) -> None:
+        self.graph = graph
+        node = graph.node('camera_driver')
+        self.color = node.create_publisher(Image, topics.COLOR_IMAGE, qos_profile)
+        self.depth = node.create_publisher(Image, topics.DEPTH_IMAGE, qos_profile)
+        self.info = node.create_publisher(CameraInfo, topics.CAMERA_INFO, qos_profile)
+        self.node = node
+        self.observations = []
+        node.create_subscription(Observation, topics.OBSERVATIONS, self.observations.append,
+                                 qos.EVENT_QOS)
+
+    def frame(self, stamp_ns: int, depth_offset_ns: int = 0, depth=None, rgb=None) -> None:
+        rgb = SCENE.rgb if rgb is None else rgb
+        self.color.publish(rgb_msg(rgb, stamp_ns))
+        self.depth.publish(depth_msg(SCENE.depth if depth is None else depth,
+                                     stamp_ns + depth_offset_ns))
+        self.info.publish(info_msg(SCENE.intrinsics, rgb.shape[1], rgb.shape[0], stamp_ns))
+
+
+def test_a_best_effort_camera_matches_the_default_and_not_a_reliable_subscription(ros_graph):
+    strict = ros_graph.add(PerceptionNode, episode_source='every', use_scale=False,
+                           sensor_qos='reliable')
+    camera = Camera(ros_graph)
+    ros_graph.spin_for(1.0)
+    assert camera.color.get_subscription_count() == 0   # reliable does not take best effort
+    ros_graph.executor.remove_node(strict)
+    ros_graph.nodes.remove(strict)
+    strict.destroy_node()
+    ros_graph.add(PerceptionNode, episode_source='every', use_scale=False)
+    camera.wait_connected([camera.color, camera.depth, camera.info])
+    camera.frame(7_000)
+    assert camera.wait_for(1)
+    assert camera.observations[0].episode_id == 'stamp-7000'
+
+
+def test_sync_slop_joins_a_depth_image_stamped_apart(ros_graph):
+    ros_graph.add(PerceptionNode, episode_source='every', use_scale=False, sync_slop=0.005)
+    camera = Camera(ros_graph)
+    camera.wait_connected([camera.color, camera.depth, camera.info])
+    camera.frame(1_000_000_000, depth_offset_ns=3_000_000)       # 3 ms apart: one set
+    assert camera.wait_for(1)
+    camera.frame(2_000_000_000, depth_offset_ns=30_000_000)      # 30 ms apart: none
+    ros_graph.spin_for(1.0)
+    assert [o.episode_id for o in camera.observations] == ['stamp-1000000000']
+    assert stamp_to_ns(camera.observations[0].header.stamp) == 1_000_000_000  # colour's
+
+
+def test_capture_service_takes_the_next_frame_set_only(ros_graph):
+    node = ros_graph.add(PerceptionNode, episode_source='service', use_scale=False,
+                         capture_timeout=1.0)
+    camera = Camera(ros_graph)
+    camera.wait_connected([camera.color, camera.depth, camera.info])
+    client = camera.node.create_client(Trigger, topics.CAPTURE)
+    for k in range(3):                     # streaming, nobody asked: no episode
+        camera.frame(10_000 + k)
+    ros_graph.spin_for(0.5)
+    assert camera.observations == [] and node.skipped == 3
+    assert ros_graph.spin_until(client.service_is_ready)
+    future = client.call_async(Trigger.Request())
+    ros_graph.spin_for(0.3)
+    camera.frame(20_000)
+    camera.frame(20_001)
+    assert ros_graph.spin_until(future.done)
+    assert future.result().success and future.result().message == 'stamp-20000'
+    ros_graph.spin_for(0.5)
+    assert [o.episode_id for o in camera.observations] == ['stamp-20000']
+    # no frames: the call says why, after capture_timeout
+    answer = ros_graph.call(client, Trigger.Request(), timeout=5.0)
+    assert not answer.success and 'no complete frame set' in answer.message
+
+
+def test_steady_scene_gives_one_episode_per_still_scene(ros_graph):
+    ros_graph.add(PerceptionNode, episode_source='steady', use_scale=False, steady_frames=3)
+    camera = Camera(ros_graph)
+    camera.wait_connected([camera.color, camera.depth, camera.info])
+    other = render([Box(-0.02, 0.01, 0.06, 0.06, 0.08, (0.1, 0.7, 0.1))], 160, 120)
+    stamp = 100_000
+    for scene in (SCENE, SCENE, other):
+        for _ in range(6):      # the scene, still for 6 frames (one episode), then the next
+            stamp += 1
+            camera.frame(stamp, depth=scene.depth, rgb=scene.rgb)
+            ros_graph.spin_for(0.05)
+    ros_graph.spin_for(0.5)
+    # the first still scene gives one episode; the same scene again (no change) none; the
+    # changed scene one more, once it has been still for 3 frames
+    assert [o.episode_id for o in camera.observations] == ['stamp-100004', 'stamp-100016']

@@ -163,3 +163,28 @@ def test_deterministic_for_the_same_arrival_order():
 def test_bad_configuration_raises(kwargs):
     with pytest.raises(ValueError):
         StampSynchronizer(**kwargs)
+
+
+def test_slop_joins_nearby_stamps_under_the_first_required_streams_stamp():
+    sync = StampSynchronizer(REQUIRED, slop_ns=5)
+    assert feed(sync, 'depth', 103) == []            # depth first, 3 ns after the colour
+    assert feed(sync, 'color', 100) == []
+    (synced,) = feed(sync, 'info', 101)
+    assert synced.stamp_ns == 100                    # the colour image's stamp
+    assert dict(synced.messages) == {'color': 'color@100', 'depth': 'depth@103',
+                                     'info': 'info@101'}
+    assert feed(sync, 'depth', 104) == [] and sync.late == 1   # within the slop of a done set
+    feed(sync, 'color', 200)
+    feed(sync, 'depth', 210)                          # beyond the slop: a set of its own
+    assert sync.pending == 2
+
+
+def test_slop_takes_the_nearest_set_that_lacks_the_stream():
+    sync = StampSynchronizer(REQUIRED, slop_ns=10)
+    feed(sync, 'color', 100)
+    feed(sync, 'color', 108)
+    feed(sync, 'depth', 107)                          # nearer to 108
+    (synced,) = feed(sync, 'info', 108)
+    assert synced.stamp_ns == 108 and synced.messages['depth'] == 'depth@107'
+    with pytest.raises(ValueError, match='slop_ns'):
+        StampSynchronizer(REQUIRED, slop_ns=-1)

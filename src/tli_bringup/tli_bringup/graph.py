@@ -168,7 +168,9 @@ def node_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
     thinking.update(dict(config.thinking_overrides or {}))
     params = {
         'sim_node': {'scenario': str(scenario.path), 'seed': int(config.seed)},
-        'perception_node': {'features': list(perception.offered_features), **sim_time},
+        # the simulator publishes reliably and announces each episode: no frame set lost
+        'perception_node': {'features': list(perception.offered_features),
+                            'sensor_qos': 'reliable', 'episode_source': 'topic', **sim_time},
         'memory_node': dict(sim_time),
         # Keep every model of a run: the demo compares the first model with the last.
         'learning_node': {'seed': int(config.seed), 'max_models': 500, **sim_time},

@@ -32,6 +32,7 @@ ACTION_STEPS = 'tli/robot/steps'
 EXECUTIONS = 'tli/thinking/executions'
 
 PLACE_OBJECT = 'tli/world/place_object'
+CAPTURE = 'tli/perception/capture'
 RESET_WORLD = 'tli/world/reset'
 SELECT_WORLD = 'tli/world/select'
 EPISODE_TRUTH = 'tli/world/episode_truth'

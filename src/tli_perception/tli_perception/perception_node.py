@@ -1,4 +1,23 @@
-"""perception_node: turns colour, depth, camera info and scale data into Observation messages."""
+"""perception_node: turns colour, depth, camera info and scale data into Observation messages.
+
+An *episode* is one synchronised frame set (colour, depth, camera info; the scale when there is
+one). Which frame sets become episodes (``episode_source``):
+
+* ``topic``: the sets whose stamp an Episode message on ``tli/world/episode`` carries (the
+  simulator's, or any stack that announces its episodes); the episode id is the message's;
+* ``service``: the next complete set after each call of ``tli/perception/capture``
+  (std_srvs/Trigger; its answer names the episode id or says why there is none);
+* ``steady``: a set once the scene has changed and then stayed still for ``steady_frames``
+  sets (at most ``steady_share`` of the pixels moved by more than ``steady_change`` in depth
+  from one set to the next), one per still scene;
+* ``every``: every set (a bag of a few frames, tests).
+
+Outside ``topic`` the id is ``stamp-<ns>``. Subscriptions are best effort by default
+(``sensor_qos``), which matches both camera drivers' sensor-data QoS and reliable publishers; the
+simulator graph asks for ``reliable`` (it publishes reliably and no frame set may be lost).
+``sync_slop`` lets a set gather streams whose stamps differ a little (drivers that stamp colour
+and depth apart); keep it under half the frame period.
+"""
 
 from __future__ import annotations
 
@@ -9,9 +28,13 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from sensor_msgs.msg import CameraInfo, Image
+from std_srvs.srv import Trigger
 from tli_common import qos, topics
 from tli_common.conversions import observation_to_msg, stamp_to_ns
 from tli_common.features import FeatureSet, validate_features
@@ -27,6 +50,9 @@ DEPTH = 'depth'
 INFO = 'camera_info'
 WEIGHT = 'weight'
 EPISODE = 'episode'
+EPISODE_SOURCES = ('topic', 'service', 'steady', 'every')
+SENSOR_RELIABILITY = {'best_effort': ReliabilityPolicy.BEST_EFFORT,
+                      'reliable': ReliabilityPolicy.RELIABLE}
 
 RGB_ENCODINGS = {'rgb8': [0, 1, 2], 'bgr8': [2, 1, 0]}  # channel order that gives RGB
 DEPTH_ENCODINGS = {'32FC1': (np.float32, 1.0), '16UC1': (np.uint16, 0.001)}  # dtype, to metres
@@ -93,9 +119,35 @@ class PerceptionNode(Node):
         features = self._declare('features', list(FEATURE_NAMES),
                                  f'candidate features to compute, any of {list(FEATURE_NAMES)}')
         use_scale = self._declare('use_scale', True, 'read the scale for the weight feature')
-        self._require_episode = self._declare(
-            'require_episode', True,
-            'take the episode id from the Episode with the same stamp (false: stamp-<ns>)')
+        self._source = self._declare(
+            'episode_source', 'topic',
+            f'which frame sets become episodes, one of {list(EPISODE_SOURCES)}: the stamps '
+            'Episode messages announce, the next set after a capture call, a set once the '
+            'scene is still, every set')
+        reliability = self._declare(
+            'sensor_qos', 'best_effort',
+            'reliability of the sensor subscriptions: best_effort (matches best-effort and '
+            'reliable publishers) or reliable (only reliable ones; none of their sets lost)')
+        slop = self._declare(
+            'sync_slop', 0.0, 'largest stamp difference within one frame set [s]; 0: exact',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)])
+        self._steady_frames = self._declare(
+            'steady_frames', 5, 'episode_source steady: still sets in a row before one is taken',
+            integer_range=[IntegerRange(from_value=1, to_value=10_000, step=1)])
+        self._steady_change = self._declare(
+            'steady_change', 0.01,
+            'episode_source steady: a pixel whose depth changes more than this between sets has '
+            'moved [m] (above the depth noise)',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)])
+        self._steady_share = self._declare(
+            'steady_share', 0.005,
+            'episode_source steady: the scene has changed when more than this share of the '
+            'pixels moved, and is still otherwise',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)])
+        self._capture_timeout = self._declare(
+            'capture_timeout', 5.0, 'episode_source service: how long a capture call waits '
+            'for a complete frame set [s]',
+            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=600.0)])
         self._min_object_pixels = self._declare(
             'min_object_pixels', 50, 'smallest object region accepted [px]',
             integer_range=[IntegerRange(from_value=1, to_value=10_000_000, step=1)])
@@ -116,30 +168,50 @@ class PerceptionNode(Node):
 
         if not features:
             raise ValueError('parameter features must name at least one feature')
+        if self._source not in EPISODE_SOURCES:
+            raise ValueError(f'episode_source must be one of {list(EPISODE_SOURCES)}, got '
+                             f'{self._source!r}')
+        if reliability not in SENSOR_RELIABILITY:
+            raise ValueError(f'sensor_qos must be one of {list(SENSOR_RELIABILITY)}, got '
+                             f'{reliability!r}')
+        sensor_qos = QoSProfile(depth=qos.SENSOR_QOS.depth, history=qos.SENSOR_QOS.history,
+                                durability=qos.SENSOR_QOS.durability,
+                                reliability=SENSOR_RELIABILITY[reliability])
         self._features = check_feature_names(features)
         self._use_scale = bool(use_scale) and 'weight' in self._features
         # The episode id is not optional when it is required: a set waits for its Episode
         # (bounded by max_pending), whatever order the executor takes the topics in.
         optional = [WEIGHT] if self._use_scale else []
-        required = (COLOR, DEPTH, INFO) + ((EPISODE,) if self._require_episode else ())
+        required = (COLOR, DEPTH, INFO) + ((EPISODE,) if self._source == 'topic' else ())
         self._sync = StampSynchronizer(required=required, optional=optional,
-                                       max_pending=max_pending, grace_messages=grace)
+                                       max_pending=max_pending, grace_messages=grace,
+                                       slop_ns=int(round(slop * 1e9)))
         self._waiting_at_last_tick: set[int] = set()
+        self._captures: list[Future] = []      # service: calls waiting for the next set
+        self._last_depth: np.ndarray | None = None   # steady: the previous set's depth
+        self._still = 0                        # steady: still sets in a row
+        self._changed = True                   # steady: the scene changed since the last take
+        self.skipped = 0                       # sets that were no episode (service, steady)
 
         self._pub = self.create_publisher(Observation, topics.OBSERVATIONS, qos.EVENT_QOS)
-        self.create_subscription(Image, topics.COLOR_IMAGE, self._on_color, qos.SENSOR_QOS)
-        self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, qos.SENSOR_QOS)
-        self.create_subscription(CameraInfo, topics.CAMERA_INFO, self._on_info, qos.SENSOR_QOS)
+        self.create_subscription(Image, topics.COLOR_IMAGE, self._on_color, sensor_qos)
+        self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, sensor_qos)
+        self.create_subscription(CameraInfo, topics.CAMERA_INFO, self._on_info, sensor_qos)
         if self._use_scale:
             self.create_subscription(WrenchStamped, topics.SCALE_WRENCH, self._on_wrench,
-                                     qos.SENSOR_QOS)
-        if self._require_episode:
+                                     sensor_qos)
+        if self._source == 'topic':
             self.create_subscription(Episode, topics.EPISODES, self._on_episode, qos.EVENT_QOS)
+        if self._source == 'service':
+            # its own group: a waiting call must not hold back the sensor callbacks
+            self.create_service(Trigger, topics.CAPTURE, self._on_capture,
+                                callback_group=MutuallyExclusiveCallbackGroup())
         if timeout > 0.0:
             # Steady clock: a paused simulation clock must not stall the safety net.
             self.create_timer(timeout, self._on_timeout,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f'computing {list(self._features)}; waiting for {optional}')
+        self.get_logger().info(f'computing {list(self._features)}; episodes: {self._source}; '
+                               f'sensors {reliability}; optional streams {optional}')
 
     def _declare(self, name: str, default: Any, description: str, **ranges: Any) -> Any:
         descriptor = ParameterDescriptor(description=description, read_only=True, **ranges)
@@ -175,14 +247,70 @@ class PerceptionNode(Node):
             self.get_logger().warning(
                 f'buffer full: dropped an incomplete set ({self._sync.dropped} so far)')
 
+    async def _on_capture(self, request: Trigger.Request,
+                          response: Trigger.Response) -> Trigger.Response:
+        """episode_source service: the next complete frame set becomes an episode."""
+        future = Future()
+        self._captures.append(future)
+
+        def expire() -> None:
+            timer.cancel()
+            if not future.done():
+                self._captures.remove(future)
+                future.set_result((False, f'no complete frame set within '
+                                          f'{self._capture_timeout:.1f} s (are the camera '
+                                          f'topics published?)'))
+
+        timer = self.create_timer(self._capture_timeout, expire,
+                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
+        try:
+            response.success, response.message = await future
+        finally:
+            self.destroy_timer(timer)
+        return response
+
+    def _takes(self, synced: SyncedSet) -> bool:
+        """Whether this frame set is an episode (see the module docstring)."""
+        if self._source in ('topic', 'every'):
+            return True
+        if self._source == 'service':
+            if self._captures:
+                return True
+            self.skipped += 1
+            return False
+        try:   # steady: a set once the scene changed and then stayed still
+            depth = depth_from_msg(synced.messages[DEPTH])
+        except ValueError:
+            return True   # _observe rejects it with the reason
+        previous, self._last_depth = self._last_depth, depth
+        if previous is None or previous.shape != depth.shape:
+            self._still = 0
+            return False
+        # a pixel moved: its depth changed beyond the noise, or it appeared or vanished
+        moved = np.abs(depth - previous) > self._steady_change
+        moved |= np.isfinite(depth) != np.isfinite(previous)
+        if float(np.mean(moved)) > self._steady_share:
+            self._changed, self._still = True, 0
+        else:
+            self._still += 1
+        if self._changed and self._still >= self._steady_frames:
+            self._changed, self._still = False, 0
+            return True
+        self.skipped += 1
+        return False
+
     def _process(self, synced: SyncedSet) -> None:
+        if not self._takes(synced):
+            return
         start = time.perf_counter()
         try:
             msg = self._observe(synced)
         except ValueError as error:  # PerceptionError included
             self.get_logger().warning(f'stamp {synced.stamp_ns}: set rejected: {error}')
+            self._answer_capture(False, f'frame set rejected: {error}')
             return
         self._pub.publish(msg)
+        self._answer_capture(True, msg.episode_id)
         self.get_logger().debug(
             f'stamp {synced.stamp_ns}: episode {msg.episode_id!r}, {len(msg.features)} '
             f'features in {1000.0 * (time.perf_counter() - start):.1f} ms')
@@ -211,12 +339,16 @@ class PerceptionNode(Node):
             components={n: list(f.components) for n, f in extracted.items()},
             units={n: f.unit for n, f in extracted.items()})
 
+    def _answer_capture(self, success: bool, message: str) -> None:
+        if self._source == 'service' and self._captures:
+            self._captures.pop(0).set_result((success, message))
+
     def _episode_id(self, synced: SyncedSet) -> str:
-        if not self._require_episode:
+        if self._source != 'topic':
             return f'stamp-{synced.stamp_ns}'
         episode = synced.messages.get(EPISODE)
         if episode is None:
-            raise PerceptionError('no Episode message with this stamp (require_episode is true)')
+            raise PerceptionError('no Episode message with this stamp (episode_source topic)')
         if not episode.episode_id:
             raise PerceptionError('the Episode message with this stamp has an empty episode_id')
         return episode.episode_id

@@ -26,10 +26,15 @@ class StampSynchronizer:
     dropped (counted in `dropped`), or emitted if it only lacks optional streams. Messages for a
     stamp that was already emitted or dropped are ignored (counted in `late`). A newer message of
     a stream for a pending stamp replaces the older one.
+
+    With ``slop_ns`` > 0 (drivers that stamp colour and depth a little apart), a message joins
+    the pending set nearest in stamp within the slop that lacks its stream (else it starts a
+    set); the set keeps the stamp of its first stream listed in `required` once that arrives
+    (the colour image's, for perception). 0: exact stamps only.
     """
 
     def __init__(self, required: Sequence[str], optional: Sequence[str] = (),
-                 max_pending: int = 32, grace_messages: int = 10) -> None:
+                 max_pending: int = 32, grace_messages: int = 10, slop_ns: int = 0) -> None:
         if not required:
             raise ValueError('at least one required stream is needed')
         streams = list(required) + list(optional)
@@ -38,12 +43,15 @@ class StampSynchronizer:
                              f'optional={list(optional)}')
         if max_pending < 1:
             raise ValueError(f'max_pending must be at least 1, got {max_pending}')
+        if slop_ns < 0:
+            raise ValueError(f'slop_ns must not be negative, got {slop_ns}')
         if grace_messages < 0:
             raise ValueError(f'grace_messages must not be negative, got {grace_messages}')
         self.required = tuple(required)
         self.optional = tuple(optional)
         self.max_pending = int(max_pending)
         self.grace_messages = int(grace_messages)
+        self.slop_ns = int(slop_ns)
         self.dropped = 0
         self.late = 0
         self.emitted = 0
@@ -69,8 +77,8 @@ class StampSynchronizer:
                              f'{list(self.required + self.optional)}')
         self._received += 1
         out: list[SyncedSet] = []
-        stamp_ns = int(stamp_ns)
-        if stamp_ns in self._finished_set:
+        stamp_ns = self._match(stream, int(stamp_ns))
+        if stamp_ns is None or stamp_ns in self._finished_set:
             self.late += 1
         else:
             entry = self._pending.setdefault(stamp_ns, {})
@@ -84,6 +92,24 @@ class StampSynchronizer:
         expired = [s for s, end in self._deadline.items() if end <= self._received]
         out.extend(self._emit(s) for s in expired)
         return sorted(out, key=lambda synced: synced.stamp_ns)
+
+    def _match(self, stream: str, stamp_ns: int) -> int | None:
+        """The key of the set this message joins (None: a finished set's, within the slop)."""
+        if self.slop_ns == 0 or stamp_ns in self._pending:
+            return stamp_ns
+        near = [k for k in self._pending
+                if abs(k - stamp_ns) <= self.slop_ns and stream not in self._pending[k]]
+        if near:
+            key = min(near, key=lambda k: (abs(k - stamp_ns), k))
+            if stream == self.required[0] and key != stamp_ns:   # the set takes this stamp
+                self._pending[stamp_ns] = self._pending.pop(key)
+                if key in self._deadline:
+                    self._deadline[stamp_ns] = self._deadline.pop(key)
+                return stamp_ns
+            return key
+        if any(abs(k - stamp_ns) <= self.slop_ns for k in self._finished):
+            return None
+        return stamp_ns
 
     def release(self, stamps: Iterable[int]) -> list[SyncedSet]:
         """End the grace of the given stamps now (those still waiting); return their sets."""
