@@ -8,6 +8,9 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>tli_msgs</exec_depend>
   <exec_depend>tli_common</exec_depend>
   <exec_depend>tli_sim</exec_depend>

@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'tli_bringup'
@@ -9,6 +11,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/tli_bringup']),
         ('share/tli_bringup', ['package.xml']),
+        ('share/tli_bringup/config', glob('config/*.yaml')),
+        ('share/tli_bringup/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

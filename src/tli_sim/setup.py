@@ -11,6 +11,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/tli_sim']),
         ('share/tli_sim', ['package.xml']),
+        ('share/tli_sim/config', glob('config/*.yaml')),
         ('share/tli_sim/scenarios', glob('scenarios/*.yaml')),
         ('share/tli_sim/devices', glob('devices/*.yaml')),
     ],

@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'tli_thinking'
@@ -9,6 +11,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/tli_thinking']),
         ('share/tli_thinking', ['package.xml']),
+        ('share/tli_thinking/config', glob('config/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

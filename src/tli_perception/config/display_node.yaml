@@ -3,3 +3,5 @@
 # ros2 run tli_perception display_node --ros-args --params-file $(ros2 pkg prefix tli_perception)/share/tli_perception/config/display_node.yaml
 /**/display_node:
   ros__parameters:
+    # follow /clock (simulated or replayed time) instead of the system clock
+    use_sim_time: false

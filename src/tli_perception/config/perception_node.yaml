@@ -3,6 +3,13 @@
 # ros2 run tli_perception perception_node --ros-args --params-file $(ros2 pkg prefix tli_perception)/share/tli_perception/config/perception_node.yaml
 /**/perception_node:
   ros__parameters:
+    # episode_source service: how long a capture call waits for a complete frame set [s] (read-
+    # only: set at start)
+    capture_timeout: 5.0
+    # which frame sets become episodes, one of ['topic', 'service', 'steady', 'every']: the
+    # stamps Episode messages announce, the next set after a capture call, a set once the scene
+    # is still, every set (read-only: set at start)
+    episode_source: topic
     # candidate features to compute, any of ['shape', 'size', 'colour', 'texture', 'position',
     # 'weight'] (read-only: set at start)
     features: [shape, size, colour, texture, position, weight]
@@ -18,8 +25,21 @@
     optional_timeout: 1.0
     # height above the support plane that is object [m] (read-only: set at start)
     plane_threshold: 0.01
-    # take the episode id from the Episode with the same stamp (false: stamp-<ns>) (read-only:
-    # set at start)
-    require_episode: true
+    # reliability of the sensor subscriptions: best_effort (matches best-effort and reliable
+    # publishers) or reliable (only reliable ones; none of their sets lost) (read-only: set at
+    # start)
+    sensor_qos: best_effort
+    # episode_source steady: a pixel whose depth changes more than this between sets has moved
+    # [m] (above the depth noise) (read-only: set at start)
+    steady_change: 0.01
+    # episode_source steady: still sets in a row before one is taken (read-only: set at start)
+    steady_frames: 5
+    # episode_source steady: the scene has changed when more than this share of the pixels moved,
+    # and is still otherwise (read-only: set at start)
+    steady_share: 0.005
+    # largest stamp difference within one frame set [s]; 0: exact (read-only: set at start)
+    sync_slop: 0.0
     # read the scale for the weight feature (read-only: set at start)
     use_scale: true
+    # follow /clock (simulated or replayed time) instead of the system clock
+    use_sim_time: false

@@ -1,0 +1,64 @@
+"""The whole TLI graph for a scenario, optionally in a namespace (what `tli_graph` starts).
+
+    ros2 launch tli_bringup tli.launch.py scenario:=feature_adaptation seed:=3 namespace:=robot1
+    ros2 launch tli_bringup tli.launch.py scenario:=washing_machine          # a device world
+    ros2 launch tli_bringup tli.launch.py bag:=/tmp/tli_bag record_sensors:=true
+
+The scenario is read only to configure the world and perception, exactly as `tli_graph` does
+(`tli_bringup.graph.node_parameters`: one implementation); the nodes never read it.
+``params_file`` (optional) is given to every node after those parameters, so its values win.
+"""
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, GroupAction, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node, PushRosNamespace
+
+ARGUMENTS = (
+    ('scenario', 'feature_adaptation', 'scenario name (share/tli_sim) or file'),
+    ('seed', '0', 'seed of every node'),
+    ('strategy', 'proposed', 'thinking strategy: proposed, no_improvement, memory_only, fixed, '
+                             'random (device worlds: also rl)'),
+    ('namespace', '', 'namespace of every node, e.g. robot1 (its /clock moves with it)'),
+    ('bag', '', 'record the events to this new bag directory (empty: no recorder)'),
+    ('record_sensors', 'false', 'the recorder also records the camera and the scale'),
+    ('autonomous', 'false', 'thinking starts cycles by itself as labelled evidence arrives'),
+    ('params_file', '', 'a parameters file for every node, applied last (optional)'),
+)
+
+
+def _true(text: str) -> bool:
+    return text.strip().lower() in ('1', 'true', 'yes', 'on')
+
+
+def _nodes(context, *args, **kwargs):
+    from tli_bringup.graph import GraphConfig, NODES, node_parameters, node_remaps, RECORDER
+
+    value = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
+    config = GraphConfig(scenario=value['scenario'], seed=int(value['seed']),
+                         strategy=value['strategy'], bag=value['bag'],
+                         record_sensors=_true(value['record_sensors']),
+                         thinking_overrides={'autonomous': _true(value['autonomous'])})
+    params = node_parameters(config)
+    remaps = node_remaps(config)
+    namespace = value['namespace'].strip('/')
+    clock = [('/clock', f'/{namespace}/clock')] if namespace else []
+    extra = [value['params_file']] if value['params_file'] else []
+    nodes = []
+    for package, executable, name in (RECORDER,) + NODES:
+        if name not in params:
+            continue
+        given = {k: v for k, v in params[name].items() if v != []}   # [] has no ROS type
+        nodes.append(Node(package=package, executable=executable, name=name, output='screen',
+                          parameters=[given, *extra],
+                          remappings=clock + list(remaps.get(name, {}).items())))
+    return [GroupAction([PushRosNamespace(namespace), *nodes]) if namespace else
+            GroupAction(nodes)]
+
+
+def generate_launch_description():
+    return LaunchDescription([
+        *(DeclareLaunchArgument(name, default_value=default, description=text)
+          for name, default, text in ARGUMENTS),
+        OpaqueFunction(function=_nodes),
+    ])

@@ -1,0 +1,254 @@
+"""The installed launch files and parameter files, as far as this machine can check them.
+
+`launch` / `launch_ros` are no wheels here, so each launch file is executed against a stand-in of
+the part of their API it uses (the same names and signatures), and its description is expanded
+as `ros2 launch` would: arguments with their defaults or given values, OpaqueFunctions called,
+included files loaded, namespaces pushed. Every node it starts must be an installed executable
+(lib/<package>/<executable>, what `ros2 run` finds) and every parameter it sets one the node
+declares. Each node's parameters file must parse as a ROS parameters file (rcl reads it for a
+node in a namespace) and name only declared parameters, and must be what the nodes declare now.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import pathlib
+import sys
+import types
+
+from ament_index_python.packages import get_package_share_directory
+import pytest
+import rclpy
+from rclpy.context import Context
+import yaml
+
+from tli_bringup import params as node_params
+from tli_bringup.graph import executable, node_classes
+
+LAUNCH = pathlib.Path(get_package_share_directory('tli_bringup')) / 'launch'
+
+
+# --- a stand-in for the launch API the files use ----------------------------------------------
+
+@dataclasses.dataclass
+class LaunchConfiguration:
+    name: str
+
+    def perform(self, context) -> str:
+        return context.launch_configurations[self.name]
+
+
+@dataclasses.dataclass
+class DeclareLaunchArgument:
+    name: str
+    default_value: str = ''
+    description: str = ''
+
+
+@dataclasses.dataclass
+class OpaqueFunction:
+    function: object
+
+
+@dataclasses.dataclass
+class GroupAction:
+    actions: list
+
+
+@dataclasses.dataclass
+class PushRosNamespace:
+    namespace: str
+
+
+@dataclasses.dataclass
+class PythonLaunchDescriptionSource:
+    path: str
+
+
+@dataclasses.dataclass
+class IncludeLaunchDescription:
+    source: PythonLaunchDescriptionSource
+    launch_arguments: object = ()
+
+
+class LaunchDescription:
+    def __init__(self, entities=()):
+        self.entities = list(entities)
+
+
+class Node:
+    def __init__(self, *, package, executable, name=None, namespace=None, parameters=(),
+                 remappings=(), arguments=(), output='log', **rest):
+        assert not rest, f'Node() got unknown arguments {sorted(rest)}'
+        self.package, self.executable, self.name = package, executable, name
+        self.parameters, self.remappings = list(parameters), list(remappings)
+        self.namespace = namespace
+
+
+@pytest.fixture(scope='module')
+def fake_launch():
+    modules = {
+        'launch': {'LaunchDescription': LaunchDescription},
+        'launch.actions': {'DeclareLaunchArgument': DeclareLaunchArgument,
+                           'OpaqueFunction': OpaqueFunction, 'GroupAction': GroupAction,
+                           'IncludeLaunchDescription': IncludeLaunchDescription},
+        'launch.substitutions': {'LaunchConfiguration': LaunchConfiguration},
+        'launch.launch_description_sources': {
+            'PythonLaunchDescriptionSource': PythonLaunchDescriptionSource},
+        'launch_ros': {}, 'launch_ros.actions': {'Node': Node,
+                                                 'PushRosNamespace': PushRosNamespace},
+    }
+    saved = {name: sys.modules.get(name) for name in modules}
+    for name, content in modules.items():
+        module = types.ModuleType(name)
+        module.__dict__.update(content)
+        sys.modules[name] = module
+    yield
+    for name, module in saved.items():
+        if module is None:
+            sys.modules.pop(name, None)
+        else:
+            sys.modules[name] = module
+
+
+def load(path: pathlib.Path):
+    spec = importlib.util.spec_from_file_location(f'launch_file_{path.stem}', path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.generate_launch_description()
+
+
+def expand(description, given: dict[str, str], namespace: str = '') -> list[tuple[str, Node]]:
+    """(namespace, Node) of everything the description starts."""
+    context = types.SimpleNamespace(launch_configurations={})
+    declared = [e for e in description.entities if isinstance(e, DeclareLaunchArgument)]
+    unknown = set(given) - {d.name for d in declared}
+    assert not unknown, f'arguments {unknown} are not declared'
+    for d in declared:
+        context.launch_configurations[d.name] = given.get(d.name, d.default_value)
+    out: list[tuple[str, Node]] = []
+
+    def walk(entities, ns):
+        for entity in entities:
+            if isinstance(entity, OpaqueFunction):
+                walk(entity.function(context), ns)
+            elif isinstance(entity, GroupAction):
+                inner = ns
+                for action in entity.actions:
+                    if isinstance(action, PushRosNamespace):
+                        inner = '/'.join(p for p in (inner, action.namespace.strip('/')) if p)
+                walk([a for a in entity.actions if not isinstance(a, PushRosNamespace)], inner)
+            elif isinstance(entity, IncludeLaunchDescription):
+                arguments = {k: v.perform(context) if isinstance(v, LaunchConfiguration) else v
+                             for k, v in entity.launch_arguments}
+                out.extend(expand(load(pathlib.Path(entity.source.path)), arguments, ns))
+            elif isinstance(entity, Node):
+                out.append((ns, entity))
+            elif not isinstance(entity, DeclareLaunchArgument):
+                raise AssertionError(f'unexpected launch entity {entity!r}')
+
+    walk(description.entities, namespace)
+    return out
+
+
+@pytest.fixture(scope='module')
+def declared():
+    cache: dict[str, dict] = {}
+
+    def of(name: str) -> dict:
+        if name not in cache:
+            cache[name] = node_params.declared(name)
+        return cache[name]
+    return of
+
+
+def check_nodes(nodes: list[tuple[str, Node]], declared) -> None:
+    assert nodes
+    names = [(ns, n.name) for ns, n in nodes]
+    assert len(set(names)) == len(names), f'two nodes with one name: {names}'
+    for _, node in nodes:
+        assert executable(node.package, node.executable).exists()
+        assert node.name in node_classes(), node.name
+        allowed = set(declared(node.name)) | {'use_sim_time'}
+        for entry in node.parameters:
+            if isinstance(entry, dict):
+                assert set(entry) <= allowed, (node.name, set(entry) - allowed)
+                assert all(v != [] for v in entry.values()), 'an empty list has no ROS type'
+            else:
+                assert pathlib.Path(entry).is_file(), entry
+
+
+@pytest.mark.parametrize('given, expected', [
+    ({}, {'memory_node', 'learning_node', 'recognition_node', 'thinking_node',
+          'perception_node', 'sim_node'}),
+    ({'scenario': 'output_adaptation', 'namespace': 'robot1', 'bag': '/tmp/never_made',
+      'seed': '4'}, {'recorder_node', 'sim_node', 'perception_node', 'thinking_node'}),
+])
+def test_the_graph_launch_file(fake_launch, declared, given, expected):
+    nodes = expand(load(LAUNCH / 'tli.launch.py'), given)
+    check_nodes(nodes, declared)
+    assert expected <= {n.name for _, n in nodes}
+    assert {ns for ns, _ in nodes} == {given.get('namespace', '')}
+    thinking = next(n for _, n in nodes if n.name == 'thinking_node')
+    assert thinking.parameters[0]['seed'] == int(given.get('seed', 0))
+    if given.get('namespace'):   # the simulated clock moves with the namespace
+        assert all(('/clock', '/robot1/clock') in n.remappings for _, n in nodes)
+
+
+def test_the_device_launch_file_includes_the_graph_with_a_device(fake_launch, declared):
+    nodes = expand(load(LAUNCH / 'device.launch.py'), {'namespace': 'lab'})
+    check_nodes(nodes, declared)
+    assert {n.name for _, n in nodes} == {'memory_node', 'learning_node', 'thinking_node',
+                                          'display_node', 'device_sim_node'}
+    assert {ns for ns, _ in nodes} == {'lab'}
+
+
+def test_the_robot_launch_file_starts_no_simulator(fake_launch, declared, tmp_path):
+    user = tmp_path / 'mine.yaml'
+    user.write_text('/**/thinking_node:\n  ros__parameters:\n    seed: 5\n')
+    nodes = expand(load(LAUNCH / 'robot.launch.py'),
+                   {'namespace': 'robot1', 'color_topic': '/cam/color/image_raw',
+                    'scale_topic': '/scale/wrench', 'params_file': str(user),
+                    'initial_features': '[shape, colour]'})
+    check_nodes(nodes, declared)
+    assert {n.name for _, n in nodes} == {'perception_node', 'memory_node', 'learning_node',
+                                          'recognition_node', 'thinking_node'}
+    perception = next(n for _, n in nodes if n.name == 'perception_node')
+    assert ('camera/color/image_raw', '/cam/color/image_raw') in perception.remappings
+    assert perception.parameters[0]['use_scale'] is True
+    assert perception.parameters[0]['episode_source'] == 'service'
+    thinking = next(n for _, n in nodes if n.name == 'thinking_node')
+    assert thinking.parameters[0]['initial_features'] == ['shape', 'colour']
+    assert all(n.parameters[-1] == str(user) for _, n in nodes)
+
+
+# --- the parameters files ------------------------------------------------------------------------
+
+@pytest.mark.parametrize('package, name', [(p, n) for p, _, n in node_params.NODES])
+def test_each_nodes_parameters_file_is_read_by_rcl_in_a_namespace(package, name, declared):
+    path = pathlib.Path(get_package_share_directory(package)) / 'config' / f'{name}.yaml'
+    content = yaml.safe_load(path.read_text())
+    assert list(content) == [f'/**/{name}']
+    values = content[f'/**/{name}']['ros__parameters']
+    assert values and set(values) <= set(declared(name))
+    if name == 'recorder_node':
+        return    # it opens a bag at once; its two parameters are checked above
+    context = Context()
+    rclpy.init(context=context, args=['--ros-args', '-r', '__ns:=/robot9',
+                                      '--params-file', str(path)])
+    node = None
+    try:
+        node = node_classes()[name](context=context)
+        assert node.get_namespace() == '/robot9'
+        for key, value in values.items():
+            assert node.get_parameter(key).value == value or (
+                isinstance(value, list) and list(node.get_parameter(key).value) == value), key
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def test_the_parameters_files_are_what_the_nodes_declare():
+    assert node_params.main(['--check']) == 0
