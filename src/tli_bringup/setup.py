@@ -26,6 +26,8 @@ setup(
         'console_scripts': [
             'tli_graph = tli_bringup.graph:main',
             'recorder_node = tli_bringup.recorder_node:main',
+            'replay = tli_bringup.replay:main',
+            'tli_replay = tli_bringup.replay:main',
             'tli_demo = tli_bringup.demo:main',
             'tli_experiment = tli_bringup.experiments.runner:main',
         ],

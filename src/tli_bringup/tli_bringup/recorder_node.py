@@ -7,7 +7,6 @@ with the receive time (system clock, as rosbag2 records by default) as the log t
 from __future__ import annotations
 
 import datetime
-import importlib
 import pathlib
 import time
 
@@ -16,16 +15,11 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from tli_common import topics
 from tli_common.bag import BagWriter
+from tli_common.conversions import message_class
 from tli_common.node_main import run_node
 from tli_common.qos import LATCHED_QOS, SENSOR_QOS, EVENT_QOS
 
 LATCHED_TOPICS = {topics.LEARNING_OBJECTS, topics.THINKING_STATE, topics.DEVICE_DESCRIPTION}
-
-
-def message_class(msgtype: str):
-    """'pkg/msg/Name' -> the generated Python class."""
-    package, kind, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{package}.{kind}'), name)
 
 
 def default_bag_path() -> pathlib.Path:

@@ -2,11 +2,29 @@
 
 from __future__ import annotations
 
+import importlib
+from typing import Any
+
 from builtin_interfaces.msg import Time
 import numpy as np
 from tli_msgs.msg import Feature, Observation
 
 from tli_common.features import FeatureSet, validate_features
+
+
+def message_class(msgtype: str) -> Any:
+    """'pkg/msg/Name' -> the generated class (as rosidl_runtime_py's get_message, which the
+    wheel environment lacks); ValueError for a name that is not an installed message type."""
+    parts = msgtype.split('/')
+    if len(parts) != 3 or parts[1] != 'msg' or not all(parts):
+        raise ValueError(f'{msgtype!r} is not a message type name (pkg/msg/Name)')
+    try:
+        msg_class = getattr(importlib.import_module(f'{parts[0]}.msg'), parts[2])
+    except (ImportError, AttributeError) as err:
+        raise ValueError(f'message type {msgtype!r} is not installed: {err}') from err
+    if not hasattr(msg_class, '_TYPE_SUPPORT'):
+        raise ValueError(f'{msgtype!r} is not a ROS message class')
+    return msg_class
 
 
 def stamp_to_ns(stamp: Time) -> int:

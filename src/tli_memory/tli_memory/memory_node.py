@@ -10,7 +10,6 @@ included).
 from __future__ import annotations
 
 from collections.abc import Iterable
-import importlib
 import sqlite3
 import time
 from typing import Any
@@ -24,7 +23,8 @@ from tli_msgs.msg import (ActionStep, CandidateUpdate, Evidence, LabelFeedback, 
 from tli_msgs.srv import Recall
 
 from tli_common import topics
-from tli_common.conversions import execution_from_msg, observation_from_msg, stamp_to_ns
+from tli_common.conversions import (execution_from_msg, message_class, observation_from_msg,
+                                    stamp_to_ns)
 from tli_common.node_main import run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_memory.journal import Journal, JournalRow
@@ -61,21 +61,6 @@ def event_from_msg(msg: Any) -> tuple[EventKind, str, str, int]:
     if isinstance(msg, ActionStep):
         return EventKind.ACTION_STEP, f'{msg.execution_id}/{msg.index}', msg.routine, stamp
     raise TypeError(f'no event kind for message type {type(msg).__name__}')
-
-
-def get_message(msgtype: str) -> Any:
-    """'pkg/msg/Name' -> the generated class (as rosidl_runtime_py's get_message, which the
-    wheel environment lacks); ValueError for a name that is not an installed message type."""
-    parts = msgtype.split('/')
-    if len(parts) != 3 or parts[1] != 'msg' or not all(parts):
-        raise ValueError(f'{msgtype!r} is not a message type name (pkg/msg/Name)')
-    try:
-        msg_class = getattr(importlib.import_module(f'{parts[0]}.msg'), parts[2])
-    except (ImportError, AttributeError) as err:
-        raise ValueError(f'message type {msgtype!r} is not installed: {err}') from err
-    if not hasattr(msg_class, '_TYPE_SUPPORT'):
-        raise ValueError(f'{msgtype!r} is not a ROS message class')
-    return msg_class
 
 
 def ingest(store: KnowledgeStore, msg: Any) -> str:
@@ -123,7 +108,7 @@ def replay(store: KnowledgeStore, rows: Iterable[JournalRow]) -> tuple[int, list
     for row in rows:
         try:
             if row.msgtype not in classes:
-                classes[row.msgtype] = get_message(row.msgtype)
+                classes[row.msgtype] = message_class(row.msgtype)
             msg = deserialize_message(row.data, classes[row.msgtype])
             ingest(store, msg)
         except Exception as err:  # noqa: BLE001 - one bad row must not lose the rest
@@ -228,7 +213,7 @@ class MemoryNode(Node):
 
         self._subscriptions_by_topic = {
             topic: self.create_subscription(
-                get_message(msgtype), topic,
+                message_class(msgtype), topic,
                 lambda msg, t=self.resolve_topic_name(topic), m=msgtype:
                 self._on_message(t, m, msg),
                 LATCHED_QOS if topic in LATCHED_INPUTS else EVENT_QOS)
