@@ -2,7 +2,7 @@
 
     ros2 run tli_bringup replay BAG [--rate R] [--loop] [--start-offset S] [--topics T ...]
         [--exclude-topics T ...] [--remap OLD:=NEW ...] [--clock [HZ]] [--start-paused]
-        [--delay S] [--ros-args ...]
+        [--delay S] [--wait-for-subscribers S] [--ros-args ...]
     tli_replay BAG ...                    # the same, as a console command
 
 Any rosbag2 bag with MCAP storage plays: ours or one another recorder wrote (read with rosbags;
@@ -47,12 +47,14 @@ class Options:
     clock_hz: float = 0.0               # 0: no /clock
     start_paused: bool = False
     delay: float = 0.0                  # [s] before playing
+    wait_for_subscribers: float = 0.0   # [s] at most, until every played topic has one
 
     def __post_init__(self) -> None:
         if not (self.rate > 0 and self.rate < float('inf')):
             raise ValueError(f'--rate must be > 0, got {self.rate}')
-        if self.start_offset < 0 or self.delay < 0 or self.clock_hz < 0:
-            raise ValueError('--start-offset, --delay and --clock must not be negative')
+        if min(self.start_offset, self.delay, self.clock_hz, self.wait_for_subscribers) < 0:
+            raise ValueError('--start-offset, --delay, --clock and --wait-for-subscribers must '
+                             'not be negative')
         for old, new in self.remap.items():
             if not old.startswith('/') or not new.startswith('/'):
                 raise ValueError(f'--remap takes absolute topic names: {old}:={new}')
@@ -251,6 +253,7 @@ class ReplayNode:
         try:
             if self.options.delay > 0:
                 time.sleep(self.options.delay)
+            self._wait_for_subscribers()
             passes = 0
             while not self.schedule.stopped:
                 passes += 1
@@ -267,6 +270,23 @@ class ReplayNode:
                 publisher.wait_for_all_acked(_duration(5.0))
         finally:
             self.finished.set()
+
+    def _wait_for_subscribers(self) -> None:
+        """Messages sent before a subscriber is matched are lost: wait (bounded) for one on
+        every played topic, and a moment more for the matching to settle."""
+        limit = self.options.wait_for_subscribers
+        if limit <= 0:
+            return
+        deadline = time.monotonic() + limit
+        publishers = {p.topic_name: p for p in self._publishers.values()}
+        while time.monotonic() < deadline and not self.schedule.stopped:
+            lonely = [t for t, p in publishers.items() if p.get_subscription_count() == 0]
+            if not lonely:
+                time.sleep(0.5)
+                return
+            time.sleep(0.05)
+        self.node.get_logger().warning(f'no subscriber after {limit:.0f} s on {lonely}; '
+                                       'playing anyway')
 
     def _publish_clock(self) -> None:
         from rosgraph_msgs.msg import Clock
@@ -339,6 +359,8 @@ def parse(argv: Sequence[str]) -> tuple[Options, list[str]]:
                         metavar='HZ', help='publish /clock (default 40 Hz when given)')
     parser.add_argument('--start-paused', action='store_true')
     parser.add_argument('--delay', type=float, default=0.0, help='[s] before playing')
+    parser.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
+                        help='wait up to S seconds until every played topic has a subscriber')
     args = parser.parse_args(ours)
     remap = {}
     for rule in args.remap:
@@ -351,7 +373,7 @@ def parse(argv: Sequence[str]) -> tuple[Options, list[str]]:
                           start_offset=args.start_offset, topics=tuple(args.topics),
                           exclude=tuple(args.exclude_topics), remap=remap,
                           clock_hz=args.clock, start_paused=args.start_paused,
-                          delay=args.delay)
+                          delay=args.delay, wait_for_subscribers=args.wait_for_subscribers)
     except ValueError as err:
         parser.error(str(err))
     return options, ros
