@@ -81,6 +81,10 @@ def test_fixed_keeps_the_reactive_routine():
                         quiet=True) as driver:
         driver.wait_for_graph()
         records = run_tasks(driver, device, 3, seed=4)
+        # a task whose goal was not reached in time ends ABORTED, with the reason
+        from action_msgs.msg import GoalStatus
+        assert driver.last_status == GoalStatus.STATUS_ABORTED
+        assert 'too late' in records[-1][0].message and not records[-1][0].success
         assert adopted(driver.objects[-1]) == []
         assert [r.routine_length for r, _, _ in records] == [13, 13, 13]
         # it reaches the target mode, too late for the task
@@ -141,6 +145,8 @@ def test_device_graph_records_every_event_and_survives_bad_input(tmp_path):
         assert not cancelled.goal_reached and 0 < len(cancelled.steps) < 13
         records = run_tasks(driver, device, 4, seed=5)
         assert all(s for _, _, s in records[2:])
+        from action_msgs.msg import GoalStatus
+        assert driver.last_status == GoalStatus.STATUS_SUCCEEDED
         # memory kept the robot's executions, not the malformed one (the bag has all)
         assert [e.execution_id for e in driver.recall_executions()] == [
             e.execution_id for e in driver.executions if e.execution_id]

@@ -72,6 +72,7 @@ class DeviceTasks:
         result_future = handle.get_result_async()
         self.spin_until(result_future.done, timeout, 'the PerformTask result')
         result = result_future.result().result
+        self.last_status = result_future.result().status    # GoalStatus.STATUS_*
         if not result.execution_id:
             raise DriverError(f'task failed: {result.message}')
         self.spin_until(lambda: any(e.execution_id == result.execution_id

@@ -855,7 +855,12 @@ class ThinkingNode(Node):
         result.message = (f'{purpose} with {routine.name!r}: '
                           + ('goal reached' if execution.goal_reached else 'goal not reached')
                           + (' in time' if execution.in_time else ' too late'))
-        goal_handle.succeed()
+        # a task whose goal was not reached in time ends aborted (its result says why), as
+        # a ROS action client expects; the execution is recorded and learned from either way
+        if execution.success:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
         return result
 
     async def _stored(self, execution_id: str, routine: str, goal: str) -> None:
