@@ -14,6 +14,7 @@ import json
 import math
 import os
 import pathlib
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -78,6 +79,24 @@ def _init_worker(domain_ids) -> None:
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 
+def stop_pool(pool, timeout: float = 5.0) -> None:
+    """Cancel the rounds not started and end the workers within `timeout` s (SIGTERM, then
+    SIGKILL): a round in progress is lost and runs again on resume (its file is written only
+    once complete). ProcessPoolExecutor has no public way to end running workers before
+    Python 3.14 (`terminate_workers`), hence its process table."""
+    processes = list(getattr(pool, '_processes', {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        if proc.is_alive():
+            proc.terminate()
+    deadline = time.monotonic() + timeout
+    for proc in processes:
+        proc.join(max(0.1, deadline - time.monotonic()))
+        if proc.is_alive():
+            proc.kill()
+            proc.join(1.0)
+
+
 def run_rounds(spec: ExperimentSpec, out: pathlib.Path, rounds: int, methods: Sequence[str],
                run_one: Callable[[str, int], Mapping[str, Any]],
                progress: Callable[[str, int, bool], None] | None = None,
@@ -113,14 +132,19 @@ def run_rounds(spec: ExperimentSpec, out: pathlib.Path, rounds: int, methods: Se
 
         base = int(os.environ.get('ROS_DOMAIN_ID', '42'))
         domains = [(base + 1 + k) % 230 for k in range(jobs)]
-        with concurrent.futures.ProcessPoolExecutor(
-                max_workers=jobs, mp_context=multiprocessing.get_context('spawn'),
-                initializer=_init_worker, initargs=(domains,)) as pool:
+        pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=jobs, mp_context=multiprocessing.get_context('spawn'),
+            initializer=_init_worker, initargs=(domains,))
+        try:
             futures = {pool.submit(run_one, method, index): (method, index)
                        for method, index in todo}
             for future in concurrent.futures.as_completed(futures):
                 method, index = futures[future]
                 finish(method, index, future.result())
+        except BaseException:   # Ctrl-C, a failed round: stop the pool now, not after the rest
+            stop_pool(pool)
+            raise
+        pool.shutdown(wait=True)
     results: dict[str, list] = {}
     for method in methods:
         results[method] = [load_round(round_path(out, method, i)) for i in range(rounds)]

@@ -53,7 +53,14 @@ def main(argv: list[str] | None = None) -> int:
                                 + (' (done earlier)' if resumed else ''))
             bar.update(1)
 
-        results = run_rounds(spec, out, args.rounds, methods, run_one, progress, jobs=args.jobs)
+        try:
+            results = run_rounds(spec, out, args.rounds, methods, run_one, progress,
+                                 jobs=args.jobs)
+        except KeyboardInterrupt:
+            bar.close()
+            print(f'{spec.name}: interrupted; the complete rounds are kept in {out}/rounds, '
+                  'the same command resumes', file=sys.stderr, flush=True)
+            return 130
         bar.close()
         summary = summarise(spec, results)
         written = write_outputs(spec, out, summary, results)
