@@ -33,6 +33,10 @@ ARGUMENTS = (
      'candidate features perception computes'),
     ('initial_features', '[shape, size]', 'X_0: the inputs thinking starts from'),
     ('strategy', 'proposed', 'thinking strategy'),
+    ('evidence_batch', '0', 'episodes thinking asks a world service for per plan (0: none, it '
+                            'learns from the episodes memory holds: a robot has no simulator)'),
+    ('holdout_batch', '0', 'fresh episodes from a world service to verify on (0: repeated '
+                           'splits of what memory holds)'),
     ('seed', '0', 'seed of learning and thinking'),
     ('store', '', "memory's journal file (empty: K_t in RAM only)"),
     ('state_file', '', "thinking's O_t and Phi_t file (empty: not kept)"),
@@ -62,6 +66,8 @@ def _nodes(context, *args, **kwargs):
         camera.append(('scale/wrench', scale))
     memory = dict(common, **({'store': value['store']} if value['store'] else {}))
     thinking = {'strategy': value['strategy'], 'seed': int(value['seed']), **common,
+                'evidence_batch': int(value['evidence_batch']),
+                'holdout_batch': int(value['holdout_batch']),
                 **({'initial_features': initial} if initial else {}),
                 **({'state_file': value['state_file']} if value['state_file'] else {})}
     nodes = [
