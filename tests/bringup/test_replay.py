@@ -168,8 +168,10 @@ def test_replay_plays_a_foreign_bag_with_its_timing_qos_and_services(tmp_path):
         assert listener.call('/replay/resume').success
         assert listener.spin_until(lambda: len(listener.chatter) == 6, 20.0)
         assert [d for _, d in listener.chatter] == [f'hello {i}' for i in range(6)]
-        gaps = np.diff([t for t, _ in listener.chatter])
-        assert np.all(gaps > 0.05) and np.all(gaps < 0.3), gaps    # 0.2 s of bag at rate 2
+        # 0.2 s of bag between them, at rate 2: 0.1 s (received here, so with some jitter)
+        times = [t for t, _ in listener.chatter]
+        assert 0.35 < times[-1] - times[0] < 1.2, times
+        assert 0.06 < float(np.median(np.diff(times))) < 0.2, times
         # /clock follows the play head (20 Hz, so a little behind the last message)
         assert listener.spin_until(lambda: max(listener.clock) >= T0 + 4 * STEP, 5.0)
         out, _ = proc.communicate(timeout=30)

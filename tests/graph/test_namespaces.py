@@ -2,7 +2,7 @@
 
 Two graphs on one domain, in /robot1 and /robot2: nothing one publishes reaches the other, and
 each has its own simulated clock. In processes mode, the user's ``--ros-args`` reach every node,
-and a terminal's Ctrl-C (SIGINT to tli_graph's process group) stops every node, none left over
+and a terminal's Ctrl-C (SIGINT to its process group) or SIGTERM stops every node, none left over
 and none with a traceback.
 """
 
@@ -114,10 +114,12 @@ def test_two_graphs_in_two_namespaces_do_not_cross(tmp_path):
         elapsed = [_stop(g) for g in graphs]
     assert all(e < 10.0 for e in elapsed), elapsed
     for i in (1, 2):
-        assert 'Traceback' not in (tmp_path / f'robot{i}' / 'tli_graph.out').read_text()
+        text = (tmp_path / f'robot{i}' / 'tli_graph.out').read_text()
+        assert 'Traceback' not in text, text[text.find('Traceback') - 500:]
 
 
-def test_processes_take_the_users_ros_args_and_stop_on_ctrl_c(tmp_path):
+@pytest.mark.parametrize('how', ['ctrl-c', 'sigterm'])
+def test_processes_take_the_users_ros_args_and_stop_on_a_signal(tmp_path, how):
     user = tmp_path / 'user.yaml'
     user.write_text('/robot3/thinking_node:\n  ros__parameters:\n    seed: 4242\n')
     log_dir = tmp_path / 'logs'
@@ -143,17 +145,24 @@ def test_processes_take_the_users_ros_args_and_stop_on_ctrl_c(tmp_path):
         seed, strategy = future.result().values
         assert seed.integer_value == 4242          # the user's file won over tli_graph's
         assert strategy.string_value == 'no_improvement'   # tli_graph's own still there
-        names = {n for n, ns in node.get_node_names_and_namespaces() if ns == '/robot3'}
-        assert {'memory_node', 'learning_node', 'thinking_node', 'device_sim_node',
-                'display_node'} <= names
+        wanted = {'memory_node', 'learning_node', 'thinking_node', 'device_sim_node',
+                  'display_node'}
+        while not wanted <= {n for n, ns in node.get_node_names_and_namespaces()
+                             if ns == '/robot3'}:     # every node came up in the namespace
+            assert time.monotonic() < deadline, node.get_node_names_and_namespaces()
+            executor.spin_once(timeout_sec=0.1)
     finally:
         executor.remove_node(node)
         node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown(context=context)
-        # a terminal's Ctrl-C goes to the foreground process group: tli_graph's only
+        # a terminal's Ctrl-C goes to the foreground process group: tli_graph's only;
+        # `kill` sends SIGTERM to tli_graph itself
         started = time.monotonic()
-        os.killpg(graph.pid, signal.SIGINT)
+        if how == 'ctrl-c':
+            os.killpg(graph.pid, signal.SIGINT)
+        else:
+            graph.send_signal(signal.SIGTERM)
         graph.wait(20.0)
         elapsed = time.monotonic() - started
     assert elapsed < 5.0 + 1.0, elapsed

@@ -421,6 +421,9 @@ def main(argv: list[str] | None = None) -> None:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:   # noqa: BLE001
+        if rclpy.ok():   # not a callback cut short by a signal's shutdown: a real error
+            raise
     finally:
         destroy(executor, nodes)
         rclpy.try_shutdown()

@@ -6,9 +6,9 @@
 Each file holds one node's parameters with their defaults and descriptions as the node declares
 them (a node is created in a private context to ask it), keyed ``/**/<node>`` so that it is
 valid for ``--params-file`` in any namespace and in a launch file's ``parameters=[...]``.
-Parameters without a default or with an empty list are left as comments (a ROS parameters file
-cannot give an empty list a type). Generated, so that a file never names a parameter a node lacks; a
-test checks they are current.
+Parameters without a default or with an empty list are left as comments (a ROS parameters
+file cannot give an empty list a type). Generated, so that a file never names a parameter a
+node lacks; a test checks they are current.
 """
 
 from __future__ import annotations

@@ -19,6 +19,11 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:   # noqa: BLE001
+        # a signal shut the context down while a callback ran (its publish or call then
+        # fails): a normal stop, not an error; anything else is one
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

@@ -211,11 +211,10 @@ class MemoryNode(Node):
             self.journal = Journal(path)   # ValueError for a file that is no journal: no start
             self._restore()
 
+        # the journal keeps the names as resolved here (namespace, remaps), as bags do
         self._subscriptions_by_topic = {
             topic: self.create_subscription(
-                message_class(msgtype), topic,
-                lambda msg, t=self.resolve_topic_name(topic), m=msgtype:
-                self._on_message(t, m, msg),
+                message_class(msgtype), topic, self._handler(topic, msgtype),
                 LATCHED_QOS if topic in LATCHED_INPUTS else EVENT_QOS)
             for topic, msgtype in INPUT_TOPICS}
         self.create_service(Recall, topics.RECALL, self._on_recall)
@@ -233,6 +232,10 @@ class MemoryNode(Node):
             f'{elapsed:.2f} s ({len(self.skipped_rows)} unreadable skipped): '
             f'{totals.observations} observation(s), {totals.labelled} labelled, '
             f'{sum(totals.events.values())} event(s)')
+
+    def _handler(self, topic: str, msgtype: str):
+        resolved = self.resolve_topic_name(topic)
+        return lambda msg: self._on_message(resolved, msgtype, msg)
 
     def _on_message(self, topic: str, msgtype: str, msg: Any) -> None:
         # journal first: a message is acknowledged once committed, even if ingestion rejects it
