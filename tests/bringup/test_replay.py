@@ -7,15 +7,13 @@ import time
 
 import numpy as np
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                 QosReliability, QosTime)
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_types_from_msg
+from rosgraph import RosGraph
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -103,47 +101,29 @@ def foreign_bag(path: pathlib.Path) -> None:
             bag.write(foo, T0 + i * STEP + 1, store.serialize_cdr(Bar(value=i), Bar.__msgtype__))
 
 
-class Listener:
+class Listener(RosGraph):
+    """A graph of one listener node on the topics the test bag holds."""
+
     def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node('replay_listener', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__()
+        self.listener = self.node('replay_listener')
         self.chatter: list[tuple[float, str]] = []
         self.talk: list[str] = []
         self.clock: list[int] = []
         self.objects: list[LearningObjects] = []
-        self.node.create_subscription(String, '/chatter',
+        self.listener.create_subscription(String, '/chatter',
                                       lambda m: self.chatter.append((time.monotonic(),
                                                                      m.data)), 10)
-        self.node.create_subscription(String, '/talk', lambda m: self.talk.append(m.data), 10)
-        self.node.create_subscription(Clock, '/clock',
+        self.listener.create_subscription(String, '/talk', lambda m: self.talk.append(m.data), 10)
+        self.listener.create_subscription(Clock, '/clock',
                                       lambda m: self.clock.append(stamp_to_ns(m.clock)), 10)
-        self.node.create_subscription(
+        self.listener.create_subscription(
             LearningObjects, '/tli/learning_objects', self.objects.append,
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
 
-    def spin_until(self, predicate, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.02)
-        return True
-
-    def call(self, name: str) -> Trigger.Response:
-        client = self.node.create_client(Trigger, name)
-        assert self.spin_until(client.service_is_ready, 30.0), name
-        future = client.call_async(Trigger.Request())
-        assert self.spin_until(future.done, 10.0), name
-        return future.result()
-
-    def close(self) -> None:
-        self.executor.remove_node(self.node)
-        self.node.destroy_node()
-        self.executor.shutdown()
-        rclpy.try_shutdown(context=self.context)
+    def trigger(self, name: str) -> Trigger.Response:
+        return self.call(self.listener.create_client(Trigger, name), Trigger.Request(),
+                         timeout=30.0)
 
 
 def _replay(bag, *args) -> subprocess.Popen:
@@ -157,15 +137,15 @@ def test_replay_plays_a_foreign_bag_with_its_timing_qos_and_services(tmp_path):
     listener = Listener()
     proc = _replay(bag, '--rate', '2', '--clock', '20', '--start-paused')
     try:
-        assert listener.call('/replay/is_paused').success
-        assert listener.call('/replay/play_next').success      # one message, still paused
+        assert listener.trigger('/replay/is_paused').success
+        assert listener.trigger('/replay/play_next').success      # one message, still paused
         assert listener.spin_until(lambda: listener.objects, 10.0)
         assert listener.objects[0].revision == 7
         assert list(listener.objects[0].input_features) == ['shape', 'colour']
         assert listener.spin_until(lambda: len(listener.clock) >= 3, 10.0)
         assert listener.chatter == []
         assert set(listener.clock[-3:]) == {T0}   # paused: the bag time is held
-        assert listener.call('/replay/resume').success
+        assert listener.trigger('/replay/resume').success
         assert listener.spin_until(lambda: len(listener.chatter) == 6, 20.0)
         assert [d for _, d in listener.chatter] == [f'hello {i}' for i in range(6)]
         # 0.2 s of bag between them, at rate 2: 0.1 s (received here, so with some jitter)
@@ -192,7 +172,7 @@ def test_replay_selects_and_remaps_topics_and_refuses_a_non_bag(tmp_path):
     try:
         assert listener.spin_until(lambda: len(listener.talk) == 6, 30.0)
         out, _ = proc.communicate(timeout=30)
-        listener.executor.spin_once(timeout_sec=0.3)
+        listener.spin_for(0.3)
         assert listener.chatter == [] and listener.objects == []
     finally:
         if proc.poll() is None:

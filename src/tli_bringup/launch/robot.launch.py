@@ -14,10 +14,9 @@ in N) is optional (``scale_topic``; without it the weight feature is left out). 
 ``tli/feedback/label`` (tli_msgs/LabelFeedback) from whoever teaches the robot.
 """
 
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, GroupAction, OpaqueFunction
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node, PushRosNamespace
+from launch_ros.actions import Node
+
+from tli_bringup.launching import description, in_namespace, true, values
 
 ARGUMENTS = (
     ('namespace', '', 'namespace of every node, e.g. robot1'),
@@ -48,8 +47,8 @@ ARGUMENTS = (
 def _nodes(context, *args, **kwargs):
     import yaml
 
-    value = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
-    sim_time = value['use_sim_time'].strip().lower() in ('1', 'true', 'yes', 'on')
+    value = values(context, ARGUMENTS)
+    sim_time = true(value['use_sim_time'])
     features = [str(f) for f in yaml.safe_load(value['features']) or []]
     initial = [str(f) for f in yaml.safe_load(value['initial_features']) or []]
     scale = value['scale_topic']
@@ -82,14 +81,8 @@ def _nodes(context, *args, **kwargs):
         Node(package='tli_thinking', executable='thinking_node', name='thinking_node',
              output='screen', parameters=[thinking, *extra]),
     ]
-    namespace = value['namespace'].strip('/')
-    return [GroupAction([PushRosNamespace(namespace), *nodes]) if namespace else
-            GroupAction(nodes)]
+    return in_namespace(value['namespace'], nodes)
 
 
 def generate_launch_description():
-    return LaunchDescription([
-        *(DeclareLaunchArgument(name, default_value=default, description=text)
-          for name, default, text in ARGUMENTS),
-        OpaqueFunction(function=_nodes),
-    ])
+    return description(ARGUMENTS, _nodes)

@@ -9,10 +9,9 @@ The scenario is read only to configure the world and perception, exactly as `tli
 ``params_file`` (optional) is given to every node after those parameters, so its values win.
 """
 
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, GroupAction, OpaqueFunction
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node, PushRosNamespace
+from launch_ros.actions import Node
+
+from tli_bringup.launching import description, in_namespace, true, values
 
 ARGUMENTS = (
     ('scenario', 'feature_adaptation', 'scenario name (share/tli_sim) or file'),
@@ -27,18 +26,14 @@ ARGUMENTS = (
 )
 
 
-def _true(text: str) -> bool:
-    return text.strip().lower() in ('1', 'true', 'yes', 'on')
-
-
 def _nodes(context, *args, **kwargs):
     from tli_bringup.graph import GraphConfig, NODES, node_parameters, node_remaps, RECORDER
 
-    value = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
+    value = values(context, ARGUMENTS)
     config = GraphConfig(scenario=value['scenario'], seed=int(value['seed']),
                          strategy=value['strategy'], bag=value['bag'],
-                         record_sensors=_true(value['record_sensors']),
-                         thinking_overrides={'autonomous': _true(value['autonomous'])})
+                         record_sensors=true(value['record_sensors']),
+                         thinking_overrides={'autonomous': true(value['autonomous'])})
     params = node_parameters(config)
     remaps = node_remaps(config)
     namespace = value['namespace'].strip('/')
@@ -52,13 +47,8 @@ def _nodes(context, *args, **kwargs):
         nodes.append(Node(package=package, executable=executable, name=name, output='screen',
                           parameters=[given, *extra],
                           remappings=clock + list(remaps.get(name, {}).items())))
-    return [GroupAction([PushRosNamespace(namespace), *nodes]) if namespace else
-            GroupAction(nodes)]
+    return in_namespace(namespace, nodes)
 
 
 def generate_launch_description():
-    return LaunchDescription([
-        *(DeclareLaunchArgument(name, default_value=default, description=text)
-          for name, default, text in ARGUMENTS),
-        OpaqueFunction(function=_nodes),
-    ])
+    return description(ARGUMENTS, _nodes)

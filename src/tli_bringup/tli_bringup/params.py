@@ -20,18 +20,10 @@ from typing import Any
 
 import yaml
 
-# (package, executable, node name) of every node with a parameters file
-NODES = (
-    ('tli_memory', 'memory_node', 'memory_node'),
-    ('tli_learning', 'learning_node', 'learning_node'),
-    ('tli_learning', 'recognition_node', 'recognition_node'),
-    ('tli_thinking', 'thinking_node', 'thinking_node'),
-    ('tli_perception', 'perception_node', 'perception_node'),
-    ('tli_perception', 'display_node', 'display_node'),
-    ('tli_sim', 'sim_node', 'sim_node'),
-    ('tli_sim', 'device_sim_node', 'device_sim_node'),
-    ('tli_bringup', 'recorder_node', 'recorder_node'),
-)
+from tli_bringup.graph import node_classes, NODES as GRAPH_NODES, RECORDER
+
+# (package, executable, node name) of every node with a parameters file: the graph's
+NODES = GRAPH_NODES + (RECORDER,)
 SKIPPED = {'start_type_description_service'}   # rclpy's own, read before any file
 SOURCE = pathlib.Path(__file__).resolve().parents[2]   # src/ (in the source tree)
 
@@ -40,8 +32,6 @@ def declared(name: str) -> dict[str, tuple[Any, str, bool]]:
     """parameter -> (default, description, read_only) as node `name` declares it."""
     import rclpy
     from rclpy.context import Context
-
-    from tli_bringup.graph import node_classes
 
     classes = node_classes()
     context = Context()
