@@ -136,8 +136,9 @@ class RecognitionNode(Node):
                 self._pending.extendleft(reversed(batch))
                 return
             self.failed += 1
-            self.get_logger().warning(f'observation {batch[0].episode_id!r} not recognised: '
-                                      f'{message} ({self.failed} so far)')
+            if self.failed == 1 or self.failed % 100 == 0:   # e.g. a model learning lacks
+                self.get_logger().warning(f'observation {batch[0].episode_id!r} not '
+                                          f'recognised: {message} ({self.failed} so far)')
             return
         for i, obs in enumerate(batch):
             self._pub.publish(Recognition(
