@@ -244,9 +244,7 @@ class ReplayNode:
         self._thread = threading.Thread(target=self._play, name='replay', daemon=True)
         self._thread.start()
 
-    def _messages(self) -> Iterator[tuple[Any, int, bytes]]:
-        first = self.reader.start_time
-        start = first + int(self.options.start_offset * 1e9)
+    def _messages(self, start: int) -> Iterator[tuple[Any, int, bytes]]:
         return self.reader.messages(connections=self.connections, start=start)
 
     def _play(self) -> None:
@@ -255,11 +253,11 @@ class ReplayNode:
                 time.sleep(self.options.delay)
             self._wait_for_subscribers()
             passes = 0
+            start = self.reader.start_time + int(self.options.start_offset * 1e9)
             while not self.schedule.stopped:
                 passes += 1
-                start = self.reader.start_time + int(self.options.start_offset * 1e9)
                 self.schedule.start(start, paused=self.options.start_paused and passes == 1)
-                for connection, stamp, data in self._messages():
+                for connection, stamp, data in self._messages(start):
                     if not self.schedule.wait_for(stamp):
                         return
                     self._publishers[connection.id].publish(bytes(data))
