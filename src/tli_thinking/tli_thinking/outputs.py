@@ -258,9 +258,12 @@ class OutputsBranch:
                 found = [s for s, label in zip(found, again.labels) if label in predicted]
         else:
             return []
-        # unlabelled ones only: a labelled observation has its category already
+        # the ones Y_t does not explain: unlabelled, or labelled with a category Y_t lacks (one
+        # a past problem verified, which a task started again from O_0 does not know); a
+        # label of Y_t's is that category's already
+        outputs = set(self.core.objects.outputs)
         fresh = {s.episode_id: s for s in found if s.episode_id not in own
-                 and s.episode_id not in pool and not s.label}
+                 and s.episode_id not in pool and s.label not in outputs}
         unexplained, checked = await self._open_set(
             [FeatureSet(s.episode_id, s.stamp_ns, s.features) for s in fresh.values()])
         return [checked[e] for e in sorted(unexplained)]
