@@ -364,3 +364,21 @@ def test_scope_knowledge_keeps_the_last_outcomes():
         ScopeKnowledge(keep=0)
     with pytest.raises(ValueError, match='direct_records'):
         knowledge.enough('k', -1)
+
+
+def test_scope_knowledge_asks_a_kinds_own_outcomes_once_it_has_both_sorts():
+    knowledge = ScopeKnowledge()
+    _seen(knowledge, 'routine', [2] * 5)
+    _seen(knowledge, 'category', [12] * 5)
+    knowledge.too_little_at('routine', 1)     # half the usual amount was too little there
+    knowledge.enough('category', 12)
+    knowledge.enough('category', 10)
+    # pooled: 8 of 12 (0.67) lies nearest the category's 10 (0.83, enough)
+    assert not knowledge.too_little('category', 8)
+    knowledge.too_little_at('category', 7)
+    _seen(knowledge, 'other', [10] * 5)
+    knowledge.enough('other', 7)              # pooled, 0.7 (enough) is nearest to 0.67
+    # the category's own: 7 of 12 was too little, so 8 is too (not another kind's rule)
+    assert knowledge.too_little('category', 8) and not knowledge.too_little('category', 11)
+    copy = ScopeKnowledge.from_dict(json.loads(json.dumps(knowledge.to_dict())))
+    assert copy.by_context_ == knowledge.by_context_ and copy.too_little('category', 8)

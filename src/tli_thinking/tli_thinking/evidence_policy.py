@@ -218,14 +218,18 @@ class ScopeKnowledge:
     its kind usually have (the median amount seen, `observe`): every direct selection that led
     to a verified update says its relative amount was enough; every problem where a source
     failed on the direct evidence and then succeeded once widened to related history says it
-    was too little. A new relative amount is judged by its nearest recorded ones (log scale),
-    pooled over the kinds of need, so what one kind taught carries over to the others: too
-    little when at least half of them were. The last `keep` outcomes are kept.
+    was too little. A new relative amount is judged by its nearest recorded ones (log scale):
+    too little when at least half of them were. Once a kind of need has outcomes of both sorts
+    of its own, its own are the ones asked (kinds differ in how much less is too little: a
+    short routine history is half the usual, a short category pool two thirds of it); until
+    then the outcomes pooled over every kind, so that what one kind taught carries over to
+    another. The last `keep` outcomes are kept (pooled, and per kind).
     """
 
     keep: int = 100
     sizes_: dict[str, list[int]] = field(default_factory=dict)
     outcomes_: list[tuple[float, bool]] = field(default_factory=list)
+    by_context_: dict[str, list[tuple[float, bool]]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.keep < 1:
@@ -245,29 +249,36 @@ class ScopeKnowledge:
         return _count(direct_records) / typical
 
     def enough(self, context: str, direct_records: int) -> None:
-        self._add(self.relative(context, direct_records), False)
+        self._add(self.relative(context, direct_records), False, context)
 
     def too_little_at(self, context: str, direct_records: int) -> None:
-        self._add(self.relative(context, direct_records), True)
+        self._add(self.relative(context, direct_records), True, context)
 
-    def _add(self, ratio: float, too_little: bool) -> None:
+    def _add(self, ratio: float, too_little: bool, context: str = '') -> None:
         if not (ratio >= 0 and math.isfinite(ratio)):
             raise ValueError(f'relative amount must be finite and >= 0, got {ratio}')
         self.outcomes_.append((float(ratio), bool(too_little)))
         del self.outcomes_[:-self.keep]
+        if context:
+            own = self.by_context_.setdefault(context, [])
+            own.append((float(ratio), bool(too_little)))
+            del own[:-self.keep]
 
     def too_little(self, context: str, direct_records: int) -> bool:
-        if not any(t for _, t in self.outcomes_):
+        own = self.by_context_.get(context, [])
+        outcomes = own if len({t for _, t in own}) == 2 else self.outcomes_
+        if not any(t for _, t in outcomes):
             return False
         x = math.log(self.relative(context, direct_records) + 1e-3)
-        gaps = [abs(math.log(r + 1e-3) - x) for r, _ in self.outcomes_]
+        gaps = [abs(math.log(r + 1e-3) - x) for r, _ in outcomes]
         nearest = min(gaps)
-        votes = [t for (_, t), g in zip(self.outcomes_, gaps) if g <= nearest + 1e-9]
+        votes = [t for (_, t), g in zip(outcomes, gaps) if g <= nearest + 1e-9]
         return 2 * sum(votes) >= len(votes)
 
     def to_dict(self) -> dict[str, Any]:
         return {'keep': self.keep, 'sizes': {c: list(v) for c, v in self.sizes_.items()},
-                'outcomes': [list(o) for o in self.outcomes_]}
+                'outcomes': [list(o) for o in self.outcomes_],
+                'by_context': {c: [list(o) for o in v] for c, v in self.by_context_.items()}}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ScopeKnowledge:
@@ -278,6 +289,13 @@ class ScopeKnowledge:
                 knowledge.observe(str(c), int(n))
         for ratio, too_little in data.get('outcomes', []):
             knowledge._add(float(ratio), bool(too_little))
+        for c, outcomes in _mapping(data.get('by_context', {}), 'scope outcomes').items():
+            for ratio, too_little in outcomes:
+                if not (float(ratio) >= 0 and math.isfinite(float(ratio))):
+                    raise ValueError(f'relative amount must be finite and >= 0, got {ratio}')
+                own = knowledge.by_context_.setdefault(str(c), [])
+                own.append((float(ratio), bool(too_little)))
+                del own[:-knowledge.keep]
         return knowledge
 
 
