@@ -53,3 +53,37 @@ def test_related_history_is_what_y_t_does_not_explain():
     assert [s.episode_id for s in related] == ['past-category', 'unlabelled']
     assert sorted(port.asked) == ['past-category', 'unlabelled']   # judged by M_t first
     assert all(not s.label for s in related)
+
+
+def _group(members, instances):
+    from tli_thinking.categories import Group
+    return Group('g', tuple(members), tuple(instances), 1.0, 2, 1.0, 1.0)
+
+
+def test_a_category_met_again_keeps_the_name_a_past_problem_verified():
+    objects = LearningObjectSet(revision=1, input_features=('f',), outputs=('a', 'b'),
+                                model=ModelRecord('m1', 'random_forest', ('f',), ('a', 'b')))
+    history = [FeatureSet(f'past-{i}', i, {'f': np.array([5.0 + i / 10])}, 'category_7')
+               for i in range(3)]
+    port = HistoryPort(history)
+    core = loop.ThinkingCore(loop.Config(initial_features=('f',), seed=1), port,
+                             ThinkingMemory(), objects)
+    pool = {'new-0': FeatureSet('new-0', 9, {'f': np.array([5.3])})}
+    ev = OutputsEvaluation([FeatureSet('k', 0, {'f': np.array([0.0])}, 'a')], dict(pool),
+                           set(pool), set(pool))
+    asyncio.run(core.outputs._related(ev, pool, SHARED_INPUTS))
+    outputs = core.outputs
+    outputs.views = {'past-0-view': 'past-0'}     # two views of one instance count once
+    # three of four instances carry the past category: its name, not a new one
+    assert outputs._name_of(_group(['past-0', 'past-0-view', 'past-1', 'past-2', 'new-0'],
+                                   ['past-0', 'past-1', 'past-2', 'new-0']),
+                            'category_9') == 'category_7'
+    # one of three: mostly something else, a new name
+    assert outputs._name_of(_group(['past-0', 'past-0-view', 'new-0', 'new-1'],
+                                   ['past-0', 'new-0', 'new-1']), 'category_9') == 'category_9'
+    # a name Y_t holds already is never reused for a new category
+    core.objects = LearningObjectSet(revision=2, input_features=('f',),
+                                     outputs=('a', 'b', 'category_7'), model=objects.model)
+    assert outputs._name_of(_group(['past-0', 'past-1', 'past-2'],
+                                   ['past-0', 'past-1', 'past-2']),
+                            'category_9') == 'category_9'

@@ -90,6 +90,7 @@ class OutputsBranch:
         self.judged: set[str] = set()          # ... by the open problem (examined once closed)
         self.rejected_groups: dict[str, int] = {}   # rejected group -> its size
         self.names: set[str] = set()           # every category name generated so far
+        self.past_labels: dict[str, str] = {}  # related episode -> its category Y_t lacks
         self.novelty: dict[str, float] = {}    # episode -> novelty score / threshold (M_t's)
         self._last: OutputsEvaluation | None = None
 
@@ -264,6 +265,7 @@ class OutputsBranch:
         outputs = set(self.core.objects.outputs)
         fresh = {s.episode_id: s for s in found if s.episode_id not in own
                  and s.episode_id not in pool and s.label not in outputs}
+        self.past_labels.update({e: s.label for e, s in fresh.items() if s.label})
         unexplained, checked = await self._open_set(
             [FeatureSet(s.episode_id, s.stamp_ns, s.features) for s in fresh.values()])
         return [checked[e] for e in sorted(unexplained)]
@@ -469,17 +471,34 @@ class OutputsBranch:
                     len(groups[index - 1].members)
                 self.judged |= set(groups[index - 1].members)
             candidate.candidate_id = f'{group.group_id}-add-output'
-            candidate.payload = (name, groups, group)
+            own = self._name_of(group, name)
+            candidate.payload = (own, groups, group)
             self.port.publish(candidate_record(
-                plan, candidate, OP_ADD_OUTPUTS, outputs=(name,), episode_ids=group.members,
+                plan, candidate, OP_ADD_OUTPUTS, outputs=(own,), episode_ids=group.members,
                 evidence_ids=material.evidence_ids))
-            verdict = await self._verify_group(plan, group, name, material)
+            verdict = await self._verify_group(plan, group, own, material)
             failed = {c.name for c in verdict.criteria if not c.passed}
             short = short or failed == {'instances'}
             if verdict.accepted:
                 return verdict
         few = plan.retrieval.records < 2 * self.core.config.criteria.min_instances
         return replace(verdict, inconclusive=short or few)
+
+    def _name_of(self, group: Group, generated: str) -> str:
+        """The name a group would get: the category a past problem verified, when at least
+        half of the group's instances were labelled with it (the robot meets a category again
+        that a task started from O_0 does not know; a new name would relabel its members),
+        else the generated one."""
+        keys = instance_keys(group.members, self.views)
+        votes: dict[str, set[str]] = {}
+        for e in group.members:
+            label = self.past_labels.get(e, '')
+            if label and label not in self.core.objects.outputs:
+                votes.setdefault(label, set()).add(keys[e])
+        if not votes:
+            return generated
+        label, instances = max(votes.items(), key=lambda kv: (len(kv[1]), kv[0]))
+        return label if 2 * len(instances) >= len(group.instances) else generated
 
     async def _verify_group(self, plan: Plan, group: Group, name: str,
                             material: OutputsMaterial) -> Verdict:
