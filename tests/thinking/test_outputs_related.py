@@ -74,16 +74,26 @@ def test_a_category_met_again_keeps_the_name_a_past_problem_verified():
     asyncio.run(core.outputs._related(ev, pool, SHARED_INPUTS))
     outputs = core.outputs
     outputs.views = {'past-0-view': 'past-0'}     # two views of one instance count once
-    # three of four instances carry the past category: its name, not a new one
-    assert outputs._name_of(_group(['past-0', 'past-0-view', 'past-1', 'past-2', 'new-0'],
-                                   ['past-0', 'past-1', 'past-2', 'new-0']),
+    # a group holding a past category's members keeps its name, however many new ones join
+    assert outputs._name_of(_group(['past-0', 'past-0-view', 'new-0', 'new-1', 'new-2'],
+                                   ['past-0', 'new-0', 'new-1', 'new-2']),
                             'category_9') == 'category_7'
-    # one of three: mostly something else, a new name
-    assert outputs._name_of(_group(['past-0', 'past-0-view', 'new-0', 'new-1'],
-                                   ['past-0', 'new-0', 'new-1']), 'category_9') == 'category_9'
+    # two past categories: the one most instances carry (two views of one instance count once)
+    outputs.past_labels.update({'other-0': 'category_6', 'other-1': 'category_6',
+                                'other-2': 'category_6'})
+    assert outputs._name_of(_group(['past-0', 'past-0-view', 'past-1', 'other-0', 'new-0'],
+                                   ['past-0', 'past-1', 'other-0', 'new-0']),
+                            'category_9') == 'category_7'
+    assert outputs._name_of(_group(['past-0', 'past-0-view', 'other-0', 'other-1', 'other-2'],
+                                   ['past-0', 'other-0', 'other-1', 'other-2']),
+                            'category_9') == 'category_6'
+    # nothing labelled before: a new name
+    assert outputs._name_of(_group(['new-0', 'new-1'], ['new-0', 'new-1']),
+                            'category_9') == 'category_9'
     # a name Y_t holds already is never reused for a new category
     core.objects = LearningObjectSet(revision=2, input_features=('f',),
-                                     outputs=('a', 'b', 'category_7'), model=objects.model)
-    assert outputs._name_of(_group(['past-0', 'past-1', 'past-2'],
-                                   ['past-0', 'past-1', 'past-2']),
+                                     outputs=('a', 'b', 'category_6', 'category_7'),
+                                     model=objects.model)
+    assert outputs._name_of(_group(['past-0', 'past-1', 'other-0'],
+                                   ['past-0', 'past-1', 'other-0']),
                             'category_9') == 'category_9'

@@ -485,10 +485,10 @@ class OutputsBranch:
         return replace(verdict, inconclusive=short or few)
 
     def _name_of(self, group: Group, generated: str) -> str:
-        """The name a group would get: the category a past problem verified, when at least
-        half of the group's instances were labelled with it (the robot meets a category again
-        that a task started from O_0 does not know; a new name would relabel its members),
-        else the generated one."""
+        """The name a group would get: the category a past problem verified when the group
+        holds members labelled with it (the robot meets a category again that a task started
+        from O_0 does not know; a new name would relabel its members; with several, the one
+        most of the labelled instances carry), else the generated one."""
         keys = instance_keys(group.members, self.views)
         votes: dict[str, set[str]] = {}
         for e in group.members:
@@ -497,8 +497,7 @@ class OutputsBranch:
                 votes.setdefault(label, set()).add(keys[e])
         if not votes:
             return generated
-        label, instances = max(votes.items(), key=lambda kv: (len(kv[1]), kv[0]))
-        return label if 2 * len(instances) >= len(group.instances) else generated
+        return max(votes.items(), key=lambda kv: (len(kv[1]), kv[0]))[0]
 
     async def _verify_group(self, plan: Plan, group: Group, name: str,
                             material: OutputsMaterial) -> Verdict:
