@@ -28,6 +28,8 @@ setup(
             'recorder_node = tli_bringup.recorder_node:main',
             'replay = tli_bringup.replay:main',
             'tli_replay = tli_bringup.replay:main',
+            'bag = tli_bringup.bag_tool:main',
+            'tli_bag = tli_bringup.bag_tool:main',
             'tli_demo = tli_bringup.demo:main',
             'tli_experiment = tli_bringup.experiments.runner:main',
         ],

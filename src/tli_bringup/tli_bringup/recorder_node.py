@@ -1,7 +1,11 @@
 """Recorder node: every evidence and update event (optionally the sensors) into an MCAP bag.
 
 Subscribes with raw=True, so the bag holds exactly the serialized CDR messages that travelled,
-with the receive time (system clock, as rosbag2 records by default) as the log time.
+with the receive time (system clock, as rosbag2 records by default) as the log time. The bag is
+flushed every `flush_period` seconds (and whenever a chunk is full): killed at any moment, the
+recorder leaves a bag that opens as it is and holds every message received up to the last
+flush (`tli_common.bag`). `max_bag_size` and `max_bag_duration` are rosbag2's options of
+the same names; `compression` 'zstd' compresses the MCAP chunks.
 """
 
 from __future__ import annotations
@@ -37,7 +41,25 @@ class RecorderNode(Node):
                         'output/bags/tli_<date>', read_only=True))
         self.declare_parameter('record_sensors', False, ParameterDescriptor(
             description='also record camera images, camera info and the scale', read_only=True))
+        self.declare_parameter('flush_period', 0.5, ParameterDescriptor(
+            description='seconds between flushes (what a kill can lose at most)',
+            read_only=True))
+        self.declare_parameter('chunk_size', 1 << 20, ParameterDescriptor(
+            description='bytes of messages per MCAP chunk (a full chunk is flushed at once)',
+            read_only=True))
+        self.declare_parameter('max_bag_size', 0, ParameterDescriptor(
+            description='split the bag into a new file at this many bytes (0: never)',
+            read_only=True))
+        self.declare_parameter('max_bag_duration', 0.0, ParameterDescriptor(
+            description='split the bag into a new file after this many seconds (0: never)',
+            read_only=True))
+        self.declare_parameter('compression', 'none', ParameterDescriptor(
+            description="MCAP chunk compression: 'none' or 'zstd' (as rosbag2's storage "
+                        "preset zstd_fast)", read_only=True))
         output = self.get_parameter('output').value or str(default_bag_path())
+        period = float(self.get_parameter('flush_period').value)
+        if not period > 0:
+            raise ValueError(f'flush_period must be > 0, got {period}')
         wanted: dict[str, tuple[str, QoSProfile]] = {}
         for topic, msgtype in topics.RECORDED_EVENTS.items():
             wanted[topic] = (msgtype, LATCHED_QOS if topic in LATCHED_TOPICS else EVENT_QOS)
@@ -47,8 +69,13 @@ class RecorderNode(Node):
         # the bag holds the names as resolved in this node's namespace (and remappings), as
         # rosbag2 records them: '/robot1/tli/observations'
         resolved = {self.resolve_topic_name(topic): spec for topic, spec in wanted.items()}
-        self.bag = BagWriter(output, resolved)
+        self.bag = BagWriter(
+            output, resolved, chunk_size=int(self.get_parameter('chunk_size').value),
+            compression=str(self.get_parameter('compression').value),
+            max_bag_size=int(self.get_parameter('max_bag_size').value),
+            max_bag_duration_s=float(self.get_parameter('max_bag_duration').value))
         self.bag.open()
+        self._flush_timer = self.create_timer(period, self.bag.flush)
         self._subs = [
             self.create_subscription(message_class(msgtype), topic,
                                      lambda data, t=topic: self._on_message(t, data), qos,
