@@ -1,11 +1,14 @@
 """Recorder node: every evidence and update event (optionally the sensors) into an MCAP bag.
 
 Subscribes with raw=True, so the bag holds exactly the serialized CDR messages that travelled,
-with the receive time (system clock, as rosbag2 records by default) as the log time. The bag is
-flushed every `flush_period` seconds (and whenever a chunk is full): killed at any moment, the
-recorder leaves a bag that opens as it is and holds every message received up to the last
-flush (`tli_common.bag`). `max_bag_size` and `max_bag_duration` are rosbag2's options of
-the same names; `compression` 'zstd' compresses the MCAP chunks.
+with the receive time (system clock, as rosbag2 records by default) as the log time. Each
+callback also takes whatever else its subscription holds (up to `DRAIN` messages) straight from
+the middleware: an executor round per message would cost more than the write itself, and a
+recorder that falls behind a burst would lose what the publishers' queues no longer hold.
+The bag is flushed every `flush_period` seconds (and whenever a chunk is full): killed at any
+moment, the recorder leaves a bag that opens as it is and holds every message received up to
+the last flush (`tli_common.bag`). `max_bag_size` and `max_bag_duration` are rosbag2's options
+of the same names; `compression` 'zstd' compresses the MCAP chunks.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import pathlib
 import time
 
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from tli_common import topics
@@ -24,6 +28,7 @@ from tli_common.node_main import run_node
 from tli_common.qos import LATCHED_QOS, SENSOR_QOS, EVENT_QOS
 
 LATCHED_TOPICS = {topics.LEARNING_OBJECTS, topics.THINKING_STATE, topics.DEVICE_DESCRIPTION}
+DRAIN = 1000            # messages taken per callback at most (the others' turn comes then)
 
 
 def default_bag_path() -> pathlib.Path:
@@ -76,21 +81,37 @@ class RecorderNode(Node):
             max_bag_duration_s=float(self.get_parameter('max_bag_duration').value))
         self.bag.open()
         self._flush_timer = self.create_timer(period, self.bag.flush)
-        self._subs = [
-            self.create_subscription(message_class(msgtype), topic,
-                                     lambda data, t=topic: self._on_message(t, data), qos,
-                                     raw=True)
-            for topic, (msgtype, qos) in resolved.items()]
+        self._subs = {
+            topic: self.create_subscription(
+                message_class(msgtype), topic,
+                lambda data, info, t=topic: self._on_message(t, data, info), qos, raw=True)
+            for topic, (msgtype, qos) in resolved.items()}
         self.get_logger().info(f'recording {len(wanted)} topics to {output}')
 
-    def _on_message(self, topic: str, data: bytes) -> None:
-        self.bag.write(topic, time.time_ns(), data)
+    def _on_message(self, topic: str, data: bytes, info: dict | None) -> None:
+        self.bag.write(topic, _received(info), data)
+        sub = self._subs[topic]
+        try:
+            with sub.handle:
+                for _ in range(DRAIN):
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                    if taken is None:
+                        break
+                    self.bag.write(topic, _received(taken[1]), taken[0])
+        except InvalidHandle:   # shutting down: the subscription is gone
+            pass
 
     def destroy_node(self) -> None:
         self.bag.close()
         self.get_logger().info(f'bag closed: {self.bag.path} ({sum(self.bag.counts.values())} '
                                'messages)')
         super().destroy_node()
+
+
+def _received(info: dict | None) -> int:
+    """The middleware's receive time of a message (system clock), or now."""
+    stamp = info.get('received_timestamp') if info else None
+    return int(stamp) if stamp else time.time_ns()
 
 
 def main(args=None) -> None:

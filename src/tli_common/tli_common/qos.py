@@ -9,9 +9,12 @@ SENSOR_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=64,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
-# Events (observations, plans, evidence, candidates, verifications): reliable with a deep queue.
+# Events (observations, plans, evidence, candidates, verifications): reliable with a queue deep
+# enough for a burst of several thousand (a reliable KEEP_LAST writer overwrites what a slow
+# reader has not acknowledged once its history is full: the depth is what a burst may outrun;
+# the middleware allocates the history as it fills, `scripts/bench_recorder.py` measures it).
 EVENT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=200,
+    history=HistoryPolicy.KEEP_LAST, depth=10000,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 # State that late joiners need (O_t, thinking state): latched.
