@@ -65,3 +65,32 @@ def test_ctrl_c_stops_the_pool_and_the_next_run_resumes(tmp_path):
         f'round_{i:02d}.json' for i in range(4)]
     assert all((rounds / n).read_text() == text for n, text in kept.items())   # not redone
     assert 'done earlier' in again.stderr
+
+
+def test_workers_end_when_the_runner_is_killed(tmp_path):
+    """kill -9 of `tli_experiment` (no chance to stop its pool): the workers notice within
+    seconds and end, instead of going on in the ROS domains the next run takes."""
+    command = [str(executable('tli_bringup', 'tli_experiment')), 'routine_adaptation',
+               '--rounds', '4', '--methods', 'fixed', '--jobs', '2', '--no-bags',
+               '--output', str(tmp_path)]
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    workers = set()
+    try:
+        deadline = time.monotonic() + 120.0
+        while len(workers) < 2:
+            assert proc.poll() is None and time.monotonic() < deadline
+            workers = {p for p in _children(proc.pid)
+                       if 'spawn_main' in pathlib.Path(f'/proc/{p}/cmdline').read_text()}
+            time.sleep(0.2)
+        time.sleep(3.0)                        # the workers are in their rounds
+        proc.kill()
+        proc.wait(10)
+        deadline = time.monotonic() + 10.0
+        while [p for p in workers if _alive(p)] and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not [p for p in workers if _alive(p)], 'workers left running'
+    finally:
+        for p in workers:
+            if _alive(p):
+                os.kill(p, signal.SIGKILL)

@@ -11,8 +11,8 @@ SPEC = ExperimentSpec(name='toy', title='Toy experiment', methods=('a', 'b'),
                       paper={'a': {'score': 0.5}}, plots=(('score', 'score'), ('cost', 'cost')))
 
 
-class Interrupted(Exception):
-    """Stands for a killed run."""
+class Interrupted(BaseException):
+    """Stands for a killed run (as KeyboardInterrupt, not an Exception a round raises)."""
 
 
 def test_resume_after_interruption_reruns_only_incomplete_rounds(tmp_path):
@@ -37,6 +37,30 @@ def test_resume_after_interruption_reruns_only_incomplete_rounds(tmp_path):
     assert calls == [('a', 2), ('a', 3)]
     assert [r['score'] for r in results['a']] == [0.0, 0.1, 0.2, 0.3]
     assert all(r['complete'] and r['method'] == 'a' for r in results['a'])
+
+
+def test_a_failing_round_is_reported_the_others_run_and_the_next_run_retries_it(tmp_path,
+                                                                               capsys):
+    from tli_bringup.experiments.protocol import RoundsFailed
+
+    calls = []
+    fail = [True]
+
+    def flaky(method, index):
+        calls.append((method, index))
+        if (method, index) == ('a', 1) and fail:
+            fail.pop()
+            raise TimeoutError('memory did not answer')
+        return {'score': index / 10, 'cost': 1.0}
+
+    with pytest.raises(RoundsFailed, match='a 1: TimeoutError: memory did not answer'):
+        run_rounds(SPEC, tmp_path, 3, ['a'], flaky)
+    assert 'round 1 of a failed: TimeoutError' in capsys.readouterr().err
+    assert [load_round(round_path(tmp_path, 'a', i)) is not None for i in range(3)] == \
+        [True, False, True]
+    calls.clear()
+    results = run_rounds(SPEC, tmp_path, 3, ['a'], flaky)
+    assert calls == [('a', 1)] and [r['score'] for r in results['a']] == [0.0, 0.1, 0.2]
 
 
 def test_unknown_method_is_refused(tmp_path):

@@ -834,9 +834,9 @@ class ThinkingNode(Node):
                                                     learn=not request.skip_learning)
         except (CycleError, PortError, TimeoutError, RuntimeError, RoutineError,
                 ValueError) as exc:
-            self.get_logger().error(f'task failed: {exc}')
+            result.message = f'{type(exc).__name__}: {exc}'.rstrip(': ')
+            self.get_logger().error(f'task failed: {result.message}')
             goal_handle.abort()
-            result.message = str(exc)
             return result
         finally:
             self._busy = False

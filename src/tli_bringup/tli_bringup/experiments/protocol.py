@@ -14,6 +14,7 @@ import json
 import math
 import os
 import pathlib
+import sys
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -70,13 +71,32 @@ def write_round(path: pathlib.Path, result: Mapping[str, Any]) -> None:
     os.replace(tmp, path)
 
 
-def _init_worker(domain_ids) -> None:
-    """Give every worker process a ROS domain of its own (set before rclpy starts there)."""
+class RoundsFailed(RuntimeError):
+    """Some rounds raised; the others ran to the end (their files are written)."""
+
+    def __init__(self, failures: Sequence[tuple[str, int, BaseException]]) -> None:
+        self.failures = list(failures)
+        names = ', '.join(f'{m} {i}: {type(e).__name__}: {e}' for m, i, e in self.failures)
+        super().__init__(f'{len(self.failures)} round(s) failed ({names})')
+
+
+def _init_worker(domain_ids, parent: int) -> None:
+    """Give every worker process a ROS domain of its own (set before rclpy starts there), and
+    end it when the runner is gone: a worker the runner no longer reads from (the runner was
+    killed) would go on with its round and take that ROS domain from the next run."""
     import multiprocessing
+    import threading
 
     index = multiprocessing.current_process()._identity[0] - 1
     os.environ['ROS_DOMAIN_ID'] = str(domain_ids[index % len(domain_ids)])
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+    def orphaned() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=orphaned, name='orphan-guard', daemon=True).start()
 
 
 def stop_pool(pool, timeout: float = 5.0) -> None:
@@ -105,6 +125,8 @@ def run_rounds(spec: ExperimentSpec, out: pathlib.Path, rounds: int, methods: Se
 
     With jobs > 1 the missing rounds run in that many worker processes, each on its own ROS
     domain; every round is independent and seeded, so the results do not depend on `jobs`.
+    A round that raises is reported on stderr and the others go on; `RoundsFailed` is raised
+    at the end (running again reruns the failed ones). An interrupt (Ctrl-C) stops at once.
     """
     for method in methods:
         if method not in spec.methods:
@@ -117,15 +139,27 @@ def run_rounds(spec: ExperimentSpec, out: pathlib.Path, rounds: int, methods: Se
             elif progress:
                 progress(method, index, True)
 
+    failures: list[tuple[str, int, BaseException]] = []
+
     def finish(method: str, index: int, result: Mapping[str, Any]) -> None:
         write_round(round_path(out, method, index),
                     {**result, 'round': index, 'method': method})
         if progress:
             progress(method, index, False)
 
+    def failed(method: str, index: int, exc: Exception) -> None:
+        failures.append((method, index, exc))
+        print(f'{spec.name}: round {index} of {method} failed: {type(exc).__name__}: {exc}',
+              file=sys.stderr, flush=True)
+
     if jobs <= 1 or len(todo) <= 1:
         for method, index in todo:
-            finish(method, index, run_one(method, index))
+            try:
+                result = run_one(method, index)
+            except Exception as exc:  # noqa: BLE001 - reported, the other rounds go on
+                failed(method, index, exc)
+                continue
+            finish(method, index, result)
     else:
         import concurrent.futures
         import multiprocessing
@@ -134,17 +168,26 @@ def run_rounds(spec: ExperimentSpec, out: pathlib.Path, rounds: int, methods: Se
         domains = [(base + 1 + k) % 230 for k in range(jobs)]
         pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=jobs, mp_context=multiprocessing.get_context('spawn'),
-            initializer=_init_worker, initargs=(domains,))
+            initializer=_init_worker, initargs=(domains, os.getpid()))
         try:
             futures = {pool.submit(run_one, method, index): (method, index)
                        for method, index in todo}
             for future in concurrent.futures.as_completed(futures):
                 method, index = futures[future]
-                finish(method, index, future.result())
-        except BaseException:   # Ctrl-C, a failed round: stop the pool now, not after the rest
+                try:
+                    result = future.result()
+                except concurrent.futures.process.BrokenProcessPool:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - reported, the other rounds go on
+                    failed(method, index, exc)
+                    continue
+                finish(method, index, result)
+        except BaseException:   # Ctrl-C, a dead worker: stop the pool now, not after the rest
             stop_pool(pool)
             raise
         pool.shutdown(wait=True)
+    if failures:
+        raise RoundsFailed(failures)
     results: dict[str, list] = {}
     for method in methods:
         results[method] = [load_round(round_path(out, method, i)) for i in range(rounds)]

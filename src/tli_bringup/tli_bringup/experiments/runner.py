@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import argparse
-import os
 import functools
+import os
 import pathlib
+import signal
 import sys
 
 from tqdm import tqdm
 
 from tli_bringup.experiments import (feature_adaptation, output_adaptation, routine_adaptation,
                                      thinking_adaptation)
-from tli_bringup.experiments.protocol import run_rounds, summarise, write_outputs
+from tli_bringup.experiments.protocol import (RoundsFailed, run_rounds, summarise,
+                                              write_outputs)
 
 EXPERIMENTS = {
     'feature_adaptation': feature_adaptation,
@@ -36,6 +38,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--no-bags', dest='bags', action='store_false',
                         help="do not record each round's events to output/<experiment>/bags")
     args = parser.parse_args(argv)
+
+    def terminated(signum, frame):    # `kill`, a supervisor stopping: as Ctrl-C (the pool ends)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, terminated)
+    failed = False
     for name in args.experiments:
         if name not in EXPERIMENTS:
             parser.error(f'unknown experiment {name!r}; known: {list(EXPERIMENTS)}')
@@ -61,6 +69,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f'{spec.name}: interrupted; the complete rounds are kept in {out}/rounds, '
                   'the same command resumes', file=sys.stderr, flush=True)
             return 130
+        except RoundsFailed as exc:
+            bar.close()
+            print(f'{spec.name}: {exc}; the complete rounds are kept in {out}/rounds, the '
+                  'same command runs the failed ones again', file=sys.stderr, flush=True)
+            failed = True
+            continue
         bar.close()
         summary = summarise(spec, results)
         written = write_outputs(spec, out, summary, results)
@@ -68,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         for path in written + (extra(out, results) if extra else []):
             print(f'wrote {path}')
         print((out / 'results.md').read_text())
-    return 0
+    return 1 if failed else 0
 
 
 if __name__ == '__main__':
