@@ -94,7 +94,8 @@ def test_malformed_observations_are_rejected_and_later_ones_stored(ros_graph, ca
     assert [o.episode_id for o in answer.observations] == ['good1', 'good2']
     assert list(answer.observations[0].features[0].values) == [1.0, 2.0]   # first one kept
     err = capfd.readouterr().err
-    assert err.count('rejected observation') == 4, err
+    assert err.count('rejected observation:') == 4, err
+    assert '(4 rejected observation(s) so far)' in err
     assert 'duplicate observation' in err
 
 

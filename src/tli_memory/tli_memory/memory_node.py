@@ -25,6 +25,7 @@ from tli_msgs.srv import Recall
 from tli_common import topics
 from tli_common.conversions import (execution_from_msg, message_class, observation_from_msg,
                                     stamp_to_ns)
+from tli_common.counted_log import CountedLog
 from tli_common.node_main import run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_memory.journal import Journal, JournalRow
@@ -63,39 +64,40 @@ def event_from_msg(msg: Any) -> tuple[EventKind, str, str, int]:
     raise TypeError(f'no event kind for message type {type(msg).__name__}')
 
 
-def ingest(store: KnowledgeStore, msg: Any) -> str:
+def ingest(store: KnowledgeStore, msg: Any) -> tuple[str, str]:
     """Feed one received message into the store: the one dispatch of live and replayed messages.
 
-    Returns '' or a warning to log (a rejected or duplicate record, a label conflict); the
-    store's counters already account for it. TypeError for a message type memory does not keep.
+    Returns ('', '') or (kind, warning) to log: a rejected or duplicate record, a label
+    conflict; the store's counters already account for it. TypeError for a message type memory
+    does not keep.
     """
     if isinstance(msg, Observation):
         try:
             stored = store.add_observation(observation_from_msg(msg), payload=msg)
         except ValueError as err:
             store.note_rejected(msg.episode_id, str(err))
-            return f'rejected observation: {err}'
+            return 'rejected observation(s)', f'rejected observation: {err}'
         if not stored:
-            return (f'duplicate observation for episode {msg.episode_id!r} ignored (first one '
-                    f'kept; {store.totals().duplicate_observations} duplicate(s) so far)')
-        return ''
+            return ('duplicate observation(s)', f'duplicate observation for episode '
+                    f'{msg.episode_id!r} ignored (the first one kept)')
+        return '', ''
     if isinstance(msg, LabelFeedback):
         try:
             conflict = store.add_label(msg.episode_id, msg.label, stamp_to_ns(msg.header.stamp))
         except ValueError as err:
-            return f'rejected label feedback: {err}'
+            return 'rejected label feedback(s)', f'rejected label feedback: {err}'
         if conflict:
-            return (f'conflicting label {msg.label!r} for episode {msg.episode_id!r}: kept as '
-                    f'the latest ({store.totals().label_conflicts} conflict(s) so far)')
-        return ''
+            return ('label conflict(s)', f'conflicting label {msg.label!r} for episode '
+                    f'{msg.episode_id!r}: kept as the latest')
+        return '', ''
     if isinstance(msg, RoutineExecution):
         try:
             execution_from_msg(msg)
         except ValueError as err:
-            return f'rejected routine execution: {err}'
+            return 'rejected routine execution(s)', f'rejected routine execution: {err}'
     kind, record_id, plan_id, stamp = event_from_msg(msg)
     store.add_event(kind, record_id, plan_id, stamp, payload=msg)
-    return ''
+    return '', ''
 
 
 def replay(store: KnowledgeStore, rows: Iterable[JournalRow]) -> tuple[int, list[str]]:
@@ -206,6 +208,7 @@ class MemoryNode(Node):
             max_rejections_kept=self.get_parameter('max_rejections_kept').value)
         self.journal: Journal | None = None
         self.skipped_rows: list[str] = []
+        self._warn = CountedLog(self.get_logger().warning)
         path = self.get_parameter('store').value
         if path:
             self.journal = Journal(path)   # ValueError for a file that is no journal: no start
@@ -247,9 +250,9 @@ class MemoryNode(Node):
                 self.get_logger().error(f'journal {self.journal.path}: cannot append a message '
                                         f'of {topic} ({err}); message dropped')
                 return
-        warning = ingest(self.store, msg)
+        kind, warning = ingest(self.store, msg)
         if warning:
-            self.get_logger().warning(warning)
+            self._warn(kind, warning)
 
     def _on_recall(self, request: Recall.Request, response: Recall.Response) -> Recall.Response:
         try:
