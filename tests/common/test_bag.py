@@ -121,6 +121,8 @@ bag.open()
 for i in range(10**9):
     obs = Observation(episode_id=f'ep-{i}', features=[Feature(name='f', values=[float(i)])])
     bag.write('/tli/observations', 1_000_000 + i, serialize_message(obs))
+    if i % 7 == 0:       # another topic, received earlier than the last one written
+        bag.write('/tli/quiet', 1_000_000 + i - 30, serialize_message(obs))
     if i % 50 == 49:
         bag.flush()
         print(i + 1, flush=True)       # durable from here on
@@ -128,11 +130,11 @@ for i in range(10**9):
 """
 
 
-def _episodes(path):
+def _episodes(path, topic='/tli/observations'):
     store = build_typestore()
     with Reader(path) as reader:
         return [store.deserialize_cdr(raw, c.msgtype).episode_id
-                for c, _, raw in reader.messages()]
+                for c, _, raw in reader.messages() if c.topic == topic]
 
 
 @pytest.mark.parametrize('chunk_size', [1 << 20, 4096])
@@ -158,12 +160,14 @@ def test_a_writer_killed_mid_run_leaves_a_bag_every_reader_opens(tmp_path, chunk
     episodes = _episodes(path)
     assert len(episodes) >= flushed
     assert episodes == [f'ep-{i}' for i in range(len(episodes))]
+    quiet = _episodes(path, '/tli/quiet')
+    assert quiet == [f'ep-{i}' for i in range(0, len(episodes), 7)][:len(quiet)]
     mcap_file = path / 'bag_0.mcap'
     with mcap_file.open('rb') as f:
-        assert sum(1 for _ in make_reader(f).iter_messages()) == len(episodes)
+        assert sum(1 for _ in make_reader(f).iter_messages()) == len(episodes) + len(quiet)
     with AnyReader([path]) as reader:
         assert {c.topic for c in reader.connections} >= {'/tli/observations'}
-        assert sum(1 for _ in reader.messages()) == len(episodes)
+        assert sum(1 for _ in reader.messages()) == len(episodes) + len(quiet)
     meta = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['message_count'] >= flushed        # kept current at every flush
     assert {t['topic_metadata']['name'] for t in meta['topics_with_message_count']} == \

@@ -235,7 +235,8 @@ class BagWriter:
     """Writes serialized messages of known topics to a new rosbag2 MCAP bag, crash-safe.
 
     ``flush`` makes everything written so far durable against the process being killed (the
-    recorder calls it on a period); a chunk's worth of pending bytes is flushed at once.
+    recorder calls it on a period); a chunk's worth of pending bytes is flushed at once. Log
+    times are kept non-decreasing in file order (what readers of an unindexed file need).
     ``max_bag_size`` (bytes) and ``max_bag_duration_s`` split the bag into files as rosbag2's
     options of the same names do (0: no limit); ``compression`` 'zstd' compresses the MCAP
     chunks (what rosbag2's MCAP storage presets `zstd_fast` / `zstd_small` do; every MCAP
@@ -265,6 +266,7 @@ class BagWriter:
         self._schemas: dict[str, tuple[str, str]] = {}    # msgtype -> (encoding, definition)
         self._channels: dict[str, int] = {}
         self._files: list[_File] = []
+        self._last_stamp = 0
         self._dirty = False
         self.counts: dict[str, int] = {t: 0 for t in self._wanted}
 
@@ -317,7 +319,11 @@ class BagWriter:
             raise RuntimeError(f'bag {self.path} is not open')
         if topic not in self._channels:
             raise KeyError(f'topic {topic!r} was not declared for bag {self.path}')
-        stamp = int(timestamp_ns)
+        # log times never decrease in file order: a reader of an unindexed file (a recorder
+        # killed) reads them in file order and rosbags refuses one that goes back in time; a
+        # message taken later than one received after it is stamped as that one
+        stamp = max(int(timestamp_ns), self._last_stamp)
+        self._last_stamp = stamp
         if self.max_bag_duration_ns and self._files[-1].count and \
                 stamp - self._files[-1].start_ns >= self.max_bag_duration_ns:
             self._split()
