@@ -17,7 +17,7 @@ class QuietPort:
         pass
 
 
-def _material(stray_novelty: float):
+def _material(stray_novelty: float, related: tuple[str, ...] = ()):
     """Three known classes, eight new instances (two views each, far outside the known ones)
     and one stray instance among them whose views are only just unexplained."""
     rng = np.random.default_rng(0)
@@ -40,7 +40,8 @@ def _material(stray_novelty: float):
         branch.views[f'n{i}v1'] = f'n{i}v0'
     ev = OutputsEvaluation(known, dict(pool), set(pool), set(pool))
     need = Need(COMPONENT_OUTPUTS, 'unexplained_observations', '', 18.0, 6.0)
-    retrieval = loop.Retrieval(records=len(pool), payload=OutputsRetrieval(space=('f',)))
+    retrieval = loop.Retrieval(records=len(pool), related=related,
+                               payload=OutputsRetrieval(space=('f',)))
     plan = loop.Plan('plan-1', None, need, source='f', retrieval=retrieval)
     evidence = loop.Evidence(list(pool), len(pool), payload={'pool': pool,
                                                              'unexplained': set(pool)})
@@ -58,3 +59,12 @@ def test_a_view_just_beyond_the_threshold_joins_no_group():
 def test_a_view_clearly_outside_the_known_categories_does():
     material = _material(stray_novelty=2.0)
     assert {'n8v0', 'n8v1'} <= set(material.groups[0].members)
+
+
+def test_a_group_of_related_history_alone_answers_no_need():
+    """The same group, its instances all brought in by a widened scope (another task's kind):
+    not a candidate; with one instance of the situation among them, it is."""
+    history = tuple(f'n{i}v0' for i in range(9))
+    assert _material(stray_novelty=1.1, related=history).groups == []
+    material = _material(stray_novelty=1.1, related=history[1:])
+    assert len(material.groups) == 1 and len(material.groups[0].instances) == 8

@@ -413,6 +413,17 @@ class OutputsBranch:
                                                       for e in g.members]))
                           if g.members else 0.0)
                   for g in groups]
+        # a category answers this need only if it holds some of what is unexplained here (the
+        # situation's, or what the plan collected from the world now): a group of related
+        # history alone is another task's kind (related scopes bring those in too)
+        history = set(plan.retrieval.related)
+        if history:
+            keys = instance_keys(sorted(kept), self.views)
+            alone = [g for g in groups if all(keys.get(e, e) in history for e in g.members)]
+            if alone:
+                self.port.log('info', f'{len(alone)} group(s) of related history alone set '
+                                      'aside: they explain nothing of this situation')
+            groups = [g for g in groups if g not in alone]
         grouped = {e for g in groups for e in g.members}
         self.judged |= set(transient) | (unexplained - grouped)
         self.port.log('info', f'{len(unexplained)} unexplained, {len(transient)} transient, '
