@@ -30,6 +30,8 @@ setup(
             'tli_replay = tli_bringup.replay:main',
             'bag = tli_bringup.bag_tool:main',
             'tli_bag = tli_bringup.bag_tool:main',
+            'health = tli_bringup.health:main',
+            'tli_health = tli_bringup.health:main',
             'tli_demo = tli_bringup.demo:main',
             'tli_experiment = tli_bringup.experiments.runner:main',
         ],

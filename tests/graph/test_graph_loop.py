@@ -111,7 +111,6 @@ def test_graph_as_separate_processes(tmp_path):
     executor.add_node(driver)
     try:
         driver.wait_for_graph(timeout=60.0)
-        driver.probe_pipeline()
         assert len({p.pid for p in processes.values()}) == len(params)
         train = driver.present(TRAIN, labelled=True)
         driver.wait_in_memory(train, labelled=True)

@@ -126,8 +126,6 @@ def run_scenario(name: str, args, out: pathlib.Path) -> list[str]:
     open_world = any(o.appears_after > 0 for o in world.objects)
     deployment = []
     with _graph(name, args, out, WorldDriver) as (driver, bag):
-        if not args.composed:
-            driver.probe_pipeline()
         protocol = world.protocol
         stream = protocol.evidence_batch if open_world else 0
         total = protocol.train_per_round + protocol.test_per_round + stream

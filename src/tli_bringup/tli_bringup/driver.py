@@ -8,11 +8,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 import time
+from typing import Any
 
 from rclpy.action import ActionClient
 from rclpy.node import Node
+from std_srvs.srv import Trigger
 from tli_common import topics
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
+from tli_common.readiness import endpoint_state
 from tli_msgs.action import Adapt
 from tli_msgs.msg import (CandidateUpdate, Evidence, LearningObjects, LearningPlan, Observation,
                           OpenSetCheck, ThinkingState, VerificationResult)
@@ -71,6 +74,42 @@ class GraphDriver(Node):
             self.spin_until(lambda: self.count_subscribers(topic) >= minimum, timeout,
                             f'{minimum} subscriber(s) of {topic}')
 
+    def wait_ready(self, nodes: Sequence[str], timeout: float,
+                   own: Sequence[Any] = ()) -> None:
+        """The start-up handshake: until each node's ``<node>/ready`` (`tli_common.readiness`)
+        answers success, and the driver's own endpoints in `own` have matched their peers; a
+        timeout names what was still waiting."""
+        deadline = time.monotonic() + timeout
+        for name in nodes:
+            client = self.create_client(Trigger, f'{name}/ready')
+            try:
+                answer = None
+                while True:
+                    left = deadline - time.monotonic()
+                    self.spin_until(client.service_is_ready, max(0.1, left),
+                                    f'service {client.srv_name}')
+                    future = client.call_async(Trigger.Request())
+                    self.spin_until(future.done, max(0.1, deadline - time.monotonic()),
+                                    f'an answer from {client.srv_name}')
+                    answer = future.result()
+                    if answer.success:
+                        break
+                    if time.monotonic() > deadline:
+                        raise DriverError(f'{name} not ready after {timeout:.0f} s:\n'
+                                          f'{answer.message}')
+                    self._pause(0.1)
+            finally:
+                self.destroy_client(client)
+        for endpoint in own:
+            self.spin_until(lambda e=endpoint: endpoint_state(self, e)[0],
+                            max(0.1, deadline - time.monotonic()),
+                            endpoint_state(self, endpoint)[1])
+
+    def _pause(self, seconds: float) -> None:
+        until = time.monotonic() + seconds
+        while time.monotonic() < until:
+            self._spin_once(min(0.05, max(0.0, until - time.monotonic())))
+
     def settle(self, seconds: float = 1.0) -> None:
         """A moment for endpoints to match: discovery shows one slightly before the publishers
         have matched it."""
@@ -86,8 +125,8 @@ class WorldDriver(GraphDriver):
         self.observations: dict[str, Observation] = {}
         self.evidence: list[Evidence] = []
         self.open_set_checks: list[OpenSetCheck] = []
-        self.create_subscription(Observation, topics.OBSERVATIONS, self._on_observation,
-                                 EVENT_QOS)
+        self._observations = self.create_subscription(Observation, topics.OBSERVATIONS,
+                                                      self._on_observation, EVENT_QOS)
         self.create_subscription(Evidence, topics.EVIDENCE, self.evidence.append, EVENT_QOS)
         self.create_subscription(OpenSetCheck, topics.OPEN_SET_CHECKS,
                                  self.open_set_checks.append, EVENT_QOS)
@@ -106,31 +145,11 @@ class WorldDriver(GraphDriver):
             self.spin_until(client.service_is_ready, timeout, f'service {client.srv_name}')
         self.spin_until(self._adapt.server_is_ready, timeout, 'the Adapt action server')
         self.spin_until(lambda: bool(self.objects), timeout, 'the latched learning objects')
-        # Episodes published before perception and memory listen would be lost.
-        self.wait_for_subscribers(((topics.COLOR_IMAGE, 1), (topics.EPISODES, 1),
-                                   (topics.LABELS, 1), (topics.OBSERVATIONS, 2)), timeout)
-        self.spin_until(lambda: self.count_publishers(topics.OBSERVATIONS) >= 1, timeout,
-                        'the perception node')
-        self.settle()
-
-    def probe_pipeline(self, timeout: float = 60.0) -> None:
-        """Present labelled probe episodes until one reaches memory with its label.
-
-        Across processes, discovery can show an endpoint before the publishers have matched it,
-        and episodes published in that window are lost; a probe that comes through shows the
-        world -> perception pipeline is live. (Composed graphs do not need this, and skipping it
-        keeps their world's random stream untouched.)
-        """
-        deadline = time.monotonic() + timeout
-        while True:
-            episode = self.call(self._place, PlaceObject.Request(provide_label=True)).episode_id
-            try:
-                # Observed here and stored with its label in memory: every path is matched.
-                self.wait_in_memory([episode], labelled=True, timeout=3.0)
-                return
-            except DriverError:
-                if time.monotonic() > deadline:
-                    raise
+        # Episodes published before perception and memory have matched them would be lost:
+        # the handshake (the simulator's streams, perception's, memory's, and the driver's own
+        # observations subscription), in separate processes as in one.
+        self.wait_ready(('sim_node', 'perception_node', 'memory_node'), timeout,
+                        own=(self._observations,))
 
     # ------------------------------------------------------------------ protocol steps
     def present(self, count: int, labelled: bool,

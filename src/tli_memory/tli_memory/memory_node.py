@@ -27,6 +27,7 @@ from tli_common.conversions import (execution_from_msg, message_class, observati
                                     stamp_to_ns)
 from tli_common.counted_log import CountedLog
 from tli_common.node_main import run_node
+from tli_common.readiness import Readiness
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_memory.journal import Journal, JournalRow
 from tli_memory.store import EventKind, KnowledgeStore
@@ -221,6 +222,10 @@ class MemoryNode(Node):
                 LATCHED_QOS if topic in LATCHED_INPUTS else EVENT_QOS)
             for topic, msgtype in INPUT_TOPICS}
         self.create_service(Recall, topics.RECALL, self._on_recall)
+        # ready once observations and labels reach it
+        self.readiness = Readiness(self, [
+            self._subscriptions_by_topic[topics.OBSERVATIONS],
+            self._subscriptions_by_topic[topics.LABELS]])
         self.get_logger().info('memory ready')
 
     def _restore(self) -> None:

@@ -39,6 +39,7 @@ from tli_common import qos, topics
 from tli_common.conversions import observation_to_msg, stamp_to_ns
 from tli_common.features import FeatureSet, validate_features
 from tli_common.node_main import run_node
+from tli_common.readiness import Readiness
 from tli_msgs.msg import Episode, Observation
 
 from tli_perception.features import (
@@ -194,14 +195,19 @@ class PerceptionNode(Node):
         self.skipped = 0                       # sets that were no episode (service, steady)
 
         self._pub = self.create_publisher(Observation, topics.OBSERVATIONS, qos.EVENT_QOS)
-        self.create_subscription(Image, topics.COLOR_IMAGE, self._on_color, sensor_qos)
-        self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, sensor_qos)
-        self.create_subscription(CameraInfo, topics.CAMERA_INFO, self._on_info, sensor_qos)
+        inputs = [
+            self.create_subscription(Image, topics.COLOR_IMAGE, self._on_color, sensor_qos),
+            self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, sensor_qos),
+            self.create_subscription(CameraInfo, topics.CAMERA_INFO, self._on_info,
+                                     sensor_qos)]
         if self._use_scale:
-            self.create_subscription(WrenchStamped, topics.SCALE_WRENCH, self._on_wrench,
-                                     sensor_qos)
+            inputs.append(self.create_subscription(WrenchStamped, topics.SCALE_WRENCH,
+                                                   self._on_wrench, sensor_qos))
         if self._source == 'topic':
-            self.create_subscription(Episode, topics.EPISODES, self._on_episode, qos.EVENT_QOS)
+            inputs.append(self.create_subscription(Episode, topics.EPISODES, self._on_episode,
+                                                   qos.EVENT_QOS))
+        # ready once the sensors reach it and its observations reach their subscribers
+        self.readiness = Readiness(self, inputs + [self._pub])
         if self._source == 'service':
             # its own group: a waiting call must not hold back the sensor callbacks
             self.create_service(Trigger, topics.CAPTURE, self._on_capture,

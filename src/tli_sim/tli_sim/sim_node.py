@@ -26,6 +26,7 @@ from tli_common import topics
 from tli_common.conversions import ns_to_stamp
 from tli_common.node_main import run_node
 from tli_common.qos import EVENT_QOS, SENSOR_QOS
+from tli_common.readiness import Readiness
 from tli_common.ros_async import sleep
 from tli_msgs.action import ExecuteActions
 from tli_msgs.msg import Episode, LabelFeedback
@@ -206,6 +207,10 @@ class SimNode(SimulatorNode):
         self._pub_wrench = self.create_publisher(WrenchStamped, topics.SCALE_WRENCH, SENSOR_QOS)
         self._pub_episode = self.create_publisher(Episode, topics.EPISODES, EVENT_QOS)
         self._pub_label = self.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)
+        # ready once every episode stream reaches its subscribers (perception, memory)
+        self.readiness = Readiness(self, [self._pub_color, self._pub_depth, self._pub_info,
+                                          self._pub_wrench, self._pub_episode,
+                                          self._pub_label])
         self.create_service(PlaceObject, topics.PLACE_OBJECT, self._on_place)
         self.create_service(ResetWorld, topics.RESET_WORLD, self._reset_world)
         self.create_service(EpisodeTruth, topics.EPISODE_TRUTH, self._on_truth)

@@ -1,0 +1,56 @@
+"""The start-up handshake: a node's ~/ready answers success only once its endpoints matched."""
+
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from tli_common.qos import EVENT_QOS
+from tli_common.readiness import Readiness
+
+
+def test_ready_only_once_every_endpoint_matched_its_peers(ros_graph):
+    node = ros_graph.node('ready_node')
+    sub = node.create_subscription(String, '/ready_test/in', lambda m: None, EVENT_QOS)
+    pub = node.create_publisher(String, '/ready_test/out', EVENT_QOS)
+    readiness = Readiness(node, [sub, pub])
+    asker = ros_graph.node('ready_asker')
+    client = asker.create_client(Trigger, '/ready_node/ready')
+    answer = ros_graph.call(client, Trigger.Request())
+    assert not answer.success
+    assert 'wait subscription /ready_test/in: 0 of 0 publisher(s) matched' in answer.message
+    # a peer for one endpoint: still waiting for the other
+    peer_pub = asker.create_publisher(String, '/ready_test/in', EVENT_QOS)
+    assert ros_graph.spin_until(lambda: readiness.state()[1][0].startswith('ok'), 10.0)
+    answer = ros_graph.call(client, Trigger.Request())
+    assert not answer.success and 'wait publisher /ready_test/out' in answer.message
+    asker.create_subscription(String, '/ready_test/out', lambda m: None, EVENT_QOS)
+    assert ros_graph.spin_until(lambda: readiness.state()[0], 10.0)
+    answer = ros_graph.call(client, Trigger.Request())
+    assert answer.success, answer.message
+    assert answer.message.splitlines() == [
+        'ok  subscription /ready_test/in: 1 of 1 publisher(s) matched',
+        'ok  publisher /ready_test/out: 1 of 1 subscription(s) matched']
+    # a peer gone: waiting again (an endpoint with no peer is not ready)
+    asker.destroy_publisher(peer_pub)
+    assert ros_graph.spin_until(lambda: not readiness.state()[0], 10.0)
+
+
+def test_tli_health_reports_what_a_node_waits_for(ros_graph):
+    import subprocess
+
+    from tli_bringup.graph import executable
+
+    node = ros_graph.node('health_memory')
+    sub = node.create_subscription(String, '/health_test/in', lambda m: None, EVENT_QOS)
+    Readiness(node, [sub])
+    tool = [str(executable('tli_bringup', 'tli_health')), '--nodes', 'health_memory',
+            '--timeout', '3']
+    proc = subprocess.Popen(tool, stdout=subprocess.PIPE, text=True)
+    ros_graph.spin_until(lambda: proc.poll() is not None, 30.0)   # answers it while waiting
+    assert proc.returncode == 1
+    out = proc.stdout.read()
+    assert '/health_memory/ready: not ready' in out and 'wait subscription /health_test/in' in out
+    ros_graph.node('health_peer').create_publisher(String, '/health_test/in', EVENT_QOS)
+    proc = subprocess.Popen(tool, stdout=subprocess.PIPE, text=True)
+    ros_graph.spin_until(lambda: proc.poll() is not None, 30.0)
+    assert proc.returncode == 0, proc.stdout.read()
+    assert proc.stdout.read().strip() == '/health_memory/ready: ready'
