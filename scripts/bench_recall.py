@@ -93,6 +93,36 @@ def messages(events: int, seed: int = 0) -> list[tuple[str, str, object]]:
     return out
 
 
+def _rss_mb() -> float:
+    for line in pathlib.Path('/proc/self/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1]) / 1024
+    return float('nan')
+
+
+def _rss_live(size: int) -> float:
+    """RSS of a process holding K_t as the live node does (messages received and kept)."""
+    from tli_memory.memory_node import ingest
+
+    from rclpy.serialization import serialize_message
+
+    store = KnowledgeStore()
+    for _, msgtype, msg in messages(size):
+        ingest(store, msg, serialize_message(msg), msgtype)
+    return _rss_mb()
+
+
+def _rss_restarted(snapshot: str) -> float:
+    """RSS of a process that restarted from the snapshot and answered a recall of everything
+    (the lazy payloads deserialized)."""
+    from tli_memory.snapshot import payload, read_snapshot
+
+    store = read_snapshot(snapshot).store
+    for record in store.observations().records:
+        payload(record)
+    return _rss_mb()
+
+
 def bench_durable(size: int, repeats: int, directory: pathlib.Path) -> None:
     """Journal ingest, size, restart and related recall for one size."""
     from rclpy.serialization import serialize_message
@@ -105,9 +135,10 @@ def bench_durable(size: int, repeats: int, directory: pathlib.Path) -> None:
     store = KnowledgeStore()
     with Journal(path) as journal:
         started = time.perf_counter()
-        for topic, msgtype, msg in received:
-            journal.append(topic, msgtype, serialize_message(msg), time.time_ns())
-            ingest(store, msg)
+        for topic, msgtype, msg in received:      # as the memory node does
+            data = serialize_message(msg)
+            journal.append(topic, msgtype, data, time.time_ns())
+            ingest(store, msg, data, msgtype)
         ingest_s = time.perf_counter() - started
     disk = sum(p.stat().st_size for p in directory.glob(f'{path.name}*'))
     print(f'{size:>8} {"ingest: " + f"{len(received)} messages":<44} '
@@ -124,6 +155,31 @@ def bench_durable(size: int, repeats: int, directory: pathlib.Path) -> None:
     assert restored_store.totals() == store.totals()
     print(f'{size:>8} {"restart: replay into a fresh store (3 runs)":<44} '
           f'{statistics.median(samples):>10.2f} s median, {max(samples):.2f} s max')
+
+    from tli_memory.snapshot import read_snapshot, write_snapshot
+    snapshot = directory / f'k_{size}.sqlite.snapshot'
+    started = time.perf_counter()
+    snapshot_size = write_snapshot(snapshot, store, len(received))
+    print(f'{size:>8} {"snapshot: write (the node does it every 20k)":<44} '
+          f'{time.perf_counter() - started:>10.2f} s, {snapshot_size / 1e6:.1f} MB')
+    samples = []
+    for _ in range(3):
+        started = time.perf_counter()
+        with Journal(path) as journal:
+            loaded = read_snapshot(snapshot)
+            replay(loaded.store, journal.replay(loaded.seq))     # the tail: nothing here
+        samples.append(time.perf_counter() - started)
+    assert loaded.store.totals() == store.totals()
+    print(f'{size:>8} {"restart: snapshot + journal tail (3 runs)":<44} '
+          f'{statistics.median(samples):>10.2f} s median, {max(samples):.2f} s max')
+    import multiprocessing
+    context = multiprocessing.get_context('spawn')
+    with context.Pool(1) as pool:
+        live = pool.apply(_rss_live, (size,))
+    with context.Pool(1) as pool:
+        restarted = pool.apply(_rss_restarted, (str(snapshot),))
+    print(f'{size:>8} {"RSS: live store / restarted from snapshot":<44} '
+          f'{live:>7.0f} MB / {restarted:.0f} MB ({restarted / live:.2f}x)')
 
     kw = {'goal_of': execution_goal, 'actions_of': execution_actions}
     started = time.perf_counter()

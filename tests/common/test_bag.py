@@ -116,7 +116,7 @@ from tli_common.qos import EVENT_QOS
 from tli_msgs.msg import Feature, Observation
 bag = BagWriter(sys.argv[1], {'/tli/observations': ('tli_msgs/msg/Observation', EVENT_QOS),
                               '/tli/quiet': ('tli_msgs/msg/Observation', EVENT_QOS)},
-                chunk_size=int(sys.argv[2]))
+                chunk_size=int(sys.argv[2]), monotonic=True)
 bag.open()
 for i in range(10**9):
     obs = Observation(episode_id=f'ep-{i}', features=[Feature(name='f', values=[float(i)])])

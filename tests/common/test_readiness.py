@@ -50,7 +50,8 @@ def test_tli_health_reports_what_a_node_waits_for(ros_graph):
     out = proc.stdout.read()
     assert '/health_memory/ready: not ready' in out and 'wait subscription /health_test/in' in out
     ros_graph.node('health_peer').create_publisher(String, '/health_test/in', EVENT_QOS)
+    tool[-1] = '30'                  # ends as soon as the node answers success
     proc = subprocess.Popen(tool, stdout=subprocess.PIPE, text=True)
-    ros_graph.spin_until(lambda: proc.poll() is not None, 30.0)
+    ros_graph.spin_until(lambda: proc.poll() is not None, 60.0)
     assert proc.returncode == 0, proc.stdout.read()
     assert proc.stdout.read().strip() == '/health_memory/ready: ready'

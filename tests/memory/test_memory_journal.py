@@ -156,14 +156,19 @@ def _content(ros_graph, client) -> dict:
 
 
 def _store_state(store: KnowledgeStore) -> tuple:
-    events = {k: [(r.record_id, r.plan_id, r.stamp_ns, r.seq, r.payload)
+    from tli_memory.snapshot import payload
+
+    events = {k: [(r.record_id, r.plan_id, r.stamp_ns, r.seq, payload(r))
                   for r in store.events(k)] for k in EventKind}
     return store.totals(), store.recent_rejections(), events
 
 
-def test_memory_restarts_with_the_same_knowledge(ros_graph, tmp_path):
+@pytest.mark.parametrize('snapshot_every', [0, 5])
+def test_memory_restarts_with_the_same_knowledge(ros_graph, tmp_path, snapshot_every):
+    """From the journal alone, and from snapshots (every 5 messages, and on stop) with the
+    journal compacted behind them: the same K_t."""
     path = tmp_path / 'state' / 'k.sqlite'
-    memory = ros_graph.add(MemoryNode, store=str(path))
+    memory = ros_graph.add(MemoryNode, store=str(path), snapshot_every=snapshot_every)
     probe = Probe(ros_graph)
     execution_probe = ros_graph.node('execution_probe')
     executions = execution_probe.create_publisher(RoutineExecution, topics.EXECUTIONS, EVENT_QOS)
@@ -182,7 +187,7 @@ def test_memory_restarts_with_the_same_knowledge(ros_graph, tmp_path):
     probe.objects.publish(LearningObjects(revision=3))
     executions.publish(_execution('x1', 'reactive', 'g1'))
     executions.publish(_execution('', 'reactive', 'g1'))                  # rejected
-    assert ros_graph.spin_until(lambda: len(memory.journal) == 17)
+    assert ros_graph.spin_until(lambda: memory.journal.last_seq() == 17)
     totals = memory.store.totals()
     assert (totals.observations, totals.rejected_observations, totals.duplicate_observations,
             totals.label_conflicts, totals.pending_labels) == (5, 1, 1, 1, 1)
@@ -191,14 +196,40 @@ def test_memory_restarts_with_the_same_knowledge(ros_graph, tmp_path):
     # the latched O_t would reach the new memory node again: not part of this comparison
     probe_node = next(n for n in ros_graph.nodes if n.get_name() == 'memory_probe')
     probe_node.destroy_publisher(probe.objects)
-    memory = _restart(ros_graph, memory, store=str(path))
-    assert len(memory.journal) == 17 and memory.skipped_rows == []
+    memory = _restart(ros_graph, memory, store=str(path), snapshot_every=snapshot_every)
+    assert memory.skipped_rows == []
+    if snapshot_every:   # the snapshot on stop holds everything: one anchor row is left
+        assert len(memory.journal) == 1 and memory.snapshot_path.exists()
+    else:
+        assert len(memory.journal) == 17 and not memory.snapshot_path.exists()
     after = _content(ros_graph, probe.recall), _store_state(memory.store)
     assert after == before
 
     probe.observations.publish(observation('e6'))                         # still ingesting
     assert ros_graph.spin_until(lambda: memory.store.totals().observations == 6)
-    assert len(memory.journal) == 18
+    assert memory.journal.last_seq() == 18      # after every row of before: none replaced
+
+
+def test_a_compacted_journal_without_its_snapshot_is_refused(ros_graph, tmp_path):
+    """Starting from the journal's tail alone would lose what the snapshot held: no start,
+    and a message that says what to do; the snapshot back, the same K_t."""
+    path = tmp_path / 'k.sqlite'
+    memory = ros_graph.add(MemoryNode, store=str(path), snapshot_every=3)
+    probe = Probe(ros_graph)
+    for i in range(1, 8):
+        probe.observations.publish(observation(f'e{i}', stamp_sec=i))
+    assert ros_graph.spin_until(lambda: memory.store.totals().observations == 7)
+    assert memory.journal.first_seq() > 1                # compacted behind the snapshots
+    ros_graph.executor.remove_node(memory)
+    ros_graph.nodes.remove(memory)
+    memory.destroy_node()
+    snapshot = path.with_name(path.name + '.snapshot')
+    moved = snapshot.rename(tmp_path / 'elsewhere')
+    with pytest.raises(ValueError, match='restore that snapshot, or rebuild'):
+        ros_graph.add(MemoryNode, store=str(path))
+    moved.rename(snapshot)
+    memory = ros_graph.add(MemoryNode, store=str(path))
+    assert memory.store.totals().observations == 7
 
 
 def test_memory_refuses_to_start_on_a_file_that_is_no_journal(ros_graph, tmp_path):

@@ -78,7 +78,8 @@ class RecorderNode(Node):
             output, resolved, chunk_size=int(self.get_parameter('chunk_size').value),
             compression=str(self.get_parameter('compression').value),
             max_bag_size=int(self.get_parameter('max_bag_size').value),
-            max_bag_duration_s=float(self.get_parameter('max_bag_duration').value))
+            max_bag_duration_s=float(self.get_parameter('max_bag_duration').value),
+            monotonic=True)
         self.bag.open()
         self._flush_timer = self.create_timer(period, self.bag.flush)
         self._subs = {

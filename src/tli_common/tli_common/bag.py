@@ -235,8 +235,12 @@ class BagWriter:
     """Writes serialized messages of known topics to a new rosbag2 MCAP bag, crash-safe.
 
     ``flush`` makes everything written so far durable against the process being killed (the
-    recorder calls it on a period); a chunk's worth of pending bytes is flushed at once. Log
-    times are kept non-decreasing in file order (what readers of an unindexed file need).
+    recorder calls it on a period); a chunk's worth of pending bytes is flushed at once.
+    ``monotonic`` keeps log times non-decreasing in file order (a message given an earlier time
+    than the one before it gets that one's): a reader of an unindexed file (the writer killed)
+    reads in file order, and rosbags refuses such a file whose times go back. The recorder
+    sets it (receive times of drained topics interleave); without it times are as given and
+    the index, written on close or by `recover`, orders them.
     ``max_bag_size`` (bytes) and ``max_bag_duration_s`` split the bag into files as rosbag2's
     options of the same names do (0: no limit); ``compression`` 'zstd' compresses the MCAP
     chunks (what rosbag2's MCAP storage presets `zstd_fast` / `zstd_small` do; every MCAP
@@ -246,7 +250,7 @@ class BagWriter:
     def __init__(self, path: str | pathlib.Path, topics: dict[str, tuple[str, QoSProfile]],
                  packages: Iterable[str] = ('tli_msgs',), chunk_size: int = 1 << 20,
                  compression: str = 'none', max_bag_size: int = 0,
-                 max_bag_duration_s: float = 0.0) -> None:
+                 max_bag_duration_s: float = 0.0, monotonic: bool = False) -> None:
         if compression not in COMPRESSION:
             raise ValueError(f'compression must be one of {sorted(COMPRESSION)}, got '
                              f'{compression!r}')
@@ -260,6 +264,7 @@ class BagWriter:
         self.compression = compression
         self.max_bag_size = int(max_bag_size)
         self.max_bag_duration_ns = int(max_bag_duration_s * 1e9)
+        self.monotonic = bool(monotonic)
         self._writer: Writer | None = None
         self._stream: _CommittedFile | None = None
         self._topics: dict[str, _Topic] = {}
@@ -319,11 +324,10 @@ class BagWriter:
             raise RuntimeError(f'bag {self.path} is not open')
         if topic not in self._channels:
             raise KeyError(f'topic {topic!r} was not declared for bag {self.path}')
-        # log times never decrease in file order: a reader of an unindexed file (a recorder
-        # killed) reads them in file order and rosbags refuses one that goes back in time; a
-        # message taken later than one received after it is stamped as that one
-        stamp = max(int(timestamp_ns), self._last_stamp)
-        self._last_stamp = stamp
+        stamp = int(timestamp_ns)
+        if self.monotonic:
+            stamp = max(stamp, self._last_stamp)
+            self._last_stamp = stamp
         if self.max_bag_duration_ns and self._files[-1].count and \
                 stamp - self._files[-1].start_ns >= self.max_bag_duration_ns:
             self._split()

@@ -132,12 +132,34 @@ class Journal:
         self._count += len(rows)
         return len(rows)
 
-    def replay(self) -> Iterator[JournalRow]:
-        """Every row in seq (arrival) order."""
+    def replay(self, after: int = 0) -> Iterator[JournalRow]:
+        """Every row after seq `after` (0: all of them) in seq (arrival) order."""
         cursor = self._connection().execute(
-            'SELECT seq, topic, msgtype, stamp_ns, data FROM messages ORDER BY seq')
+            'SELECT seq, topic, msgtype, stamp_ns, data FROM messages WHERE seq > ? ORDER BY seq',
+            (int(after),))
         for seq, topic, msgtype, stamp_ns, data in cursor:
             yield JournalRow(seq, topic, msgtype, stamp_ns, bytes(data))
+
+    def first_seq(self) -> int:
+        """The seq of the oldest row (0 for an empty journal; above 1 once compacted)."""
+        oldest = self._connection().execute('SELECT MIN(seq) FROM messages').fetchone()[0]
+        return int(oldest or 0)
+
+    def last_seq(self) -> int:
+        """The seq of the newest row (0 for an empty journal)."""
+        newest = self._connection().execute('SELECT MAX(seq) FROM messages').fetchone()[0]
+        return int(newest or 0)
+
+    def compact(self, through: int) -> int:
+        """Delete the rows a snapshot holds (seq <= `through`) but the newest of them: SQLite
+        gives a new row the largest seq + 1, so that row stays as the anchor that keeps every
+        later seq above `through`. Returns how many rows were deleted; the freed pages are
+        reused by the rows that follow, so the file stops growing."""
+        conn = self._connection()
+        deleted = conn.execute('DELETE FROM messages WHERE seq < ?', (int(through),)).rowcount
+        self._count -= deleted
+        conn.execute('PRAGMA wal_checkpoint(TRUNCATE)')
+        return int(deleted)
 
     def __len__(self) -> int:
         return self._count

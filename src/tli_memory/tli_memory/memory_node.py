@@ -4,7 +4,9 @@ executions and executed action steps into K_t and answers Recall requests.
 With the ``store`` parameter K_t is durable: every message received is first appended to a
 journal (tli_memory.journal) and then ingested; on start the journal is replayed through the
 same ingestion, which rebuilds the identical K_t (counters of rejected and duplicate records
-included).
+included). Every ``snapshot_every`` messages (and when the node stops) K_t is written to a
+snapshot beside the journal (``<store>.snapshot``, tli_memory.snapshot) and the journal rows it
+holds are compacted away: a restart loads the snapshot and replays only the rows after it.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from tli_common.node_main import run_node
 from tli_common.readiness import Readiness
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_memory.journal import Journal, JournalRow
+from tli_memory.snapshot import LazyMessage, payload, read_snapshot, write_snapshot
 from tli_memory.store import EventKind, KnowledgeStore
 
 # Topics memory subscribes to (and journals), with their message types, in one place.
@@ -65,16 +68,20 @@ def event_from_msg(msg: Any) -> tuple[EventKind, str, str, int]:
     raise TypeError(f'no event kind for message type {type(msg).__name__}')
 
 
-def ingest(store: KnowledgeStore, msg: Any) -> tuple[str, str]:
+def ingest(store: KnowledgeStore, msg: Any, data: bytes | None = None,
+           msgtype: str = '') -> tuple[str, str]:
     """Feed one received message into the store: the one dispatch of live and replayed messages.
+    With its CDR bytes (`data`, type `msgtype`) the record's payload keeps them beside the
+    message (a snapshot then writes them as they are).
 
     Returns ('', '') or (kind, warning) to log: a rejected or duplicate record, a label
     conflict; the store's counters already account for it. TypeError for a message type memory
     does not keep.
     """
+    kept = LazyMessage(data, msgtype, msg) if data is not None else msg
     if isinstance(msg, Observation):
         try:
-            stored = store.add_observation(observation_from_msg(msg), payload=msg)
+            stored = store.add_observation(observation_from_msg(msg), payload=kept)
         except ValueError as err:
             store.note_rejected(msg.episode_id, str(err))
             return 'rejected observation(s)', f'rejected observation: {err}'
@@ -97,7 +104,7 @@ def ingest(store: KnowledgeStore, msg: Any) -> tuple[str, str]:
         except ValueError as err:
             return 'rejected routine execution(s)', f'rejected routine execution: {err}'
     kind, record_id, plan_id, stamp = event_from_msg(msg)
-    store.add_event(kind, record_id, plan_id, stamp, payload=msg)
+    store.add_event(kind, record_id, plan_id, stamp, payload=kept)
     return '', ''
 
 
@@ -113,7 +120,7 @@ def replay(store: KnowledgeStore, rows: Iterable[JournalRow]) -> tuple[int, list
             if row.msgtype not in classes:
                 classes[row.msgtype] = message_class(row.msgtype)
             msg = deserialize_message(row.data, classes[row.msgtype])
-            ingest(store, msg)
+            ingest(store, msg, row.data, row.msgtype)
         except Exception as err:  # noqa: BLE001 - one bad row must not lose the rest
             skipped.append(f'row {row.seq} ({row.topic}, {row.msgtype}): {err!r}')
             continue
@@ -121,13 +128,17 @@ def replay(store: KnowledgeStore, rows: Iterable[JournalRow]) -> tuple[int, list
     return restored, skipped
 
 
+def _message(value: Any) -> Any:
+    return value.get() if isinstance(value, LazyMessage) else value
+
+
 def execution_goal(msg: RoutineExecution) -> str:
-    return msg.goal
+    return _message(msg).goal
 
 
 def execution_actions(msg: RoutineExecution) -> tuple[str, ...]:
     """The acting steps' actions of an execution (as Execution.acting_actions)."""
-    return tuple(s.action for s in msg.steps if s.kind == RoutineStep.KIND_ACT)
+    return tuple(s.action for s in _message(msg).steps if s.kind == RoutineStep.KIND_ACT)
 
 
 def fill_recall_response(store: KnowledgeStore, request: Recall.Request,
@@ -142,7 +153,7 @@ def fill_recall_response(store: KnowledgeStore, request: Recall.Request,
         if request.without_features:
             response.episode_ids = [r.episode_id for r in query.records]
         else:
-            response.observations = [r.payload for r in query.records]
+            response.observations = [payload(r) for r in query.records]
         response.labels = query.labels
         response.missing_episode_ids = query.missing_episode_ids
         response.success = True
@@ -152,10 +163,10 @@ def fill_recall_response(store: KnowledgeStore, request: Recall.Request,
     if request.kind == Recall.Request.KIND_EXECUTIONS:
         # routine filter through the record's plan id (the routine name), goal on the payload
         records = [r for r in store.events(EventKind.EXECUTION, request.routine, 0)
-                   if not request.goal or r.payload.goal == request.goal]
+                   if not request.goal or payload(r).goal == request.goal]
         if request.max_results:
             records = records[-int(request.max_results):]
-        response.executions = [r.payload for r in records]
+        response.executions = [payload(r) for r in records]
         response.success = True
         response.message = f'{len(records)} execution record(s)'
         return response
@@ -169,10 +180,10 @@ def fill_recall_response(store: KnowledgeStore, request: Recall.Request,
             response.success = False
             response.message = f'bad related query: {err}'
             return response
-        response.observations = [r.payload for r in related.observations]
+        response.observations = [payload(r) for r in related.observations]
         response.labels = related.labels
         response.distances = related.distances
-        response.executions = [r.payload for r in related.executions]
+        response.executions = [payload(r) for r in related.executions]
         response.success = True
         response.message = (f'{len(related.observations)} related observation(s), '
                             f'{len(related.executions)} related execution(s)')
@@ -186,7 +197,7 @@ def fill_recall_response(store: KnowledgeStore, request: Recall.Request,
         return response
     kind, field_name = _RECALL_EVENTS[request.kind]
     records = store.events(kind, request.plan_id, int(request.max_results))
-    setattr(response, field_name, [r.payload for r in records])
+    setattr(response, field_name, [payload(r) for r in records])
     response.success = True
     response.message = f'{len(records)} {kind.value} record(s)'
     return response
@@ -205,14 +216,23 @@ class MemoryNode(Node):
         self.declare_parameter('store', '', ParameterDescriptor(
             description='Journal file that makes K_t durable (replayed on start, every received '
                         'message appended); empty: K_t in RAM only', read_only=True))
+        self.declare_parameter('snapshot_every', 20000, ParameterDescriptor(
+            description='With a store: write K_t to <store>.snapshot every this many journaled '
+                        'messages (and on stop) and compact the journal; 0: never',
+            integer_range=[IntegerRange(from_value=0, to_value=10_000_000, step=1)],
+            read_only=True))
         self.store = KnowledgeStore(
             max_rejections_kept=self.get_parameter('max_rejections_kept').value)
         self.journal: Journal | None = None
         self.skipped_rows: list[str] = []
         self._warn = CountedLog(self.get_logger().warning)
+        self.snapshot_every = int(self.get_parameter('snapshot_every').value)
+        self.snapshot_path = None
+        self._since_snapshot = 0
         path = self.get_parameter('store').value
         if path:
             self.journal = Journal(path)   # ValueError for a file that is no journal: no start
+            self.snapshot_path = self.journal.path.with_name(self.journal.path.name + '.snapshot')
             self._restore()
 
         # the journal keeps the names as resolved here (namespace, remaps), as bags do
@@ -229,15 +249,36 @@ class MemoryNode(Node):
         self.get_logger().info('memory ready')
 
     def _restore(self) -> None:
+        """K_t from the snapshot (if any) and the journal rows after it. A journal compacted
+        past its start whose snapshot cannot be read would give a K_t missing those rows: the
+        node refuses to start (ValueError) instead."""
         started = time.perf_counter()
-        restored, self.skipped_rows = replay(self.store, self.journal.replay())
+        after, source = 0, 'journal'
+        if self.snapshot_path.exists():
+            try:
+                snapshot = read_snapshot(self.snapshot_path)
+                snapshot.store.max_rejections_kept = self.store.max_rejections_kept
+                self.store, after = snapshot.store, snapshot.seq
+                source = f'snapshot (through row {after}) and journal'
+            except ValueError as err:
+                self.get_logger().error(f'{err}; replaying the journal instead')
+        first = self.journal.first_seq()
+        if first > after + 1:
+            raise ValueError(
+                f'journal {self.journal.path} starts at row {first} (compacted) but the '
+                f'snapshot {self.snapshot_path} holding the rows before it '
+                + ('is missing' if not after else f'ends at row {after}')
+                + ': restore that snapshot, or rebuild K_t from the bags '
+                  '(python -m tli_memory.rebuild) into a new store')
+        restored, self.skipped_rows = replay(self.store, self.journal.replay(after))
         elapsed = time.perf_counter() - started
         for problem in self.skipped_rows[:20]:
             self.get_logger().error(f'journal {self.journal.path}: skipped unreadable {problem}')
         totals = self.store.totals()
         self.get_logger().info(
-            f'restored {restored} journaled message(s) from {self.journal.path} in '
-            f'{elapsed:.2f} s ({len(self.skipped_rows)} unreadable skipped): '
+            f'restored K_t from the {source} {self.journal.path} in {elapsed:.2f} s '
+            f'({restored} journal row(s) replayed, {len(self.skipped_rows)} unreadable '
+            f'skipped): '
             f'{totals.observations} observation(s), {totals.labelled} labelled, '
             f'{sum(totals.events.values())} event(s)')
 
@@ -247,17 +288,40 @@ class MemoryNode(Node):
 
     def _on_message(self, topic: str, msgtype: str, msg: Any) -> None:
         # journal first: a message is acknowledged once committed, even if ingestion rejects it
+        data = None
         if self.journal is not None:
+            data = serialize_message(msg)
             try:
-                self.journal.append(topic, msgtype, serialize_message(msg), time.time_ns())
+                self.journal.append(topic, msgtype, data, time.time_ns())
             except sqlite3.Error as err:
                 # not journaled -> not ingested, so that K_t stays what a replay gives
                 self.get_logger().error(f'journal {self.journal.path}: cannot append a message '
                                         f'of {topic} ({err}); message dropped')
                 return
-        kind, warning = ingest(self.store, msg)
+        kind, warning = ingest(self.store, msg, data, msgtype)
         if warning:
             self._warn(kind, warning)
+        if self.journal is not None and self.snapshot_every:
+            self._since_snapshot += 1
+            if self._since_snapshot >= self.snapshot_every:
+                self.snapshot()
+
+    def snapshot(self) -> None:
+        """K_t to the snapshot file, then the journal rows it holds compacted away."""
+        if self.journal is None:
+            return
+        started = time.perf_counter()
+        seq = self.journal.last_seq()
+        try:
+            size = write_snapshot(self.snapshot_path, self.store, seq)
+        except OSError as err:   # the journal still holds everything: nothing is lost
+            self.get_logger().error(f'snapshot {self.snapshot_path} not written: {err}')
+            return
+        deleted = self.journal.compact(seq)
+        self._since_snapshot = 0
+        self.get_logger().info(
+            f'snapshot {self.snapshot_path} through journal row {seq} ({size / 1e6:.1f} MB) '
+            f'in {time.perf_counter() - started:.2f} s; {deleted} journal row(s) compacted')
 
     def _on_recall(self, request: Recall.Request, response: Recall.Response) -> Recall.Response:
         try:
@@ -271,6 +335,8 @@ class MemoryNode(Node):
 
     def destroy_node(self) -> None:
         if self.journal is not None:
+            if self.snapshot_every and self._since_snapshot:
+                self.snapshot()        # a restart then replays nothing
             self.journal.close()
             self.journal = None
         super().destroy_node()
