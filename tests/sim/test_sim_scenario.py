@@ -154,3 +154,14 @@ def test_unknown_name_and_missing_file_are_scenario_errors(tmp_path):
 def test_scenario_error_is_a_value_error():
     with pytest.raises(ValueError):
         parse_scenario('objects: []\n', 'inline')
+
+
+def test_a_name_the_file_system_refuses_is_a_scenario_error():
+    """A 100,000-character name, a NUL byte (what the fuzzer sent SelectWorld): a clear error
+    with the name cut short, never an OSError that would end the node's service."""
+    from tli_sim.scenario import resolve_scenario
+
+    for bad in ('x' * 100_000, 'x' * 100_000 + '.yaml', 'a\x00b', '/tmp/' + 'y' * 5000):
+        with pytest.raises(ScenarioError) as err:
+            resolve_scenario(bad)
+        assert len(str(err.value)) < 2000

@@ -251,6 +251,19 @@ def available_files(folder: str) -> list[str]:
     return sorted(names)
 
 
+def _is_file(path: Path) -> bool:
+    """Path.is_file, False for a name the file system refuses (too long, a NUL byte)."""
+    try:
+        return path.is_file()
+    except (OSError, ValueError):
+        return False
+
+
+def shown(text: str, limit: int = 120) -> str:
+    """A name as error messages show it: at most `limit` characters."""
+    return text if len(text) <= limit else f'{text[:limit]}... ({len(text)} characters)'
+
+
 def resolve_file(path_or_name: str | os.PathLike, folder: str, what: str) -> Path:
     """A path, or a bare name looked up in data_dirs(folder), -> an existing file path.
 
@@ -259,22 +272,24 @@ def resolve_file(path_or_name: str | os.PathLike, folder: str, what: str) -> Pat
     text = os.fspath(path_or_name)
     if not text:
         raise ScenarioError(f'empty {what} name')
+    if '\x00' in text:
+        raise ScenarioError(f'{shown(repr(text))}: a {what} name has no NUL character')
     is_path = (isinstance(path_or_name, os.PathLike) or os.sep in text or '/' in text
                or text.endswith(('.yaml', '.yml')))
     if is_path:
         path = Path(text).expanduser()
-        if path.is_file():
+        if _is_file(path):
             return path
         if os.sep in text or '/' in text:
-            raise ScenarioError(f'{text}: {what} file does not exist')
+            raise ScenarioError(f'{shown(text)}: {what} file does not exist')
         text = path.stem  # 'name.yaml' that is not in the working directory: look the name up
     searched = data_dirs(folder)
     for directory in searched:
         candidate = directory / f'{text}.yaml'
-        if candidate.is_file():
+        if _is_file(candidate):
             return candidate
-    raise ScenarioError(f'{text}: no {what} of that name in {[str(d) for d in searched]}; '
-                        f'available: {available_files(folder)}')
+    raise ScenarioError(f'{shown(text)}: no {what} of that name in '
+                        f'{[str(d) for d in searched]}; available: {available_files(folder)}')
 
 
 def read_text(path: Path) -> str:

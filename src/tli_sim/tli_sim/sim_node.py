@@ -32,7 +32,7 @@ from tli_msgs.action import ExecuteActions
 from tli_msgs.msg import Episode, LabelFeedback
 from tli_msgs.srv import EpisodeTruth, PlaceObject, ResetWorld, SelectWorld
 
-from tli_sim.scenario import load_scenario, ScenarioError
+from tli_sim.scenario import load_scenario, ScenarioError, shown
 from tli_sim.world import World
 
 ACTIONS = ('place_object', 'observe', 'home')
@@ -286,9 +286,9 @@ class SimNode(SimulatorNode):
             if response.built:
                 self._worlds[key] = World(scenario, seed=int(request.seed))
             self._switch(self._worlds[key])
-        except (ScenarioError, ValueError, RuntimeError) as exc:
+        except (ScenarioError, ValueError, RuntimeError, OSError) as exc:
             response.success = False
-            response.message = f'cannot select world {request.scenario!r}: {exc}'
+            response.message = f'cannot select world {shown(repr(request.scenario))}: {exc}'
             self.get_logger().warning(response.message)
             return response
         self._publish_clock()
