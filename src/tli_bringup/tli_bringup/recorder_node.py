@@ -2,9 +2,9 @@
 
 Subscribes with raw=True, so the bag holds exactly the serialized CDR messages that travelled,
 with the receive time (system clock, as rosbag2 records by default) as the log time. Each
-callback also takes whatever else its subscription holds (up to `DRAIN` messages) straight from
-the middleware: an executor round per message would cost more than the write itself, and a
-recorder that falls behind a burst would lose what the publishers' queues no longer hold.
+callback also takes whatever else its subscription holds (`tli_common.drain`): an executor
+round per message would cost more than the write itself, and a recorder that falls behind a
+burst would lose what the publishers' queues no longer hold.
 The bag is flushed every `flush_period` seconds (and whenever a chunk is full): killed at any
 moment, the recorder leaves a bag that opens as it is and holds every message received up to
 the last flush (`tli_common.bag`). `max_bag_size` and `max_bag_duration` are rosbag2's options
@@ -18,17 +18,16 @@ import pathlib
 import time
 
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from tli_common import topics
 from tli_common.bag import BagWriter
 from tli_common.conversions import message_class
+from tli_common.drain import drain
 from tli_common.node_main import run_node
 from tli_common.qos import LATCHED_QOS, SENSOR_QOS, EVENT_QOS
 
 LATCHED_TOPICS = {topics.LEARNING_OBJECTS, topics.THINKING_STATE, topics.DEVICE_DESCRIPTION}
-DRAIN = 1000            # messages taken per callback at most (the others' turn comes then)
 
 
 def default_bag_path() -> pathlib.Path:
@@ -91,16 +90,8 @@ class RecorderNode(Node):
 
     def _on_message(self, topic: str, data: bytes, info: dict | None) -> None:
         self.bag.write(topic, _received(info), data)
-        sub = self._subs[topic]
-        try:
-            with sub.handle:
-                for _ in range(DRAIN):
-                    taken = sub.handle.take_message(sub.msg_type, True)
-                    if taken is None:
-                        break
-                    self.bag.write(topic, _received(taken[1]), taken[0])
-        except InvalidHandle:   # shutting down: the subscription is gone
-            pass
+        for more, more_info in drain(self._subs[topic]):
+            self.bag.write(topic, _received(more_info), more)
 
     def destroy_node(self) -> None:
         self.bag.close()

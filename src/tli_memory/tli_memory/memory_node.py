@@ -18,7 +18,7 @@ from typing import Any
 
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 from tli_msgs.msg import (ActionStep, CandidateUpdate, Evidence, LabelFeedback, LearningObjects,
                           LearningPlan, Observation, RoutineExecution, RoutineStep,
                           VerificationResult)
@@ -28,6 +28,7 @@ from tli_common import topics
 from tli_common.conversions import (execution_from_msg, message_class, observation_from_msg,
                                     stamp_to_ns)
 from tli_common.counted_log import CountedLog
+from tli_common.drain import drain
 from tli_common.node_main import run_node
 from tli_common.readiness import Readiness
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
@@ -236,10 +237,12 @@ class MemoryNode(Node):
             self._restore()
 
         # the journal keeps the names as resolved here (namespace, remaps), as bags do
+        # raw: the journal keeps the bytes that travelled; each callback takes what else its
+        # subscription holds and journals it in one transaction (tli_common.drain)
         self._subscriptions_by_topic = {
             topic: self.create_subscription(
                 message_class(msgtype), topic, self._handler(topic, msgtype),
-                LATCHED_QOS if topic in LATCHED_INPUTS else EVENT_QOS)
+                LATCHED_QOS if topic in LATCHED_INPUTS else EVENT_QOS, raw=True)
             for topic, msgtype in INPUT_TOPICS}
         self.create_service(Recall, topics.RECALL, self._on_recall)
         # ready once observations and labels reach it
@@ -284,25 +287,38 @@ class MemoryNode(Node):
 
     def _handler(self, topic: str, msgtype: str):
         resolved = self.resolve_topic_name(topic)
-        return lambda msg: self._on_message(resolved, msgtype, msg)
+        cls = message_class(msgtype)
 
-    def _on_message(self, topic: str, msgtype: str, msg: Any) -> None:
-        # journal first: a message is acknowledged once committed, even if ingestion rejects it
-        data = None
+        def on_data(data: bytes) -> None:
+            batch = [data] + [more for more, _ in drain(self._subscriptions_by_topic[topic])]
+            self.on_batch(resolved, msgtype, cls, batch)
+        return on_data
+
+    def on_batch(self, topic: str, msgtype: str, cls: Any, batch: list[bytes]) -> None:
+        """Serialized messages of one topic: journaled first, in one transaction (a message is
+        acknowledged once committed, even if ingestion then rejects it), then ingested."""
         if self.journal is not None:
-            data = serialize_message(msg)
+            now = time.time_ns()
             try:
-                self.journal.append(topic, msgtype, data, time.time_ns())
+                self.journal.append_many([(topic, msgtype, data, now) for data in batch])
             except sqlite3.Error as err:
                 # not journaled -> not ingested, so that K_t stays what a replay gives
-                self.get_logger().error(f'journal {self.journal.path}: cannot append a message '
-                                        f'of {topic} ({err}); message dropped')
+                self._warn('message(s) not journaled',
+                           f'journal {self.journal.path}: cannot append {len(batch)} '
+                           f'message(s) of {topic} ({err}); dropped')
                 return
-        kind, warning = ingest(self.store, msg, data, msgtype)
-        if warning:
-            self._warn(kind, warning)
+        for data in batch:
+            try:
+                msg = deserialize_message(data, cls)
+            except Exception as err:  # noqa: BLE001 - bytes that are no message of the type
+                self._warn('undecodable message(s)', f'{topic}: undecodable {msgtype} '
+                                                     f'({err!r}); journaled, not ingested')
+                continue
+            kind, warning = ingest(self.store, msg, data if self.journal else None, msgtype)
+            if warning:
+                self._warn(kind, warning)
         if self.journal is not None and self.snapshot_every:
-            self._since_snapshot += 1
+            self._since_snapshot += len(batch)
             if self._since_snapshot >= self.snapshot_every:
                 self.snapshot()
 
