@@ -219,7 +219,8 @@ def test_a_compacted_journal_without_its_snapshot_is_refused(ros_graph, tmp_path
     for i in range(1, 8):
         probe.observations.publish(observation(f'e{i}', stamp_sec=i))
     assert ros_graph.spin_until(lambda: memory.store.totals().observations == 7)
-    assert memory.journal.first_seq() > 1                # compacted behind the snapshots
+    # compacted behind the snapshots (written by a child process while memory went on)
+    assert ros_graph.spin_until(lambda: memory.journal.first_seq() > 1)
     ros_graph.executor.remove_node(memory)
     ros_graph.nodes.remove(memory)
     memory.destroy_node()

@@ -12,6 +12,7 @@ holds are compacted away: a restart loads the snapshot and replays only the rows
 from __future__ import annotations
 
 from collections.abc import Iterable
+import os
 import sqlite3
 import time
 from typing import Any
@@ -230,6 +231,7 @@ class MemoryNode(Node):
         self.snapshot_every = int(self.get_parameter('snapshot_every').value)
         self.snapshot_path = None
         self._since_snapshot = 0
+        self._snapshot_child: tuple[int, int, float] | None = None
         path = self.get_parameter('store').value
         if path:
             self.journal = Journal(path)   # ValueError for a file that is no journal: no start
@@ -245,6 +247,8 @@ class MemoryNode(Node):
                 LATCHED_QOS if topic in LATCHED_INPUTS else EVENT_QOS, raw=True)
             for topic, msgtype in INPUT_TOPICS}
         self.create_service(Recall, topics.RECALL, self._on_recall)
+        if self.journal is not None and self.snapshot_every:
+            self.create_timer(0.5, self._snapshot_done)
         # ready once observations and labels reach it
         self.readiness = Readiness(self, [
             self._subscriptions_by_topic[topics.OBSERVATIONS],
@@ -322,19 +326,59 @@ class MemoryNode(Node):
             if self._since_snapshot >= self.snapshot_every:
                 self.snapshot()
 
-    def snapshot(self) -> None:
-        """K_t to the snapshot file, then the journal rows it holds compacted away."""
-        if self.journal is None:
+    def snapshot(self, wait: bool = False) -> None:
+        """K_t to the snapshot file, then the journal rows it holds compacted away.
+
+        Where the platform forks (Linux), a child process writes it from a copy-on-write image
+        of the store while this node goes on ingesting (a snapshot of a large K_t takes seconds,
+        and a node blocked that long falls behind a stream); the rows are compacted once the
+        child has finished (`_snapshot_done`, polled by a timer). `wait` (on stop, elsewhere):
+        written here and now."""
+        if self.journal is None or self._snapshot_child is not None:
+            return
+        seq = self.journal.last_seq()
+        self._since_snapshot = 0
+        if not wait and hasattr(os, 'fork'):
+            pid = os.fork()
+            if pid == 0:                       # the child: write, and nothing else
+                try:
+                    write_snapshot(self.snapshot_path, self.store, seq)
+                    os._exit(0)
+                except BaseException:          # noqa: BLE001 - reported by the exit status
+                    os._exit(1)
+            self._snapshot_child = (pid, seq, time.perf_counter())
             return
         started = time.perf_counter()
-        seq = self.journal.last_seq()
         try:
-            size = write_snapshot(self.snapshot_path, self.store, seq)
+            write_snapshot(self.snapshot_path, self.store, seq)
         except OSError as err:   # the journal still holds everything: nothing is lost
             self.get_logger().error(f'snapshot {self.snapshot_path} not written: {err}')
             return
+        self._compacted(seq, started)
+
+    def _snapshot_done(self, block: bool = False) -> None:
+        if self._snapshot_child is None:
+            return
+        pid, seq, started = self._snapshot_child
+        done, status = os.waitpid(pid, 0 if block else os.WNOHANG)
+        if done == 0:
+            return
+        self._snapshot_child = None
+        if os.waitstatus_to_exitcode(status) != 0:
+            self.get_logger().error(f'snapshot {self.snapshot_path} through row {seq} not '
+                                    'written (its process failed); the journal keeps the rows')
+            return
+        self._compacted(seq, started)
+
+    def _snapshot_seq(self) -> int:
+        """The journal row the snapshot file holds K_t through (0: none)."""
+        if self.snapshot_path is None or not self.snapshot_path.exists():
+            return 0
+        return self.journal.first_seq()     # compaction keeps that row as the anchor
+
+    def _compacted(self, seq: int, started: float) -> None:
         deleted = self.journal.compact(seq)
-        self._since_snapshot = 0
+        size = self.snapshot_path.stat().st_size
         self.get_logger().info(
             f'snapshot {self.snapshot_path} through journal row {seq} ({size / 1e6:.1f} MB) '
             f'in {time.perf_counter() - started:.2f} s; {deleted} journal row(s) compacted')
@@ -351,8 +395,9 @@ class MemoryNode(Node):
 
     def destroy_node(self) -> None:
         if self.journal is not None:
-            if self.snapshot_every and self._since_snapshot:
-                self.snapshot()        # a restart then replays nothing
+            self._snapshot_done(block=True)
+            if self.snapshot_every and self.journal.last_seq() > self._snapshot_seq():
+                self.snapshot(wait=True)        # a restart then replays nothing
             self.journal.close()
             self.journal = None
         super().destroy_node()
