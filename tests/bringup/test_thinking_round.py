@@ -88,5 +88,18 @@ def test_the_baselines_learn_nothing_and_meet_the_same_problems():
     a = exp4.run_round('no_improvement', 4, **tiny)
     b = exp4.run_round('memory_only', 4, **tiny)
     assert a['phi'] == b['phi'] == {}
-    assert [(p['kind'], p['short'], len(p['direct'])) for p in a['problems']] == \
-        [(p['kind'], p['short'], len(p['direct'])) for p in b['problems']]
+
+    def posed(p):
+        # a routine problem's direct evidence is every task run while it was open (how many
+        # depends on the method); what the evaluator poses is its first executions
+        if p['kind'] == 'actions':
+            return exp4.SIZES['routine_short' if p['short'] else 'routine_executions']
+        return len(p['direct'])
+
+    assert [(p['kind'], p['short'], posed(p)) for p in a['problems']] == \
+        [(p['kind'], p['short'], posed(p)) for p in b['problems']]
+    for p in a['problems'] + b['problems']:
+        assert len(p['direct']) >= posed(p)
+        if p['kind'] != 'actions':    # the same episodes, whatever the method did before
+            assert p['direct'] == next(q for q in (a if p in b['problems'] else b)['problems']
+                                       if q['problem'] == p['problem'])['direct']

@@ -43,14 +43,14 @@ def test_tli_health_reports_what_a_node_waits_for(ros_graph):
     sub = node.create_subscription(String, '/health_test/in', lambda m: None, EVENT_QOS)
     Readiness(node, [sub])
     tool = [str(executable('tli_bringup', 'tli_health')), '--nodes', 'health_memory',
-            '--timeout', '3']
+            '--timeout', '10']       # it answers 'not ready' only once the timeout is over
     proc = subprocess.Popen(tool, stdout=subprocess.PIPE, text=True)
-    ros_graph.spin_until(lambda: proc.poll() is not None, 30.0)   # answers it while waiting
+    ros_graph.spin_until(lambda: proc.poll() is not None, 60.0)   # answers it while waiting
     assert proc.returncode == 1
     out = proc.stdout.read()
     assert '/health_memory/ready: not ready' in out and 'wait subscription /health_test/in' in out
     ros_graph.node('health_peer').create_publisher(String, '/health_test/in', EVENT_QOS)
-    tool[-1] = '30'                  # ends as soon as the node answers success
+    tool[-1] = '40'                  # ends as soon as the node answers success
     proc = subprocess.Popen(tool, stdout=subprocess.PIPE, text=True)
     ros_graph.spin_until(lambda: proc.poll() is not None, 60.0)
     assert proc.returncode == 0, proc.stdout.read()

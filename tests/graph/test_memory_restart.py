@@ -142,5 +142,5 @@ def test_memory_survives_kill_9(ros_graph, tmp_path):
     finally:
         stop_processes(processes)
         stop_processes(restarted)
-    restored = f'restored {OBSERVATIONS + labelled + 60} journaled message(s)'
+    restored = f'({OBSERVATIONS + labelled + 60} journal row(s) replayed'
     assert restored in (tmp_path / 'logs2' / 'memory_node.log').read_text()

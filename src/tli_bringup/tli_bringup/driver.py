@@ -150,6 +150,8 @@ class WorldDriver(GraphDriver):
         # observations subscription), in separate processes as in one.
         self.wait_ready(('sim_node', 'perception_node', 'memory_node'), timeout,
                         own=(self._observations,))
+        # the endpoints no handshake covers (a device beside the world, thinking's events)
+        self.settle()
 
     # ------------------------------------------------------------------ protocol steps
     def present(self, count: int, labelled: bool,

@@ -249,10 +249,12 @@ class MemoryNode(Node):
         self.create_service(Recall, topics.RECALL, self._on_recall)
         if self.journal is not None and self.snapshot_every:
             self.create_timer(0.5, self._snapshot_done)
-        # ready once observations and labels reach it
-        self.readiness = Readiness(self, [
-            self._subscriptions_by_topic[topics.OBSERVATIONS],
-            self._subscriptions_by_topic[topics.LABELS]])
+        # ready once observations and labels reach it, and every other input whose publisher
+        # the graph shows (executions, action steps, plans, ...)
+        required = (topics.OBSERVATIONS, topics.LABELS)
+        self.readiness = Readiness(
+            self, [self._subscriptions_by_topic[t] for t in required],
+            optional=[s for t, s in self._subscriptions_by_topic.items() if t not in required])
         self.get_logger().info('memory ready')
 
     def _restore(self) -> None:
