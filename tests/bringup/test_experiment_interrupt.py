@@ -25,13 +25,19 @@ def _alive(pid: int) -> bool:
         'Z' not in pathlib.Path(f'/proc/{pid}/stat').read_text().split()[2]
 
 
+def _interruptible() -> None:
+    """SIGINT as a terminal's foreground job has it: a test suite started in the background
+    of a non-interactive shell ignores it, and its children would inherit that."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_stops_the_pool_and_the_next_run_resumes(tmp_path):
     command = [str(executable('tli_bringup', 'tli_experiment')), 'routine_adaptation',
                '--rounds', '4', '--methods', 'fixed', '--jobs', '2', '--no-bags',
                '--output', str(tmp_path)]
     rounds = tmp_path / 'routine_adaptation' / 'rounds' / 'fixed'
     proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, start_new_session=True)
+                            text=True, start_new_session=True, preexec_fn=_interruptible)
     try:
         deadline = time.monotonic() + 240.0
         while not list(rounds.glob('round_*.json')):

@@ -88,15 +88,22 @@ class GraphDriver(Node):
                     left = deadline - time.monotonic()
                     self.spin_until(client.service_is_ready, max(0.1, left),
                                     f'service {client.srv_name}')
+                    # a request sent before the reply path matched gets no answer: asked
+                    # again after a second
                     future = client.call_async(Trigger.Request())
-                    self.spin_until(future.done, max(0.1, deadline - time.monotonic()),
-                                    f'an answer from {client.srv_name}')
-                    answer = future.result()
-                    if answer.success:
-                        break
+                    patience = min(deadline, time.monotonic() + 1.0)
+                    while not future.done() and time.monotonic() < patience:
+                        self._spin_once(0.05)
+                    if future.done():
+                        answer = future.result()
+                        if answer.success:
+                            break
+                    else:
+                        client.remove_pending_request(future)
                     if time.monotonic() > deadline:
                         raise DriverError(f'{name} not ready after {timeout:.0f} s:\n'
-                                          f'{answer.message}')
+                                          + (answer.message if answer is not None
+                                             else 'no answer'))
                     self._pause(0.1)
             finally:
                 self.destroy_client(client)

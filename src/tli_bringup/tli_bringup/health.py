@@ -38,10 +38,16 @@ def check(nodes: Sequence[str], namespace: str, timeout: float) -> tuple[bool, l
             answer = None
             while time.monotonic() < deadline:
                 if client.service_is_ready():
+                    # a request sent before the reply path matched gets no answer: asked
+                    # again after a second
                     future = client.call_async(Trigger.Request())
-                    while not future.done() and time.monotonic() < deadline:
+                    patience = min(deadline, time.monotonic() + 1.0)
+                    while not future.done() and time.monotonic() < patience:
                         executor.spin_once(timeout_sec=0.05)
-                    answer = future.result() if future.done() else None
+                    if not future.done():
+                        client.remove_pending_request(future)
+                        continue
+                    answer = future.result()
                     if answer is not None and answer.success:
                         break
                 executor.spin_once(timeout_sec=0.1)
