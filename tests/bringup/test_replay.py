@@ -168,7 +168,8 @@ def test_replay_selects_and_remaps_topics_and_refuses_a_non_bag(tmp_path):
     bag = tmp_path / 'foreign'
     foreign_bag(bag)
     listener = Listener()
-    proc = _replay(bag, '--topics', '/chatter', '--remap', '/chatter:=/talk', '--delay', '1.0')
+    proc = _replay(bag, '--topics', '/chatter', '--remap', '/chatter:=/talk',
+                   '--wait-for-subscribers', '30')     # not a fixed delay: matched, then played
     try:
         assert listener.spin_until(lambda: len(listener.talk) == 6, 30.0)
         out, _ = proc.communicate(timeout=30)
