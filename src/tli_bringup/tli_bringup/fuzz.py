@@ -291,9 +291,13 @@ def fuzz_graph(n: int, seed: int, workdir, domain: int,
     client_errors: Counter = Counter()
     done = [0]
     try:
-        deadline = time.monotonic() + 60
-        while len(fuzzer.discover(settle=2.0)) < 20 and time.monotonic() < deadline:
-            pass
+        # the graph is up once its handshake answers; then every endpoint is discovered once
+        # (discover creates a publisher or client per endpoint)
+        from tli_bringup.health import DEFAULT_NODES
+        fuzzer._wait(lambda: all(any(n.endswith(f'/{name}/ready') for n, _ in
+                                     node.get_service_names_and_types())
+                                 for name in DEFAULT_NODES), timeout=60.0)
+        fuzzer.discover(settle=2.0)
 
         @fixed_seed(seed)
         @settings(max_examples=n, database=None, deadline=None, phases=[Phase.generate],
