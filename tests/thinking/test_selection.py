@@ -72,6 +72,44 @@ def test_inconclusive_evidence_is_widened_and_the_amount_is_learned():
     assert normal.choices[0].scope == DIRECT
 
 
+def test_a_kind_whose_direct_evidence_fails_more_often_than_widened_widens_at_once():
+    """Not the amount: direct evidence of the useful source fails verification (inconclusive)
+    in every third problem, widened evidence never; the same amount was enough twice as often
+    as too little. Once both scopes have outcomes, problems of that kind widen from the start;
+    another kind whose direct evidence holds stays direct."""
+    strategy = ProposedSelection(ThinkingMemory(), 4, screening=False)
+    flaky = iter([True, True, False] * 20)
+
+    def verdict(source, scope):
+        return source == 's09' and (scope != DIRECT or next(flaky))
+
+    def run(n, context, judge):
+        p = problem(n, context, direct=20, budget=4)
+        strategy.opened(p)
+        while not p.spent:
+            pick = strategy.choose(p, SOURCES, {}, [])
+            if pick is None:
+                break
+            source, scope, _ = pick
+            p.tried[(source, scope)] = p.direct_records
+            ok = judge(source, scope)
+            p.choices.append(Choice(source, scope, useful=ok, inconclusive=source == 's09'))
+            strategy.selected(p, p.choices[-1])
+            if ok:
+                break
+        strategy.closed(p)
+        return p
+
+    for n in range(16):
+        run(n, 'outputs/b', verdict)
+        run(100 + n, 'inputs/a', lambda source, scope: source == 's03')
+    late = [run(200 + n, 'outputs/b', verdict).choices[0] for n in range(4)]
+    assert all(c.source == 's09' and c.scope != DIRECT and c.useful for c in late), late
+    steady = [run(300 + n, 'inputs/a', lambda source, scope: source == 's03').choices[0]
+              for n in range(4)]
+    assert all(c.scope == DIRECT for c in steady), steady
+
+
 def test_screening_decides_where_nothing_is_learned_and_learning_wins_later():
     strategy = ProposedSelection(ThinkingMemory(), 2, screening=True)
     p = solve(strategy, problem(0, 'inputs/a'), 's03', screening={'s03': 0.9, 's04': 0.3})

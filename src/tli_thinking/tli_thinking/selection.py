@@ -14,8 +14,10 @@ The strategies of the paper's experiment 4, chosen once per node:
   yet, the evidence at hand (a branch's screening of the sources it can judge cheaply, e.g. the
   mutual information of a candidate feature with the labels), then Thompson sampling. The scope
   is direct unless such an amount of direct evidence was seen to be too little for this kind of
-  need (`ScopeKnowledge`); evidence found inconclusive (too little of it) is widened next by a
-  relation not yet tried with that source. Everything is updated from the outcomes.
+  need (`ScopeKnowledge`), or widened evidence has led to verified updates of this kind more
+  often than direct evidence (the scope policy, whose arms are the relations and staying
+  direct); evidence found inconclusive (too little of it) is widened next by a relation not yet
+  tried with that source. Everything is updated from the outcomes.
 * `UniformSelection` (no improvement): every selection a uniform draw of source and scope;
   nothing is learned, so it may draw the same useless one again.
 * `MemoryOnlySelection` (memory only): it retrieves history but does not learn from outcomes:
@@ -35,6 +37,8 @@ import numpy as np
 
 from tli_thinking.evidence_policy import ThinkingMemory
 from tli_thinking.port import DIRECT, PastPlan
+
+DIRECT_ARM = 'direct'   # the scope policy's arm for staying with the direct evidence
 
 
 @dataclass
@@ -168,6 +172,8 @@ class ProposedSelection(SelectionStrategy):
     name = 'proposed'
     learns = True
 
+    min_scope_outcomes = 3   # outcomes a scope needs on record before it is compared
+
     def __init__(self, memory: ThinkingMemory, seed: int, min_screen: float = 0.2,
                  screening: bool = True) -> None:
         super().__init__(memory, seed)
@@ -213,15 +219,37 @@ class ProposedSelection(SelectionStrategy):
                 source = policy.choose(context, eligible, self.rng)
                 reason = f'Thompson draw: {source}'
         scope = DIRECT
-        if problem.relations and self.memory.scope_knowledge.too_little(
-                context, problem.direct_records):
-            widened = self._relation(problem, source)
+        if problem.relations:
+            why = ''
+            if self.memory.scope_knowledge.too_little(context, problem.direct_records):
+                why = f'; {problem.direct_records} direct records look too little'
+            else:
+                why = self._wider_pays(problem, source)
+            widened = self._relation(problem, source) if why else None
             if widened is not None:
                 scope = widened
-                reason += f'; {problem.direct_records} direct records look too little'
+                reason += why
         if not problem.untried(source, scope):
             return None
         return source, scope, reason
+
+    def _wider_pays(self, problem: Problem, source: str) -> str:
+        """Why to widen at once although the amount of direct evidence looks enough: for this
+        kind of need, some relation left for the source has led to verified updates more often
+        than direct evidence has (each with `min_scope_outcomes` on record); '' otherwise."""
+        scopes, context = self.memory.scopes, problem.context
+        if sum(scopes.outcomes(context, DIRECT_ARM)) < self.min_scope_outcomes:
+            return ''
+        known = [r for r in problem.relations_left(source)
+                 if sum(scopes.outcomes(context, r)) >= self.min_scope_outcomes]
+        if not known:
+            return ''
+        best = max(known, key=lambda r: (scopes.mean(context, r), r))
+        direct = scopes.mean(context, DIRECT_ARM)
+        if scopes.mean(context, best) <= direct:
+            return ''
+        return (f'; widened scopes verified more often here ({best} '
+                f'{scopes.mean(context, best):.2f} vs direct {direct:.2f})')
 
     def _relation(self, problem: Problem, source: str) -> str | None:
         left = problem.relations_left(source)
@@ -239,13 +267,13 @@ class ProposedSelection(SelectionStrategy):
         context = problem.context
         useful = self._useful.setdefault(problem.problem_id, {})
         useful[choice.source] = useful.get(choice.source, False) or choice.useful
-        if choice.scope == DIRECT:
-            if choice.useful:
-                self.memory.scope_knowledge.enough(context, problem.direct_records)
-        elif choice.useful or self.memory.sources.outcomes(context, choice.source)[0] > 0:
-            # a widened failure of a source that has helped this kind of need is the
-            # relation's; with an unproven source it may be the source's: no verdict then
-            self.memory.scopes.update(context, choice.scope, choice.useful)
+        proven = self.memory.sources.outcomes(context, choice.source)[0] > 0
+        if choice.scope == DIRECT and choice.useful:
+            self.memory.scope_knowledge.enough(context, problem.direct_records)
+        if choice.useful or proven:
+            # a failure of a source that has helped this kind of need is the scope's; with an
+            # unproven source it may be the source's: no verdict on the scope then
+            self.memory.scopes.update(context, choice.scope or DIRECT_ARM, choice.useful)
         if not choice.useful and choice.inconclusive and problem.relations_left(choice.source):
             problem.widen = choice.source     # too little evidence: widen the same source
 
