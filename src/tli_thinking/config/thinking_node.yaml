@@ -34,6 +34,8 @@
     # share of instances whose views all fall into the group (a glitched view of one instance
     # falls outside it) (read-only: set at start)
     category_min_view_consistency: 0.7
+    # times the world is asked again for collected episodes that did not reach memory
+    collect_retries: 2
     # [s] how long to wait for collected episodes to reach memory
     collect_timeout: 10.0
     # one-sided confidence of the gain bound (read-only: set at start)

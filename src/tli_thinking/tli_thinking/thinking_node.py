@@ -219,8 +219,12 @@ class RosPort:
     async def collect_episodes(self, count: int, labelled: bool,
                                revisit_ids: Sequence[str] = ()) -> Collected:
         """Episodes from the world (new ones, or other views of earlier ones), confirmed to be
-        in memory (with their label when the world said one follows). Flow control: at most
-        `max_outstanding` episodes wait for perception at any time."""
+        in memory (with their label when the world said one follows): memory's Recall of the
+        collected ids is the acknowledgement. What has not reached memory in `collect_timeout`
+        is asked of the world again (a new episode for a new one, the same revisit), up to
+        `collect_retries` times, each time logged; what is still missing then is logged and
+        left out (the evidence is smaller, the cost counts every request). Flow control: at
+        most `max_outstanding` episodes wait for perception at any time."""
         node = self.node
         gp = node.get_parameter
         ids: list[str] = []
@@ -228,39 +232,54 @@ class RosPort:
         revisit_of: dict[str, str] = {}
         limit = int(gp('max_outstanding').value)
         timeout = float(gp('collect_timeout').value)
+        retries = int(gp('collect_retries').value)
         targets = list(revisit_ids) or [''] * int(count)
-        for target in targets:
-            await ros_async.wait_until(
-                node, lambda: sum(i not in self._observed for i in ids) < limit, timeout)
-            try:
-                response = await ros_async.call(node, self._place, PlaceObject.Request(
-                    provide_label=labelled, revisit_episode_id=target), self._timeout())
-            except TimeoutError as exc:
-                raise PortError(f'no evidence from the world: {exc}') from exc
-            if not response.success:
-                self.log('warning', f'world could not present an object: {response.message}')
-                continue
-            ids.append(response.episode_id)
-            if response.labelled:
-                with_label.add(response.episode_id)
-            if target:
-                revisit_of[response.episode_id] = target
+        requested = 0
         present: set[str] = set()
-        deadline = time.monotonic() + timeout
-        while True:
-            labels = await self.labels(sorted(set(ids) - present))
-            present.update(e for e, label in labels.items() if label or e not in with_label)
-            if present >= set(ids) or time.monotonic() > deadline:
+        for attempt in range(retries + 1):
+            asked: list[str] = []
+            for target in targets:
+                await ros_async.wait_until(
+                    node, lambda: sum(i not in self._observed for i in asked) < limit, timeout)
+                try:
+                    response = await ros_async.call(node, self._place, PlaceObject.Request(
+                        provide_label=labelled, revisit_episode_id=target), self._timeout())
+                except TimeoutError as exc:
+                    raise PortError(f'no evidence from the world: {exc}') from exc
+                requested += 1
+                if not response.success:
+                    self.log('warning', f'world could not present an object: '
+                                        f'{response.message}')
+                    continue
+                asked.append(response.episode_id)
+                if response.labelled:
+                    with_label.add(response.episode_id)
+                if target:
+                    revisit_of[response.episode_id] = target
+            ids.extend(asked)
+            deadline = time.monotonic() + timeout
+            while True:
+                labels = await self.labels(sorted(set(ids) - present))   # late ones too
+                present.update(e for e, label in labels.items()
+                               if label or e not in with_label)
+                if present >= set(asked) or time.monotonic() > deadline:
+                    break
+                await ros_async.sleep(node, _POLL)
+            lost = [e for e in asked if e not in present]
+            if not lost:
                 break
-            await ros_async.sleep(node, _POLL)
-        lost = sorted(set(ids) - present)
-        if lost:
-            self.log('warning', f'{len(lost)} collected episodes never reached memory '
-                                f'(rejected by perception?): {lost[:5]}')
+            if attempt < retries:
+                self.log('warning', f'{len(lost)} collected episode(s) did not reach memory in '
+                                    f'{timeout:.0f} s: asking the world again ({attempt + 1} of '
+                                    f'{retries}): {lost[:5]}')
+                targets = [revisit_of.get(e, '') for e in lost]
+            else:
+                self.log('warning', f'{len(lost)} collected episode(s) never reached memory '
+                                    f'(rejected by perception?), left out: {lost[:5]}')
         kept = tuple(i for i in ids if i in present)
         self.collected.extend(kept)
         return Collected(kept, {i: revisit_of[i] for i in kept if i in revisit_of},
-                         requested=len(targets))
+                         requested=requested)
 
     # --- learning --------------------------------------------------------------------------
 
@@ -535,6 +554,9 @@ class ThinkingNode(Node):
         self.declare_parameter('service_timeout', 30.0, d('[s] timeout of each service call'))
         self.declare_parameter('collect_timeout', 10.0, d(
             '[s] how long to wait for collected episodes to reach memory'))
+        self.declare_parameter('collect_retries', 2, d(
+            'times the world is asked again for collected episodes that did not reach memory',
+            low=0))
         self.declare_parameter('max_outstanding', 8, d(
             'flow control: episodes requested from the world but not yet observed'))
         self.declare_parameter('autonomous', False, d(

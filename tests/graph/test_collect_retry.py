@@ -1,0 +1,65 @@
+"""Collected episodes that never reach memory are asked of the world again (thinking_node).
+
+A stand-in world answers `PlaceObject` and publishes each episode's observation and label
+straight to memory, but loses the first one (as a perception that rejected its frames would).
+thinking_node's port, with real memory_node, asks again for what memory does not hold in
+`collect_timeout`, up to `collect_retries` times; nothing it keeps is missing from memory and
+every request counts in the cost.
+"""
+
+import numpy as np
+import pytest
+from tli_msgs.msg import LabelFeedback, Observation
+from tli_msgs.srv import PlaceObject
+
+from tli_common import topics
+from tli_common.conversions import observation_to_msg
+from tli_common.features import FeatureSet
+from tli_common.qos import EVENT_QOS
+from tli_memory.memory_node import MemoryNode
+from tli_thinking.thinking_node import ThinkingNode
+
+
+class LossyWorld:
+    """PlaceObject answers with a fresh episode id; the first `lose` episodes never arrive."""
+
+    def __init__(self, node, lose: int) -> None:
+        self.node = node
+        self.lose = lose
+        self.asked: list[str] = []
+        self.observations = node.create_publisher(Observation, topics.OBSERVATIONS, EVENT_QOS)
+        self.labels = node.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)
+        node.create_service(PlaceObject, topics.PLACE_OBJECT, self.place)
+
+    def place(self, request, response):
+        episode = f'world-{len(self.asked) + 1:03d}'
+        self.asked.append(episode)
+        response.success, response.episode_id = True, episode
+        response.labelled = request.provide_label
+        if len(self.asked) > self.lose:
+            fs = FeatureSet(episode, len(self.asked), {'f': np.array([float(len(self.asked))])})
+            self.observations.publish(observation_to_msg(fs))
+            if request.provide_label:
+                self.labels.publish(LabelFeedback(episode_id=episode, label='a'))
+        return response
+
+
+@pytest.mark.parametrize('retries, kept, asked', [(2, 3, 4), (0, 2, 3)])
+def test_lost_episodes_are_asked_again_and_none_kept_is_missing(ros_graph, retries, kept,
+                                                                 asked):
+    ros_graph.add(MemoryNode)
+    thinking = ros_graph.add(ThinkingNode, collect_timeout=1.0, collect_retries=retries)
+    world = LossyWorld(ros_graph.node('lossy_world'), lose=1)
+    # memory and thinking hear the world's observations, memory its labels
+    assert ros_graph.spin_until(
+        lambda: world.observations.get_subscription_count() >= 2
+        and world.labels.get_subscription_count() >= 1, 20.0)
+    ros_graph.spin_for(0.5)
+    task = ros_graph.executor.create_task(thinking.port.collect_episodes(3, labelled=True))
+    assert ros_graph.spin_until(task.done, 30.0), 'collect_episodes did not return'
+    got = task.result()
+    assert len(world.asked) == asked and got.requested == asked
+    assert len(got.episode_ids) == kept and 'world-001' not in got.episode_ids
+    held = ros_graph.executor.create_task(thinking.port.labels(list(got.episode_ids)))
+    assert ros_graph.spin_until(held.done, 10.0)
+    assert held.result() == {e: 'a' for e in got.episode_ids}   # everything kept is in memory
