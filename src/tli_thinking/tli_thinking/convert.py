@@ -71,8 +71,7 @@ def protocol_to_msg(p: Protocol) -> VerificationProtocol:
     return VerificationProtocol(repeats=p.repeats, holdout_fraction=p.holdout_fraction,
                                 min_improvement=p.min_improvement,
                                 min_win_fraction=p.min_win_fraction, confidence=p.confidence,
-                                use_fresh_holdout=p.use_fresh_holdout,
-                                holdout_confidence=p.holdout_confidence)
+                                use_fresh_holdout=p.use_fresh_holdout)
 
 
 def verdict_to_msg(v: Verdict, candidate_id: str, plan_id: str,

@@ -369,7 +369,6 @@ class InputsBranch:
                 scores.append(accuracy(list(answer.predictions),
                                        [material.labels[e] for e in answer.check_ids]))
         hb = hc = math.nan
-        disagreements = None
         if material.holdout_ids:
             rb = await self.port.learn(LearnSpec(
                 features=active, train_ids=tuple(material.pool_ids),
@@ -378,12 +377,7 @@ class InputsBranch:
             hb = accuracy(list(rb.predictions), [material.labels[e] for e in rb.check_ids])
             hc = accuracy(list(final.predictions),
                           [material.labels[e] for e in final.check_ids])
-            was = {e: p == material.labels[e] for e, p in zip(rb.check_ids, rb.predictions)}
-            now = {e: p == material.labels[e] for e, p in zip(final.check_ids, final.predictions)}
-            both = [e for e in now if e in was]
-            disagreements = (sum(now[e] and not was[e] for e in both),
-                             sum(was[e] and not now[e] for e in both))
-        v = verify(base, cand, core.config.protocol, hb, hc, disagreements)
+        v = verify(base, cand, core.config.protocol, hb, hc)
         return Verdict(accepted=v.accepted, reason=v.reason,
                        inconclusive=not v.accepted
                        and v.mean_improvement >= core.config.protocol.min_improvement,
