@@ -174,6 +174,17 @@ def test_a_writer_killed_mid_run_leaves_a_bag_every_reader_opens(tmp_path, chunk
         {'/tli/observations', '/tli/quiet'}
 
 
+def test_metadata_text_is_what_pyyamls_safe_dumper_writes(tmp_path):
+    """The fast (libyaml) emitter must not change a character of metadata.yaml."""
+    bag = BagWriter(tmp_path / 'bag', {'/a': ('tli_msgs/msg/Observation', EVENT_QOS),
+                                       '/b': ('tli_msgs/msg/Observation', LATCHED_QOS)})
+    bag.open()
+    bag.close()
+    text = (tmp_path / 'bag' / 'metadata.yaml').read_text()
+    assert text == yaml.safe_dump(yaml.safe_load(text), default_flow_style=False,
+                                  sort_keys=False)
+
+
 def test_an_opened_bag_without_messages_is_a_bag(tmp_path):
     bag = BagWriter(tmp_path / 'bag', {'/a': ('tli_msgs/msg/Observation', EVENT_QOS)})
     bag.open()                        # never closed: as if the recorder died at once
