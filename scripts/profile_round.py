@@ -1,63 +1,91 @@
-"""Where one experiment round's time goes: a round under cProfile, time per phase.
+"""Where one experiment round's time goes: the round's main thread sampled, time per phase.
 
-The experiments compose every node in one process and spin one single-threaded executor, so a
-deterministic profile of the main thread sees every callback (learning's fits run in joblib
-threads that the caller waits for: their time shows under the fit that waits). Phases are
-the packages and modules the time is spent in (inclusive time of the outermost frame of each,
-so a fit called from learning's service counts once, as learning):
+The experiments compose every node in one process and spin one single-threaded executor, so
+the main thread's stack says what a round is doing at any moment. A sampler thread looks at it
+every `--period` seconds and charges the sample to the innermost frame of our packages on it
+(a scikit-learn fit called by learning counts as learning, pybullet called by the simulator as
+the simulator; learning's joblib threads are waited for by that fit), or to the executor's wait
+when the thread sits in rclpy waiting for the next callback:
 
     python scripts/profile_round.py thinking_adaptation --method proposed --seed 1000
     python scripts/profile_round.py feature_adaptation --method fixed --top 25
 
-cProfile's own overhead inflates Python-heavy phases (roughly 1.3-2x); the shares are the
-figure to read, the wall time without the profiler is in the round file's `elapsed_s`.
+Sampling costs little (one stack walk per period); the figures are shares of the round's wall
+time, printed with the functions seen most often.
 """
 
 from __future__ import annotations
 
 import argparse
-import cProfile
+import collections
 import importlib
 import os
-import pstats
+import sys
 import tempfile
+import threading
 import time
 
-# phase: substrings of the file path of a frame (first match wins, in this order)
-PHASES = (
-    ('graph start-up and shutdown', ('tli_bringup/graph.py:composed_graph',)),
-    ('learning (fits, cross-validation, novelty)', ('tli_learning/',)),
-    ('simulator (physics, rendering)', ('tli_sim/',)),
-    ('perception (feature extraction)', ('tli_perception/',)),
-    ('memory', ('tli_memory/',)),
-    ('thinking', ('tli_thinking/',)),
-    ('bag recording', ('tli_common/bag.py', 'tli_bringup/recorder')),
-    ('evaluator and drivers', ('tli_bringup/',)),
-)
+PACKAGES = {
+    'tli_learning': 'learning (fits, cross-validation, novelty)',
+    'tli_sim': 'simulator (physics, rendering)',
+    'tli_perception': 'perception (feature extraction)',
+    'tli_memory': 'memory',
+    'tli_thinking': 'thinking',
+}
+IDLE = 'executor waiting for the next callback'
 
 
-def _phase(filename: str) -> str | None:
-    for name, needles in PHASES:
-        if any(n.split(':')[0] in filename for n in needles):
-            return name
-    return None
+def classify(frame) -> tuple[str, str]:
+    """(phase, innermost function of ours) of one stack."""
+    innermost = frame
+    while frame is not None:
+        path = frame.f_code.co_filename.replace(os.sep, '/')
+        for package, phase in PACKAGES.items():
+            if f'/{package}/' in path:
+                return phase, _where(frame)
+        if '/tli_common/bag.py' in path or '/tli_bringup/recorder' in path:
+            return 'bag recording', _where(frame)
+        if '/tli_common/' in path:
+            return 'common (conversions, drains, logs)', _where(frame)
+        if '/tli_bringup/' in path:
+            inner = innermost.f_code.co_filename.replace(os.sep, '/')
+            if '/rclpy/' in inner and 'executors' in inner:
+                return IDLE, _where(innermost)
+            return 'evaluator, drivers, graph set-up', _where(frame)
+        frame = frame.f_back
+    return 'other', _where(innermost) if innermost is not None else '?'
 
 
-def phase_times(stats: pstats.Stats) -> dict[str, float]:
-    """Inclusive seconds per phase, counting a function only where no caller of the same phase
-    is on the stack (its callers' phases differ): the outermost frames of each phase."""
-    out: dict[str, float] = {}
-    for (filename, _, _), (_, _, _, cumulative, callers) in stats.stats.items():
-        phase = _phase(filename)
-        if phase is None:
-            continue
-        # the share of this function's time reached from callers of another phase
-        outer = sum(ct for (cfile, _, _), (_, _, _, ct) in callers.items()
-                    if _phase(cfile) != phase)
-        total_ct = sum(ct for (_, _, _, ct) in callers.values()) or cumulative
-        if total_ct > 0:
-            out[phase] = out.get(phase, 0.0) + cumulative * outer / total_ct
-    return out
+def _where(frame) -> str:
+    code = frame.f_code
+    path = code.co_filename.replace(os.sep, '/')
+    short = '/'.join(path.split('/')[-2:])
+    return f'{short}:{code.co_name}'
+
+
+class Sampler(threading.Thread):
+    def __init__(self, period: float) -> None:
+        super().__init__(daemon=True)
+        self.period = period
+        self.phases: collections.Counter[str] = collections.Counter()
+        self.functions: collections.Counter[tuple[str, str]] = collections.Counter()
+        self.samples = 0
+        self._stop_event = threading.Event()
+        self._main = threading.main_thread().ident
+
+    def run(self) -> None:
+        while not self._stop_event.wait(self.period):
+            frame = sys._current_frames().get(self._main)
+            if frame is None:
+                continue
+            phase, where = classify(frame)
+            self.phases[phase] += 1
+            self.functions[(phase, where)] += 1
+            self.samples += 1
+
+    def stop(self) -> None:
+        self._stop_event.set()
+        self.join()
 
 
 def main() -> None:
@@ -65,29 +93,30 @@ def main() -> None:
     parser.add_argument('experiment')
     parser.add_argument('--method', default='proposed')
     parser.add_argument('--seed', type=int, default=1000, help='round seed (index 0)')
-    parser.add_argument('--top', type=int, default=15, help='functions listed by own time')
+    parser.add_argument('--period', type=float, default=0.005, help='[s] between samples')
+    parser.add_argument('--top', type=int, default=15, help='functions listed')
     parser.add_argument('--no-bag', action='store_true', help='record no bag')
     args = parser.parse_args()
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     module = importlib.import_module(f'tli_bringup.experiments.{args.experiment}')
     with tempfile.TemporaryDirectory() as tmp:
-        profiler = cProfile.Profile()
+        sampler = Sampler(args.period)
         started = time.monotonic()
-        profiler.enable()
-        result = module.run_round(args.method, 0, base_seed=args.seed,
-                                  bag_dir='' if args.no_bag else tmp)
-        profiler.disable()
+        sampler.start()
+        try:
+            result = module.run_round(args.method, 0, base_seed=args.seed,
+                                      bag_dir='' if args.no_bag else tmp)
+        finally:
+            sampler.stop()
         wall = time.monotonic() - started
-    stats = pstats.Stats(profiler)
-    phases = phase_times(stats)
-    print(f'{args.experiment} / {args.method}, seed {args.seed}: {wall:.1f} s under the '
-          f'profiler (round file elapsed_s {result.get("elapsed_s", float("nan")):.1f})')
-    for name, seconds in sorted(phases.items(), key=lambda kv: -kv[1]):
-        print(f'  {name:45s} {seconds:8.1f} s  {100 * seconds / wall:5.1f} %')
-    rest = wall - sum(phases.values())
-    print(f'  {"waits, ROS transport, other":45s} {rest:8.1f} s  {100 * rest / wall:5.1f} %')
-    print(f'\ntop {args.top} functions by own time:')
-    stats.sort_stats('tottime').print_stats(args.top)
+    n = max(sampler.samples, 1)
+    print(f'{args.experiment} / {args.method}, seed {args.seed}: {wall:.1f} s wall '
+          f'(round elapsed_s {result.get("elapsed_s", float("nan")):.1f}), {n} samples')
+    for phase, count in sampler.phases.most_common():
+        print(f'  {phase:45s} {wall * count / n:8.1f} s  {100 * count / n:5.1f} %')
+    print('\nmost seen functions of ours (innermost on the stack):')
+    for (phase, where), count in sampler.functions.most_common(args.top):
+        print(f'  {100 * count / n:5.1f} %  {where}  [{phase}]')
 
 
 if __name__ == '__main__':
