@@ -28,6 +28,7 @@ from tli_msgs.srv import Recognize
 
 from tli_common import topics
 from tli_common.conversions import observation_from_msg
+from tli_common.counted_log import CountedLog
 from tli_common.node_main import run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 
@@ -57,6 +58,7 @@ class RecognitionNode(Node):
         self.rejected = 0
         self.unmodelled = 0
         self.failed = 0
+        self._counted = CountedLog(self.get_logger().warning)   # info lines via `due`
         self._client = self.create_client(Recognize, topics.RECOGNIZE)
         self._pub = self.create_publisher(Recognition, topics.RECOGNITIONS, EVENT_QOS)
         self.create_subscription(Observation, topics.OBSERVATIONS, self._on_observation,
@@ -84,22 +86,21 @@ class RecognitionNode(Node):
             observation_from_msg(msg)
         except ValueError as err:
             self.rejected += 1
-            self.get_logger().warning(f'observation {msg.episode_id!r} not recognised: {err} '
-                                      f'({self.rejected} rejected so far)')
+            self._counted('rejected', f'observation {msg.episode_id!r} not recognised: {err}')
             return
         if self._objects is None or not self._objects.model.model_id:
             self.unmodelled += 1
-            if self.unmodelled == 1 or self.unmodelled % 100 == 0:
-                self.get_logger().info(f'no model in O_t yet: {self.unmodelled} observation(s) '
-                                       'not recognised')
+            line = self._counted.due('before any model',
+                                     'no model in O_t yet: observation not recognised')
+            if line:
+                self.get_logger().info(line)
             return
         self._pending.append(msg)
         while len(self._pending) > self._max_pending:
             self._pending.popleft()
             self.dropped += 1
-            if self.dropped == 1 or self.dropped % 100 == 0:
-                self.get_logger().warning(f'queue full ({self._max_pending}): dropped the '
-                                          f'oldest observation ({self.dropped} so far)')
+            self._counted('dropped', f'queue full ({self._max_pending}): dropped the oldest '
+                       'observation')
 
     # --- recognising -------------------------------------------------------------------------
 
@@ -135,10 +136,9 @@ class RecognitionNode(Node):
                 self._solo += len(batch)
                 self._pending.extendleft(reversed(batch))
                 return
-            self.failed += 1
-            if self.failed == 1 or self.failed % 100 == 0:   # e.g. a model learning lacks
-                self.get_logger().warning(f'observation {batch[0].episode_id!r} not '
-                                          f'recognised: {message} ({self.failed} so far)')
+            self.failed += 1       # e.g. a model learning lacks
+            self._counted('refused', f'observation {batch[0].episode_id!r} not recognised: '
+                       f'{message}')
             return
         for i, obs in enumerate(batch):
             self._pub.publish(Recognition(
