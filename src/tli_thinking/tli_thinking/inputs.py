@@ -69,7 +69,6 @@ class InputsMaterial:
     candidates: tuple[str, ...]
     more_material: bool
     evidence_ids: tuple[str, ...] = ()
-    history_ids: frozenset[str] = frozenset()   # pool members from K_t's related history
 
 
 class InputsBranch:
@@ -314,8 +313,7 @@ class InputsBranch:
         return InputsMaterial(pool, [labels[e] for e in pool],
                               [e for e in holdout if e in labels], labels,
                               tuple(plan.retrieval.candidates), bool(extra),
-                              tuple(evidence.evidence_ids),
-                              frozenset(s.episode_id for s in extra) - held)
+                              tuple(evidence.evidence_ids))
 
     # --- Learn / Verify / UpdateObject -----------------------------------------------------
 
@@ -339,26 +337,13 @@ class InputsBranch:
     async def verify(self, plan: Plan, candidate: Candidate,
                      material: InputsMaterial) -> Verdict:
         """Repeated splits of the material (X_t vs X_t + candidate on the same splits) and the
-        fresh held-out episodes; `reasoning.verify` decides.
-
-        Related history only ever trains: every split checks on the situation's own records
-        (its observations and the episodes collected for it), so an input that tells the
-        history's records apart (another world's labels of the same names) but not the
-        situation's has no gain to show.
-        """
+        fresh held-out episodes; `reasoning.verify` decides."""
         core = self.core
         names, final = candidate.payload
         active = tuple(core.objects.input_features)
         seed = self._seed()
-        own = [(e, lab) for e, lab in zip(material.pool_ids, material.pool_labels)
-               if e not in material.history_ids]
-        history = [e for e in material.pool_ids if e in material.history_ids]
-        if len({lab for _, lab in own}) < 2:
-            return Verdict(False, reason="the situation's own records hold fewer than two "
-                           'classes to check on', inconclusive=True)
-        splits = [(train + history, check) for train, check in make_splits(
-            [e for e, _ in own], [lab for _, lab in own], core.config.protocol.repeats,
-            core.config.protocol.holdout_fraction, seed)]
+        splits = make_splits(material.pool_ids, material.pool_labels, core.config.protocol.repeats,
+                             core.config.protocol.holdout_fraction, seed)
         model_type = core.objects.model.model_type
         base, cand = [], []
         for k, (train, check) in enumerate(splits):
