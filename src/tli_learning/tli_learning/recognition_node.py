@@ -54,11 +54,8 @@ class RecognitionNode(Node):
         self._in_flight: tuple[Any, list[Observation], float, int] | None = None
         self._solo = 0              # observations still to be sent one at a time
         self.published = 0
-        self.dropped = 0
-        self.rejected = 0
-        self.unmodelled = 0
-        self.failed = 0
-        self._counted = CountedLog(self.get_logger().warning)   # info lines via `due`
+        # what was not recognised, counted per kind (its info lines are logged via `due`)
+        self._counted = CountedLog(self.get_logger().warning)
         self._client = self.create_client(Recognize, topics.RECOGNIZE)
         self._pub = self.create_publisher(Recognition, topics.RECOGNITIONS, EVENT_QOS)
         self.create_subscription(Observation, topics.OBSERVATIONS, self._on_observation,
@@ -68,6 +65,26 @@ class RecognitionNode(Node):
         # steady clock: a paused simulation clock must not stall the stream
         self.create_timer(0.05, self._pump, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info('recognising every observation with the model O_t names')
+
+    @property
+    def rejected(self) -> int:
+        """Malformed observations refused before batching."""
+        return self._counted.counts.get('rejected', 0)
+
+    @property
+    def unmodelled(self) -> int:
+        """Observations that came before O_t named any model."""
+        return self._counted.counts.get('before any model', 0)
+
+    @property
+    def dropped(self) -> int:
+        """Observations dropped from a full queue."""
+        return self._counted.counts.get('dropped', 0)
+
+    @property
+    def failed(self) -> int:
+        """Observations learning refused to recognise, one at a time."""
+        return self._counted.counts.get('refused', 0)
 
     def _declare(self, name: str, default: Any, description: str, **ranges: Any) -> Any:
         descriptor = ParameterDescriptor(description=description, read_only=True, **ranges)
@@ -85,11 +102,9 @@ class RecognitionNode(Node):
         try:
             observation_from_msg(msg)
         except ValueError as err:
-            self.rejected += 1
             self._counted('rejected', f'observation {msg.episode_id!r} not recognised: {err}')
             return
         if self._objects is None or not self._objects.model.model_id:
-            self.unmodelled += 1
             line = self._counted.due('before any model',
                                      'no model in O_t yet: observation not recognised')
             if line:
@@ -98,9 +113,8 @@ class RecognitionNode(Node):
         self._pending.append(msg)
         while len(self._pending) > self._max_pending:
             self._pending.popleft()
-            self.dropped += 1
             self._counted('dropped', f'queue full ({self._max_pending}): dropped the oldest '
-                       'observation')
+                          'observation')
 
     # --- recognising -------------------------------------------------------------------------
 
@@ -136,9 +150,9 @@ class RecognitionNode(Node):
                 self._solo += len(batch)
                 self._pending.extendleft(reversed(batch))
                 return
-            self.failed += 1       # e.g. a model learning lacks
+            # e.g. a model learning lacks
             self._counted('refused', f'observation {batch[0].episode_id!r} not recognised: '
-                       f'{message}')
+                          f'{message}')
             return
         for i, obs in enumerate(batch):
             self._pub.publish(Recognition(

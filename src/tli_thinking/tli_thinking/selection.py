@@ -220,7 +220,6 @@ class ProposedSelection(SelectionStrategy):
                 reason = f'Thompson draw: {source}'
         scope = DIRECT
         if problem.relations:
-            why = ''
             if self.memory.scope_knowledge.too_little(context, problem.direct_records):
                 why = f'; {problem.direct_records} direct records look too little'
             else:
