@@ -3,6 +3,7 @@ learning core. The ten steps of Algorithm 1 run for the inputs need exactly as i
 
 import ast
 import asyncio
+import dataclasses
 import inspect
 
 import numpy as np
@@ -12,8 +13,8 @@ from tli_common.features import FeatureSet
 from tli_learning.learner import construct_data, train_model
 from tli_thinking import loop
 from tli_thinking.evidence_policy import ThinkingMemory
-from tli_thinking.port import (Collected, EvidenceRecord, LearnAnswer, OpenSetAnswer, PlanRecord,
-                               VerdictRecord)
+from tli_thinking.port import (Collected, EvidenceRecord, HOLDOUT, LearnAnswer, OpenSetAnswer,
+                               PlanRecord, VerdictRecord)
 from tli_thinking.reasoning import Protocol
 from tli_thinking.objects import ModelRecord
 
@@ -167,3 +168,58 @@ def test_a_rejected_feature_is_no_source_until_the_evidence_grew():
     quality = asyncio.run(loop.evaluate(core, loop.Situation()))
     branch, need, evaluation = loop.identify_need(core, quality)
     assert 'tell' not in branch.sources(need, evaluation)
+
+
+class ScriptedHoldout(FakePort):
+    """Learning's answers scripted per episode: X_t alone errs on every fourth episode, X_t +
+    `tell` on none, or, with `weak`, also on every eighth fresh held-out episode (a gain on them
+    that stays chance however many are collected)."""
+
+    def __init__(self, weak: bool) -> None:
+        super().__init__(seed=4)
+        self.weak = weak
+        self.fresh: set[str] = set()
+
+    async def collect_episodes(self, count, labelled, revisit_ids=()):
+        got = await super().collect_episodes(count, labelled, revisit_ids)
+        if count == HOLDOUT_BATCH:
+            self.fresh.update(got.episode_ids)
+        return got
+
+    async def learn(self, spec):
+        answer = await super().learn(spec)
+
+        def wrong(episode: str) -> bool:
+            n = int(episode[1:])
+            if 'tell' in spec.features:
+                return self.weak and episode in self.fresh and n % 8 == 1
+            return n % 4 == 0
+        predictions = tuple('?' if wrong(e) else self.memory[e].label for e in answer.check_ids)
+        return dataclasses.replace(answer, predictions=predictions)
+
+
+HOLDOUT_BATCH = 8
+
+
+def _first_verdict(port, extensions):
+    core = _core(port, holdout_batch=HOLDOUT_BATCH, protocol=Protocol(
+        repeats=4, holdout_confidence=0.9, holdout_extensions=extensions))
+    _run(core, loop.Situation(), cycles=2)
+    verdict = next(r for r in port.published if isinstance(r, VerdictRecord))
+    fresh = [r for r in port.published if isinstance(r, EvidenceRecord)
+             and r.purpose == HOLDOUT and r.plan_id == verdict.plan_id]
+    return verdict.verdict, fresh
+
+
+def test_a_held_out_gain_that_may_be_chance_is_decided_on_more_fresh_episodes():
+    """2 of 8 fresh episodes won, none lost (sign test p 0.25) is undecided: another batch is
+    collected and 4 of 16 won (p 0.06) accepts; a gain that stays 2:1 is rejected once the
+    extensions are spent, on all 24 fresh episodes; without extensions 2:0 is a rejection."""
+    clear, batches = _first_verdict(ScriptedHoldout(weak=False), extensions=2)
+    assert clear.accepted, clear.reason
+    assert len(batches) == 2 and (clear.holdout_baseline, clear.holdout_candidate) == (0.75, 1.0)
+    chance, batches = _first_verdict(ScriptedHoldout(weak=False), extensions=0)
+    assert not chance.accepted and 'may be chance' in chance.reason and len(batches) == 1
+    weak, batches = _first_verdict(ScriptedHoldout(weak=True), extensions=2)
+    assert not weak.accepted and 'may be chance' in weak.reason and '6 episodes won' in weak.reason
+    assert len(batches) == 3 and sum(len(b.episode_ids) for b in batches) == 24

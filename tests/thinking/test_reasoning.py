@@ -101,6 +101,25 @@ def test_verify_accepts_a_consistent_gain_and_rejects_noise():
         verify([0.1, 0.2], [0.3], p)
 
 
+def test_a_fresh_held_out_gain_must_be_no_chance():
+    """Splits that share a small pool may all agree by luck; the fresh episodes decide: a gain
+    of 2 episodes in 16 (both the candidate's) is no evidence, 5 of 5 is."""
+    p = Protocol(repeats=5, holdout_confidence=0.9)
+    splits = ([0.4, 0.4, 0.6, 0.4, 0.4], [0.6, 0.6, 0.8, 0.6, 0.6])
+    chance = verify(*splits, p, 0.375, 0.5, holdout_disagreements=(2, 0))
+    assert not chance.accepted and 'chance' in chance.reason and 'p 0.250' in chance.reason
+    mixed = verify(*splits, p, 0.375, 0.625, holdout_disagreements=(6, 2))
+    assert not mixed.accepted       # p 0.145
+    clear = verify(*splits, p, 0.375, 0.688, holdout_disagreements=(5, 0))
+    assert clear.accepted, clear.reason
+    # the sign test can be switched off, and is not asked without the disagreements
+    assert verify(*splits, Protocol(repeats=5, holdout_confidence=0.0), 0.375, 0.5,
+                  holdout_disagreements=(2, 0)).accepted
+    assert verify(*splits, p, 0.375, 0.5).accepted
+    with pytest.raises(ValueError):
+        verify(*splits, p, 0.375, 0.5, holdout_disagreements=(-1, 0))
+
+
 def test_learning_objects_revisions():
     o = LearningObjectSet(input_features=('a',)).with_offered({'a', 'b', 'c'})
     assert o.revision == 0 and o.candidate_features == ('b', 'c')

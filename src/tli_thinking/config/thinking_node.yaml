@@ -56,6 +56,13 @@
     evidence_budget: 3
     # fresh world episodes held out for verification per plan (0: none) (read-only: set at start)
     holdout_batch: 20
+    # one-sided confidence that the gain on the fresh held-out episodes is no chance (an exact
+    # sign test on the episodes the two models disagree on; 0: any gain) (read-only: set at
+    # start)
+    holdout_confidence: 0.9
+    # more fresh held-out batches Verify may collect while the gain on them is large enough but
+    # may still be chance (decided again on all of them) (read-only: set at start)
+    holdout_extensions: 2
     # X_0: the input features active at start (unset: none) (read-only: set at start)
     # initial_features: [...]   (none by default; a file cannot type an empty list)
     # A_0: the reactive routine as JSON of its list form (action names and {loop: [...], max:

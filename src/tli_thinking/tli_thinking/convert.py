@@ -71,7 +71,9 @@ def protocol_to_msg(p: Protocol) -> VerificationProtocol:
     return VerificationProtocol(repeats=p.repeats, holdout_fraction=p.holdout_fraction,
                                 min_improvement=p.min_improvement,
                                 min_win_fraction=p.min_win_fraction, confidence=p.confidence,
-                                use_fresh_holdout=p.use_fresh_holdout)
+                                use_fresh_holdout=p.use_fresh_holdout,
+                                holdout_confidence=p.holdout_confidence,
+                                holdout_extensions=p.holdout_extensions)
 
 
 def verdict_to_msg(v: Verdict, candidate_id: str, plan_id: str,

@@ -35,10 +35,10 @@ from tli_thinking.loop import (Candidate, COMPONENT_MODEL, CycleError, Evidence,
                                Plan, Retrieval, Situation, ADAPTED, OPEN)
 from tli_thinking.objects import ModelRecord
 from tli_thinking.policy import random_expansion
-from tli_thinking.port import (DIRECT, FAILED, HOLDOUT, LearnSpec, MEMORY, OP_ADD_INPUT_FEATURES,
-                               PARTIAL_MATCHES, PAST_TASKS, RANDOM_NOISE, Request, SHARED_INPUTS,
-                               SHARED_OUTPUTS, SUCCESSFUL, TRAIN, UNKNOWN_CLUSTERS, Verdict,
-                               WORLD)
+from tli_thinking.port import (DIRECT, FAILED, HOLDOUT, LearnAnswer, LearnSpec, MEMORY,
+                               OP_ADD_INPUT_FEATURES, PARTIAL_MATCHES, PAST_TASKS, RANDOM_NOISE,
+                               Request, SHARED_INPUTS, SHARED_OUTPUTS, SUCCESSFUL, TRAIN,
+                               UNKNOWN_CLUSTERS, Verdict, WORLD)
 from tli_thinking.reasoning import (accuracy, COMPONENT_INPUTS, Evaluation, make_splits, Need,
                                     screen_candidates, verify)
 
@@ -353,22 +353,60 @@ class InputsBranch:
                     seed=seed + k, model_type=model_type, plan_id=plan.plan_id))
                 scores.append(accuracy(list(answer.predictions),
                                        [material.labels[e] for e in answer.check_ids]))
-        hb = hc = math.nan
+        v = verify(base, cand, core.config.protocol)
         if material.holdout_ids:
-            rb = await self.port.learn(LearnSpec(
-                features=active, train_ids=tuple(material.pool_ids),
-                check_ids=tuple(material.holdout_ids), seed=seed, model_type=model_type,
-                plan_id=plan.plan_id))
-            hb = accuracy(list(rb.predictions), [material.labels[e] for e in rb.check_ids])
-            hc = accuracy(list(final.predictions),
-                          [material.labels[e] for e in final.check_ids])
-        v = verify(base, cand, core.config.protocol, hb, hc)
+            v = await self._verify_holdout(plan, material, names, final, base, cand)
         return Verdict(accepted=v.accepted, reason=v.reason,
                        inconclusive=not v.accepted
                        and v.mean_improvement >= core.config.protocol.min_improvement,
                        baseline_scores=v.baseline_scores, candidate_scores=v.candidate_scores,
                        mean_improvement=v.mean_improvement, lower_bound=v.lower_bound,
-                       win_fraction=v.win_fraction, holdout_baseline=hb, holdout_candidate=hc)
+                       win_fraction=v.win_fraction, holdout_baseline=v.holdout_baseline,
+                       holdout_candidate=v.holdout_candidate)
+
+    async def _verify_holdout(self, plan: Plan, material: InputsMaterial, names: tuple[str, ...],
+                              final: LearnAnswer, base: list[float], cand: list[float]):
+        """The fresh held-out check, sequential: while the gain there is large enough but may
+        still be chance (`holdout_undecided`), up to `holdout_extensions` more fresh batches are
+        collected and the verdict is taken again on all fresh episodes. Both models are trained
+        on the material alone; the candidate's answers on the first batch are `final`'s."""
+        core = self.core
+        protocol = core.config.protocol
+        active = tuple(core.objects.input_features)
+        seed = self._seed()
+        model_type = core.objects.model.model_type
+        labels = dict(material.labels)
+        was: dict[str, bool] = {}
+        now = {e: p == labels[e] for e, p in zip(final.check_ids, final.predictions)}
+        check = tuple(material.holdout_ids)
+        extension = 0
+        while True:
+            rb = await self.port.learn(LearnSpec(
+                features=active, train_ids=tuple(material.pool_ids), check_ids=check,
+                seed=seed, model_type=model_type, plan_id=plan.plan_id))
+            was.update({e: p == labels[e] for e, p in zip(rb.check_ids, rb.predictions)})
+            both = [e for e in now if e in was]
+            v = verify(base, cand, protocol, float(np.mean([was[e] for e in both]))
+                       if both else math.nan,
+                       float(np.mean([now[e] for e in both])) if both else math.nan,
+                       (sum(now[e] and not was[e] for e in both),
+                        sum(was[e] and not now[e] for e in both)))
+            if not v.holdout_undecided or extension >= protocol.holdout_extensions \
+                    or core.config.holdout_batch <= 0:
+                return v
+            extension += 1
+            got = await self.port.collect_episodes(core.config.holdout_batch, labelled=True)
+            evidence_record(core, plan, f'holdout-{extension + 1}', WORLD, HOLDOUT,
+                            got.episode_ids, cost=got.requested, records=len(got.episode_ids))
+            labels.update({e: lab for e, lab in (await self.port.labels(
+                list(got.episode_ids))).items() if lab})
+            check = tuple(e for e in got.episode_ids if e in labels)
+            if not check:
+                return v
+            rc = await self.port.learn(LearnSpec(
+                features=active + names, train_ids=tuple(material.pool_ids), check_ids=check,
+                seed=seed, model_type=model_type, plan_id=plan.plan_id))
+            now.update({e: p == labels[e] for e, p in zip(rc.check_ids, rc.predictions)})
 
     async def update_object(self, plan: Plan, candidate: Candidate, material: InputsMaterial,
                             verdict: Verdict) -> None:

@@ -167,6 +167,8 @@ class Protocol:
     min_win_fraction: float = 0.8
     confidence: float = 0.95
     use_fresh_holdout: bool = True
+    holdout_confidence: float = 0.9
+    holdout_extensions: int = 2
 
 
 @dataclass(frozen=True)
@@ -180,6 +182,8 @@ class Verdict:
     reason: str
     baseline_scores: tuple[float, ...] = field(default_factory=tuple)
     candidate_scores: tuple[float, ...] = field(default_factory=tuple)
+    # every rule held but the sign test on the fresh episodes: more of them may decide
+    holdout_undecided: bool = False
 
 
 def accuracy(predicted: Sequence[str], truth: Sequence[str]) -> float:
@@ -192,12 +196,19 @@ def accuracy(predicted: Sequence[str], truth: Sequence[str]) -> float:
 
 def verify(baseline_scores: Sequence[float], candidate_scores: Sequence[float],
            protocol: Protocol, holdout_baseline: float = float('nan'),
-           holdout_candidate: float = float('nan')) -> Verdict:
+           holdout_candidate: float = float('nan'),
+           holdout_disagreements: tuple[int, int] | None = None) -> Verdict:
     """Verify: accept only a gain that is large, consistent, significant and holds on fresh data.
 
     Rules (all must hold): mean gain >= min_improvement; the candidate wins in at least
     min_win_fraction of the repeats; the one-sided Student-t lower confidence bound of the gain is
-    > 0; and, when a fresh held-out set was used, the gain there is >= min_improvement.
+    > 0; and, when a fresh held-out set was used, the gain there is >= min_improvement and, given
+    `holdout_disagreements` (held-out episodes only the candidate got right, only the current
+    objects got right), no chance at `holdout_confidence`: a one-sided exact sign test on the
+    episodes where the two disagree. The repeated splits share their records, so their t bound
+    is optimistic on a small pool; the fresh episodes are the independent check. A verdict that
+    fails the sign test alone is `holdout_undecided`: the caller may collect more fresh episodes
+    (up to `holdout_extensions` times) and verify again on all of them.
     """
     b = np.asarray(baseline_scores, dtype=float)
     c = np.asarray(candidate_scores, dtype=float)
@@ -230,5 +241,16 @@ def verify(baseline_scores: Sequence[float], candidate_scores: Sequence[float],
         if gain < protocol.min_improvement:
             return Verdict(False, reason=f'fresh held-out gain {gain:+.3f} < '
                            f'{protocol.min_improvement:.3f}', **base)
+        if holdout_disagreements is not None and protocol.holdout_confidence > 0:
+            won, lost = (int(n) for n in holdout_disagreements)
+            if won < 0 or lost < 0:
+                raise ValueError(f'disagreements must be counts, got {holdout_disagreements}')
+            p = float(stats.binomtest(won, won + lost, 0.5, alternative='greater').pvalue) \
+                if won + lost else 1.0
+            if p > 1.0 - protocol.holdout_confidence:
+                return Verdict(False, reason=f'fresh held-out gain {gain:+.3f} may be chance '
+                               f'({won} episodes won, {lost} lost: p {p:.3f} > '
+                               f'{1.0 - protocol.holdout_confidence:.3f})',
+                               holdout_undecided=True, **base)
     return Verdict(True, reason=f'gain {mean:+.3f} (lower bound {lower:+.3f}, won {wins:.0%}), '
                    f'held-out {holdout_baseline:.3f} -> {holdout_candidate:.3f}', **base)

@@ -528,6 +528,12 @@ class ThinkingNode(Node):
         self.declare_parameter('min_win_fraction', 0.8, d(
             'fraction of repeats a candidate must win', ro))
         self.declare_parameter('confidence', 0.95, d('one-sided confidence of the gain bound', ro))
+        self.declare_parameter('holdout_confidence', 0.9, d(
+            'one-sided confidence that the gain on the fresh held-out episodes is no chance (an '
+            'exact sign test on the episodes the two models disagree on; 0: any gain)', ro))
+        self.declare_parameter('holdout_extensions', 2, d(
+            'more fresh held-out batches Verify may collect while the gain on them is large '
+            'enough but may still be chance (decided again on all of them)', ro, low=0))
         self.declare_parameter('reverify_growth', 2.0, d(
             'a rejected candidate feature is a source again once the labelled evidence grew by '
             'this factor', ro))
@@ -623,7 +629,9 @@ class ThinkingNode(Node):
             min_improvement=float(gp('min_improvement').value),
             min_win_fraction=float(gp('min_win_fraction').value),
             confidence=float(gp('confidence').value),
-            use_fresh_holdout=int(gp('holdout_batch').value) > 0)
+            use_fresh_holdout=int(gp('holdout_batch').value) > 0,
+            holdout_confidence=float(gp('holdout_confidence').value),
+            holdout_extensions=int(gp('holdout_extensions').value))
         criteria = CategoryCriteria(
             min_instances=int(gp('category_min_instances').value),
             min_view_consistency=float(gp('category_min_view_consistency').value),
