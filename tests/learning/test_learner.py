@@ -9,7 +9,7 @@ import pytest
 
 from tli_common.features import FeatureSet
 from tli_learning.learner import (construct_data, cross_validate, make_estimator, MODEL_TYPES,
-                                  ModelStore, train_model)
+                                  ModelStore, predict_proba, train_model)
 
 NAMES = ['f0', 'f1']
 
@@ -237,3 +237,22 @@ def test_model_store_keeps_formerly_active_models_longer():
     store.set_active(ids[4])                          # now three pinned models
     assert store.add(models[5]) == [ids[0]]           # then the least recently used pinned one
     assert store.ids() == [ids[1], ids[4], ids[5]]
+
+
+@pytest.mark.parametrize('model_type', ['random_forest', 'extra_trees'])
+@pytest.mark.parametrize('classes', [2, 5])
+def test_the_forest_fast_path_is_scikit_learns_predict_proba_bit_for_bit(model_type, classes):
+    """predict_proba's shortcut for scaled forests gives exactly scikit-learn's answer, for one
+    row and many, and leaves what it does not cover (NaN rows, other models) to scikit-learn."""
+    rng = np.random.default_rng(classes)
+    X = rng.normal(size=(150, 7)) * rng.uniform(0.1, 50, 7) + rng.normal(size=7)
+    X[:, 3] = 2.5                                    # a constant column: scale_ 1
+    y = np.array([f'c{k}' for k in rng.integers(0, classes, 150)])
+    estimator = make_estimator(model_type, seed=3, n_estimators=30).fit(X, y)
+    for rows in (X[:1], rng.normal(size=(1, 7)) * 40, rng.normal(size=(64, 7)) * 10, X):
+        assert np.array_equal(predict_proba(estimator, rows), estimator.predict_proba(rows))
+    with_nan = X[:4].copy()
+    with_nan[1, 2] = np.nan
+    assert np.array_equal(predict_proba(estimator, with_nan), estimator.predict_proba(with_nan))
+    knn = make_estimator('knn').fit(X, y)
+    assert np.array_equal(predict_proba(knn, X[:5]), knn.predict_proba(X[:5]))

@@ -235,6 +235,39 @@ def _fit_to_size(estimator: Pipeline, n_samples: int) -> Pipeline:
     return estimator
 
 
+def predict_proba(estimator: Pipeline, X: np.ndarray) -> np.ndarray:
+    """The fitted pipeline's predict_proba, bit for bit, without its per-call overhead where
+    that dominates.
+
+    A scaled forest predicting a few rows spends nearly all of scikit-learn's predict_proba in
+    input validation and joblib dispatch per tree (about 10 ms for 100 trees and one row, 0.3 ms
+    of it the trees). For Pipeline(StandardScaler, single-output forest) this runs the same
+    arithmetic in the same order: the scaler's ``(X - mean_) / scale_`` in float64, the rows as
+    float32, every tree's leaf fractions summed in tree order, divided by the number of trees
+    (scikit-learn's ForestClassifier.predict_proba with n_jobs=None). Anything else, and input
+    that is not finite, goes through scikit-learn.
+    """
+    steps = [step for _, step in estimator.steps]
+    X = np.asarray(X, dtype=float)
+    if (len(steps) != 2 or type(steps[0]) is not StandardScaler
+            or not isinstance(steps[1], (RandomForestClassifier, ExtraTreesClassifier))
+            or steps[1].n_outputs_ != 1 or steps[1].n_jobs not in (None, 1) or X.ndim != 2
+            or X.shape[1] != steps[0].n_features_in_ or not np.all(np.isfinite(X))):
+        return estimator.predict_proba(X)
+    scaler, forest = steps
+    Z = np.array(X, dtype=np.float64)
+    if scaler.with_mean:
+        Z -= scaler.mean_
+    if scaler.with_std:
+        Z /= scaler.scale_
+    Z32 = np.ascontiguousarray(Z, dtype=np.float32)
+    proba = np.zeros((Z32.shape[0], int(forest.n_classes_)), dtype=np.float64)
+    for tree in forest.estimators_:
+        proba += tree.tree_.predict(Z32)[:, :tree.n_classes_]
+    proba /= len(forest.estimators_)
+    return proba
+
+
 def _one_class_estimator() -> Pipeline:
     return Pipeline([('scale', StandardScaler()), ('model', DummyClassifier(strategy='prior'))])
 
@@ -327,7 +360,7 @@ class TrainedModel:
         X = np.asarray(X, dtype=float)
         if X.shape[0] == 0:
             return [], np.zeros(0)
-        proba = self.estimator_.predict_proba(X)
+        proba = predict_proba(self.estimator_, X)
         best = np.argmax(proba, axis=1)
         return [self.classes_[i] for i in best], proba[np.arange(len(best)), best].astype(float)
 
