@@ -301,3 +301,28 @@ def test_assigned_labels_open_set_and_model_selection(graph):
     no_folds = probe.ask_learn(**good_request(train, select_model_type=True, cv_folds=0))
     assert not no_folds.success and 'cv_folds' in no_folds.message
     assert probe.ask_learn(**good_request(train, publish_candidate=False)).success
+
+
+def test_a_predictions_only_learn_predicts_the_same_and_keeps_nothing(graph):
+    """A verification split's Learn: the same predictions as a full Learn, no open-set check,
+    the model not kept (Recognize does not know it); it cannot be a published candidate."""
+    ros_graph, learning, probe = graph
+    train, check = make_sets('t', 30, 5), make_sets('c', 12, 6)
+    probe.publish(train)
+    probe.publish(check, labelled=False)
+    full = probe.ask_learn(**good_request(train, check, publish_candidate=False))
+    assert full.success, full.message
+    learning.models._models.pop(full.candidate.model.model_id)      # as if evicted
+    split = probe.ask_learn(**good_request(train, check, publish_candidate=False,
+                                           predictions_only=True))
+    assert split.success, split.message
+    assert split.candidate.model.model_id == full.candidate.model.model_id
+    assert list(split.check_predictions) == list(full.check_predictions)
+    assert list(split.check_explained) == [] and len(full.check_explained) == len(check)
+    assert math.isnan(split.novelty_threshold)
+    assert math.isnan(split.candidate.model.novelty_threshold)
+    assert split.candidate.model.model_id not in learning.models
+    unknown = probe.ask_recognize(check, model_id=split.candidate.model.model_id)
+    assert not unknown.success
+    refused = probe.ask_learn(**good_request(train, check, predictions_only=True))
+    assert not refused.success and 'exclude each other' in refused.message

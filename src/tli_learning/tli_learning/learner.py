@@ -324,8 +324,11 @@ class TrainedModel:
         self.novelty = dict(novelty or {})   # ClassNovelty parameters (quantile, margin)
         self.hyper = dict(hyper)
 
-    def fit(self, dataset: Dataset, cv_folds: int = 0) -> TrainedModel:
-        """Fit on the data set (whose features must be this model's); cross-validate if asked."""
+    def fit(self, dataset: Dataset, cv_folds: int = 0, open_set: bool = True) -> TrainedModel:
+        """Fit on the data set (whose features must be this model's); cross-validate if asked.
+
+        ``open_set`` False fits no open-set detector: the model predicts but cannot judge
+        whether the known classes explain an input (a model for one verification split)."""
         if tuple(dataset.features) != self.features:
             raise ValueError(f'data set features {list(dataset.features)} differ from the '
                              f'model features {list(self.features)}')
@@ -348,12 +351,13 @@ class TrainedModel:
                     if cv_folds >= 2 else None)
         self.cv_accuracy_ = self.cv_.accuracy if self.cv_ is not None else math.nan
         # The open-set criterion: how far an input may lie from the known classes' statistics.
-        self.novelty_ = ClassNovelty(seed=self.seed, **self.novelty).fit(dataset.X, dataset.y)
+        self.novelty_ = (ClassNovelty(seed=self.seed, **self.novelty).fit(dataset.X, dataset.y)
+                         if open_set else None)
         return self
 
     @property
     def novelty_threshold_(self) -> float:
-        return float(self.novelty_.threshold_)
+        return float(self.novelty_.threshold_) if self.novelty_ is not None else math.nan
 
     def predict_matrix(self, X: np.ndarray) -> tuple[list[str], np.ndarray]:
         """Labels and predicted-class probabilities for rows laid out as the training data."""
@@ -366,6 +370,9 @@ class TrainedModel:
 
     def judge_matrix(self, X: np.ndarray) -> NoveltyResult:
         """Open-set judgement of rows laid out as the training data."""
+        if self.novelty_ is None:
+            raise ValueError(f'model {self.model_id!r} was trained for predictions only: it has '
+                             f'no open-set check')
         return self.novelty_.judge(np.asarray(X, dtype=float))
 
     def _matrix(self, feature_sets: Sequence[FeatureSet]) -> np.ndarray:
@@ -391,14 +398,15 @@ class TrainedModel:
 
 def train_model(dataset: Dataset, model_type: str = DEFAULT_MODEL_TYPE, seed: int = 0,
                 prefix: str = '', cv_folds: int = 0, model_id: str = '',
-                novelty: Mapping[str, float] | None = None, **hyper: Any) -> TrainedModel:
+                novelty: Mapping[str, float] | None = None, open_set: bool = True,
+                **hyper: Any) -> TrainedModel:
     """Fit a TrainedModel, named ``model_id`` or else deterministically from its inputs."""
     make_estimator(model_type, seed, **hyper)  # fail early on a bad type or hyperparameter
     model_id = model_id or model_id_for(prefix, model_type, dataset.features,
                                         list(zip(dataset.episode_ids, dataset.y.tolist())),
                                         seed, hyper)
     return TrainedModel(model_id, model_type, dataset.features, seed, novelty=novelty,
-                        **hyper).fit(dataset, cv_folds=cv_folds)
+                        **hyper).fit(dataset, cv_folds=cv_folds, open_set=open_set)
 
 
 def select_model_type(dataset: Dataset, folds: int, seed: int = 0,

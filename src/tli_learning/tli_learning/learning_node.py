@@ -224,6 +224,10 @@ class LearningNode(Node):
         model_type = request.model_type or self.get_parameter('default_model_type').value
         make_estimator(model_type, request.seed, **self._hyper())  # reject a bad type early
         check_feature_names(request.features)
+        if request.predictions_only and request.publish_candidate:
+            raise ValueError('a predictions-only model is not kept: it cannot be a published '
+                             'candidate (predictions_only and publish_candidate exclude each '
+                             'other)')
         train_ids = list(dict.fromkeys(request.train_episode_ids))
         if not train_ids:
             raise ValueError('no training episodes given')
@@ -258,24 +262,26 @@ class LearningNode(Node):
         # Learn, then predict the check episodes (their labels are not used).
         model = train_model(train, model_type, int(request.seed), prefix=request.candidate_id,
                             cv_folds=int(request.cv_folds), novelty=self._novelty(),
-                            **self._hyper())
+                            open_set=not request.predictions_only, **self._hyper())
         check = construct_data([by_id[e] for e in check_ids if e in by_id], model.features,
                                require_label=False, sizes=model.feature_sizes_)
         check_dropped = {**check.rejected, **{e: unconvertible.get(e, 'not held by memory')
                                               for e in check_ids if e not in by_id}}
         response.check_episode_ids = list(check.episode_ids)
         response.check_predictions = model.predict_matrix(check.X)[0]
-        judged = model.judge_matrix(check.X)
-        response.check_explained = [bool(v) for v in judged.explained]
-        response.check_novelty_scores = [float(v) for v in judged.scores]
-        response.novelty_threshold = float(judged.threshold)
+        response.novelty_threshold = math.nan
+        if not request.predictions_only:
+            judged = model.judge_matrix(check.X)
+            response.check_explained = [bool(v) for v in judged.explained]
+            response.check_novelty_scores = [float(v) for v in judged.scores]
+            response.novelty_threshold = float(judged.threshold)
         if model.cv_ is not None:
             response.cv_accuracy = float(model.cv_.accuracy)
             response.classes = list(model.cv_.classes)
             response.confusion = [int(v) for v in model.cv_.confusion.ravel()]
 
         response.candidate = self._candidate(request, model)
-        evicted = self.models.add(model)
+        evicted = self.models.add(model) if not request.predictions_only else []
         if request.publish_candidate:
             self._candidates.publish(response.candidate)
         response.success = True

@@ -166,7 +166,7 @@ def learn_request(spec, default_model_type: str):
         features=list(spec.features), changed_features=list(spec.changed),
         train_episode_ids=list(spec.train_ids), check_episode_ids=list(spec.check_ids),
         evidence_ids=list(spec.evidence_ids), cv_folds=int(spec.cv_folds), seed=int(spec.seed),
-        publish_candidate=bool(spec.publish),
+        publish_candidate=bool(spec.publish), predictions_only=bool(spec.predictions_only),
         model_type=spec.model_type if spec.model_type or spec.select_model_type
         else default_model_type, select_model_type=bool(spec.select_model_type),
         assigned_episode_ids=list(spec.assigned),

@@ -350,7 +350,8 @@ class InputsBranch:
             for features, scores in ((active, base), (active + names, cand)):
                 answer = await self.port.learn(LearnSpec(
                     features=features, train_ids=tuple(train), check_ids=tuple(check),
-                    seed=seed + k, model_type=model_type, plan_id=plan.plan_id))
+                    seed=seed + k, model_type=model_type, plan_id=plan.plan_id,
+                    predictions_only=True))
                 scores.append(accuracy(list(answer.predictions),
                                        [material.labels[e] for e in answer.check_ids]))
         v = verify(base, cand, core.config.protocol)
@@ -383,7 +384,7 @@ class InputsBranch:
         while True:
             rb = await self.port.learn(LearnSpec(
                 features=active, train_ids=tuple(material.pool_ids), check_ids=check,
-                seed=seed, model_type=model_type, plan_id=plan.plan_id))
+                seed=seed, model_type=model_type, plan_id=plan.plan_id, predictions_only=True))
             was.update({e: p == labels[e] for e, p in zip(rb.check_ids, rb.predictions)})
             both = [e for e in now if e in was]
             v = verify(base, cand, protocol, float(np.mean([was[e] for e in both]))
@@ -405,7 +406,7 @@ class InputsBranch:
                 return v
             rc = await self.port.learn(LearnSpec(
                 features=active + names, train_ids=tuple(material.pool_ids), check_ids=check,
-                seed=seed, model_type=model_type, plan_id=plan.plan_id))
+                seed=seed, model_type=model_type, plan_id=plan.plan_id, predictions_only=True))
             now.update({e: p == labels[e] for e, p in zip(rc.check_ids, rc.predictions)})
 
     async def update_object(self, plan: Plan, candidate: Candidate, material: InputsMaterial,

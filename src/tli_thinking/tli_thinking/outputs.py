@@ -537,11 +537,11 @@ class OutputsBranch:
                 rb = await self.port.learn(LearnSpec(
                     features=tuple(features), train_ids=tuple(known_train),
                     check_ids=tuple(known_check), seed=seed + k, model_type=model_type,
-                    plan_id=plan.plan_id))
+                    plan_id=plan.plan_id, predictions_only=True))
                 rc = await self.port.learn(LearnSpec(
                     features=tuple(features), train_ids=tuple(train), check_ids=tuple(check),
                     seed=seed + k, model_type=model_type, assigned=assigned,
-                    plan_id=plan.plan_id))
+                    plan_id=plan.plan_id, predictions_only=True))
                 base.append(accuracy(list(rb.predictions), [labels[e] for e in rb.check_ids]))
                 predicted = dict(zip(rc.check_ids, rc.predictions))
                 cand.append(accuracy([predicted[e] for e in known_check if e in predicted],

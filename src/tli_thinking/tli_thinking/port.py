@@ -80,6 +80,7 @@ class LearnSpec:
     changed: tuple[str, ...] = ()
     evidence_ids: tuple[str, ...] = ()
     publish: bool = False
+    predictions_only: bool = False    # a verification split: no open-set check, not kept
 
 
 @dataclass(frozen=True)
