@@ -17,6 +17,7 @@ import signal
 import subprocess
 import sys
 import time
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -55,6 +56,8 @@ class GraphConfig:
     device: str = ''             # a device scenario run beside a tabletop world (experiment 4)
     recognition: bool = True     # the live recognition stream (the experiments leave it out:
                                  # it adds a Recognize call per observation and no evidence)
+    lean: bool = False           # composed only: no parameter services and no default QoS-event
+                                 # handlers (see `make_lean`; the experiments' measured runs)
 
 
 # A device world beside a tabletop one: its camera, clock and reset move out of the tabletop's
@@ -203,14 +206,37 @@ def node_classes() -> dict[str, type]:
             'device_sim_node': DeviceSimNode, 'recorder_node': RecorderNode}
 
 
+# Handlers make_lean took out of a node's wait set, until `destroy` (node -> handlers).
+_LEAN_HANDLERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def make_lean(node) -> None:
+    """Take a node's default QoS-event handlers out of its executor's wait set.
+
+    rclpy gives every publisher and subscription handlers that only log incompatible QoS or
+    types; a single-threaded executor rebuilds its wait set from every entity of every node at
+    each turn, and in a composed graph of our own nodes (whose QoS match by construction) these
+    handlers were about half of the entities: about 15 % of an experiment round went into that
+    bookkeeping. The handlers stay owned by their publisher or subscription; `destroy` gives
+    them back to the node first (rclpy's destroy_node removes them from its waitables).
+    Nothing else of the node changes."""
+    from rclpy.event_handler import EventHandler
+
+    handlers = [w for w in node.waitables if isinstance(w, EventHandler)]
+    for handler in handlers:
+        node.remove_waitable(handler)
+    _LEAN_HANDLERS.setdefault(node, []).extend(handlers)
+
+
 def compose(context, executor, params: Mapping[str, Mapping[str, Any]],
             remaps: Mapping[str, Mapping[str, str]] | None = None,
-            overrides: bool = True) -> list:
+            overrides: bool = True, lean: bool = False) -> list:
     """Create every node of `params` in `context` and add it to `executor` (one process).
 
     overrides: the parameters are given to each node as overrides (they win over any parameter
     file); False: the context's arguments carry them (a parameters file the user's own
-    ``--ros-args`` may override, as in processes mode)."""
+    ``--ros-args`` may override, as in processes mode). lean: nodes without parameter services
+    (`ros2 param` cannot reach them) and without default QoS-event handlers (`make_lean`)."""
     from rclpy.parameter import Parameter
 
     classes = node_classes()
@@ -222,7 +248,11 @@ def compose(context, executor, params: Mapping[str, Mapping[str, Any]],
         if remaps and remaps.get(name):
             # node-local remaps; the context's global arguments (a namespace) still apply
             extra = {'cli_args': ['--ros-args', *remap_args(remaps[name])]}
+        if lean:
+            extra['start_parameter_services'] = False
         node = classes[name](context=context, parameter_overrides=given, **extra)
+        if lean:
+            make_lean(node)
         executor.add_node(node)
         nodes.append(node)
     return nodes
@@ -231,6 +261,8 @@ def compose(context, executor, params: Mapping[str, Mapping[str, Any]],
 def destroy(executor, nodes) -> None:
     for node in reversed(nodes):
         executor.remove_node(node)
+        for handler in _LEAN_HANDLERS.pop(node, []):
+            node.add_waitable(handler)
         node.destroy_node()
 
 
@@ -256,7 +288,8 @@ def composed_graph(config: GraphConfig, quiet: bool = False):
     executor = SingleThreadedExecutor(context=context)
     nodes = []
     try:
-        nodes = compose(context, executor, node_parameters(config), node_remaps(config))
+        nodes = compose(context, executor, node_parameters(config), node_remaps(config),
+                        lean=config.lean)
         if quiet:
             for node in nodes:
                 node.get_logger().set_level(LoggingSeverity.WARN)
@@ -266,7 +299,10 @@ def composed_graph(config: GraphConfig, quiet: bool = False):
         else:
             driver_class = DeviceDriver if is_device_scenario(config.scenario) else WorldDriver
         driver = driver_class(spin_once=lambda t: executor.spin_once(timeout_sec=t),
-                              context=context)
+                              context=context, **({'start_parameter_services': False}
+                                                  if config.lean else {}))
+        if config.lean:
+            make_lean(driver)
         executor.add_node(driver)
         nodes.append(driver)
         yield driver

@@ -48,7 +48,7 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
     started = time.monotonic()
     bag = round_bag(bag_dir, method, index) if bag_dir else ''
     config = GraphConfig(scenario=scenario, seed=seed, strategy=method, bag=bag,
-                         recognition=False)
+                         recognition=False, lean=True)
     with composed_graph(config, quiet=True) as driver:
         driver.wait_for_graph()
         initial = list(driver.objects[-1].input_features)

@@ -147,7 +147,7 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
     started = time.monotonic()
     bag = round_bag(bag_dir, method, index) if bag_dir else ''
     config = GraphConfig(scenario=scenario, seed=seed, strategy=strategy, bag=bag,
-                         thinking_overrides={'open_set': open_set}, recognition=False)
+                         thinking_overrides={'open_set': open_set}, recognition=False, lean=True)
     with composed_graph(config, quiet=True) as driver:
         driver.wait_for_graph()
         protocol = world.protocol

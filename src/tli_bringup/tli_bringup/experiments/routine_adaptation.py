@@ -107,7 +107,7 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
     started = time.monotonic()
     bag = round_bag(bag_dir, method, index) if bag_dir else ''
     config = GraphConfig(scenario=scenario, seed=seed, strategy=method, bag=bag,
-                         recognition=False)
+                         recognition=False, lean=True)
     records: list[dict[str, Any]] = []
     with composed_graph(config, quiet=True) as driver:
         driver.wait_for_graph()

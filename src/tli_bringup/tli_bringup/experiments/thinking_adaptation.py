@@ -291,7 +291,7 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
     bag = round_bag(bag_dir, method, index) if bag_dir else ''
     config = GraphConfig(scenario=names[0], device=names[2], seed=seed, strategy=method,
                          bag=bag, thinking_overrides=THINKING, learning_overrides=LEARNING,
-                         state_dir=state_dir, recognition=False)
+                         state_dir=state_dir, recognition=False, lean=True)
     rows = []
     with composed_graph(config, quiet=True) as driver:
         driver.wait_for_graph()
