@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+import functools
 import math
 
 from matplotlib.colors import rgb_to_hsv
@@ -256,9 +257,7 @@ def _fit_plane(points: np.ndarray, residual: float) -> Plane | None:
         return None
     if len(points) > PLANE_SAMPLES:
         points = points[np.linspace(0, len(points) - 1, PLANE_SAMPLES).astype(int)]
-    rng = np.random.default_rng(RANSAC_SEED)
-    triples = np.stack([rng.choice(len(points), size=3, replace=False)
-                        for _ in range(RANSAC_TRIALS)])
+    triples = _ransac_triples(len(points))
     design = np.column_stack([points[:, 0], points[:, 1], np.ones(len(points))])
     A = design[triples]                       # trials x 3 x 3
     z = points[triples, 2]                    # trials x 3
@@ -272,6 +271,16 @@ def _fit_plane(points: np.ndarray, residual: float) -> Plane | None:
     if counts[best] < 3:
         return None
     return _least_squares_plane(points[inliers[:, best]])
+
+
+@functools.lru_cache(maxsize=256)
+def _ransac_triples(n: int) -> np.ndarray:
+    """RANSAC's minimal samples for n points: they depend on n alone (seeded), and n is
+    PLANE_SAMPLES for every frame with more valid pixels, so they are drawn once (read-only)."""
+    rng = np.random.default_rng(RANSAC_SEED)
+    triples = np.stack([rng.choice(n, size=3, replace=False) for _ in range(RANSAC_TRIALS)])
+    triples.setflags(write=False)
+    return triples
 
 
 def _least_squares_plane(points: np.ndarray) -> Plane | None:
