@@ -265,8 +265,11 @@ def _fit_plane(points: np.ndarray, residual: float) -> Plane | None:
     if not np.any(solvable):
         return None
     coef = np.linalg.solve(A[solvable], z[solvable][:, :, None])[:, :, 0]   # k x 3
-    inliers = np.abs(design @ coef.T - points[:, 2:3]) <= residual          # n x k
-    counts = inliers.sum(axis=0)
+    distance = design @ coef.T                                              # n x k
+    distance -= points[:, 2:3]
+    np.abs(distance, out=distance)
+    inliers = distance <= residual
+    counts = np.count_nonzero(inliers, axis=0)
     best = int(np.argmax(counts))
     if counts[best] < 3:
         return None
