@@ -11,8 +11,9 @@ QoS, depth 10). perception_node runs in its own process, so on its own core, wit
     python scripts/bench_perception.py --episode-source steady
 
 It prints frame sets published, observations received, the rate in and out, perception's own
-count of sets lost in synchronisation (its `dropped`/`late`, logged by the node) and the CPU
-time perception used per second of wall time.
+counts of sensor messages lost before it (sequence gaps) and of sets lost in synchronisation
+(its `dropped`/`late`), both logged by the node, and the CPU time perception used per second
+of wall time.
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ def perceive(source: str, ready, stop, counts) -> None:
     counts['cpu_s'] = time.process_time() - started
     counts['dropped'] = node._sync.dropped
     counts['late'] = node._sync.late
+    counts['lost'] = node.lost
     counts['emitted'] = node._sync.emitted
     executor.shutdown()
     node.destroy_node()
@@ -152,6 +154,8 @@ def main() -> None:
     print(f'sets perception completed   {counts.get("emitted", "?")}')
     print(f'observations received       {len(received)} ({in_time / wall:.1f}/s during the '
           f'stream)')
+    print(f'lost before perception      {counts.get("lost", "?")} sensor messages (the '
+          f"publisher's sequence gaps: transport, or a full reader queue)")
     print(f'lost in synchronisation     dropped {counts.get("dropped", "?")}, '
           f'late {counts.get("late", "?")}')
     print(f'perception CPU              {counts.get("cpu_s", float("nan")) / wall:.2f} s per s')

@@ -301,3 +301,25 @@ def test_steady_scene_gives_one_episode_per_still_scene(ros_graph):
     # the first still scene gives one episode; the same scene again (no change) none; the
     # changed scene one more, once it has been still for 3 frames
     assert [o.episode_id for o in camera.observations] == ['stamp-100004', 'stamp-100016']
+
+
+def test_frames_a_full_reader_queue_overwrote_are_counted_as_lost(ros_graph, capfd):
+    """Frames published faster than perception takes them: the reader queue keeps the newest
+    (KEEP_LAST); the publisher's sequence numbers tell how many never arrived, and the node
+    counts and logs them, once per gap."""
+    node = ros_graph.add(PerceptionNode, episode_source='every', use_scale=False)
+    camera = Camera(ros_graph)
+    camera.wait_connected([camera.color, camera.depth, camera.info])
+    camera.frame(1_000)
+    assert camera.wait_for(1)
+    assert node.lost == 0
+    depth = qos.SENSOR_QOS.depth
+    burst = depth + 40
+    for k in range(burst):                 # nobody spins: perception takes none of them
+        camera.frame(2_000 + k)
+    assert ros_graph.spin_until(lambda: len(camera.observations) >= 1 + depth, 20.0)
+    ros_graph.spin_until(lambda: False, 0.5)
+    # each stream lost what its queue could not hold
+    assert node.gaps.lost == {'color': 40, 'depth': 40, 'camera_info': 40}, node.gaps.lost
+    assert len(camera.observations) == 1 + depth
+    assert 'message(s) lost before perception' in capfd.readouterr().err

@@ -37,9 +37,11 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_srvs.srv import Trigger
 from tli_common import qos, topics
 from tli_common.conversions import observation_to_msg, stamp_to_ns
+from tli_common.counted_log import CountedLog
 from tli_common.features import FeatureSet, validate_features
 from tli_common.node_main import run_node
 from tli_common.readiness import Readiness
+from tli_common.sequence import SequenceGaps
 from tli_msgs.msg import Episode, Observation
 
 from tli_perception.features import (
@@ -193,6 +195,10 @@ class PerceptionNode(Node):
         self._still = 0                        # steady: still sets in a row
         self._changed = True                   # steady: the scene changed since the last take
         self.skipped = 0                       # sets that were no episode (service, steady)
+        # sensor messages lost before they reached this node (transport, or the reader queue
+        # overwritten while the node fell behind), per stream; and sets the buffer dropped
+        self.gaps = SequenceGaps()
+        self._counted = CountedLog(self.get_logger().warning)
 
         self._pub = self.create_publisher(Observation, topics.OBSERVATIONS, qos.EVENT_QOS)
         inputs = [
@@ -203,6 +209,8 @@ class PerceptionNode(Node):
         if self._use_scale:
             inputs.append(self.create_subscription(WrenchStamped, topics.SCALE_WRENCH,
                                                    self._on_wrench, sensor_qos))
+        # the names as resolved (namespace, remappings): whose publishers to count
+        self._topics = dict(zip((COLOR, DEPTH, INFO, WEIGHT), (s.topic_name for s in inputs)))
         if self._source == 'topic':
             inputs.append(self.create_subscription(Episode, topics.EPISODES, self._on_episode,
                                                    qos.EVENT_QOS))
@@ -223,17 +231,31 @@ class PerceptionNode(Node):
         descriptor = ParameterDescriptor(description=description, read_only=True, **ranges)
         return self.declare_parameter(name, default, descriptor).value
 
-    def _on_color(self, msg: Image) -> None:
-        self._feed(COLOR, msg.header.stamp, msg)
+    def _on_color(self, msg: Image, info: dict | None) -> None:
+        self._sensor(COLOR, msg, info)
 
-    def _on_depth(self, msg: Image) -> None:
-        self._feed(DEPTH, msg.header.stamp, msg)
+    def _on_depth(self, msg: Image, info: dict | None) -> None:
+        self._sensor(DEPTH, msg, info)
 
-    def _on_info(self, msg: CameraInfo) -> None:
-        self._feed(INFO, msg.header.stamp, msg)
+    def _on_info(self, msg: CameraInfo, info: dict | None) -> None:
+        self._sensor(INFO, msg, info)
 
-    def _on_wrench(self, msg: WrenchStamped) -> None:
-        self._feed(WEIGHT, msg.header.stamp, msg)
+    def _on_wrench(self, msg: WrenchStamped, info: dict | None) -> None:
+        self._sensor(WEIGHT, msg, info)
+
+    def _sensor(self, stream: str, msg: Any, info: dict | None) -> None:
+        publishers = self.count_publishers(self._topics[stream]) if info else 0
+        lost = self.gaps.see(stream, info, publishers)
+        if lost:
+            self._counted('lost', f'{lost} {stream} message(s) lost before perception '
+                                  f'({self.gaps.lost[stream]} of that stream; transport or '
+                                  f'a full reader queue while perception fell behind)')
+        self._feed(stream, msg.header.stamp, msg)
+
+    @property
+    def lost(self) -> int:
+        """Sensor messages lost before they reached perception, all streams."""
+        return self.gaps.total
 
     def _on_episode(self, msg: Episode) -> None:
         self._feed(EPISODE, msg.header.stamp, msg)
@@ -250,8 +272,7 @@ class PerceptionNode(Node):
         for synced in self._sync.add(stream, stamp_to_ns(stamp), msg):
             self._process(synced)
         if self._sync.dropped > dropped:
-            self.get_logger().warning(
-                f'buffer full: dropped an incomplete set ({self._sync.dropped} so far)')
+            self._counted('dropped', 'buffer full: dropped an incomplete frame set')
 
     async def _on_capture(self, request: Trigger.Request,
                           response: Trigger.Response) -> Trigger.Response:
