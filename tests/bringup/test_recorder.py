@@ -90,3 +90,28 @@ def test_tli_bag_info_and_recover(tmp_path):
     bad = subprocess.run([tool, 'recover', str(tmp_path / 'empty')], capture_output=True,
                          text=True, timeout=60)
     assert bad.returncode == 2 and 'no .mcap file' in bad.stderr
+
+
+def test_messages_lost_before_the_recorder_are_counted(tmp_path, ros_graph, capfd):
+    """A sensor stream recorded faster than the recorder takes it: the reader queue keeps the
+    newest; the gap in the publisher's sequence numbers is counted and logged, and the bag
+    holds what arrived."""
+    from sensor_msgs.msg import CameraInfo
+
+    from tli_bringup.recorder_node import RecorderNode
+    from tli_common.qos import SENSOR_QOS
+
+    recorder = ros_graph.add(RecorderNode, output=str(tmp_path / 'bag'), record_sensors=True)
+    node = ros_graph.node('recorder_test_camera')
+    pub = node.create_publisher(CameraInfo, 'camera/color/camera_info', SENSOR_QOS)
+    assert ros_graph.spin_until(lambda: pub.get_subscription_count() > 0, 30.0)
+    ros_graph.spin_until(lambda: False, 0.6)            # a flush: the publisher is counted
+    pub.publish(CameraInfo(width=1))
+    assert ros_graph.spin_until(lambda: sum(recorder.bag.counts.values()) == 1, 10.0)
+    burst = SENSOR_QOS.depth + 25
+    for k in range(burst):                              # nobody spins meanwhile
+        pub.publish(CameraInfo(width=2 + k))
+    assert ros_graph.spin_until(
+        lambda: sum(recorder.bag.counts.values()) == 1 + SENSOR_QOS.depth, 10.0)
+    assert recorder.gaps.lost == {'/camera/color/camera_info': 25}, recorder.gaps.lost
+    assert 'lost before the recorder' in capfd.readouterr().err

@@ -23,9 +23,11 @@ from rclpy.qos import QoSProfile
 from tli_common import topics
 from tli_common.bag import BagWriter
 from tli_common.conversions import message_class
+from tli_common.counted_log import CountedLog
 from tli_common.drain import drain
 from tli_common.node_main import run_node
 from tli_common.qos import LATCHED_QOS, SENSOR_QOS, EVENT_QOS
+from tli_common.sequence import SequenceGaps
 
 LATCHED_TOPICS = {topics.LEARNING_OBJECTS, topics.THINKING_STATE, topics.DEVICE_DESCRIPTION}
 
@@ -80,23 +82,44 @@ class RecorderNode(Node):
             max_bag_duration_s=float(self.get_parameter('max_bag_duration').value),
             monotonic=True)
         self.bag.open()
-        self._flush_timer = self.create_timer(period, self.bag.flush)
+        # messages lost before the recorder (gaps in a topic's one publisher's sequence numbers;
+        # the publisher counts are refreshed at every flush, not asked per message)
+        self.gaps = SequenceGaps()
+        self._counted = CountedLog(self.get_logger().warning)
+        self._publisher_counts: dict[str, int] = {}
+        self._flush_timer = self.create_timer(period, self._flush)
         self._subs = {
             topic: self.create_subscription(
                 message_class(msgtype), topic,
                 lambda data, info, t=topic: self._on_message(t, data, info), qos, raw=True)
             for topic, (msgtype, qos) in resolved.items()}
+        self._count_publishers()
         self.get_logger().info(f'recording {len(wanted)} topics to {output}')
 
+    def _count_publishers(self) -> None:
+        self._publisher_counts = {topic: self.count_publishers(topic) for topic in self._subs}
+
+    def _flush(self) -> None:
+        self.bag.flush()
+        self._count_publishers()
+
     def _on_message(self, topic: str, data: bytes, info: dict | None) -> None:
-        self.bag.write(topic, _received(info), data)
+        self._write(topic, data, info)
         for more, more_info in drain(self._subs[topic]):
-            self.bag.write(topic, _received(more_info), more)
+            self._write(topic, more, more_info)
+
+    def _write(self, topic: str, data: bytes, info: dict | None) -> None:
+        self.bag.write(topic, _received(info), data)
+        lost = self.gaps.see(topic, info, self._publisher_counts.get(topic, 0))
+        if lost:
+            self._counted('lost', f'{lost} message(s) on {topic} lost before the recorder '
+                                  f'({self.gaps.lost[topic]} on that topic)')
 
     def destroy_node(self) -> None:
         self.bag.close()
+        lost = f'; {self.gaps.total} lost before the recorder' if self.gaps.total else ''
         self.get_logger().info(f'bag closed: {self.bag.path} ({sum(self.bag.counts.values())} '
-                               'messages)')
+                               f'messages{lost})')
         super().destroy_node()
 
 
