@@ -235,3 +235,24 @@ def test_related_recall_over_the_graph(ros_graph):
     assert not bad.success and 'query_features need 2' in bad.message
     assert not ask().success
     assert ask(query_labels=['y']).success                              # still serving
+
+
+def test_messages_lost_before_memory_are_counted_from_sequence_gaps(ros_graph, capfd):
+    """Memory's callback sees each message's publication sequence number: a gap in those of
+    a topic's one publisher is counted and logged; what arrived is ingested all the same."""
+    from rclpy.serialization import serialize_message
+
+    from tli_msgs.msg import Observation
+
+    memory = ros_graph.add(MemoryNode)
+    node = ros_graph.node('memory_test_source')
+    pub = node.create_publisher(Observation, topics.OBSERVATIONS, EVENT_QOS)
+    assert ros_graph.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
+    on_data = memory._handler(topics.OBSERVATIONS, 'tli_msgs/msg/Observation')
+    for seq in (1, 2, 5, 6, 9):
+        msg = Observation(episode_id=f'ep-{seq}',
+                          features=[Feature(name='f', values=[float(seq)])])
+        on_data(serialize_message(msg), {'publication_sequence_number': seq})
+    assert memory.gaps.lost == {'/tli/observations': 4}
+    assert memory.store.totals().observations == 5
+    assert 'lost before memory' in capfd.readouterr().err

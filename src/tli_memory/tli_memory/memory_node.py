@@ -33,6 +33,7 @@ from tli_common.drain import drain
 from tli_common.node_main import run_node
 from tli_common.readiness import Readiness
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
+from tli_common.sequence import SequenceGaps
 from tli_memory.journal import Journal, JournalRow
 from tli_memory.snapshot import LazyMessage, payload, read_snapshot, write_snapshot
 from tli_memory.store import EventKind, KnowledgeStore
@@ -228,6 +229,10 @@ class MemoryNode(Node):
         self.journal: Journal | None = None
         self.skipped_rows: list[str] = []
         self._warn = CountedLog(self.get_logger().warning)
+        # messages lost before memory: gaps in a topic's one publisher's sequence numbers
+        # (publisher counts asked at most once a second per topic)
+        self.gaps = SequenceGaps()
+        self._publisher_counts: dict[str, tuple[float, int]] = {}
         self.snapshot_every = int(self.get_parameter('snapshot_every').value)
         self.snapshot_path = None
         self._since_snapshot = 0
@@ -295,10 +300,23 @@ class MemoryNode(Node):
         resolved = self.resolve_topic_name(topic)
         cls = message_class(msgtype)
 
-        def on_data(data: bytes) -> None:
-            batch = [data] + [more for more, _ in drain(self._subscriptions_by_topic[topic])]
-            self.on_batch(resolved, msgtype, cls, batch)
+        def on_data(data: bytes, info: dict | None) -> None:
+            received = [(data, info), *drain(self._subscriptions_by_topic[topic])]
+            for _, message_info in received:
+                self._count_lost(resolved, message_info)
+            self.on_batch(resolved, msgtype, cls, [d for d, _ in received])
         return on_data
+
+    def _count_lost(self, topic: str, info: dict | None) -> None:
+        now = time.monotonic()
+        asked, count = self._publisher_counts.get(topic, (-1.0, 0))
+        if now - asked > 1.0:
+            count = self.count_publishers(topic)
+            self._publisher_counts[topic] = (now, count)
+        lost = self.gaps.see(topic, info, count)
+        if lost:
+            self._warn('lost', f'{lost} message(s) on {topic} lost before memory '
+                               f'({self.gaps.lost[topic]} on that topic)')
 
     def on_batch(self, topic: str, msgtype: str, cls: Any, batch: list[bytes]) -> None:
         """Serialized messages of one topic: journaled first, in one transaction (a message is
