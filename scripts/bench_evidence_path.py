@@ -8,7 +8,10 @@ the cycle's evidence path is timed through the real services, as thinking's port
   `--window` observations, their features once, and learning's Learn with 5-fold CV on them
   (learning recalls ids and labels, then only the features it does not hold);
 * ``window, again``: the next cycle with the same situation: ids and labels, then Learn (no
-  features move: thinking's and learning's caches hold them).
+  features move: thinking's and learning's caches hold them);
+* ``moved``: the data movement alone of such a next cycle (ids and labels to thinking, and
+  Learn with a nearest-neighbours fit and no cross-validation, so that what is left is
+  learning's recall and ConstructData).
 
     python scripts/bench_evidence_path.py --sizes 1000 10000 100000
 """
@@ -79,7 +82,7 @@ class Client:
         return len([observation_from_msg(m, label) for m, label in zip(r.observations,
                                                                          r.labels)])
 
-    def window_cycle(self, window: int) -> int:
+    def window_cycle(self, window: int, fit: bool = True) -> int:
         r = self.call(self.recall, Recall.Request(
             kind=Recall.Request.KIND_OBSERVATIONS, labelled_only=True, max_results=window,
             without_features=True))
@@ -92,7 +95,8 @@ class Client:
         sets = self.cache.get(list(labels), labels)
         answer = self.call(self.learn, Learn.Request(
             features=['shape', 'size'], train_episode_ids=[s.episode_id for s in sets],
-            cv_folds=5, candidate_id='bench'))
+            cv_folds=5 if fit else 0, model_type='' if fit else 'knn', candidate_id='bench',
+            predictions_only=not fit))
         assert answer.success, answer.message
         return len(fetch)
 
@@ -105,7 +109,8 @@ def main() -> None:
     args = parser.parse_args()
     print(f'one Evaluate cycle through memory_node and learning_node, situation window '
           f'{args.window}; median of {args.repeats} [ms]')
-    print(f'{"K_t":>8} | {"all labelled":>12} | {"window, first":>13} | {"window, again":>13}')
+    print(f'{"K_t":>8} | {"all labelled":>12} | {"window, first":>13} | {"window, again":>13} '
+          f'| {"moved":>6}')
     for n in args.sizes:
         context = Context()
         rclpy.init(context=context)
@@ -121,7 +126,8 @@ def main() -> None:
             timed = {}
             for name, run in (('all', client.all_labelled),
                               ('first', lambda: client.window_cycle(args.window)),
-                              ('again', lambda: client.window_cycle(args.window))):
+                              ('again', lambda: client.window_cycle(args.window)),
+                              ('moved', lambda: client.window_cycle(args.window, fit=False))):
                 values = []
                 for k in range(args.repeats if name != 'first' else 1):
                     started = time.perf_counter()
@@ -129,7 +135,7 @@ def main() -> None:
                     values.append(1000 * (time.perf_counter() - started))
                 timed[name] = statistics.median(values)
             print(f'{n:>8} | {timed["all"]:>12.0f} | {timed["first"]:>13.0f} | '
-                  f'{timed["again"]:>13.0f}')
+                  f'{timed["again"]:>13.0f} | {timed["moved"]:>6.1f}')
         finally:
             for node in (client.node, learning, memory):
                 executor.remove_node(node)
