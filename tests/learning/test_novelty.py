@@ -102,3 +102,22 @@ def test_model_selection_without_validation_keeps_the_first_type():
     assert best == 'knn' and all(np.isnan(v) for v in scores.values())
     with pytest.raises(ValueError, match='no model types'):
         select_model_type(data, 5, model_types=())
+
+
+def test_standardize_is_the_scalers_transform_bit_for_bit():
+    from sklearn.preprocessing import StandardScaler
+
+    from tli_learning.novelty import standardize
+
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(80, 6)) * rng.uniform(0.01, 100, 6) + rng.normal(size=6) * 10
+    X[:, 2] = 7.0                                      # constant: scale_ 1
+    scaler = StandardScaler().fit(X)
+    for rows in (X, X[:1], rng.normal(size=(5, 6)) * 1e3):
+        assert np.array_equal(standardize(scaler, rows), scaler.transform(rows))
+    odd = X[:3].copy()
+    odd[1, 4] = np.nan
+    assert np.array_equal(standardize(scaler, odd), scaler.transform(odd), equal_nan=True)
+    rows = X[:4].copy()
+    standardize(scaler, rows)
+    assert np.array_equal(rows, X[:4])                # the input is left alone

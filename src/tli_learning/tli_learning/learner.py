@@ -28,7 +28,7 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
 from tli_common.features import FeatureSet
-from tli_learning.novelty import ClassNovelty, NoveltyResult
+from tli_learning.novelty import ClassNovelty, NoveltyResult, standardize
 
 DEFAULT_MODEL_TYPE = 'random_forest'
 
@@ -255,12 +255,7 @@ def predict_proba(estimator: Pipeline, X: np.ndarray) -> np.ndarray:
             or X.shape[1] != steps[0].n_features_in_ or not np.all(np.isfinite(X))):
         return estimator.predict_proba(X)
     scaler, forest = steps
-    Z = np.array(X, dtype=np.float64)
-    if scaler.with_mean:
-        Z -= scaler.mean_
-    if scaler.with_std:
-        Z /= scaler.scale_
-    Z32 = np.ascontiguousarray(Z, dtype=np.float32)
+    Z32 = np.ascontiguousarray(standardize(scaler, X), dtype=np.float32)
     proba = np.zeros((Z32.shape[0], int(forest.n_classes_)), dtype=np.float64)
     for tree in forest.estimators_:
         proba += tree.tree_.predict(Z32)[:, :tree.n_classes_]

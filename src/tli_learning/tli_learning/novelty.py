@@ -45,6 +45,17 @@ class NoveltyResult:
     threshold: float
 
 
+def standardize(scaler: StandardScaler, X: np.ndarray) -> np.ndarray:
+    """``scaler.transform(X)`` for a dense array, bit for bit, without scikit-learn's per-call
+    input validation (most of the time of a transform of a few rows): the same float64 copy,
+    minus ``mean_``, divided by ``scale_``."""
+    Z = np.array(X, dtype=np.float64)
+    if scaler.with_mean:
+        Z -= scaler.mean_
+    if scaler.with_std:
+        Z /= scaler.scale_
+    return Z
+
 class ClassNovelty:
     """Distance-to-class-statistics novelty detector with an out-of-fold calibrated threshold."""
 
@@ -76,8 +87,8 @@ class ClassNovelty:
         # the classes apart have a large global spread, and shrinking towards the identity would
         # then inflate exactly their within-class variance.
         scaler = StandardScaler().fit((X - raw_means[index])[keep])
-        Z = scaler.transform(X)
-        means = scaler.transform(raw_means)
+        Z = standardize(scaler, X)
+        means = standardize(scaler, raw_means)
         centred = (Z - means[index])[keep]
         if len(centred) > len(classes):
             precision = LedoitWolf(assume_centered=True).fit(centred).precision_
@@ -94,7 +105,7 @@ class ClassNovelty:
         fitted = cls._fit_once(X, y, keep)
         for _ in range(iterations):
             scaler, _, means, precision = fitted
-            d = cls._distances(scaler.transform(X), means, precision)
+            d = cls._distances(standardize(scaler, X), means, precision)
             own = d[np.arange(len(X)), index]
             new = own <= np.median(own[keep]) * cls._chi_ratio(0.99, X.shape[1])
             for c in range(len(classes)):  # never drop a whole class
@@ -137,7 +148,7 @@ class ClassNovelty:
         split_y = y if len(counts) > 1 else np.zeros(len(y))
         for train, test in splitter.split(X, split_y):
             scaler, _, means, precision = self._statistics(X[train], y[train])
-            scores[test] = self._distances(scaler.transform(X[test]), means, precision).min(1)
+            scores[test] = self._distances(standardize(scaler, X[test]), means, precision).min(1)
         return scores
 
     # -- scoring ------------------------------------------------------------------------------
@@ -147,7 +158,7 @@ class ClassNovelty:
         X = np.asarray(X, dtype=float)
         if X.shape[0] == 0:
             return np.zeros((0, len(self.classes_)))
-        return self._distances(self.scaler_.transform(X), self.means_, self.precision_)
+        return self._distances(standardize(self.scaler_, X), self.means_, self.precision_)
 
     def score(self, X: np.ndarray) -> np.ndarray:
         return self._class_distances(X).min(axis=1)
