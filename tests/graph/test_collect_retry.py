@@ -63,3 +63,14 @@ def test_lost_episodes_are_asked_again_and_none_kept_is_missing(ros_graph, retri
     held = ros_graph.executor.create_task(thinking.port.labels(list(got.episode_ids)))
     assert ros_graph.spin_until(held.done, 10.0)
     assert held.result() == {e: 'a' for e in got.episode_ids}   # everything kept is in memory
+
+
+def test_the_port_logs_every_severity_from_one_method(ros_graph, capfd):
+    """The loop logs through port.log with any severity; rclpy refuses one call site logging
+    with two ('Logger severity cannot be changed between calls'), which once failed a whole
+    adaptation cycle of the demo."""
+    thinking = ros_graph.add(ThinkingNode)
+    for level in ('info', 'warning', 'info', 'debug', 'error', 'warning'):
+        thinking.port.log(level, f'a {level} line')
+    err = capfd.readouterr().err
+    assert 'a warning line' in err and 'a error line' in err and 'a info line' in err

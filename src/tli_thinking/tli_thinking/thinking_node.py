@@ -329,7 +329,17 @@ class RosPort:
         publisher.publish(msg)
 
     def log(self, level: str, text: str) -> None:
-        getattr(self.node.get_logger(), level)(text)
+        # one call site per severity: rclpy refuses a call site that logs with two ('Logger
+        # severity cannot be changed between calls'), which failed a whole adaptation cycle
+        logger = self.node.get_logger()
+        if level == 'debug':
+            logger.debug(text)
+        elif level == 'info':
+            logger.info(text)
+        elif level in ('warning', 'warn'):
+            logger.warning(text)
+        else:
+            logger.error(text)
 
 
 class TaskRunner:
