@@ -25,3 +25,17 @@ def test_a_restarted_publisher_several_publishers_and_no_numbers_count_nothing()
     assert gaps.see('color', None) == 0 and gaps.see('color', {}) == 0
     assert gaps.see('color', info(None)) == 0
     assert gaps.total == 1
+
+
+def test_publisher_counts_are_asked_at_most_once_per_max_age_per_topic():
+    from tli_common.sequence import PublisherCounts
+
+    asked = []
+    now = [0.0]
+    counts = PublisherCounts(lambda topic: asked.append(topic) or len(asked), max_age=1.0,
+                             clock=lambda: now[0])
+    assert [counts('a'), counts('a'), counts('b')] == [1, 1, 2]
+    now[0] = 0.9
+    assert counts('a') == 1 and asked == ['a', 'b']
+    now[0] = 1.5
+    assert counts('a') == 3 and asked == ['a', 'b', 'a']

@@ -27,7 +27,7 @@ from tli_common.counted_log import CountedLog
 from tli_common.drain import drain
 from tli_common.node_main import run_node
 from tli_common.qos import LATCHED_QOS, SENSOR_QOS, EVENT_QOS
-from tli_common.sequence import SequenceGaps
+from tli_common.sequence import PublisherCounts, SequenceGaps
 
 LATCHED_TOPICS = {topics.LEARNING_OBJECTS, topics.THINKING_STATE, topics.DEVICE_DESCRIPTION}
 
@@ -82,26 +82,17 @@ class RecorderNode(Node):
             max_bag_duration_s=float(self.get_parameter('max_bag_duration').value),
             monotonic=True)
         self.bag.open()
-        # messages lost before the recorder (gaps in a topic's one publisher's sequence numbers;
-        # the publisher counts are refreshed at every flush, not asked per message)
+        # messages lost before the recorder (gaps in a topic's one publisher's sequence numbers)
         self.gaps = SequenceGaps()
+        self._publisher_count = PublisherCounts(self.count_publishers)
         self._counted = CountedLog(self.get_logger().warning)
-        self._publisher_counts: dict[str, int] = {}
-        self._flush_timer = self.create_timer(period, self._flush)
+        self._flush_timer = self.create_timer(period, self.bag.flush)
         self._subs = {
             topic: self.create_subscription(
                 message_class(msgtype), topic,
                 lambda data, info, t=topic: self._on_message(t, data, info), qos, raw=True)
             for topic, (msgtype, qos) in resolved.items()}
-        self._count_publishers()
         self.get_logger().info(f'recording {len(wanted)} topics to {output}')
-
-    def _count_publishers(self) -> None:
-        self._publisher_counts = {topic: self.count_publishers(topic) for topic in self._subs}
-
-    def _flush(self) -> None:
-        self.bag.flush()
-        self._count_publishers()
 
     def _on_message(self, topic: str, data: bytes, info: dict | None) -> None:
         self._write(topic, data, info)
@@ -110,7 +101,7 @@ class RecorderNode(Node):
 
     def _write(self, topic: str, data: bytes, info: dict | None) -> None:
         self.bag.write(topic, _received(info), data)
-        lost = self.gaps.see(topic, info, self._publisher_counts.get(topic, 0))
+        lost = self.gaps.see(topic, info, self._publisher_count(topic))
         if lost:
             self._counted('lost', f'{lost} message(s) on {topic} lost before the recorder '
                                   f'({self.gaps.lost[topic]} on that topic)')

@@ -13,7 +13,8 @@ back (a restarted publisher) starts over without counting.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+import time
 from typing import Any
 
 
@@ -43,3 +44,23 @@ class SequenceGaps:
     @property
     def total(self) -> int:
         return sum(self.lost.values())
+
+
+class PublisherCounts:
+    """A topic's publisher count for `SequenceGaps`, asked of the graph at most once every
+    `max_age` seconds per topic (a graph query per message would sit in the hot path)."""
+
+    def __init__(self, count: Callable[[str], int], max_age: float = 1.0,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self._count = count
+        self._max_age = float(max_age)
+        self._clock = clock
+        self._known: dict[str, tuple[float, int]] = {}
+
+    def __call__(self, topic: str) -> int:
+        now = self._clock()
+        asked, count = self._known.get(topic, (-float('inf'), 0))
+        if now - asked > self._max_age:
+            count = int(self._count(topic))
+            self._known[topic] = (now, count)
+        return count

@@ -33,7 +33,7 @@ from tli_common.drain import drain
 from tli_common.node_main import run_node
 from tli_common.readiness import Readiness
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
-from tli_common.sequence import SequenceGaps
+from tli_common.sequence import PublisherCounts, SequenceGaps
 from tli_memory.journal import Journal, JournalRow
 from tli_memory.snapshot import LazyMessage, payload, read_snapshot, write_snapshot
 from tli_memory.store import EventKind, KnowledgeStore
@@ -232,7 +232,7 @@ class MemoryNode(Node):
         # messages lost before memory: gaps in a topic's one publisher's sequence numbers
         # (publisher counts asked at most once a second per topic)
         self.gaps = SequenceGaps()
-        self._publisher_counts: dict[str, tuple[float, int]] = {}
+        self._publisher_count = PublisherCounts(self.count_publishers)
         self.snapshot_every = int(self.get_parameter('snapshot_every').value)
         self.snapshot_path = None
         self._since_snapshot = 0
@@ -308,12 +308,7 @@ class MemoryNode(Node):
         return on_data
 
     def _count_lost(self, topic: str, info: dict | None) -> None:
-        now = time.monotonic()
-        asked, count = self._publisher_counts.get(topic, (-1.0, 0))
-        if now - asked > 1.0:
-            count = self.count_publishers(topic)
-            self._publisher_counts[topic] = (now, count)
-        lost = self.gaps.see(topic, info, count)
+        lost = self.gaps.see(topic, info, self._publisher_count(topic))
         if lost:
             self._warn('lost', f'{lost} message(s) on {topic} lost before memory '
                                f'({self.gaps.lost[topic]} on that topic)')

@@ -41,7 +41,7 @@ from tli_common.counted_log import CountedLog
 from tli_common.features import FeatureSet, validate_features
 from tli_common.node_main import run_node
 from tli_common.readiness import Readiness
-from tli_common.sequence import SequenceGaps
+from tli_common.sequence import PublisherCounts, SequenceGaps
 from tli_msgs.msg import Episode, Observation
 
 from tli_perception.features import (
@@ -198,6 +198,7 @@ class PerceptionNode(Node):
         # sensor messages lost before they reached this node (transport, or the reader queue
         # overwritten while the node fell behind), per stream; and sets the buffer dropped
         self.gaps = SequenceGaps()
+        self._publisher_count = PublisherCounts(self.count_publishers)
         self._counted = CountedLog(self.get_logger().warning)
 
         self._pub = self.create_publisher(Observation, topics.OBSERVATIONS, qos.EVENT_QOS)
@@ -244,7 +245,7 @@ class PerceptionNode(Node):
         self._sensor(WEIGHT, msg, info)
 
     def _sensor(self, stream: str, msg: Any, info: dict | None) -> None:
-        publishers = self.count_publishers(self._topics[stream]) if info else 0
+        publishers = self._publisher_count(self._topics[stream]) if info else 0
         lost = self.gaps.see(stream, info, publishers)
         if lost:
             self._counted('lost', f'{lost} {stream} message(s) lost before perception '
