@@ -9,6 +9,7 @@ every request counts in the cost.
 
 import numpy as np
 import pytest
+from rclpy.logging import LoggingSeverity
 from tli_msgs.msg import LabelFeedback, Observation
 from tli_msgs.srv import PlaceObject
 
@@ -70,7 +71,12 @@ def test_the_port_logs_every_severity_from_one_method(ros_graph, capfd):
     with two ('Logger severity cannot be changed between calls'), which once failed a whole
     adaptation cycle of the demo."""
     thinking = ros_graph.add(ThinkingNode)
-    for level in ('info', 'warning', 'info', 'debug', 'error', 'warning'):
-        thinking.port.log(level, f'a {level} line')
+    # Levels are process-wide by logger name; another test may have quietened this name.
+    thinking.get_logger().set_level(LoggingSeverity.DEBUG)
+    try:
+        for level in ('info', 'warning', 'info', 'debug', 'error', 'warning'):
+            thinking.port.log(level, f'a {level} line')
+    finally:
+        thinking.get_logger().set_level(LoggingSeverity.UNSET)
     err = capfd.readouterr().err
     assert 'a warning line' in err and 'a error line' in err and 'a info line' in err

@@ -90,6 +90,9 @@ def test_fixed_keeps_the_reactive_routine():
         # it reaches the target mode, too late for the task
         assert all(t.running_mode == device.robot.task.target for _, t, _ in records)
         assert not any(s for _, _, s in records)
+    # quiet is undone on exit: logger levels are process-wide by name
+    from rclpy.logging import LoggingSeverity, get_logger
+    assert get_logger('thinking_node').get_effective_level() == LoggingSeverity.INFO
 
 
 def test_device_graph_records_every_event_and_survives_bad_input(tmp_path):

@@ -287,12 +287,15 @@ def composed_graph(config: GraphConfig, quiet: bool = False):
     rclpy.init(context=context)
     executor = SingleThreadedExecutor(context=context)
     nodes = []
+    quietened = []
     try:
         nodes = compose(context, executor, node_parameters(config), node_remaps(config),
                         lean=config.lean)
         if quiet:
-            for node in nodes:
-                node.get_logger().set_level(LoggingSeverity.WARN)
+            # Logger levels are process-wide by name: the same names are given back on exit.
+            quietened = [node.get_logger() for node in nodes]
+            for logger in quietened:
+                logger.set_level(LoggingSeverity.WARN)
         if config.device:
             from tli_bringup.device_driver import WorldDeviceDriver
             driver_class = WorldDeviceDriver
@@ -310,6 +313,8 @@ def composed_graph(config: GraphConfig, quiet: bool = False):
         destroy(executor, nodes)
         executor.shutdown()
         rclpy.try_shutdown(context=context)
+        for logger in quietened:
+            logger.set_level(LoggingSeverity.UNSET)
 
 
 def executable(package: str, name: str) -> pathlib.Path:
