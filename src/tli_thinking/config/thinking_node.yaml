@@ -13,6 +13,10 @@
     # unlabelled world episodes a new-category plan collects (-1: evidence_batch) (read-only: set
     # at start)
     category_batch: -1
+    # more such batches Verify may collect when a group fails only criteria more observations
+    # settle (stability, recall of the new category); the groups are formed and verified again on
+    # the grown pool (read-only: set at start)
+    category_extensions: 2
     # allowed mean loss of held-out accuracy on the known categories (one error in a check split
     # of 14 known episodes is 0.07) (read-only: set at start)
     category_max_forgetting: 0.05

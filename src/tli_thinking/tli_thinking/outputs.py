@@ -49,6 +49,8 @@ from tli_thinking.port import (Criterion, DIRECT, FAILED, LabelRecord, LearnSpec
 from tli_thinking.reasoning import (accuracy, COMPONENT_OUTPUTS, identify_output_need, Need)
 
 NEIGHBOURS = 4
+# criteria more observations of the same kind can settle
+SETTLED_BY_MORE = frozenset({'instances', 'stability', 'new_recall'})
 BEFORE_PLAN = 'before-plan'
 
 
@@ -75,6 +77,10 @@ class OutputsMaterial:
     known: list[FeatureSet]
     features: list[str]
     evidence_ids: tuple[str, ...]
+    # what the groups were formed from (Verify may grow it with more evidence)
+    pool: dict[str, FeatureSet] = field(default_factory=dict)
+    unexplained: set[str] = field(default_factory=set)
+    evaluation: OutputsEvaluation | None = None
 
 
 class OutputsBranch:
@@ -333,47 +339,62 @@ class OutputsBranch:
                 cost=0.1 * len(plan.retrieval.related), records=len(plan.retrieval.related),
                 related=plan.retrieval.related).evidence_id)
         pool = dict(payload.pool)
+        unexplained = set(pool)
         batch = next(r for r in plan.requests if r.source == WORLD and not r.episode_ids)
-        if batch.count > 0:
-            got = await self.port.collect_episodes(batch.count, labelled=False)
-            record = evidence_record(core, plan, 'train', WORLD, TRAIN, got.episode_ids,
+        evidence.evidence_ids += await self._gather(plan, pool, unexplained, batch.count)
+        evidence.payload = {'pool': pool, 'unexplained': unexplained}
+        evidence.records = len(pool)
+        return evidence
+
+    async def _gather(self, plan: Plan, pool: dict[str, FeatureSet], unexplained: set[str],
+                      count: int, suffix: str = '') -> list[str]:
+        """`count` unlabelled world episodes, then another view of every unexplained pooled
+        observation without one: the evidence ids. `pool` grows by the new unexplained
+        episodes and every other view, `unexplained` by the ones M_t does not explain."""
+        core = self.core
+        ids = []
+        if count > 0:
+            got = await self.port.collect_episodes(count, labelled=False)
+            record = evidence_record(core, plan, f'train{suffix}', WORLD, TRAIN, got.episode_ids,
                                      cost=got.requested, records=len(got.episode_ids))
-            evidence.evidence_ids.append(record.evidence_id)
+            ids.append(record.evidence_id)
             for e in got.episode_ids:
                 self.source_of.setdefault(e, record.evidence_id)
             fresh = await self.port.observations(list(got.episode_ids))
-            unexplained, checked = await self._open_set(fresh)
-            pool.update({e: checked[e] for e in unexplained})
-        views = self._needs_view(set(pool))
+            found, checked = await self._open_set(fresh)
+            pool.update({e: checked[e] for e in found})
+            unexplained |= found
+        views = self._needs_view(unexplained & set(pool))
         if views:
             got = await self.port.collect_episodes(len(views), labelled=False,
                                                    revisit_ids=views)
-            record = evidence_record(core, plan, 'views', WORLD, TRAIN, got.episode_ids,
+            record = evidence_record(core, plan, f'views{suffix}', WORLD, TRAIN, got.episode_ids,
                                      cost=got.requested, records=len(got.episode_ids),
                                      revisit_of=[got.revisit_of[e] for e in got.episode_ids])
-            evidence.evidence_ids.append(record.evidence_id)
+            ids.append(record.evidence_id)
             self.views.update(got.revisit_of)
             for e in got.episode_ids:
                 self.source_of.setdefault(e, record.evidence_id)
             again = await self.port.observations(list(got.episode_ids))
-            unexplained, checked = await self._open_set(again)
+            found, checked = await self._open_set(again)
             pool.update(checked)
-            evidence.payload = {'pool': pool, 'unexplained': (set(pool) - set(checked))
-                                | unexplained}
-        else:
-            evidence.payload = {'pool': pool, 'unexplained': set(pool)}
-        evidence.records = len(pool)
-        return evidence
+            unexplained |= found
+        return ids
 
     async def construct_data(self, plan: Plan, evidence: Evidence,
                              ev: OutputsEvaluation) -> OutputsMaterial:
         """D_t: the persistent unexplained views (in both views unexplained) grouped in the
         source's space, against the known labelled categories."""
-        features = self._features()
         if not evidence.payload:
-            return OutputsMaterial([], ev.known, features, tuple(evidence.evidence_ids))
-        pool: dict[str, FeatureSet] = evidence.payload['pool']
-        unexplained: set[str] = evidence.payload['unexplained']
+            return OutputsMaterial([], ev.known, self._features(), tuple(evidence.evidence_ids))
+        return self._material(plan, ev, evidence.payload['pool'],
+                              evidence.payload['unexplained'], tuple(evidence.evidence_ids),
+                              f'{plan.plan_id}-group')
+
+    def _material(self, plan: Plan, ev: OutputsEvaluation, pool: dict[str, FeatureSet],
+                  unexplained: set[str], evidence_ids: tuple[str, ...],
+                  prefix: str) -> OutputsMaterial:
+        features = self._features()
         persistent, transient = split_persistent(
             unexplained, {a: b for a, b in self.views.items() if a in pool and b in pool})
         payload: OutputsRetrieval = plan.retrieval.payload
@@ -391,7 +412,6 @@ class OutputsBranch:
         groups: list[Group] = []
         if kept and ev.known:
             model = self._model_space(kept, ev)
-            prefix = f'{plan.plan_id}-group'
             if payload.noise or payload.regions:
                 members = sorted(kept)
                 if payload.noise:
@@ -430,7 +450,7 @@ class OutputsBranch:
                               f'{len(persistent)} persistent views ({len(faint)} of them '
                               f'faint) in {len(groups)} group(s)')
         groups.sort(key=lambda g: (-len(g.instances), g.group_id))
-        return OutputsMaterial(groups, ev.known, features, tuple(evidence.evidence_ids))
+        return OutputsMaterial(groups, ev.known, features, evidence_ids, pool, unexplained, ev)
 
     def _consolidate(self, group: Group, kept: Mapping[str, FeatureSet],
                      ev: OutputsEvaluation, space: Sequence[str], model: GroupSpace,
@@ -468,19 +488,55 @@ class OutputsBranch:
 
     async def verify(self, plan: Plan, candidate: Candidate,
                      material: OutputsMaterial) -> Verdict:
-        """Every group in turn (largest first) until one passes all criteria; the verdicts of
-        the groups before it are published here, the last one by UpdateKnowledge."""
+        """Every group in turn (see `_verify_groups`). When one of them failed only criteria
+        that more observations of the same kind can settle (stability, new-category recall,
+        with or without too few instances; too few instances alone is what a wider scope is
+        for), up to `category_extensions` more unlabelled world batches are collected, with
+        other views, and the groups are formed and verified again on the grown pool."""
         name, groups = candidate.payload
+        verdict, unsettled = await self._verify_groups(plan, candidate, material, name, groups)
+        batch = next((r.count for r in plan.requests if r.source == WORLD and not r.episode_ids),
+                     0)
+        for extension in range(self.core.config.category_extensions if batch > 0 else 0):
+            if verdict.accepted or not unsettled:
+                break
+            suffix = f'-{extension + 2}'
+            ids = await self._gather(plan, material.pool, material.unexplained, batch, suffix)
+            grown = self._material(plan, material.evaluation, material.pool,
+                                   material.unexplained, material.evidence_ids + tuple(ids),
+                                   f'{plan.plan_id}-x{extension + 2}-group')
+            material.evidence_ids = grown.evidence_ids
+            if not grown.groups:
+                break
+            self.port.log('info', f'{unsettled[0]} failed {unsettled[1]} only: groups '
+                                  f'verified again with {len(ids)} more evidence batch(es)')
+            self._reject_group(plan, candidate, material, verdict, candidate.payload[2])
+            material.groups = grown.groups
+            verdict, unsettled = await self._verify_groups(plan, candidate, material, name,
+                                                           grown.groups)
+        return verdict
+
+    def _reject_group(self, plan: Plan, candidate: Candidate, material: OutputsMaterial,
+                      verdict: Verdict, group: Group) -> None:
+        """A group's rejection on record before the next group (or the next evidence)."""
+        self.core.port.publish(VerdictRecord(candidate.candidate_id, plan.plan_id, verdict,
+                                             material.evidence_ids))
+        self.core.rejected += 1
+        self.rejected_groups[group.group_id] = len(group.members)
+        self.judged |= set(group.members)
+
+    async def _verify_groups(self, plan: Plan, candidate: Candidate, material: OutputsMaterial,
+                             name: str, groups: Sequence[Group]
+                             ) -> tuple[Verdict, tuple[str, list[str]] | None]:
+        """Every group in turn (largest first) until one passes all criteria; the verdicts of
+        the groups before it are published here, the last one by UpdateKnowledge. Also the
+        first group (its id, the failed criteria) that more evidence may settle, if any."""
         verdict = None
         short = False
+        unsettled = None
         for index, group in enumerate(groups):
             if verdict is not None:   # the previous group was rejected
-                self.core.port.publish(VerdictRecord(candidate.candidate_id, plan.plan_id,
-                                                     verdict, material.evidence_ids))
-                self.core.rejected += 1
-                self.rejected_groups[candidate.candidate_id.removesuffix('-add-output')] = \
-                    len(groups[index - 1].members)
-                self.judged |= set(groups[index - 1].members)
+                self._reject_group(plan, candidate, material, verdict, groups[index - 1])
             candidate.candidate_id = f'{group.group_id}-add-output'
             own = self._name_of(group, name)
             candidate.payload = (own, groups, group)
@@ -491,9 +547,11 @@ class OutputsBranch:
             failed = {c.name for c in verdict.criteria if not c.passed}
             short = short or failed == {'instances'}
             if verdict.accepted:
-                return verdict
+                return verdict, None
+            if unsettled is None and failed <= SETTLED_BY_MORE and not failed <= {'instances'}:
+                unsettled = (group.group_id, sorted(failed))
         few = plan.retrieval.records < 2 * self.core.config.criteria.min_instances
-        return replace(verdict, inconclusive=short or few)
+        return replace(verdict, inconclusive=short or few), unsettled
 
     def _name_of(self, group: Group, generated: str) -> str:
         """The name a group would get: the category a past problem verified when the group

@@ -532,6 +532,10 @@ class ThinkingNode(Node):
             'fresh world episodes held out for verification per plan (0: none)', ro, low=0))
         self.declare_parameter('category_batch', -1, d(
             'unlabelled world episodes a new-category plan collects (-1: evidence_batch)', ro))
+        self.declare_parameter('category_extensions', 2, d(
+            'more such batches Verify may collect when a group fails only criteria more '
+            'observations settle (stability, recall of the new category); the groups are '
+            'formed and verified again on the grown pool', ro, low=0))
         self.declare_parameter('verify_repeats', 5, d('repeated train/check splits in Verify', ro))
         self.declare_parameter('verify_holdout_fraction', 0.3, d('check fraction per split', ro))
         self.declare_parameter('min_improvement', 0.03, d('minimum accuracy gain to accept', ro))
@@ -665,7 +669,8 @@ class ThinkingNode(Node):
             situation_window=int(gp('situation_window').value),
             open_set=bool(gp('open_set').value), min_unexplained=int(gp('min_unexplained').value),
             review_limit=int(gp('review_limit').value),
-            category_batch=int(gp('category_batch').value), criteria=criteria,
+            category_batch=int(gp('category_batch').value),
+            category_extensions=int(gp('category_extensions').value), criteria=criteria,
             routine_min_support=int(gp('routine_min_support').value),
             routine_verify_runs=int(gp('routine_verify_runs').value),
             routine_min_efficiency=float(gp('routine_min_efficiency').value),

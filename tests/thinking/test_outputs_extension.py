@@ -1,0 +1,171 @@
+"""The outputs branch's Verify (no ROS) when a group fails only what more observations settle:
+another unlabelled batch with other views, the groups formed and verified again."""
+
+import asyncio
+
+import numpy as np
+import pytest
+
+from tli_common.features import FeatureSet
+from tli_thinking import loop
+from tli_thinking.evidence_policy import ThinkingMemory
+from tli_thinking.objects import LearningObjectSet, ModelRecord
+from tli_thinking.outputs import OutputsEvaluation, OutputsRetrieval
+from tli_thinking.port import (Collected, EvidenceRecord, LearnAnswer, OpenSetAnswer, Request,
+                               TRAIN, VerdictRecord, WORLD)
+from tli_thinking.reasoning import COMPONENT_OUTPUTS, Need
+
+NEW = np.array([4.5, 4.0])
+
+
+class World:
+    """Memory, a world whose every new unlabelled episode shows one more instance of an unseen
+    kind (other views of it on request), M_t explaining none of them, and learning that
+    recognises the new category only once it trains on `enough` of its instances (a check
+    split holds out 30 % of them: 4 of 6 train, 7 of 10)."""
+
+    def __init__(self, enough: int) -> None:
+        self.rng = np.random.default_rng(0)
+        self.enough = enough
+        self.memory: dict[str, FeatureSet] = {}
+        self.published: list = []
+        self.collected: list[tuple[int, tuple[str, ...]]] = []
+        self.count = 0
+
+    def _new(self, centre=NEW) -> FeatureSet:
+        self.count += 1
+        e = f'w{self.count:03d}'
+        self.memory[e] = FeatureSet(e, 1000 + self.count,
+                                    {'f': centre + self.rng.normal(0.0, 0.15, 2)})
+        return self.memory[e]
+
+    async def collect_episodes(self, count, labelled, revisit_ids=()):
+        assert not labelled
+        self.collected.append((count, tuple(revisit_ids)))
+        if revisit_ids:
+            made = {self._new().episode_id: first for first in revisit_ids}
+            return Collected(tuple(made), made, len(made))
+        return Collected(tuple(self._new().episode_id for _ in range(count)), {}, count)
+
+    async def observations(self, episode_ids=(), labelled_only=False, max_results=0):
+        return [self.memory[e] for e in episode_ids if e in self.memory]
+
+    async def recognize_open(self, samples, model_id):
+        return OpenSetAnswer(model_id, tuple(s.episode_id for s in samples),
+                             tuple(False for _ in samples), tuple(3.0 for _ in samples), 1.0)
+
+    async def learn(self, spec):
+        new = {e for e in spec.train_ids if e in spec.assigned}
+        knows = len(new) >= 2 * self.enough            # two views per instance
+        predictions = tuple((spec.assigned[e] if knows else 'a') if e in spec.assigned
+                            or e.startswith(('n', 'w')) else self.memory[e].label
+                            for e in spec.check_ids)
+        return LearnAnswer(ModelRecord('m2', 'random_forest', spec.features, ()),
+                           spec.check_ids, predictions)
+
+    def publish(self, record):
+        self.published.append(record)
+
+    def log(self, level, text):
+        pass
+
+
+def _verify(world: World, instances: int, extensions: int, batch: int = 4, others: int = 0):
+    """Three known classes and `instances` instances (two views each) of the new kind at hand,
+    `others` of another odd kind that only one evidence batch holds; Verify of the first
+    candidate."""
+    objects = LearningObjectSet(revision=1, input_features=('f',), outputs=('a', 'b', 'c'),
+                                model=ModelRecord('m1', 'random_forest', ('f',),
+                                                  ('a', 'b', 'c')))
+    core = loop.ThinkingCore(loop.Config(initial_features=('f',), seed=1,
+                                         category_extensions=extensions), world,
+                             ThinkingMemory(), objects)
+    branch = core.outputs
+    rng = np.random.default_rng(1)
+    known = [FeatureSet(f'k{c}{i}', i, {'f': rng.normal([3.0 * c, 0.0], 0.3)}, label)
+             for c, label in enumerate('abc') for i in range(10)]
+    world.memory.update({s.episode_id: s for s in known})
+    pool = {}
+    for i in range(instances):
+        for view in (0, 1):
+            e = f'n{i}v{view}'
+            pool[e] = FeatureSet(e, 100 + 2 * i + view, {'f': NEW + rng.normal(0.0, 0.15, 2)})
+            world.memory[e] = pool[e]
+            branch.novelty[e] = 3.0
+            branch.source_of[e] = 'before-plan' if i % 2 else 'world'
+        branch.views[f'n{i}v1'] = f'n{i}v0'
+    for i in range(others):
+        for view in (0, 1):
+            e = f'o{i}v{view}'
+            pool[e] = FeatureSet(e, 200 + 2 * i + view, {'f': np.array([-4.0, 4.0])
+                                                         + rng.normal(0.0, 0.15, 2)})
+            world.memory[e] = pool[e]
+            branch.novelty[e] = 3.0
+            branch.source_of[e] = 'world'
+        branch.views[f'o{i}v1'] = f'o{i}v0'
+    ev = OutputsEvaluation(known, dict(pool), set(pool), set(pool))
+    need = Need(COMPONENT_OUTPUTS, 'unexplained_observations', '', 2.0 * instances, 6.0)
+    retrieval = loop.Retrieval(records=len(pool), payload=OutputsRetrieval(space=('f',)))
+    plan = loop.Plan('plan-1', None, need, source='f', retrieval=retrieval,
+                     requests=(Request(WORLD, batch, TRAIN, 'more unlabelled episodes'),))
+    evidence = loop.Evidence(['plan-1-train'], len(pool),
+                             payload={'pool': dict(pool), 'unexplained': set(pool)})
+
+    async def go():
+        material = await branch.construct_data(plan, evidence, ev)
+        candidate = await branch.learn(plan, material)
+        return await branch.verify(plan, candidate, material), candidate, material
+    return go, plan
+
+
+def _records(world, kind):
+    return [r for r in world.published if isinstance(r, kind)]
+
+
+def test_a_group_failing_only_recall_is_verified_again_on_a_grown_pool():
+    world = World(enough=6)
+    go, plan = _verify(world, instances=6, extensions=1)
+    verdict, candidate, material = asyncio.run(go())
+    assert verdict.accepted, verdict.reason
+    # one more unlabelled batch and another view of each of its episodes
+    assert world.collected[0] == (4, ()) and len(world.collected[1][1]) == 4
+    evidence = [r.evidence_id for r in _records(world, EvidenceRecord)]
+    assert evidence == ['plan-1-train-2', 'plan-1-views-2']
+    assert material.evidence_ids == ('plan-1-train', 'plan-1-train-2', 'plan-1-views-2')
+    # the first group's rejection is on record; the accepted one is regrouped on all ten
+    rejected = _records(world, VerdictRecord)
+    assert len(rejected) == 1 and not rejected[0].verdict.accepted
+    assert {c.name for c in rejected[0].verdict.criteria if not c.passed} == {'new_recall'}
+    assert '-x2-' in candidate.candidate_id and len(candidate.payload[2].instances) == 10
+
+
+def test_any_group_that_more_evidence_may_settle_is_extended_not_only_the_last():
+    """The largest group fails only recall, the last one fails on its evidence sources (more
+    of the same does not make a kind recur in another source): the pool still grows."""
+    world = World(enough=6)
+    go, _ = _verify(world, instances=6, extensions=1, others=5)
+    verdict, candidate, material = asyncio.run(go())
+    assert verdict.accepted, verdict.reason
+    rejected = [r.verdict for r in _records(world, VerdictRecord)]
+    assert [sorted(c.name for c in v.criteria if not c.passed) for v in rejected] == \
+        [['new_recall'], ['evidence_sources', 'instances']]
+    assert len(candidate.payload[2].instances) == 10
+
+
+@pytest.mark.parametrize('extensions, enough', [(0, 6), (1, 20)])
+def test_without_extensions_or_when_more_does_not_settle_it_the_group_is_rejected(extensions,
+                                                                                  enough):
+    world = World(enough=enough)
+    go, _ = _verify(world, instances=6, extensions=extensions)
+    verdict, _, _ = asyncio.run(go())
+    assert not verdict.accepted and 'new_recall' in verdict.reason
+    assert len(world.collected) == 2 * extensions
+
+
+def test_too_few_instances_alone_is_left_to_a_wider_scope():
+    world = World(enough=1)
+    go, _ = _verify(world, instances=5, extensions=1)
+    verdict, _, _ = asyncio.run(go())
+    assert not verdict.accepted and verdict.inconclusive
+    assert [c.name for c in verdict.criteria if not c.passed] == ['instances']
+    assert world.collected == []
