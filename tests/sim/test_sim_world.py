@@ -224,3 +224,28 @@ def test_texture_world_renders_every_pattern():
             grey = rgb.mean(axis=2)[top]
             spread[spec.texture.pattern] = float(grey.std())
     assert spread['none'] < min(spread['checker'], spread['stripes'], spread['noise'])
+
+
+def _arm_at(scenario: Scenario, base: tuple[float, float, float]) -> Scenario:
+    arm = dataclasses.replace(scenario.world.arm, base_position=base)
+    return dataclasses.replace(scenario, world=dataclasses.replace(scenario.world, arm=arm))
+
+
+def test_an_arm_outside_the_image_is_skipped_by_the_renderer_and_every_image_is_unchanged(
+        scenario):
+    """The arm at home is nowhere in the image: drawn transparent, which the renderer skips;
+    the same world with the arm drawn (it moved, so it is shown again) gives the very same
+    images, depths and rest poses."""
+    with World(scenario, 5) as skipped, World(scenario, 5) as drawn:
+        assert skipped._arm_hidden
+        drawn.set_arm_joint_positions(drawn.arm_joint_positions())
+        assert not drawn._arm_hidden
+        assert _same(_episodes(skipped, 4), _episodes(drawn, 4))
+
+
+def test_an_arm_in_the_image_is_drawn(scenario, quiet):
+    """An arm standing on the table under the camera is seen: it stays drawn, and the image
+    shows it (it differs from the world without it in view)."""
+    with World(_arm_at(quiet, (0.25, 0.0, 0.75)), 5) as near, World(quiet, 5) as far:
+        assert not near._arm_hidden and far._arm_hidden
+        assert not np.array_equal(near.render()[1], far.render()[1])

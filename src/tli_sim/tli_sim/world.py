@@ -297,9 +297,12 @@ class World(PhysicsWorld):
             raise ValueError(f'{arm.urdf} has {len(self._arm_joints)} movable joints but '
                              f'home_joints lists {len(arm.home_joints)}')
         self._home = list(arm.home_joints) or [0.0] * len(self._arm_joints)
-        self.home()
+        self._arm_colours = [(shape[1], shape[7]) for shape in
+                             p.getVisualShapeData(self._arm, physicsClientId=c)]
+        self._arm_hidden = False
         self._textures: dict[tuple, tuple[int, float]] = {}
         self._object: int | None = None
+        self.home()
         self._steps = 0
         self._seq = 0
         self._base = 0          # episodes before the last reseed (the draws count from there)
@@ -406,6 +409,36 @@ class World(PhysicsWorld):
             p.resetJointState(self._arm, joint, angle, 0.0, physicsClientId=self._client)
         p.setJointMotorControlArray(self._arm, self._arm_joints, p.POSITION_CONTROL,
                                     targetPositions=self._home, physicsClientId=self._client)
+        self._hide_arm_if_unseen()
+
+    def _hide_arm_if_unseen(self) -> None:
+        """TinyRenderer rasterises the arm even where nothing of it reaches the image (about a
+        third of a frame's time at home, outside the view). When the arm is nowhere in the
+        camera image of the empty scene, it is drawn transparent, which the renderer skips:
+        an object on the scale only adds nearer surfaces, so every image stays bit for bit
+        what it was. Any move of the arm shows it again."""
+        if self._object is not None:
+            return
+        self._show_arm(True)
+        seen = self._raw_image()
+        self._show_arm(False)
+        self._arm_hidden = self._raw_image() == seen
+        if not self._arm_hidden:
+            self._show_arm(True)
+
+    def _show_arm(self, visible: bool) -> None:
+        for link, rgba in self._arm_colours:
+            p.changeVisualShape(self._arm, link, rgbaColor=rgba if visible
+                                else (*rgba[:3], 0.0), physicsClientId=self._client)
+
+    def _raw_image(self) -> tuple[bytes, bytes]:
+        """The noise-free colour and depth buffers (no random draw)."""
+        cam = self.scenario.world.camera
+        _, _, rgba, depth, _ = p.getCameraImage(
+            cam.width, cam.height, self._view, self._projection, shadow=0,
+            renderer=p.ER_TINY_RENDERER, flags=p.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=self._client, **LIGHT)
+        return np.asarray(rgba, dtype=np.uint8).tobytes(), np.asarray(depth).tobytes()
 
     def arm_joint_positions(self) -> list[float]:
         return [p.getJointState(self._arm, j, physicsClientId=self._client)[0]
@@ -415,6 +448,9 @@ class World(PhysicsWorld):
         """Move the arm joints instantly (used to leave the home configuration)."""
         for joint, angle in zip(self._arm_joints, angles):
             p.resetJointState(self._arm, joint, angle, 0.0, physicsClientId=self._client)
+        if self._arm_hidden:
+            self._show_arm(True)
+            self._arm_hidden = False
 
     # -- sensors ------------------------------------------------------------------------------
 
