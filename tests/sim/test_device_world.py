@@ -185,3 +185,20 @@ def test_timings(machine):
     assert 0.2 <= observe.duration <= 2.0
     assert reactive_world_total > 0
     assert open_loop < limit - 0.8 < limit + 0.8 < reactive
+
+
+def test_the_benchmark_presses_a_button_the_device_file_names(tmp_path):
+    """A device whose buttons are named otherwise is timed too: the benchmark reads its buttons
+    from the file (it once pressed 'power' whatever the device had)."""
+    from tli_sim.device import resolve_device
+    from tli_sim.device_world import benchmark
+    text = resolve_device('washing_machine').read_text()
+    path = tmp_path / 'renamed.yaml'
+    for old, new in (('name: power', 'name: mains'), ('power: power', 'power: mains'),
+                     ('press:power', 'press:mains')):
+        text = text.replace(old, new)
+    path.write_text(text)
+    figures = benchmark(str(path))
+    assert figures['button'] == 'press:mains' and figures['press_sim_s'] > 0
+    with pytest.raises(ValueError, match='unknown button'):
+        benchmark(str(path), button='power')

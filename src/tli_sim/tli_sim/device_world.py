@@ -605,13 +605,19 @@ def _aligned(orientation) -> bool:
     return axis[0] > math.cos(math.radians(1.0))
 
 
-def benchmark(name: str = 'washing_machine', seed: int = 0) -> dict[str, float]:
-    """Sim and wall time of a press, an observe, a wait and a render."""
+def benchmark(name: str = 'washing_machine', seed: int = 0,
+              button: str = '') -> dict[str, float | str]:
+    """Sim and wall time of a press (of `button`, default: the device file's first button), an
+    observe, a wait and a render."""
     from tli_sim.device import load_device_scenario
-    out: dict[str, float] = {}
-    with DeviceWorld(load_device_scenario(name), seed) as world:
-        for key, action in (('press', 'press:power'), ('observe', 'observe'), ('wait', 'wait'),
-                            ('press_from_clear', 'press:power')):
+    out: dict[str, float | str] = {}
+    scenario = load_device_scenario(name)
+    press = PRESS_PREFIX + scenario.device.button(button or
+                                                  scenario.device.button_names[0]).name
+    out['button'] = press
+    with DeviceWorld(scenario, seed) as world:
+        for key, action in (('press', press), ('observe', OBSERVE), ('wait', WAIT),
+                            ('press_from_clear', press)):
             wall = time.perf_counter()
             result = world.run(action)
             out[f'{key}_sim_s'] = result.duration
@@ -626,4 +632,5 @@ def benchmark(name: str = 'washing_machine', seed: int = 0) -> dict[str, float]:
 
 if __name__ == '__main__':
     import sys
-    print(benchmark(*sys.argv[1:2]))
+    print(benchmark(sys.argv[1] if len(sys.argv) > 1 else 'washing_machine', 0,
+                    sys.argv[2] if len(sys.argv) > 2 else ''))
