@@ -27,7 +27,8 @@ def adopted(objects):
             if r.kind == Relation.KIND_ACTION and r.routine in names]
 
 
-@pytest.mark.parametrize('device_name', ['washing_machine', 'washing_machine_reordered'])
+@pytest.mark.parametrize('device_name', ['washing_machine', 'washing_machine_reordered',
+                                         'washing_machine_confirm'])
 def test_proposed_reconstructs_verifies_and_adopts(device_name):
     device = load_device_scenario(device_name)
     config = GraphConfig(scenario=device_name, seed=3, strategy='proposed')
@@ -39,9 +40,10 @@ def test_proposed_reconstructs_verifies_and_adopts(device_name):
         assert purposes[:4] == ['task', 'task', 'verification', 'verification'], purposes
         reactive = driver.executions[0]
         assert reactive.goal_reached
-        # On the default machine A_0 is too slow for the task; on the reordered one it is in
-        # time, yet two thirds of its steps only look and decide: inefficient as well.
-        assert records[0][2] == reactive.in_time == (device_name != 'washing_machine')
+        # On the default machine (and the one that wants its start confirmed) A_0 is too slow
+        # for the task; on the reordered one it is in time, yet two thirds of its steps only
+        # look and decide: inefficient as well.
+        assert records[0][2] == reactive.in_time == (device_name == 'washing_machine_reordered')
         # the candidate was published before it was verified, and accepted after the runs
         assert driver.candidates and driver.candidates[0].routine.steps
         # every selection's outcome is on record: the first one, on a single execution, found
@@ -71,8 +73,12 @@ def test_proposed_reconstructs_verifies_and_adopts(device_name):
             e.execution_id for e in driver.executions]
         assert len(driver.steps) >= sum(len(e.steps) for e in driver.executions) - sum(
             s.kind == 2 for e in driver.executions for s in e.steps)
-    expected = {'washing_machine': 4, 'washing_machine_reordered': 3}[device_name]
+    expected = {'washing_machine': 4, 'washing_machine_reordered': 3,
+                'washing_machine_confirm': 5}[device_name]
     assert len(acting) == expected
+    if device_name == 'washing_machine_confirm':
+        # a machine that wants its start pressed twice gets a routine that presses it twice
+        assert acting[-2:] == ['press:start', 'press:start']
 
 
 def test_fixed_keeps_the_reactive_routine():

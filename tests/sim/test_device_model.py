@@ -131,6 +131,30 @@ def test_confirm_hold_is_checked_on_release():
     assert state.running and state.start_time == 2.6 and state.presses == 3
 
 
+def test_a_machine_that_wants_its_confirmation_pressed_twice():
+    """confirm_presses 2: the first start press changes nothing the lamps show, the second
+    starts the selected mode; a select press in between starts the count again."""
+    model = DeviceModel(_behaviour(confirm_presses=2), LABELS)
+    _press(model, 'power', 0.0)
+    _press(model, 'start', 1.0)
+    assert not model.state(1.5).running and _lit(model, 2.0) == {'standard'}
+    _press(model, 'program', 2.0)                 # the count starts again
+    _press(model, 'start', 3.0)
+    assert not model.state(3.5).running
+    _press(model, 'start', 4.0)
+    state = model.state(4.5)
+    assert state.running and state.running_mode == 'heavy' and state.start_time == 4.0
+    assert state.ignored == 0 and state.presses == 5
+    # power off forgets a half-done confirmation
+    again = DeviceModel(_behaviour(confirm_presses=2), LABELS)
+    _press(again, 'power', 0.0)
+    _press(again, 'start', 1.0)
+    _press(again, 'power', 2.0)
+    _press(again, 'power', 3.0)
+    _press(again, 'start', 4.0)
+    assert not again.state(4.5).running
+
+
 def test_unknown_buttons_bad_edges_and_time_going_backwards_are_value_errors():
     model = DeviceModel(_behaviour(), LABELS)
     with pytest.raises(ValueError, match='unknown button'):
@@ -235,6 +259,11 @@ def test_bad_files_name_the_file_and_the_key(tmp_path):
     data = _base()
     data['device']['behaviour']['running_lamp'] = 'quick'
     assert "device.behaviour.running_lamp: 'quick' is also a mode" in _error(data, tmp_path)
+
+    for bad in (0, 1.5, 'twice'):
+        data = _base()
+        data['device']['behaviour']['confirm_presses'] = bad
+        assert 'device.behaviour.confirm_presses' in _error(data, tmp_path)
 
     data = _base()
     data['device']['buttons'][1]['name'] = 'power'

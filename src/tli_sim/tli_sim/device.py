@@ -142,6 +142,7 @@ class BehaviourSpec:
     boot_time_s: float = 0.0        # presses within this time after power-on are ignored
     display_latency_s: float = 0.0  # lamps show the state as it was this long ago
     confirm_hold_s: float = 0.0     # > 0: confirm must be held this long (checked on release)
+    confirm_presses: int = 1        # confirm presses in a row (no other button between) to start
     power_on_modes: tuple[str, ...] = ()  # > 1: the mode after power-on is drawn from these
 
 
@@ -413,7 +414,8 @@ class _DeviceReader(_Reader):
                   display: DisplaySpec) -> BehaviourSpec:
         m = self.mapping(value, path, ('power', 'select', 'confirm', 'modes', 'default_mode',
                                        'running_lamp'),
-                         ('boot_time_s', 'display_latency_s', 'confirm_hold_s'))
+                         ('boot_time_s', 'display_latency_s', 'confirm_hold_s',
+                          'confirm_presses'))
         names = [b.name for b in buttons]
         roles = {}
         for key in ('power', 'select', 'confirm'):
@@ -448,6 +450,8 @@ class _DeviceReader(_Reader):
         return BehaviourSpec(
             **roles, modes=modes, default_mode=default, running_lamp=running,
             power_on_modes=tuple(choices) if len(choices) > 1 else (),
+            confirm_presses=self.integer(m.get('confirm_presses', 1),
+                                         _join(path, 'confirm_presses'), minimum=1),
             **{k: self.number(m.get(k, 0.0), _join(path, k), minimum=0.0, maximum=10.0)
                for k in ('boot_time_s', 'display_latency_s', 'confirm_hold_s')})
 
@@ -507,6 +511,7 @@ class DeviceState:
     start_time: float     # [s] sim time the running mode started; nan unless running
     presses: int          # press_down edges registered (every button, ignored ones included)
     ignored: int          # presses that changed nothing
+    confirms: int = 0     # confirm presses in a row so far, while fewer than confirm_presses
 
 
 _OFF = DeviceState(powered=False, booting=False, selected_mode='', running=False,
@@ -519,7 +524,9 @@ class DeviceModel:
     Off, only power works (-> powered with the default mode selected, booting for boot_time_s,
     during which every press is ignored). Powered: select advances the mode (cyclic), confirm
     starts the selected mode, power switches off. Running: only power works (off, cancelled).
-    With confirm_hold_s > 0, confirm acts on its release when it was held that long.
+    With confirm_hold_s > 0, confirm acts on its release when it was held that long. With
+    confirm_presses N > 1, the selected mode starts on the N-th confirm in a row (select or
+    power in between starts the count again); the lamps show nothing of the count.
     The lamps show the state as it was display_latency_s ago.
     """
 
@@ -626,14 +633,17 @@ class DeviceModel:
             return ignored, boot
         if button == b.power:
             return replace(now, powered=False, selected_mode='', running=False,
-                           running_mode='', start_time=math.nan), -math.inf
+                           running_mode='', start_time=math.nan, confirms=0), -math.inf
         if now.running:
             return ignored, boot
         if button == b.select:
             modes = b.modes
             index = (modes.index(now.selected_mode) + 1) % len(modes)
-            return replace(now, selected_mode=modes[index]), boot
-        return replace(now, running=True, running_mode=now.selected_mode, start_time=t), boot
+            return replace(now, selected_mode=modes[index], confirms=0), boot
+        if now.confirms + 1 < b.confirm_presses:
+            return replace(now, confirms=now.confirms + 1), boot
+        return replace(now, running=True, running_mode=now.selected_mode, start_time=t,
+                       confirms=0), boot
 
     def _record(self, t: float, state: DeviceState, boot: float) -> None:
         if self._history[-1][0] == t:
