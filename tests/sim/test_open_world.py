@@ -82,6 +82,12 @@ BAD = [
      'objects[3].appears_after: must be >= 0'),
     ('fractional appears_after', ('objects', 3, 'appears_after'), 4.5,
      'objects[3].appears_after: expected an integer'),
+    ('disappears before it appears', ('objects', 3, 'disappears_after'), 0,
+     'objects[3].disappears_after: must be >= 1'),
+    ('disappears when it appears', ('objects', 3, 'disappears_after'), 45,
+     'objects[3].disappears_after: must be greater than appears_after (45)'),
+    ('fractional disappears_after', ('objects', 3, 'disappears_after'), 50.5,
+     'objects[3].disappears_after: expected an integer'),
     ('zero weight', ('objects', 4, 'weight'), 0, 'objects[4].weight: must be > 0'),
     ('weight not a number', ('objects', 4, 'weight'), 'rare',
      'objects[4].weight: expected a number'),
@@ -122,6 +128,31 @@ def test_a_world_with_nothing_to_draw_at_the_start_is_refused(tmp_path):
         item['appears_after'] = 3
     with pytest.raises(ScenarioError, match='objects: no object has appears_after 0'):
         load_scenario(_write(tmp_path, data))
+
+
+def test_a_world_where_everything_has_disappeared_is_refused(tmp_path):
+    data = _base()
+    for item in data['objects']:
+        if not item.get('appears_after'):
+            item['disappears_after'] = 10
+    with pytest.raises(ScenarioError, match='no object is offered once 10 episodes'):
+        load_scenario(_write(tmp_path, data))
+
+
+def test_an_object_that_stops_appearing_is_no_longer_drawn(scenario):
+    """disappears_after: random draws offer the object from appears_after up to (not
+    including) disappears_after presented episodes; a named placement still presents it."""
+    late = _late_after(scenario, 100)     # only the known objects within these 41 episodes
+    spec = dataclasses.replace(late, objects=tuple(
+        dataclasses.replace(o, disappears_after=8) if o.name == 'apple' else o
+        for o in late.objects))
+    rng = np.random.default_rng(0)
+    assert 'apple' in {draw_object(spec.objects, 7, rng).name for _ in range(200)}
+    assert 'apple' not in {draw_object(spec.objects, 8, rng).name for _ in range(200)}
+    with World(spec, 4) as world:
+        names = [world.place_object().object_name for _ in range(40)]
+        assert 'apple' in names[:8] and 'apple' not in names[8:]
+        assert world.place_object('apple').object_name == 'apple'
 
 
 def test_anomalies_and_evaluation_lists_are_optional(tmp_path):

@@ -167,8 +167,14 @@ class ObjectSpec:
     texture: TextureSpec
     placement: PlacementSpec
     appears_after: int = 0   # random draws offer it once this many episodes were presented
+    disappears_after: int = -1   # ... and no more once this many were (-1: never)
     weight: float = 1.0      # relative probability of a random draw among the objects offered
     labelled: bool = True    # the teacher knows it (LabelFeedback on request); False: never
+
+    def offered(self, presented: int) -> bool:
+        """Whether a random draw offers it once `presented` episodes were presented."""
+        return self.appears_after <= presented and (self.disappears_after < 0
+                                                     or presented < self.disappears_after)
 
 
 @dataclass(frozen=True)
@@ -550,13 +556,32 @@ class _Reader:
         if all(o.appears_after > 0 for o in objects):
             raise self.fail(path, 'no object has appears_after 0: a random draw would have '
                             'nothing to present at the start of a session')
+        # what is offered changes only where an object appears or disappears
+        for presented in sorted({0} | {o.disappears_after for o in objects
+                                       if o.disappears_after >= 0}):
+            if not any(o.offered(presented) for o in objects):
+                raise self.fail(path, f'no object is offered once {presented} episodes were '
+                                'presented (every one has disappeared or not appeared yet)')
         return objects
+
+    def _disappears(self, m: Mapping[str, Any], path: str, appears: int) -> int:
+        if 'disappears_after' not in m:
+            return -1
+        key = _join(path, 'disappears_after')
+        value = self.integer(m['disappears_after'], key, minimum=1)
+        if value <= appears:
+            raise self.fail(key, f'must be greater than appears_after ({appears}): the object '
+                            'would never be offered')
+        return value
 
     def object(self, value: Any, path: str, scale: BoxSpec) -> ObjectSpec:
         m = self.mapping(value, path, ('name', 'category', 'shape', 'dimensions', 'mass',
                                        'colour', 'placement'),
-                         ('orientations', 'texture', 'appears_after', 'weight', 'labelled'))
+                         ('orientations', 'texture', 'appears_after', 'disappears_after',
+                          'weight', 'labelled'))
         shape = self.string(m['shape'], _join(path, 'shape'), SHAPES)
+        appears = self.integer(m.get('appears_after', 0), _join(path, 'appears_after'),
+                               minimum=0)
         return ObjectSpec(
             name=self.string(m['name'], _join(path, 'name')),
             category=self.string(m['category'], _join(path, 'category')),
@@ -567,8 +592,8 @@ class _Reader:
             colour=self.colour(m['colour'], _join(path, 'colour')),
             texture=self.texture(m.get('texture'), _join(path, 'texture')),
             placement=self.placement(m['placement'], _join(path, 'placement'), scale),
-            appears_after=self.integer(m.get('appears_after', 0), _join(path, 'appears_after'),
-                                       minimum=0),
+            appears_after=appears,
+            disappears_after=self._disappears(m, path, appears),
             weight=self.number(m.get('weight', 1.0), _join(path, 'weight'), positive=True),
             labelled=self.boolean(m.get('labelled', True), _join(path, 'labelled')))
 

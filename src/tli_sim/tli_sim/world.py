@@ -117,13 +117,13 @@ def draw_object(objects: tuple[ObjectSpec, ...], presented: int,
                 rng: np.random.Generator) -> ObjectSpec:
     """Draw an object at random among those offered once presented episodes were presented.
 
-    An object is offered when its appears_after <= presented, with probability proportional to
-    its weight. Equal weights draw with rng.integers (the draw of the scenarios without weights);
-    ValueError if nothing is offered yet.
+    An object is offered when appears_after <= presented < disappears_after (if it has one),
+    with probability proportional to its weight. Equal weights draw with rng.integers (the draw
+    of the scenarios without weights); ValueError if nothing is offered.
     """
-    offered = [o for o in objects if o.appears_after <= presented]
+    offered = [o for o in objects if o.offered(presented)]
     if not offered:
-        raise ValueError(f'no object appears after {presented} episodes')
+        raise ValueError(f'no object is offered after {presented} episodes')
     weights = np.array([o.weight for o in offered])
     if np.all(weights == weights[0]):
         return offered[int(rng.integers(len(offered)))]
