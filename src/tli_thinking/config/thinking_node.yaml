@@ -15,8 +15,8 @@
     category_batch: -1
     # more such batches Verify may collect when a group fails only criteria more observations
     # settle (stability, recall of the new category); the groups are formed and verified again on
-    # the grown pool (read-only: set at start)
-    category_extensions: 2
+    # the grown pool (0: off) (read-only: set at start)
+    category_extensions: 0
     # allowed mean loss of held-out accuracy on the known categories (one error in a check split
     # of 14 known episodes is 0.07) (read-only: set at start)
     category_max_forgetting: 0.05

@@ -97,7 +97,7 @@ class Config:
     min_unexplained: int = 3
     review_limit: int = 60
     category_batch: int = -1        # unlabelled world episodes per category plan (-1: batch)
-    category_extensions: int = 2    # more such batches Verify may collect (outputs.verify)
+    category_extensions: int = 0    # more such batches Verify may collect (outputs.verify)
     criteria: CategoryCriteria = field(default_factory=CategoryCriteria)
     routine_min_support: int = 2
     routine_verify_runs: int = 2

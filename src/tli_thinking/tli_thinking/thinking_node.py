@@ -532,10 +532,10 @@ class ThinkingNode(Node):
             'fresh world episodes held out for verification per plan (0: none)', ro, low=0))
         self.declare_parameter('category_batch', -1, d(
             'unlabelled world episodes a new-category plan collects (-1: evidence_batch)', ro))
-        self.declare_parameter('category_extensions', 2, d(
+        self.declare_parameter('category_extensions', 0, d(
             'more such batches Verify may collect when a group fails only criteria more '
             'observations settle (stability, recall of the new category); the groups are '
-            'formed and verified again on the grown pool', ro, low=0))
+            'formed and verified again on the grown pool (0: off)', ro, low=0))
         self.declare_parameter('verify_repeats', 5, d('repeated train/check splits in Verify', ro))
         self.declare_parameter('verify_holdout_fraction', 0.3, d('check fraction per split', ro))
         self.declare_parameter('min_improvement', 0.03, d('minimum accuracy gain to accept', ro))
