@@ -3,7 +3,7 @@
 # ros2 run tli_thinking thinking_node --ros-args --params-file $(ros2 pkg prefix tli_thinking)/share/tli_thinking/config/thinking_node.yaml
 /**/thinking_node:
   ros__parameters:
-    # [s] wall time allowed for one ExecuteActions goal or display reading
+    # [s] wall time allowed for one ExecuteActions goal
     action_timeout: 60.0
     # run cycles by itself whenever enough new labelled evidence arrived (read-only: set at
     # start)
@@ -92,6 +92,9 @@
     # judge whether unlabelled observations are explained by Y_t (false: closed set) (read-only:
     # set at start)
     open_set: true
+    # [s] wall time an observe step waits for the display reading of its image; then it counts as
+    # unreadable and the step looks again
+    reading_timeout: 10.0
     # a rejected candidate feature is a source again once the labelled evidence grew by this
     # factor (read-only: set at start)
     reverify_growth: 2.0

@@ -59,6 +59,7 @@ __all__ = ['STRATEGIES', 'ROUTINE_STRATEGIES', 'ThinkingNode', 'main']
 
 MONITOR = ('wait', 'observe')   # the outcome check after an open-loop routine (not part of it)
 OBSERVE_RETRIES = 2             # looks again when a reading is invalid (lamps hidden)
+NO_READING = 'no reading of this image arrived'
 _READINGS_KEPT = 64
 _POLL = 0.02                    # [s] between checks that collected episodes reached memory
 _RETRY_AFTER = 5.0              # [s] an idempotent service's request unanswered this long is
@@ -349,6 +350,7 @@ class TaskRunner:
     def __init__(self, node: Node) -> None:
         self.node = node
         self.count = 0
+        self.missing_readings = 0     # observe steps whose image never got a reading in time
         self._readings: dict[int, DisplayReading] = {}
         self._execute = ActionClient(node, ExecuteActions, topics.EXECUTE_ACTIONS)
         node.create_subscription(DisplayReading, topics.DISPLAY_READINGS, self._on_reading,
@@ -430,11 +432,19 @@ class TaskRunner:
         return response.result
 
     async def _reading(self, stamp_ns: int) -> DisplayReading:
-        """The display reading of the image taken at stamp_ns."""
+        """The display reading of the image taken at stamp_ns; an invalid one when none came
+        within `reading_timeout` (the image travels best effort, a reader may start late):
+        counted and logged, and the observe step looks again as for hidden lamps."""
+        timeout = float(self.node.get_parameter('reading_timeout').value)
         arrived = await ros_async.wait_until(self.node, lambda: stamp_ns in self._readings,
-                                             self._timeout())
+                                             timeout)
         if not arrived:
-            raise TimeoutError(f'no display reading for the image of {stamp_ns} ns')
+            self.missing_readings += 1
+            self.node.get_logger().warning(
+                f'no display reading for the image of {stamp_ns} ns within {timeout:.1f} s '
+                f'(the image or its reading was lost; {self.missing_readings} so far): '
+                'looking again')
+            return DisplayReading(valid=False, message=NO_READING)
         return self._readings.pop(stamp_ns)
 
     async def _check_outcome(self, execution_id: str, routine: str) -> list[str]:
@@ -443,6 +453,10 @@ class TaskRunner:
         if len(result.outcomes) < len(MONITOR) or not all(result.step_success):
             return []
         reading = await self._reading(stamp_to_ns(result.end_stamp))
+        if reading.message == NO_READING:     # lost on the way, not unreadable: look again
+            again = await self._actions(execution_id, f'{routine}/outcome_check', ['observe'])
+            if all(again.step_success):
+                reading = await self._reading(stamp_to_ns(again.end_stamp))
         return list(reading.lit_labels) if reading.valid else []
 
 
@@ -626,7 +640,10 @@ class ThinkingNode(Node):
         self.declare_parameter('routine_search_budget', 10, d(
             'trials of random action search (Q-learning gets three times as many)', ro, low=1))
         self.declare_parameter('action_timeout', 60.0, d(
-            '[s] wall time allowed for one ExecuteActions goal or display reading'))
+            '[s] wall time allowed for one ExecuteActions goal'))
+        self.declare_parameter('reading_timeout', 10.0, d(
+            '[s] wall time an observe step waits for the display reading of its image; then '
+            'it counts as unreadable and the step looks again'))
 
     def _config(self) -> Config:
         gp = self.get_parameter
