@@ -28,7 +28,7 @@ def adopted(objects):
 
 
 @pytest.mark.parametrize('device_name', ['washing_machine', 'washing_machine_reordered',
-                                         'washing_machine_confirm'])
+                                         'washing_machine_confirm', 'washing_machine_hold'])
 def test_proposed_reconstructs_verifies_and_adopts(device_name):
     device = load_device_scenario(device_name)
     config = GraphConfig(scenario=device_name, seed=3, strategy='proposed')
@@ -40,9 +40,9 @@ def test_proposed_reconstructs_verifies_and_adopts(device_name):
         assert purposes[:4] == ['task', 'task', 'verification', 'verification'], purposes
         reactive = driver.executions[0]
         assert reactive.goal_reached
-        # On the default machine (and the one that wants its start confirmed) A_0 is too slow
-        # for the task; on the reordered one it is in time, yet two thirds of its steps only
-        # look and decide: inefficient as well.
+        # On the default machine (and the ones that want their start confirmed or held) A_0 is
+        # too slow for the task; on the reordered one it is in time, yet two thirds of its
+        # steps only look and decide: inefficient as well.
         assert records[0][2] == reactive.in_time == (device_name == 'washing_machine_reordered')
         # the candidate was published before it was verified, and accepted after the runs
         assert driver.candidates and driver.candidates[0].routine.steps
@@ -74,11 +74,14 @@ def test_proposed_reconstructs_verifies_and_adopts(device_name):
         assert len(driver.steps) >= sum(len(e.steps) for e in driver.executions) - sum(
             s.kind == 2 for e in driver.executions for s in e.steps)
     expected = {'washing_machine': 4, 'washing_machine_reordered': 3,
-                'washing_machine_confirm': 5}[device_name]
+                'washing_machine_confirm': 5, 'washing_machine_hold': 4}[device_name]
     assert len(acting) == expected
     if device_name == 'washing_machine_confirm':
         # a machine that wants its start pressed twice gets a routine that presses it twice
         assert acting[-2:] == ['press:start', 'press:start']
+    if device_name == 'washing_machine_hold':
+        # one whose start must be held gets a routine that holds it
+        assert acting[-1] == 'hold:start' and 'press:start' not in acting
 
 
 def test_fixed_keeps_the_reactive_routine():

@@ -266,6 +266,14 @@ def test_bad_files_name_the_file_and_the_key(tmp_path):
         assert 'device.behaviour.confirm_presses' in _error(data, tmp_path)
 
     data = _base()
+    data['world']['motion']['long_hold_s'] = -1.0
+    assert 'world.motion.long_hold_s: must be >= 0' in _error(data, tmp_path)
+
+    data = _base()        # hold actions exist only when the arm can hold
+    data['robot']['initial_routine'][-4] = 'hold:start'
+    assert "step 5 'hold:start' is not an action of the device" in _error(data, tmp_path)
+
+    data = _base()
     data['device']['buttons'][1]['name'] = 'power'
     assert "device.buttons: duplicate button names ['power']" in _error(data, tmp_path)
 

@@ -202,3 +202,21 @@ def test_the_benchmark_presses_a_button_the_device_file_names(tmp_path):
     assert figures['button'] == 'press:mains' and figures['press_sim_s'] > 0
     with pytest.raises(ValueError, match='unknown button'):
         benchmark(str(path), button='power')
+
+
+def test_a_hold_keeps_the_button_in_and_takes_effect_when_it_lets_go():
+    """long_hold_s offers hold:<button>: on a machine whose start must be held 1 s, a press
+    starts nothing and a hold starts the program, on its release, where the robot feels it."""
+    machine = _misses(load_device_scenario('washing_machine_hold'), 0.0)
+    assert 'hold:start' in machine.actions() and 'hold:start' not in load_device_scenario(
+        'washing_machine').actions()
+    with DeviceWorld(machine, 0) as world:
+        for action in ('press:power', 'press:program', 'press:program', 'press:start', 'wait'):
+            world.run(action)
+        assert not world.truth().running
+        held = world.run('hold:start')
+        assert held.success and held.outcome.startswith('held 1.20 s start')
+        truth = world.truth()
+        assert truth.running and truth.running_mode == 'quick'
+        assert abs(held.felt_at - truth.start_time) < 0.05   # the finger lets go a little first
+        assert held.duration > machine.world.motion.long_hold_s

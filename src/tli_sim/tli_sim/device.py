@@ -27,6 +27,7 @@ Vec2 = tuple[float, float]
 Vec3 = tuple[float, float, float]
 
 PRESS_PREFIX = 'press:'
+HOLD_PREFIX = 'hold:'
 WAIT = 'wait'
 OBSERVE = 'observe'
 BUTTON_GAP = 0.005   # [m] least clearance between two buttons' rims
@@ -67,6 +68,7 @@ class MotionSpec:
     hold_s: float              # [s] the pushed-in pose is held this long
     settle_tolerance: float    # [rad] a move ends when every joint is this close to its target
     wait_s: float              # [s] duration of 'wait'
+    long_hold_s: float = 0.0   # [s] > 0: hold:<button> actions keep a button pushed in this long
 
 
 @dataclass(frozen=True)
@@ -200,12 +202,14 @@ class DeviceScenario:
     path: str = field(default='', compare=False)
 
     def actions(self) -> tuple[str, ...]:
-        """Every action the device world runs: press:<button> per button, wait, observe."""
-        return device_actions(self.device.button_names)
+        """Every action the device world runs: press:<button> per button (and hold:<button>
+        when the arm has a long hold, world.motion.long_hold_s), wait, observe."""
+        return device_actions(self.device.button_names, self.world.motion.long_hold_s > 0)
 
 
-def device_actions(buttons: tuple[str, ...]) -> tuple[str, ...]:
-    return tuple(f'{PRESS_PREFIX}{b}' for b in buttons) + (WAIT, OBSERVE)
+def device_actions(buttons: tuple[str, ...], hold: bool = False) -> tuple[str, ...]:
+    holds = tuple(f'{HOLD_PREFIX}{b}' for b in buttons) if hold else ()
+    return tuple(f'{PRESS_PREFIX}{b}' for b in buttons) + holds + (WAIT, OBSERVE)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -260,7 +264,7 @@ class _DeviceReader(_Reader):
             description=description,
             seed=self.integer(top.get('seed', 0), 'seed', minimum=0),
             world=world, device=device,
-            robot=self.robot(top['robot'], 'robot', device),
+            robot=self.robot(top['robot'], 'robot', device, world.motion.long_hold_s > 0),
             evaluation=self.device_evaluation(top['evaluation'], 'evaluation'))
 
     # -- world --------------------------------------------------------------------------------
@@ -303,7 +307,7 @@ class _DeviceReader(_Reader):
     def motion(self, value: Any, path: str) -> MotionSpec:
         keys = ('max_joint_speed', 'approach_distance', 'press_depth', 'hold_s',
                 'settle_tolerance', 'wait_s')
-        m = self.mapping(value, path, keys)
+        m = self.mapping(value, path, keys, ('long_hold_s',))
         return MotionSpec(
             max_joint_speed=self.number(m['max_joint_speed'], _join(path, 'max_joint_speed'),
                                         positive=True, maximum=10.0),
@@ -316,7 +320,9 @@ class _DeviceReader(_Reader):
             settle_tolerance=self.number(m['settle_tolerance'], _join(path, 'settle_tolerance'),
                                          positive=True, maximum=0.1),
             wait_s=self.number(m['wait_s'], _join(path, 'wait_s'), positive=True,
-                               maximum=60.0))
+                               maximum=60.0),
+            long_hold_s=self.number(m.get('long_hold_s', 0.0), _join(path, 'long_hold_s'),
+                                    minimum=0.0, maximum=10.0))
 
     def misses(self, value: Any, path: str) -> MissSpec:
         m = self.mapping(value, path, ('probability', 'max_attempts'))
@@ -457,7 +463,7 @@ class _DeviceReader(_Reader):
 
     # -- robot and evaluation -----------------------------------------------------------------
 
-    def robot(self, value: Any, path: str, device: DeviceSpec) -> RobotSpec:
+    def robot(self, value: Any, path: str, device: DeviceSpec, hold: bool = False) -> RobotSpec:
         m = self.mapping(value, path, ('task', 'initial_routine'))
         task = self.task(m['task'], _join(path, 'task'), device)
         routine_path = _join(path, 'initial_routine')
@@ -465,7 +471,7 @@ class _DeviceReader(_Reader):
             routine = parse_routine('initial', m['initial_routine'])
         except RoutineError as exc:
             raise self.fail(routine_path, str(exc)) from None
-        known = set(device_actions(device.button_names)) | {JUDGE}
+        known = set(device_actions(device.button_names, hold)) | {JUDGE}
         for i, step in enumerate(routine.steps):
             if step.action not in known:
                 raise self.fail(routine_path, f'step {i} {step.action!r} is not an action of '

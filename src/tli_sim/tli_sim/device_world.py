@@ -26,7 +26,8 @@ import numpy as np
 import pybullet as p
 import pybullet_data
 
-from tli_sim.device import BEZEL, DeviceModel, DeviceScenario, OBSERVE, PRESS_PREFIX, WAIT
+from tli_sim.device import (BEZEL, DeviceModel, DeviceScenario, HOLD_PREFIX, OBSERVE,
+                            PRESS_PREFIX, WAIT)
 from tli_sim.world import CameraFrame, LIGHT, metric_depth, optical_frame, PhysicsWorld
 
 Vec3 = tuple[float, float, float]
@@ -333,6 +334,9 @@ class DeviceWorld(PhysicsWorld):
             reached = self._move(list(self.scenario.world.arm.clear_joints))
             success, attempts = reached, 1
             outcome = 'display clear' if reached else 'arm did not reach the clear pose'
+        elif action.startswith(HOLD_PREFIX):
+            success, outcome, attempts = self._press(
+                action[len(HOLD_PREFIX):], self.scenario.world.motion.long_hold_s)
         else:
             success, outcome, attempts = self._press(action[len(PRESS_PREFIX):])
         return StepOutcome(success=success, outcome=outcome, attempts=attempts,
@@ -387,8 +391,11 @@ class DeviceWorld(PhysicsWorld):
 
     # -- the press primitive ------------------------------------------------------------------
 
-    def _press(self, button: str) -> tuple[bool, str, int]:
+    def _press(self, button: str, hold_s: float | None = None) -> tuple[bool, str, int]:
+        """Press (hold_s: keep it pushed in that long instead of motion.hold_s), with the
+        robot's retries after a miss."""
         misses = self.scenario.world.misses
+        verb = 'pressed' if hold_s is None else f'held {hold_s:.2f} s'
         for attempt in range(1, misses.max_attempts + 1):
             miss = bool(self._rng.random() < misses.probability)
             angle = float(self._rng.uniform(0.0, 2.0 * math.pi))
@@ -396,13 +403,14 @@ class DeviceWorld(PhysicsWorld):
                 self._missed += 1
             radius = self.scenario.device.button(button).radius + MISS_OFFSET_BEYOND_RIM
             offset = (radius * math.cos(angle), radius * math.sin(angle)) if miss else (0.0, 0.0)
-            if self._press_attempt(button, offset):
+            if self._press_attempt(button, offset, hold_s):
                 plural = 'attempt' if attempt == 1 else 'attempts'
-                return True, f'pressed {button} ({attempt} {plural})', attempt
+                return True, f'{verb} {button} ({attempt} {plural})', attempt
         return False, f'{button} did not go in ({misses.max_attempts} attempts)', \
             misses.max_attempts
 
-    def _press_attempt(self, button: str, offset: tuple[float, float]) -> bool:
+    def _press_attempt(self, button: str, offset: tuple[float, float],
+                       hold_s: float | None = None) -> bool:
         """Approach, push along the panel normal, hold, retract; True if the finger felt the
         button go in (contact with it and the fingertip beyond the switch point)."""
         motion = self.scenario.world.motion
@@ -428,12 +436,21 @@ class DeviceWorld(PhysicsWorld):
                     and math.isnan(felt['at'])):
                 felt['at'] = self.sim_time   # the robot's own sense of the click
 
+        def sense_release() -> None:
+            depth = float(np.dot(np.asarray(self.fingertip()) - surface, normal))
+            if depth < SWITCH_ON * BUTTON_TRAVEL and math.isnan(felt['out']):
+                felt['out'] = self.sim_time  # the finger let the switch go
+
+        felt['out'] = math.nan
         distance = motion.approach_distance + motion.press_depth
         self._move(q_pushed, min_duration=distance / PUSH_SPEED, settle=False, each=sense)
-        self._hold(motion.hold_s, each=sense)
-        self._move(q_approach, min_duration=distance / PUSH_SPEED)
+        self._hold(motion.hold_s if hold_s is None else hold_s, each=sense)
+        self._move(q_approach, min_duration=distance / PUSH_SPEED,
+                   each=sense_release if hold_s is not None else None)
         pressed = felt['contact'] and felt['depth'] >= SWITCH_ON * BUTTON_TRAVEL
-        if pressed:   # felt it go in; at the deepest point if the click came with the contact
+        if pressed and hold_s is not None:   # a hold takes effect when it ends
+            self._felt_at = self.sim_time if math.isnan(felt['out']) else felt['out']
+        elif pressed:   # felt it go in; at the deepest point if the click came with the contact
             self._felt_at = self.sim_time if math.isnan(felt['at']) else felt['at']
         return pressed
 
