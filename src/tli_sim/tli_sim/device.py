@@ -70,6 +70,11 @@ class MotionSpec:
     wait_s: float              # [s] duration of 'wait'
     long_hold_s: float = 0.0   # [s] > 0: hold:<button> actions keep a button pushed in this long
 
+    @property
+    def holds(self) -> bool:
+        """Whether the arm offers hold:<button> actions."""
+        return self.long_hold_s > 0
+
 
 @dataclass(frozen=True)
 class MissSpec:
@@ -204,7 +209,7 @@ class DeviceScenario:
     def actions(self) -> tuple[str, ...]:
         """Every action the device world runs: press:<button> per button (and hold:<button>
         when the arm has a long hold, world.motion.long_hold_s), wait, observe."""
-        return device_actions(self.device.button_names, self.world.motion.long_hold_s > 0)
+        return device_actions(self.device.button_names, self.world.motion.holds)
 
 
 def device_actions(buttons: tuple[str, ...], hold: bool = False) -> tuple[str, ...]:
@@ -264,7 +269,7 @@ class _DeviceReader(_Reader):
             description=description,
             seed=self.integer(top.get('seed', 0), 'seed', minimum=0),
             world=world, device=device,
-            robot=self.robot(top['robot'], 'robot', device, world.motion.long_hold_s > 0),
+            robot=self.robot(top['robot'], 'robot', device, world.motion.holds),
             evaluation=self.device_evaluation(top['evaluation'], 'evaluation'))
 
     # -- world --------------------------------------------------------------------------------

@@ -424,24 +424,25 @@ class DeviceWorld(PhysicsWorld):
         q_pushed = self._ik(pushed, q_approach)
         self._move(q_approach)
         link = self._buttons[button]
-        felt = {'contact': False, 'depth': -math.inf, 'at': math.nan}
+        felt = {'contact': False, 'depth': -math.inf, 'at': math.nan, 'out': math.nan}
+
+        def depth() -> float:   # of the fingertip beyond the button's surface
+            return float(np.dot(np.asarray(self.fingertip()) - surface, normal))
 
         def sense() -> None:
             if p.getContactPoints(self._arm, self._machine, self._finger, link,
                                   physicsClientId=self._client):
                 felt['contact'] = True
-            depth = float(np.dot(np.asarray(self.fingertip()) - surface, normal))
-            felt['depth'] = max(felt['depth'], depth)
-            if (felt['contact'] and depth >= SWITCH_ON * BUTTON_TRAVEL
+            now = depth()
+            felt['depth'] = max(felt['depth'], now)
+            if (felt['contact'] and now >= SWITCH_ON * BUTTON_TRAVEL
                     and math.isnan(felt['at'])):
                 felt['at'] = self.sim_time   # the robot's own sense of the click
 
         def sense_release() -> None:
-            depth = float(np.dot(np.asarray(self.fingertip()) - surface, normal))
-            if depth < SWITCH_ON * BUTTON_TRAVEL and math.isnan(felt['out']):
+            if depth() < SWITCH_ON * BUTTON_TRAVEL and math.isnan(felt['out']):
                 felt['out'] = self.sim_time  # the finger let the switch go
 
-        felt['out'] = math.nan
         distance = motion.approach_distance + motion.press_depth
         self._move(q_pushed, min_duration=distance / PUSH_SPEED, settle=False, each=sense)
         self._hold(motion.hold_s if hold_s is None else hold_s, each=sense)

@@ -556,9 +556,10 @@ class _Reader:
         if all(o.appears_after > 0 for o in objects):
             raise self.fail(path, 'no object has appears_after 0: a random draw would have '
                             'nothing to present at the start of a session')
-        # what is offered changes only where an object appears or disappears
-        for presented in sorted({0} | {o.disappears_after for o in objects
-                                       if o.disappears_after >= 0}):
+        # what is offered changes only where an object appears or disappears: after the start
+        # (checked above), nothing can be missing but where one disappears
+        for presented in sorted({o.disappears_after for o in objects
+                                 if o.disappears_after >= 0}):
             if not any(o.offered(presented) for o in objects):
                 raise self.fail(path, f'no object is offered once {presented} episodes were '
                                 'presented (every one has disappeared or not appeared yet)')

@@ -420,9 +420,9 @@ class World(PhysicsWorld):
         if self._object is not None:
             return
         self._show_arm(True)
-        seen = self._raw_image()
+        seen = self._buffers()
         self._show_arm(False)
-        self._arm_hidden = self._raw_image() == seen
+        self._arm_hidden = all(np.array_equal(a, b) for a, b in zip(self._buffers(), seen))
         if not self._arm_hidden:
             self._show_arm(True)
 
@@ -431,14 +431,15 @@ class World(PhysicsWorld):
             p.changeVisualShape(self._arm, link, rgbaColor=rgba if visible
                                 else (*rgba[:3], 0.0), physicsClientId=self._client)
 
-    def _raw_image(self) -> tuple[bytes, bytes]:
-        """The noise-free colour and depth buffers (no random draw)."""
+    def _buffers(self) -> tuple[np.ndarray, np.ndarray]:
+        """TinyRenderer's noise-free RGBA (H x W x 4 uint8) and OpenGL depth buffer (H x W)."""
         cam = self.scenario.world.camera
         _, _, rgba, depth, _ = p.getCameraImage(
             cam.width, cam.height, self._view, self._projection, shadow=0,
             renderer=p.ER_TINY_RENDERER, flags=p.ER_NO_SEGMENTATION_MASK,
             physicsClientId=self._client, **LIGHT)
-        return np.asarray(rgba, dtype=np.uint8).tobytes(), np.asarray(depth).tobytes()
+        return (np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4),
+                np.asarray(depth).reshape(cam.height, cam.width))
 
     def arm_joint_positions(self) -> list[float]:
         return [p.getJointState(self._arm, j, physicsClientId=self._client)[0]
@@ -462,13 +463,9 @@ class World(PhysicsWorld):
         """
         cam = self.scenario.world.camera
         noise = self.scenario.world.noise
-        _, _, rgba, buffer, _ = p.getCameraImage(
-            cam.width, cam.height, self._view, self._projection, shadow=0,
-            renderer=p.ER_TINY_RENDERER,
-            flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=self._client, **LIGHT)
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3]
-        depth = metric_depth(np.asarray(buffer).reshape(cam.height, cam.width),
-                             cam.near, cam.far)
+        rgba, buffer = self._buffers()
+        rgb = rgba[:, :, :3]
+        depth = metric_depth(buffer, cam.near, cam.far)
         gain, self._colour_gain = self._colour_gain, None
         if gain is not None:
             rgb = rgb * gain
