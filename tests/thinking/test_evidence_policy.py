@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from tli_thinking.evidence_policy import (context_key, EvidencePolicy, FORMAT, ScopeKnowledge,
+                                          source_scope_context,
                                           ThinkingMemory)
 
 ARMS = [f'arm{i:02d}' for i in range(12)]
@@ -213,6 +214,7 @@ def test_from_dict_rejects_bad_counts():
 def memory_with_state():
     memory = ThinkingMemory(sources=trained(seed=5, rounds=6))
     memory.scopes.update('k', 'r1', True)
+    memory.source_scopes.update(source_scope_context('k', 'a'), 'r1', True)
     memory.scope_knowledge.too_little_at('k', 3)
     memory.scope_knowledge.enough('k', 20)
     memory.extra['note'] = [1, 2]
@@ -228,6 +230,7 @@ def test_memory_save_load_round_trip(tmp_path):
     loaded = ThinkingMemory.load(path)
     assert loaded.to_dict() == memory.to_dict()
     assert loaded.scope_knowledge.too_little('k', 3)
+    assert loaded.source_scopes.outcomes('k@a', 'r1') == (1.0, 0.0)
     for context in USEFUL:
         assert loaded.sources.rank(context, ARMS, np.random.default_rng(9)) == \
             memory.sources.rank(context, ARMS, np.random.default_rng(9))
@@ -382,3 +385,13 @@ def test_scope_knowledge_asks_a_kinds_own_outcomes_once_it_has_both_sorts():
     assert knowledge.too_little('category', 8) and not knowledge.too_little('category', 11)
     copy = ScopeKnowledge.from_dict(json.loads(json.dumps(knowledge.to_dict())))
     assert copy.by_context_ == knowledge.by_context_ and copy.too_little('category', 8)
+
+
+def test_a_weighted_outcome_counts_its_weight_and_bad_weights_are_refused():
+    policy = EvidencePolicy()
+    policy.update('k', 'a', False, weight=0.5)
+    assert policy.outcomes('k', 'a') == (0.0, 0.5)
+    for bad in (0.0, -1.0, 1.5, float('nan')):
+        with pytest.raises(ValueError, match='weight'):
+            policy.update('k', 'a', True, weight=bad)
+    assert policy.outcomes('k', 'a') == (0.0, 0.5)

@@ -110,6 +110,54 @@ def test_a_kind_whose_direct_evidence_fails_more_often_than_widened_widens_at_on
     assert all(c.scope == DIRECT for c in steady), steady
 
 
+def test_the_scope_is_learned_per_source_within_a_kind():
+    """In one kind of need, s01's direct evidence always verifies and s02's only widened (its
+    direct evidence falls short). In the kind as a whole direct evidence verifies almost
+    always (s01's problems are three in four); still s02 widens from the start, and s01 stays
+    direct."""
+    strategy = ProposedSelection(ThinkingMemory(), 5, screening=False)
+
+    def run(n, source):
+        p = problem(n, 'outputs/b', direct=20, budget=4)
+        strategy.opened(p)
+        while not p.spent:
+            pick = strategy.choose(p, [source], {}, [])
+            if pick is None:
+                break
+            chosen, scope, _ = pick
+            p.tried[(chosen, scope)] = p.direct_records
+            ok = source == 's01' or scope != DIRECT
+            p.choices.append(Choice(chosen, scope, useful=ok, inconclusive=not ok))
+            strategy.selected(p, p.choices[-1])
+            if ok:
+                break
+        strategy.closed(p)
+        return p
+
+    for n in range(8):
+        run(n, 's01')
+        run(100 + n, 's01')
+        run(200 + n, 's01')
+        run(300 + n, 's02')
+    assert [run(500 + n, 's01').choices[0].scope for n in range(3)] == [DIRECT] * 3
+    late = [run(400 + n, 's02').choices for n in range(3)]
+    assert all(len(c) == 1 and c[0].scope != DIRECT and c[0].useful for c in late), late
+
+
+@pytest.mark.parametrize('inconclusive, failures', [(True, 0.5), (False, 1.0)])
+def test_a_source_that_only_fell_short_of_evidence_is_blamed_half(inconclusive, failures):
+    memory = ThinkingMemory()
+    strategy = ProposedSelection(memory, 0, screening=False)
+    p = problem(0, 'inputs/a', budget=1)
+    strategy.opened(p)
+    source, scope, _ = strategy.choose(p, ['s01'], {}, [])
+    p.tried[(source, scope)] = p.direct_records
+    p.choices.append(Choice(source, scope, inconclusive=inconclusive))
+    strategy.selected(p, p.choices[-1])
+    strategy.closed(p)
+    assert memory.sources.outcomes('inputs/a', 's01') == (0.0, failures)
+
+
 def test_screening_decides_where_nothing_is_learned_and_learning_wins_later():
     strategy = ProposedSelection(ThinkingMemory(), 2, screening=True)
     p = solve(strategy, problem(0, 'inputs/a'), 's03', screening={'s03': 0.9, 's04': 0.3})

@@ -51,6 +51,14 @@ import numpy as np
 FORMAT = 'tli-evidence-policy/1'
 
 
+def source_scope_context(context: str, source: str) -> str:
+    """The scope policy's context for one evidence source within a kind of need."""
+    if not context or not source:
+        raise ValueError(f'a source scope context needs a context and a source, got {context!r}, '
+                         f'{source!r}')
+    return f'{context}@{source}'
+
+
 def context_key(component: str, kind: str) -> str:
     """The bandit context of a learning need: its O_t component and its kind."""
     if not component or not kind:
@@ -85,17 +93,20 @@ class EvidencePolicy:
 
     # --- learning ------------------------------------------------------------------------------
 
-    def update(self, context: str, arm: str, useful: bool) -> None:
-        """One verification outcome of evidence from `arm` for a need of `context`."""
+    def update(self, context: str, arm: str, useful: bool, weight: float = 1.0) -> None:
+        """One verification outcome of evidence from `arm` for a need of `context`; weight < 1
+        for an outcome that says less (e.g. a failure for want of evidence)."""
         if not context or not arm:
             raise ValueError('update needs a context and an arm')
+        if not (0 < weight <= 1 and math.isfinite(weight)):
+            raise ValueError(f'weight must be in (0, 1], got {weight}')
         arms = self.counts_.setdefault(context, {})
         if self.discount < 1:
             for c in arms.values():
                 c[0] *= self.discount
                 c[1] *= self.discount
         c = arms.setdefault(arm, [0.0, 0.0])
-        c[0 if useful else 1] += 1.0
+        c[0 if useful else 1] += float(weight)
         if not useful:
             self.failed_at_.setdefault(context, {})[arm] = self.total(context)
 
@@ -307,16 +318,22 @@ def _count(n: int) -> int:
 
 @dataclass
 class ThinkingMemory:
-    """Everything of Phi_t that outlives a restart: source and scope policies, scope knowledge."""
+    """Everything of Phi_t that outlives a restart: source and scope policies, scope knowledge.
+
+    `scopes` learns per kind of need; `source_scopes` the same outcomes per kind of need and
+    source (context `source_scope_context`): widening may pay for one source and not another.
+    """
 
     sources: EvidencePolicy = field(default_factory=EvidencePolicy)
     scopes: EvidencePolicy = field(default_factory=EvidencePolicy)
+    source_scopes: EvidencePolicy = field(default_factory=EvidencePolicy)
     scope_knowledge: ScopeKnowledge = field(default_factory=ScopeKnowledge)
     extra: dict[str, Any] = field(default_factory=dict)   # other learned state of the node
 
     def to_dict(self) -> dict[str, Any]:
         return {'format': FORMAT, 'sources': self.sources.to_dict(),
-                'scopes': self.scopes.to_dict(), 'scope_knowledge': self.scope_knowledge.to_dict(),
+                'scopes': self.scopes.to_dict(), 'source_scopes': self.source_scopes.to_dict(),
+                'scope_knowledge': self.scope_knowledge.to_dict(),
                 'extra': self.extra}
 
     @classmethod
@@ -326,6 +343,7 @@ class ThinkingMemory:
             raise ValueError(f'not a {FORMAT} file (format {data.get("format")!r})')
         return cls(sources=EvidencePolicy.from_dict(data.get('sources', {})),
                    scopes=EvidencePolicy.from_dict(data.get('scopes', {})),
+                   source_scopes=EvidencePolicy.from_dict(data.get('source_scopes', {})),
                    scope_knowledge=ScopeKnowledge.from_dict(data.get('scope_knowledge', {})),
                    extra=dict(data.get('extra', {})))
 

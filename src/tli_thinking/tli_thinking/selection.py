@@ -14,10 +14,12 @@ The strategies of the paper's experiment 4, chosen once per node:
   yet, the evidence at hand (a branch's screening of the sources it can judge cheaply, e.g. the
   mutual information of a candidate feature with the labels), then Thompson sampling. The scope
   is direct unless such an amount of direct evidence was seen to be too little for this kind of
-  need (`ScopeKnowledge`), or widened evidence has led to verified updates of this kind more
-  often than direct evidence (the scope policy, whose arms are the relations and staying
-  direct); evidence found inconclusive (too little of it) is widened next by a relation not yet
-  tried with that source. Everything is updated from the outcomes.
+  need (`ScopeKnowledge`), or widened evidence of this source has led to verified updates of
+  this kind more often than its direct evidence (the scope policy, whose arms are the relations
+  and staying direct: per kind of need and source, the kind's outcomes as the prior); evidence
+  found inconclusive (too little of it) is widened next by a relation not yet tried with that
+  source. Everything is updated from the outcomes; a source whose every selection in a problem
+  fell short of evidence counts as half a failure of it.
 * `UniformSelection` (no improvement): every selection a uniform draw of source and scope;
   nothing is learned, so it may draw the same useless one again.
 * `MemoryOnlySelection` (memory only): it retrieves history but does not learn from outcomes:
@@ -35,10 +37,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tli_thinking.evidence_policy import ThinkingMemory
+from tli_thinking.evidence_policy import source_scope_context, ThinkingMemory
 from tli_thinking.port import DIRECT, PastPlan
 
 DIRECT_ARM = 'direct'   # the scope policy's arm for staying with the direct evidence
+SHORT_WEIGHT = 0.5      # a source's failure in a problem where it only fell short of evidence
 
 
 @dataclass
@@ -232,10 +235,21 @@ class ProposedSelection(SelectionStrategy):
             return None
         return source, scope, reason
 
+    def scope_mean(self, context: str, source: str, arm: str) -> float:
+        """How often `arm` (a relation or staying direct) led to verified updates with this
+        source for this kind of need: the source's own outcomes, with the kind's posterior mean
+        as the prior (`prior_strength` pseudo-outcomes), so that a source without a history of
+        its own follows its kind."""
+        scopes = self.memory.scopes
+        s, f = self.memory.source_scopes.outcomes(source_scope_context(context, source), arm)
+        k = scopes.prior_strength
+        return (k * scopes.mean(context, arm) + s) / (k + s + f)
+
     def _wider_pays(self, problem: Problem, source: str) -> str:
         """Why to widen at once although the amount of direct evidence looks enough: for this
-        kind of need, some relation left for the source has led to verified updates more often
-        than direct evidence has (each with `min_scope_outcomes` on record); '' otherwise."""
+        kind of need, some relation left for the source has led to verified updates with it more
+        often than its direct evidence has (`scope_mean`; each scope with `min_scope_outcomes`
+        of the kind on record); '' otherwise."""
         scopes, context = self.memory.scopes, problem.context
         if sum(scopes.outcomes(context, DIRECT_ARM)) < self.min_scope_outcomes:
             return ''
@@ -243,12 +257,17 @@ class ProposedSelection(SelectionStrategy):
                  if sum(scopes.outcomes(context, r)) >= self.min_scope_outcomes]
         if not known:
             return ''
-        best = max(known, key=lambda r: (scopes.mean(context, r), r))
-        direct = scopes.mean(context, DIRECT_ARM)
-        if scopes.mean(context, best) <= direct:
+        means = {r: self.scope_mean(context, source, r) for r in known}
+        best = max(known, key=lambda r: (means[r], r))
+        direct = self.scope_mean(context, source, DIRECT_ARM)
+        if means[best] <= direct:
             return ''
-        return (f'; widened scopes verified more often here ({best} '
-                f'{scopes.mean(context, best):.2f} vs direct {direct:.2f})')
+        return (f'; widened scopes verified more often here ({source} by {best} '
+                f'{means[best]:.2f} vs direct {direct:.2f})')
+
+    def _scope_outcome(self, context: str, source: str, arm: str, useful: bool) -> None:
+        self.memory.scopes.update(context, arm, useful)
+        self.memory.source_scopes.update(source_scope_context(context, source), arm, useful)
 
     def _relation(self, problem: Problem, source: str) -> str | None:
         left = problem.relations_left(source)
@@ -258,7 +277,7 @@ class ProposedSelection(SelectionStrategy):
 
     def found_nothing(self, problem: Problem, source: str, scope: str) -> None:
         if scope != DIRECT:   # that relation finds nothing for this kind of need
-            self.memory.scopes.update(problem.context, scope, False)
+            self._scope_outcome(problem.context, source, scope, False)
             if problem.relations_left(source):
                 problem.widen = source
 
@@ -272,7 +291,8 @@ class ProposedSelection(SelectionStrategy):
         if choice.useful or proven:
             # a failure of a source that has helped this kind of need is the scope's; with an
             # unproven source it may be the source's: no verdict on the scope then
-            self.memory.scopes.update(context, choice.scope or DIRECT_ARM, choice.useful)
+            self._scope_outcome(context, choice.source, choice.scope or DIRECT_ARM,
+                                choice.useful)
         if not choice.useful and choice.inconclusive and problem.relations_left(choice.source):
             problem.widen = choice.source     # too little evidence: widen the same source
 
@@ -284,9 +304,14 @@ class ProposedSelection(SelectionStrategy):
             # the same source failed on the direct evidence alone: it was too little
             self.memory.scope_knowledge.too_little_at(context, problem.direct_records)
         # one outcome per source and problem: a useful source is not blamed for a direct
-        # attempt that needed the wider scope
+        # attempt that needed the wider scope; one that only fell short of evidence (every
+        # selection of it inconclusive) is blamed half: the evidence, not the source, may
+        # have been what was missing
         for source, useful in self._useful.pop(problem.problem_id, {}).items():
-            self.memory.sources.update(context, source, useful)
+            short = not useful and all(c.inconclusive for c in problem.choices
+                                       if c.source == source)
+            self.memory.sources.update(context, source, useful,
+                                       weight=SHORT_WEIGHT if short else 1.0)
 
 
 SELECTIONS = {'proposed': ProposedSelection, 'no_improvement': UniformSelection,
