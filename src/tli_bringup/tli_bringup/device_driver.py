@@ -39,7 +39,7 @@ class DeviceTasks:
     def wait_for_device(self, timeout: float = 60.0) -> None:
         for client in (self._reset, self._device_truth):
             self.spin_until(client.service_is_ready, timeout, f'service {client.srv_name}')
-        self.spin_until(self._perform.server_is_ready, timeout, 'the PerformTask action server')
+        self.wait_for_action_server(self._perform, 'the PerformTask action server', timeout)
         # Readings and executions published before their subscribers listen would be lost.
         self.wait_for_subscribers(((topics.DISPLAY_READINGS, 1), (topics.EXECUTIONS, 2),
                                    (topics.ACTION_STEPS, 2), (topics.DEVICE_DESCRIPTION, 2)),
@@ -61,7 +61,7 @@ class DeviceTasks:
     def perform(self, target: str, done_labels: Sequence[str] = (), time_limit: float = 0.0,
                 timeout: float = 300.0, restart: bool = False,
                 skip_learning: bool = False) -> PerformTask.Result:
-        self.spin_until(self._perform.server_is_ready, 60.0, 'the PerformTask action server')
+        self.wait_for_action_server(self._perform, 'the PerformTask action server')
         sent = self._perform.send_goal_async(PerformTask.Goal(
             target=target, done_labels=list(done_labels), time_limit=float(time_limit),
             restart=bool(restart), skip_learning=bool(skip_learning)))

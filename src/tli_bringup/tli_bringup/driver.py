@@ -22,6 +22,10 @@ from tli_msgs.msg import (CandidateUpdate, Evidence, LearningObjects, LearningPl
 from tli_msgs.srv import EpisodeTruth, PlaceObject, Recall, Recognize
 
 
+ACTION_SERVICES = ('send_goal', 'cancel_goal', 'get_result')   # an action's parts (ROS 2)
+ACTION_TOPICS = ('feedback', 'status')
+
+
 class DriverError(RuntimeError):
     """The graph did not answer in time or answered with a failure."""
 
@@ -67,6 +71,34 @@ class GraphDriver(Node):
         if hasattr(response, 'success') and not response.success:
             raise DriverError(f'{client.srv_name}: {response.message}')
         return response
+
+    def action_endpoints(self, client: ActionClient) -> tuple[bool, str]:
+        """(does the graph show a server behind each of the action's services and topics,
+        a description of what it shows), for a client whose `server_is_ready` says no."""
+        base = f'{self.resolve_service_name(client._action_name)}/_action/'
+        servers = {s: self.count_services(base + s) for s in ACTION_SERVICES}
+        publishers = {t: self.count_publishers(base + t) for t in ACTION_TOPICS}
+        shown = ', '.join([f'{s}: {n} server(s)' for s, n in servers.items()]
+                          + [f'{t}: {n} publisher(s)' for t, n in publishers.items()])
+        return min(*servers.values(), *publishers.values()) > 0, shown
+
+    def wait_for_action_server(self, client: ActionClient, what: str,
+                               timeout: float = 60.0) -> None:
+        """Until rcl finds the action server available. rcl's check is stricter than a goal
+        needs: for each of the action's services it also wants as many request readers as
+        response writers in the whole ROS domain, and the client's own matches alike, which an
+        endpoint of another graph coming or going upsets for a while. If the graph shows a
+        server behind every service and topic after `timeout`, the goal is sent anyway with a
+        warning (its acceptance is the test then); if not, DriverError says what is missing."""
+        try:
+            self.spin_until(client.server_is_ready, timeout, what)
+        except DriverError as err:
+            present, shown = self.action_endpoints(client)
+            if not present:
+                raise DriverError(f'{err} ({shown})') from None
+            self.get_logger().warning(f'{what} is not ready by the rcl check after '
+                                      f'{timeout:.0f} s although the graph shows it ({shown}); '
+                                      'sending the goal')
 
     def wait_for_subscribers(self, wanted: Sequence[tuple[str, int]], timeout: float) -> None:
         """Until each (topic, count) has at least that many subscribers."""
@@ -150,7 +182,7 @@ class WorldDriver(GraphDriver):
     def wait_for_graph(self, timeout: float = 60.0) -> None:
         for client in (self._place, self._recognize, self._recall):
             self.spin_until(client.service_is_ready, timeout, f'service {client.srv_name}')
-        self.spin_until(self._adapt.server_is_ready, timeout, 'the Adapt action server')
+        self.wait_for_action_server(self._adapt, 'the Adapt action server', timeout)
         self.spin_until(lambda: bool(self.objects), timeout, 'the latched learning objects')
         # Episodes published before perception and memory have matched them would be lost:
         # the handshake (the simulator's streams, perception's, memory's, and the driver's own
@@ -195,7 +227,7 @@ class WorldDriver(GraphDriver):
               timeout: float = 900.0, episode_ids: Sequence[str] = (), restart: bool = False,
               initial_features: Sequence[str] = (), max_problems: int = 0) -> Adapt.Result:
         """Send an Adapt goal and wait for its result (and the O_t it ends with)."""
-        self.spin_until(self._adapt.server_is_ready, 60.0, 'the Adapt action server')
+        self.wait_for_action_server(self._adapt, 'the Adapt action server')
         goal_future = self._adapt.send_goal_async(
             Adapt.Goal(max_cycles=max_cycles, episode_ids=list(episode_ids), restart=restart,
                        initial_features=list(initial_features), max_problems=max_problems),
