@@ -7,8 +7,8 @@ from perception_scenes import Box, Cylinder, render, Sphere
 import pytest
 
 from tli_perception.features import (
-    COMPONENTS, extract_features, FEATURE_NAMES, Intrinsics, PerceptionError, segment_object,
-    STANDARD_GRAVITY, UNITS)
+    COMPONENTS, extract_features, FEATURE_NAMES, Intrinsics, object_outline, PerceptionError,
+    segment_object, STANDARD_GRAVITY, UNITS)
 
 RED = (0.8, 0.1, 0.1)
 YELLOW = (0.85, 0.8, 0.1)
@@ -275,3 +275,13 @@ def test_non_finite_force_raises():
     scene = render([OBJECTS[0][0]])
     with pytest.raises(PerceptionError, match='finite'):
         extract_features(scene.rgb, scene.depth, scene.intrinsics, force_n=float('nan'))
+
+
+def test_the_outline_of_a_rectangle_is_its_four_pixel_corners():
+    mask = np.zeros((10, 12), dtype=bool)
+    mask[2:5, 3:9] = True      # rows 2..4, columns 3..8
+    hull = object_outline(mask)
+    assert sorted(map(tuple, hull)) == [(3.0, 2.0), (3.0, 5.0), (9.0, 2.0), (9.0, 5.0)]
+    assert object_outline(np.zeros((4, 4), dtype=bool)).shape == (0, 2)
+    with pytest.raises(ValueError, match='mask'):
+        object_outline(np.zeros(5, dtype=bool))

@@ -1,6 +1,6 @@
 """perception_node over real rclpy, and its message -> core conversion."""
 
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import PolygonStamped, WrenchStamped
 import numpy as np
 from perception_scenes import Box, render
 import pytest
@@ -158,6 +158,27 @@ def test_one_observation_per_stamp_with_all_features(robot):
         assert len(f.values) == len(f.components)
     assert features['weight'].values[0] == pytest.approx(0.5)
     np.testing.assert_allclose(features['size'].values, [0.10, 0.05, 0.04], rtol=0.1)
+
+
+def test_each_observation_comes_with_its_object_outline(robot):
+    """The outline (display only) has the observation's header and encloses the object's
+    pixels: the scene's box (the pixels nearer than its support plane, 0.6 m away)."""
+    outlines = []
+    robot.node.create_subscription(PolygonStamped, topics.OUTLINES, outlines.append,
+                                   qos.EVENT_QOS)
+    assert robot.graph.spin_until(lambda: robot.node.count_publishers(topics.OUTLINES) > 0)
+    robot.graph.spin_for(0.3)
+    robot.publish(1_000_000_123, episode_id='episode-8')
+    assert robot.graph.spin_until(lambda: outlines and robot.observations)
+    outline, obs = outlines[0], robot.observations[0]
+    assert outline.header == obs.header
+    hull = np.array([(p.x, p.y) for p in outline.polygon.points])
+    assert len(hull) >= 4
+    rows, cols = np.nonzero(SCENE.depth < 0.59)
+    assert hull[:, 0].min() <= cols.min() and hull[:, 0].max() >= cols.max() + 1
+    assert hull[:, 1].min() <= rows.min() and hull[:, 1].max() >= rows.max() + 1
+    # no wider than the object: within two pixels of its bounding box
+    assert hull[:, 0].min() >= cols.min() - 2 and hull[:, 1].max() <= rows.max() + 3
 
 
 @pytest.mark.parametrize('bad', ['encoding', 'size'])

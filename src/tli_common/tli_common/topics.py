@@ -26,6 +26,7 @@ LEARNING_OBJECTS = 'tli/learning_objects'
 THINKING_STATE = 'tli/thinking/state'
 OPEN_SET_CHECKS = 'tli/thinking/open_set'
 RECOGNITIONS = 'tli/recognition'
+OUTLINES = 'tli/perception/outline'   # the observed object's outline (display only)
 DEVICE_DESCRIPTION = 'tli/device/description'
 DISPLAY_READINGS = 'tli/perception/display'
 ACTION_STEPS = 'tli/robot/steps'

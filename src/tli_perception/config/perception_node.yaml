@@ -25,6 +25,8 @@
     optional_timeout: 1.0
     # height above the support plane that is object [m] (read-only: set at start)
     plane_threshold: 0.01
+    # publish the object outline of each observation (for display) (read-only: set at start)
+    publish_outline: true
     # reliability of the sensor subscriptions: best_effort (matches best-effort and reliable
     # publishers) or reliable (only reliable ones; none of their sets lost) (read-only: set at
     # start)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 import functools
 import math
@@ -137,13 +137,15 @@ def back_project(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
 
 def extract_features(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
                      force_n: float | None = None, offered: Iterable[str] | None = None, *,
-                     plane_threshold: float = 0.01,
-                     min_object_pixels: int = 50) -> dict[str, ExtractedFeature]:
+                     plane_threshold: float = 0.01, min_object_pixels: int = 50,
+                     segmented: Callable[[Segmentation], None] | None = None,
+                     ) -> dict[str, ExtractedFeature]:
     """Compute the offered features of the one object lying on the support plane.
 
     rgb is (H, W, 3), uint8 or float in [0, 1]; depth is (H, W) [m] registered to it, with NaN,
     inf or values <= 0 for missing pixels; force_n is the scale's load [N] ('weight' is only
-    returned when it is given). Raises PerceptionError when the data hold no usable object and
+    returned when it is given). `segmented` is given the object's segmentation (when an image
+    feature is offered). Raises PerceptionError when the data hold no usable object and
     ValueError for an unknown feature name.
     """
     names = check_feature_names(offered)
@@ -152,6 +154,8 @@ def extract_features(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
         colour = _check_rgb(rgb)
         seg = segment_object(colour, depth, intrinsics, plane_threshold=plane_threshold,
                              min_object_pixels=min_object_pixels)
+        if segmented is not None:
+            segmented(seg)
         size = _size(seg, intrinsics)
         computed = {
             'shape': lambda: _shape(seg.mask, size),
@@ -389,6 +393,23 @@ def _shape(mask: np.ndarray, size: np.ndarray) -> np.ndarray:
     solidity = min(area / hull.volume, 1.0)  # a 2-D hull's volume is its area
     rectangularity = min(area / _min_area_rectangle(vertices)[0], 1.0)
     return np.array([elongation, solidity, rectangularity, height / length])
+
+
+def object_outline(mask: np.ndarray) -> np.ndarray:
+    """The outline of an object's pixels for display: the convex hull of their corners, (K, 2)
+    image coordinates in pixels (x right, y down, origin the top-left corner of the image), in
+    order around the hull; (0, 2) for an empty mask."""
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim != 2:
+        raise ValueError(f'a mask is (H, W), got shape {mask.shape}')
+    boundary = mask & ~ndimage.binary_erosion(mask)
+    rows, cols = np.nonzero(boundary)
+    if rows.size == 0:
+        return np.zeros((0, 2))
+    corners = np.concatenate([np.column_stack([cols + dx, rows + dy])
+                              for dx in (0.0, 1.0) for dy in (0.0, 1.0)]).astype(float)
+    hull = _hull_vertices(corners)
+    return corners if hull is None else hull
 
 
 def _hull_vertices(points: np.ndarray) -> np.ndarray | None:

@@ -17,6 +17,11 @@ Outside ``topic`` the id is ``stamp-<ns>``. Subscriptions are best effort by def
 simulator graph asks for ``reliable`` (it publishes reliably and no frame set may be lost).
 ``sync_slop`` lets a set gather streams whose stamps differ a little (drivers that stamp colour
 and depth apart); keep it under half the frame period.
+
+With ``publish_outline`` (default on) each observation's object outline, the convex hull of its
+segmented pixels in image coordinates, goes out on ``tli/perception/outline``
+(geometry_msgs/PolygonStamped, x right and y down in pixels, the colour image's header): for
+display (the live view draws it on the camera image); nothing downstream learns from it.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ import time
 from typing import Any
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import Point32, Polygon, PolygonStamped, WrenchStamped
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -45,7 +50,8 @@ from tli_common.sequence import PublisherCounts, SequenceGaps
 from tli_msgs.msg import Episode, Observation
 
 from tli_perception.features import (
-    check_feature_names, extract_features, FEATURE_NAMES, Intrinsics, PerceptionError)
+    check_feature_names, extract_features, FEATURE_NAMES, Intrinsics, object_outline,
+    PerceptionError)
 from tli_perception.sync import StampSynchronizer, SyncedSet
 
 COLOR = 'color'
@@ -164,6 +170,8 @@ class PerceptionNode(Node):
             'optional_grace', 10,
             'messages to wait for the scale or episode of a set before going on without it',
             integer_range=[IntegerRange(from_value=0, to_value=10_000, step=1)])
+        outline = self._declare('publish_outline', True,
+                                'publish the object outline of each observation (for display)')
         timeout = self._declare(
             'optional_timeout', 1.0,
             'also stop waiting for them after this time, when no messages come [s]; 0: never',
@@ -202,6 +210,8 @@ class PerceptionNode(Node):
         self._counted = CountedLog(self.get_logger().warning)
 
         self._pub = self.create_publisher(Observation, topics.OBSERVATIONS, qos.EVENT_QOS)
+        self._outline = (self.create_publisher(PolygonStamped, topics.OUTLINES, qos.EVENT_QOS)
+                         if outline else None)
         inputs = [
             self.create_subscription(Image, topics.COLOR_IMAGE, self._on_color, sensor_qos),
             self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, sensor_qos),
@@ -332,19 +342,22 @@ class PerceptionNode(Node):
             return
         start = time.perf_counter()
         try:
-            msg = self._observe(synced)
+            msg, outline = self._observe(synced)
         except ValueError as error:  # PerceptionError included
             self.get_logger().warning(f'stamp {synced.stamp_ns}: set rejected: {error}')
             self._answer_capture(False, f'frame set rejected: {error}')
             return
         self._pub.publish(msg)
+        if outline is not None:
+            self._outline.publish(outline)
         self._answer_capture(True, msg.episode_id)
         self.get_logger().debug(
             f'stamp {synced.stamp_ns}: episode {msg.episode_id!r}, {len(msg.features)} '
             f'features in {1000.0 * (time.perf_counter() - start):.1f} ms')
 
-    def _observe(self, synced: SyncedSet) -> Observation:
-        """Convert a synchronized set to an Observation; raises ValueError for bad input."""
+    def _observe(self, synced: SyncedSet) -> tuple[Observation, PolygonStamped | None]:
+        """Convert a synchronized set to an Observation (and the object's outline when it is
+        published); raises ValueError for bad input."""
         color = synced.messages[COLOR]
         episode_id = self._episode_id(synced)
         rgb = rgb_from_msg(color)
@@ -356,16 +369,25 @@ class PerceptionNode(Node):
         elif self._use_scale:
             self.get_logger().warning(
                 f'stamp {synced.stamp_ns}: no scale reading with this stamp; weight left out')
+        segmentations = []
         extracted = extract_features(rgb, depth, intrinsics, force_n=force,
                                      offered=self._features,
                                      plane_threshold=self._plane_threshold,
-                                     min_object_pixels=self._min_object_pixels)
+                                     min_object_pixels=self._min_object_pixels,
+                                     segmented=segmentations.append)
         values = validate_features(episode_id, [(n, f.values) for n, f in extracted.items()])
         feature_set = FeatureSet(episode_id=episode_id, stamp_ns=synced.stamp_ns, features=values)
-        return observation_to_msg(
+        observation = observation_to_msg(
             feature_set, frame_id=color.header.frame_id,
             components={n: list(f.components) for n, f in extracted.items()},
             units={n: f.unit for n, f in extracted.items()})
+        outline = None
+        if self._outline is not None and segmentations:
+            # the observation's header: a display joins it with the recognition by stamp
+            outline = PolygonStamped(header=observation.header, polygon=Polygon(points=[
+                Point32(x=float(x), y=float(y), z=0.0)
+                for x, y in object_outline(segmentations[0].mask)]))
+        return observation, outline
 
     def _answer_capture(self, success: bool, message: str) -> None:
         if self._source == 'service' and self._captures:
