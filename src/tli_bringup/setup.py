@@ -34,6 +34,7 @@ setup(
             'tli_health = tli_bringup.health:main',
             'tli_demo = tli_bringup.demo:main',
             'tli_experiment = tli_bringup.experiments.runner:main',
+            'live_view = tli_bringup.live_view:main',
         ],
     },
 )

@@ -113,14 +113,19 @@ def test_each_nodes_parameters_file_is_read_by_rcl_in_a_namespace(package, name,
     assert values and set(values) <= set(declared(name))
     if name == 'recorder_node':
         return    # it opens a bag at once; its two parameters are checked above
+    # the live view serves at once: on a free port, given after the file (it wins)
+    free = ['-p', 'port:=0'] if name == 'live_view' else []
     context = Context()
     rclpy.init(context=context, args=['--ros-args', '-r', '__ns:=/robot9',
-                                      '--params-file', str(path)])
+                                      '--params-file', str(path), *free])
     node = None
     try:
         node = node_classes()[name](context=context)
         assert node.get_namespace() == '/robot9'
         for key, value in values.items():
+            if free and key == 'port':
+                assert node.get_parameter(key).value == 0 and value == 8765
+                continue
             assert node.get_parameter(key).value == value or (
                 isinstance(value, list) and list(node.get_parameter(key).value) == value), key
     finally:

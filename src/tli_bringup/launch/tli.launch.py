@@ -3,6 +3,7 @@
     ros2 launch tli_bringup tli.launch.py scenario:=feature_adaptation seed:=3 namespace:=robot1
     ros2 launch tli_bringup tli.launch.py scenario:=washing_machine          # a device world
     ros2 launch tli_bringup tli.launch.py bag:=/tmp/tli_bag record_sensors:=true
+    ros2 launch tli_bringup tli.launch.py live_port:=8765          # watch it in Foxglove
 
 The scenario is read only to configure the world and perception, exactly as `tli_graph` does
 (`tli_bringup.graph.node_parameters`: one implementation); the nodes never read it.
@@ -21,26 +22,28 @@ ARGUMENTS = (
     ('namespace', '', 'namespace of every node, e.g. robot1 (its /clock moves with it)'),
     ('bag', '', 'record the events to this new bag directory (empty: no recorder)'),
     ('record_sensors', 'false', 'the recorder also records the camera and the scale'),
+    ('live_port', '-1', 'serve the run to Foxglove (live_view) on this port (-1: no live view)'),
     ('autonomous', 'false', 'thinking starts cycles by itself as labelled evidence arrives'),
     ('params_file', '', 'a parameters file for every node, applied last (optional)'),
 )
 
 
 def _nodes(context, *args, **kwargs):
-    from tli_bringup.graph import GraphConfig, NODES, node_parameters, node_remaps, RECORDER
+    from tli_bringup.graph import ALL_NODES, GraphConfig, node_parameters, node_remaps
 
     value = values(context, ARGUMENTS)
     config = GraphConfig(scenario=value['scenario'], seed=int(value['seed']),
                          strategy=value['strategy'], bag=value['bag'],
                          record_sensors=true(value['record_sensors']),
-                         thinking_overrides={'autonomous': true(value['autonomous'])})
+                         thinking_overrides={'autonomous': true(value['autonomous'])},
+                         live_port=int(value['live_port']))
     params = node_parameters(config)
     remaps = node_remaps(config)
     namespace = value['namespace'].strip('/')
     clock = [('/clock', f'/{namespace}/clock')] if namespace else []
     extra = [value['params_file']] if value['params_file'] else []
     nodes = []
-    for package, executable, name in (RECORDER,) + NODES:
+    for package, executable, name in ALL_NODES:
         if name not in params:
             continue
         given = {k: v for k, v in params[name].items() if v != []}   # [] has no ROS type

@@ -37,6 +37,9 @@ NODES = (
     ('tli_sim', 'device_sim_node', 'device_sim_node'),
 )
 RECORDER = ('tli_bringup', 'recorder_node', 'recorder_node')
+LIVE_VIEW = ('tli_bringup', 'live_view', 'live_view')
+# every node a graph may run, in start order: the recorder first (it misses nothing)
+ALL_NODES = (RECORDER,) + NODES + (LIVE_VIEW,)
 
 
 @dataclass(frozen=True)
@@ -58,6 +61,7 @@ class GraphConfig:
                                  # it adds a Recognize call per observation and no evidence)
     lean: bool = False           # composed only: no parameter services and no default QoS-event
                                  # handlers (see `make_lean`; the experiments' measured runs)
+    live_port: int = -1          # >= 0: the live view (Foxglove WebSocket) on this port
 
 
 # A device world beside a tabletop one: its camera, clock and reset move out of the tabletop's
@@ -133,6 +137,8 @@ def device_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
 def _with_recorder(params: dict[str, dict[str, Any]], config: GraphConfig):
     if config.bag:
         params['recorder_node'] = {'output': config.bag, 'record_sensors': config.record_sensors}
+    if config.live_port >= 0:
+        params['live_view'] = {'port': int(config.live_port)}
     return params
 
 
@@ -189,6 +195,7 @@ def node_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
 
 
 def node_classes() -> dict[str, type]:
+    from tli_bringup.live_view import LiveView
     from tli_bringup.recorder_node import RecorderNode
     from tli_learning.learning_node import LearningNode
     from tli_learning.recognition_node import RecognitionNode
@@ -203,7 +210,8 @@ def node_classes() -> dict[str, type]:
             'thinking_node': ThinkingNode, 'perception_node': PerceptionNode,
             'recognition_node': RecognitionNode,
             'sim_node': SimNode, 'display_node': DisplayNode,
-            'device_sim_node': DeviceSimNode, 'recorder_node': RecorderNode}
+            'device_sim_node': DeviceSimNode, 'recorder_node': RecorderNode,
+            'live_view': LiveView}
 
 
 # Handlers make_lean took out of a node's wait set, until `destroy` (node -> handlers).
@@ -241,7 +249,7 @@ def compose(context, executor, params: Mapping[str, Mapping[str, Any]],
 
     classes = node_classes()
     nodes = []
-    order = [n for _, _, n in (RECORDER,) + NODES if n in params]
+    order = [n for _, _, n in ALL_NODES if n in params]
     for name in order:
         given = [Parameter(k, value=v) for k, v in params[name].items()] if overrides else []
         extra = {}
@@ -365,7 +373,7 @@ def start_processes(params: Mapping[str, Mapping[str, Any]], log_dir: pathlib.Pa
     processes = {}
     environment = dict(os.environ if env is None else env)
     environment.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    for package, exe, name in (RECORDER,) + NODES:
+    for package, exe, name in ALL_NODES:
         if name not in params:
             continue
         param_file = log_dir / f'{name}.params.yaml'
@@ -413,6 +421,8 @@ def main(argv: list[str] | None = None) -> None:
                         help='namespace of every node (and its /clock), e.g. /robot1')
     parser.add_argument('--bag', default='', help='record events to this new bag directory')
     parser.add_argument('--record-sensors', action='store_true')
+    parser.add_argument('--live', nargs='?', type=int, const=8765, default=-1, metavar='PORT',
+                        help='also serve the run to Foxglove (live_view) on PORT (8765)')
     parser.add_argument('--autonomous', action='store_true',
                         help='let thinking start cycles by itself as labelled evidence arrives')
     parser.add_argument('--log-dir', default=str(pathlib.Path('output') / 'logs' / 'graph'),
@@ -424,7 +434,8 @@ def main(argv: list[str] | None = None) -> None:
     ros_args = namespace_args(args.namespace) + user_ros_args(ros)
     config = GraphConfig(scenario=args.scenario, seed=args.seed, strategy=args.strategy,
                          bag=args.bag, record_sensors=args.record_sensors,
-                         thinking_overrides={'autonomous': args.autonomous})
+                         thinking_overrides={'autonomous': args.autonomous},
+                         live_port=args.live)
     params = node_parameters(config)
     if args.mode == 'processes':
         log_dir = pathlib.Path(args.log_dir)

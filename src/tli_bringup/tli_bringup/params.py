@@ -20,10 +20,11 @@ from typing import Any
 
 import yaml
 
-from tli_bringup.graph import node_classes, NODES as GRAPH_NODES, RECORDER
+from tli_bringup.graph import ALL_NODES, node_classes
 
-# (package, executable, node name) of every node with a parameters file: the graph's
-NODES = GRAPH_NODES + (RECORDER,)
+# (package, executable, node name) of every node with a parameters file: the graph's, the
+# recorder and the live view
+NODES = ALL_NODES
 SKIPPED = {'start_type_description_service'}   # rclpy's own, read before any file
 SOURCE = pathlib.Path(__file__).resolve().parents[2]   # src/ (in the source tree)
 
@@ -44,6 +45,9 @@ def declared(name: str) -> dict[str, tuple[Any, str, bool]]:
             from rclpy.parameter import Parameter
             tmp = tempfile.mkdtemp(prefix='tli_params_')
             overrides = {'parameter_overrides': [Parameter('output', value=f'{tmp}/bag')]}
+        elif name == 'live_view':     # it serves at once: on a free port, not the default
+            from rclpy.parameter import Parameter
+            overrides = {'parameter_overrides': [Parameter('port', value=0)]}
         node = classes[name](context=context, **overrides)
         out = {}
         for pname, parameter in sorted(node._parameters.items()):
@@ -53,6 +57,8 @@ def declared(name: str) -> dict[str, tuple[Any, str, bool]]:
             default = parameter.value
             if name == 'recorder_node' and pname == 'output':
                 default = ''
+            if name == 'live_view' and pname == 'port':
+                default = 8765
             out[pname] = (default, descriptor.description, descriptor.read_only)
         return out
     finally:

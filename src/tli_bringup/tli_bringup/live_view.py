@@ -1,0 +1,300 @@
+"""live_view: watch TLI think in Foxglove, live or from a replayed bag.
+
+``ros2 run tli_bringup live_view`` (also ``tli_graph --live``) subscribes to the graph's topics
+and serves them over the Foxglove WebSocket protocol (foxglove-sdk; ``host`` and ``port``
+parameters, default 127.0.0.1:8765). Open the URL it logs, or connect Foxglove to
+``ws://<host>:<port>``, and load ``share/tli_bringup/foxglove/tli.json`` as the layout.
+
+Channels (prefixed with the node's namespace):
+
+* ``/tli/camera/image`` (foxglove.RawImage): the colour camera;
+* ``/tli/camera/annotations`` (foxglove.ImageAnnotations): perception's object outline and the
+  recognised label, its confidence and whether the known categories explain it;
+* ``/tli/objects``: O_t (X_t, Y_t, M_t, A_t, R_t, revision), on every revision;
+* ``/tli/thinking``: the thinking state (phase, need, counts, Phi_t's preferences);
+* ``/tli/plans``, ``/tli/evidence``, ``/tli/candidates``: every plan, evidence batch, candidate;
+* ``/tli/verdicts``: every verification, each criterion with its value and threshold;
+* ``/tli/series``: one sample per event of the figures that plot well (validation accuracy,
+  evidence cost, evaluated score, unexplained share, Phi_t per kind of need and source, routine
+  lengths, task time);
+* ``/tli/device/panel``: the device's lamps, the last step and the routine it belongs to.
+
+The view only reads: it never calls a service of the graph, and what a slow or vanished client
+cannot take is dropped by the server for that client (its per-client backlog,
+``client_backlog`` messages), not held in any ROS callback.
+"""
+
+from __future__ import annotations
+
+from collections import Counter, deque
+import math
+from typing import Any
+
+from geometry_msgs.msg import PolygonStamped
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+from tli_common import qos, topics
+from tli_common.node_main import run_node
+from tli_common.plain import to_plain
+from tli_msgs.msg import (ActionStep, CandidateUpdate, DisplayReading, Evidence, LearningObjects,
+                          LearningPlan, Recognition, RoutineExecution, ThinkingState,
+                          VerificationResult)
+
+IMAGE_ENCODINGS = {'rgb8', 'bgr8', 'rgba8', 'bgra8', 'mono8', 'mono16', '16UC1', '32FC1', 'uyvy',
+                   'yuyv'}
+OUTLINES_KEPT = 64          # outlines waiting for their recognition (by stamp)
+UNEXPLAINED_WINDOW = 50     # recognitions the unexplained share is taken over
+OBJECT_SCHEMA = {'type': 'object'}
+
+
+def stamp_ns(header) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def verdict_view(msg: VerificationResult) -> dict[str, Any]:
+    """A verification as the view shows it: the verdict and each criterion's value, threshold
+    and outcome side by side."""
+    view = to_plain(msg)
+    for key in ('criteria', 'criterion_values', 'criterion_thresholds', 'criterion_passed'):
+        view.pop(key)
+    view['checks'] = [{'criterion': c, 'value': to_plain(float(v)),
+                       'threshold': to_plain(float(t)), 'passed': bool(p)}
+                      for c, v, t, p in zip(msg.criteria, msg.criterion_values,
+                                            msg.criterion_thresholds, msg.criterion_passed)]
+    view['verdict'] = 'accepted' if msg.accepted else (
+        'inconclusive' if msg.inconclusive else 'rejected')
+    return view
+
+
+def objects_view(msg: LearningObjects) -> dict[str, Any]:
+    """O_t as a readable state."""
+    view = to_plain(msg)
+    view['routines'] = [{'name': r.name, 'goal': r.goal, 'origin': r.origin,
+                         'reactive': bool(r.reactive), 'length': len(r.steps),
+                         'steps': to_plain(r.steps)} for r in msg.routines]
+    return view
+
+
+class SeriesState:
+    """The latest value of each figure the series channel plots (one sample per event)."""
+
+    def __init__(self) -> None:
+        self.values: dict[str, Any] = {}
+        self._explained: deque[bool] = deque(maxlen=UNEXPLAINED_WINDOW)
+
+    def objects(self, msg: LearningObjects) -> None:
+        self.values.update(revision=int(msg.revision),
+                           validation_score=_finite(msg.model.validation_score),
+                           inputs=len(msg.input_features), outputs=len(msg.outputs))
+        self.values['routine_length'] = [{'routine': r.name, 'steps': len(r.steps)}
+                                         for r in msg.routines]
+
+    def thinking(self, msg: ThinkingState) -> None:
+        self.values.update(cycles=int(msg.cycles), evidence_cost=_finite(msg.evidence_cost),
+                           evaluated_score=_finite(msg.evaluated_score),
+                           accepted_updates=int(msg.accepted_updates),
+                           rejected_updates=int(msg.rejected_updates))
+        self.values['phi'] = [{'key': k, 'mean': _finite(v)}
+                              for k, v in zip(msg.preference_keys, msg.preference_values)]
+
+    def recognition(self, msg: Recognition) -> None:
+        self._explained.append(bool(msg.explained))
+        self.values['unexplained_share'] = 1.0 - sum(self._explained) / len(self._explained)
+        self.values['confidence'] = _finite(msg.confidence)
+
+    def execution(self, msg: RoutineExecution) -> None:
+        self.values.update(task_time=_finite(msg.duration), task_success=bool(msg.success),
+                           executed_steps=len(msg.steps))
+
+    def sample(self) -> dict[str, Any]:
+        return dict(self.values)
+
+
+def _finite(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
+
+
+class LiveView(Node):
+    """Serves the graph's topics to Foxglove (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('live_view', **kwargs)
+        import foxglove
+        from foxglove.channels import ImageAnnotationsChannel, RawImageChannel
+
+        host = self.declare_parameter('host', '127.0.0.1', ParameterDescriptor(
+            description='address the WebSocket server listens on')).value
+        port = self.declare_parameter('port', 8765, ParameterDescriptor(
+            description='its port (0: any free port, logged)', integer_range=[
+                IntegerRange(from_value=0, to_value=65535, step=1)])).value
+        backlog = self.declare_parameter('client_backlog', 64, ParameterDescriptor(
+            description='messages kept per client before a slow client loses the oldest',
+            integer_range=[IntegerRange(from_value=1, to_value=1_000_000, step=1)])).value
+        self._context = foxglove.Context()
+        prefix = self.get_namespace().rstrip('/')
+        self._image = RawImageChannel(f'{prefix}/tli/camera/image', context=self._context)
+        self._annotations = ImageAnnotationsChannel(f'{prefix}/tli/camera/annotations',
+                                                    context=self._context)
+        self._json = {name: foxglove.Channel(f'{prefix}/tli/{name}', schema=OBJECT_SCHEMA,
+                                             context=self._context)
+                      for name in ('objects', 'thinking', 'plans', 'evidence', 'candidates',
+                                   'verdicts', 'series', 'recognitions', 'device/panel')}
+        self._outlines: dict[int, PolygonStamped] = {}
+        self._series = SeriesState()
+        self._panel: dict[str, Any] = {}
+        self.rejected = 0    # messages the view could not show (counted, logged)
+        self.logged: Counter[str] = Counter()   # messages handed to the server, per channel
+
+        events = qos.EVENT_QOS
+        self.create_subscription(Image, topics.COLOR_IMAGE, self._on_image, qos.SENSOR_QOS)
+        self.create_subscription(PolygonStamped, topics.OUTLINES, self._on_outline, events)
+        self.create_subscription(Recognition, topics.RECOGNITIONS, self._on_recognition, events)
+        self.create_subscription(LearningObjects, topics.LEARNING_OBJECTS, self._on_objects,
+                                 qos.LATCHED_QOS)
+        self.create_subscription(ThinkingState, topics.THINKING_STATE, self._on_thinking,
+                                 qos.LATCHED_QOS)
+        for msg_type, topic, name in ((LearningPlan, topics.PLANS, 'plans'),
+                                      (Evidence, topics.EVIDENCE, 'evidence'),
+                                      (CandidateUpdate, topics.CANDIDATES, 'candidates')):
+            self.create_subscription(msg_type, topic,
+                                     lambda msg, n=name: self._log_json(n, to_plain(msg)),
+                                     events)
+        self.create_subscription(VerificationResult, topics.VERIFICATIONS,
+                                 lambda msg: self._log_json('verdicts', verdict_view(msg)),
+                                 events)
+        self.create_subscription(DisplayReading, topics.DISPLAY_READINGS, self._on_reading,
+                                 qos.SENSOR_QOS)
+        self.create_subscription(ActionStep, topics.ACTION_STEPS, self._on_step, events)
+        self.create_subscription(RoutineExecution, topics.EXECUTIONS, self._on_execution,
+                                 events)
+        self._server = foxglove.start_server(name='tli', host=host, port=int(port),
+                                             context=self._context,
+                                             message_backlog_size=int(backlog))
+        self.url = f'ws://{host}:{self._server.port}'
+        self.get_logger().info(f'live view on {self.url}; open {self._server.app_url()} '
+                               '(layout: share/tli_bringup/foxglove/tli.json)')
+
+    @property
+    def port(self) -> int:
+        return int(self._server.port)
+
+    # --- callbacks -------------------------------------------------------------------------------
+
+    def _on_image(self, msg: Image) -> None:
+        if not self._image.has_sinks():
+            return
+        if msg.encoding not in IMAGE_ENCODINGS or msg.step * msg.height != len(msg.data):
+            self._reject(f'image {msg.encoding!r} {msg.width}x{msg.height} step {msg.step} '
+                         f'with {len(msg.data)} bytes')
+            return
+        from foxglove.messages import RawImage
+        self._image.log(RawImage(timestamp=_timestamp(msg.header), frame_id=msg.header.frame_id,
+                                 width=msg.width, height=msg.height, encoding=msg.encoding,
+                                 step=msg.step, data=bytes(msg.data)),
+                        log_time=stamp_ns(msg.header))
+        self.logged['camera/image'] += 1
+
+    def _on_outline(self, msg: PolygonStamped) -> None:
+        stamp = stamp_ns(msg.header)
+        self._outlines[stamp] = msg
+        while len(self._outlines) > OUTLINES_KEPT:
+            self._outlines.pop(next(iter(self._outlines)))
+        self._annotate(msg, None)
+
+    def _on_recognition(self, msg: Recognition) -> None:
+        self._series.recognition(msg)
+        self._log_json('recognitions', to_plain(msg))
+        self._log_json('series', self._series.sample())
+        outline = self._outlines.get(stamp_ns(msg.header))
+        self._annotate(outline, msg)
+
+    def _on_objects(self, msg: LearningObjects) -> None:
+        self._series.objects(msg)
+        self._log_json('objects', objects_view(msg))
+        self._log_json('series', self._series.sample())
+
+    def _on_thinking(self, msg: ThinkingState) -> None:
+        self._series.thinking(msg)
+        self._log_json('thinking', to_plain(msg))
+        self._log_json('series', self._series.sample())
+
+    def _on_reading(self, msg: DisplayReading) -> None:
+        self._panel.update(valid=bool(msg.valid), lit=list(msg.lit_labels), lamps=[
+            {'label': label, 'lit': bool(lit), 'brightness': _finite(b)}
+            for label, lit, b in zip(msg.labels, msg.lit, msg.brightness)])
+        self._log_json('device/panel', dict(self._panel))
+
+    def _on_step(self, msg: ActionStep) -> None:
+        self._panel.update(routine=msg.routine, step=int(msg.index), action=msg.action,
+                           success=bool(msg.success), outcome=msg.outcome)
+        self._log_json('device/panel', dict(self._panel))
+
+    def _on_execution(self, msg: RoutineExecution) -> None:
+        self._series.execution(msg)
+        self._log_json('series', self._series.sample())
+
+    # --- output ---------------------------------------------------------------------------------
+
+    def _annotate(self, outline: PolygonStamped | None, recognition: Recognition | None) -> None:
+        if not self._annotations.has_sinks() or (outline is None and recognition is None):
+            return
+        from foxglove.messages import (Color, ImageAnnotations, Point2, PointsAnnotation,
+                                       PointsAnnotationType, TextAnnotation)
+        header = (recognition or outline).header
+        if recognition is None:
+            colour = Color(r=1.0, g=1.0, b=1.0, a=1.0)
+        elif recognition.explained:
+            colour = Color(r=0.2, g=0.9, b=0.3, a=1.0)
+        else:
+            colour = Color(r=1.0, g=0.55, b=0.0, a=1.0)
+        corners = [(float(p.x), float(p.y)) for p in outline.polygon.points] if outline else []
+        shapes = [PointsAnnotation(timestamp=_timestamp(header),
+                                   type=PointsAnnotationType.LineLoop,
+                                   points=[Point2(x=x, y=y) for x, y in corners],
+                                   outline_color=colour, thickness=2.0)] if corners else []
+        texts = []
+        if recognition is not None:
+            # above the outline's top-left corner (inside the image)
+            left = min(x for x, _ in corners) if corners else 4.0
+            top = min(y for _, y in corners) if corners else 18.0
+            where = Point2(x=left, y=max(top - 4.0, 14.0))
+            verdict = 'explained' if recognition.explained else 'unknown'
+            texts.append(TextAnnotation(
+                timestamp=_timestamp(header), position=where, font_size=12.0,
+                text=f'{recognition.label} {recognition.confidence:.2f} ({verdict})',
+                text_color=colour, background_color=Color(r=0.0, g=0.0, b=0.0, a=0.6)))
+        self._annotations.log(ImageAnnotations(points=shapes, texts=texts),
+                              log_time=stamp_ns(header))
+        self.logged['camera/annotations'] += 1
+
+    def _log_json(self, name: str, value: dict[str, Any]) -> None:
+        channel = self._json[name]
+        if channel.has_sinks():
+            channel.log(value)
+            self.logged[name] += 1
+
+    def _reject(self, what: str) -> None:
+        self.rejected += 1
+        self.get_logger().warning(f'not shown: {what} ({self.rejected} so far)',
+                                  throttle_duration_sec=5.0)
+
+    def destroy_node(self) -> None:
+        server = getattr(self, '_server', None)
+        if server is not None:
+            server.stop()
+            self._server = None
+        super().destroy_node()
+
+
+def _timestamp(header):
+    from foxglove.messages import Timestamp
+    return Timestamp(sec=int(header.stamp.sec), nsec=int(header.stamp.nanosec))
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(LiveView, args)
+
+
+if __name__ == '__main__':
+    main()
