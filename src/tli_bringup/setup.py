@@ -13,6 +13,7 @@ setup(
         ('share/tli_bringup', ['package.xml']),
         ('share/tli_bringup/config', glob('config/*.yaml')),
         ('share/tli_bringup/launch', glob('launch/*.launch.py')),
+        ('share/tli_bringup/foxglove', glob('foxglove/*.json')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

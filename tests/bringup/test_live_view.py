@@ -5,6 +5,7 @@ over real topics."""
 import base64
 import contextlib
 import json
+import pathlib
 import struct
 import time
 
@@ -24,6 +25,9 @@ from tli_bringup.live_view import LiveView, SeriesState, verdict_view
 # what the Foxglove app offers (the SDK's server takes the first and refuses the classic alone)
 SUBPROTOCOLS = ['foxglove.sdk.v1', 'foxglove.websocket.v1']
 WIDTH, HEIGHT = 64, 48
+CHANNELS = ('/tli/camera/image', '/tli/camera/annotations', '/tli/objects', '/tli/thinking',
+            '/tli/plans', '/tli/evidence', '/tli/candidates', '/tli/verdicts', '/tli/series',
+            '/tli/device/panel')
 
 
 # --- the conversions (no ROS graph) -------------------------------------------------------------
@@ -160,9 +164,7 @@ def _connected(ros_graph, port: int) -> FoxgloveClient:
 def test_the_channels_appear_and_a_verdict_and_an_image_arrive(ros_graph, live):
     view, robot = live
     client = _connected(ros_graph, view.port)
-    wanted = ['/tli/camera/image', '/tli/camera/annotations', '/tli/objects', '/tli/thinking',
-              '/tli/plans', '/tli/evidence', '/tli/candidates', '/tli/verdicts',
-              '/tli/series', '/tli/device/panel']
+    wanted = list(CHANNELS)
     assert set(wanted) <= set(client.channels)
     assert client.channels['/tli/camera/image']['schemaName'] == 'foxglove.RawImage'
     client.subscribe(wanted)
@@ -226,3 +228,17 @@ def test_a_client_that_never_reads_blocks_nothing_and_a_vanished_one_is_forgotte
     assert view.rejected == 0
     stuck.close()
     fresh.close()
+
+
+def test_the_shipped_layout_is_built_and_installed_and_shows_only_the_views_channels():
+    import re
+
+    from ament_index_python.packages import get_package_share_directory
+
+    from tli_bringup import live_layout
+
+    assert live_layout.main(['--check']) == 0
+    shipped = pathlib.Path(get_package_share_directory('tli_bringup')) / 'foxglove' / 'tli.json'
+    assert shipped.read_text() == live_layout.text()
+    named = set(re.findall(r'"(/tli/[a-z/_]+)', shipped.read_text()))
+    assert named == set(CHANNELS) - {'/tli/candidates', '/tli/evidence'}, named
