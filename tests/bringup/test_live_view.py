@@ -203,6 +203,20 @@ def test_the_channels_appear_and_a_verdict_and_an_image_arrive(ros_graph, live):
     client.close()
 
 
+def test_a_client_that_comes_later_gets_the_latest_o_t(ros_graph, live):
+    view, robot = live
+    robot.objects.publish(LearningObjects(revision=7, input_features=['f1', 'f2'],
+                                          outputs=['a', 'b']))
+    assert ros_graph.spin_until(lambda: 'objects' in view._latest, 10.0)
+    client = _connected(ros_graph, view.port)
+    client.subscribe(['/tli/objects', '/tli/series'])
+    got = _receive(ros_graph, client, lambda got: {g[1] for g in got if g[0] == 'data'} >= {
+        '/tli/objects', '/tli/series'})
+    objects = json.loads(next(g[3] for g in got if g[0] == 'data' and g[1] == '/tli/objects'))
+    assert objects['revision'] == 7 and objects['input_features'] == ['f1', 'f2']
+    client.close()
+
+
 def test_a_client_that_never_reads_blocks_nothing_and_a_vanished_one_is_forgotten(ros_graph,
                                                                                   live):
     view, robot = live

@@ -15,6 +15,9 @@ summary, writes a Markdown report and says where each bag is.
 What the robot learns is kept in --state (default output/state): memory's K_t journal and
 thinking's Phi_t + O_t per scenario graph, and the evidence-selection Phi_t. A second demo
 starts from it (new episodes: the world's seed moves on with every run); --reset starts afresh.
+
+With --live [PORT] a live view (`live_view`, its own process) serves every graph of the demo to
+Foxglove while it runs, and goes on serving after the report until Ctrl-C.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import datetime
 import json
 import pathlib
 import shutil
+import signal
 import sys
 import time
 
@@ -35,7 +39,8 @@ from tqdm import tqdm
 
 from tli_bringup.driver import WorldDriver
 from tli_bringup.graph import (compose, destroy, GraphConfig, is_device_scenario,
-                               node_parameters, start_processes, stop_processes)
+                               node_parameters, raise_stopped, start_processes, stop_processes,
+                               Stopped)
 
 PHASES = {0: 'idle', 1: 'evaluate', 2: 'identify need', 3: 'plan evidence', 4: 'collect',
           5: 'learn', 6: 'verify', 7: 'update objects'}
@@ -407,20 +412,64 @@ def main(argv: list[str] | None = None) -> int:
                         help='forget what earlier runs learned (delete the state folder)')
     parser.add_argument('--no-thinking', action='store_true',
                         help='skip the learning-enhanced thinking problems')
+    parser.add_argument('--live', nargs='?', type=int, const=8765, default=-1, metavar='PORT',
+                        help='serve the run to Foxglove on PORT (8765) and keep serving after '
+                             'the report until Ctrl-C')
     args = parser.parse_args(argv)
     out = pathlib.Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     _start_state(args)
-    lines = []
-    for name in args.scenario or ['feature_adaptation', 'output_adaptation', 'washing_machine']:
-        run = run_device_scenario if is_device_scenario(name) else run_scenario
-        lines += run(name, args, out)
-    if not args.no_thinking:
-        lines += run_thinking(args, out)
-    report = out / 'report.md'
-    report.write_text('\n'.join(lines))
-    print(f'report: {report.resolve()}')
+    live = _start_live(args.live, out) if args.live >= 0 else {}
+    try:
+        lines = []
+        for name in args.scenario or ['feature_adaptation', 'output_adaptation',
+                                      'washing_machine']:
+            run = run_device_scenario if is_device_scenario(name) else run_scenario
+            lines += run(name, args, out)
+        if not args.no_thinking:
+            lines += run_thinking(args, out)
+        report = out / 'report.md'
+        report.write_text('\n'.join(lines))
+        print(f'report: {report.resolve()}')
+        if live:
+            print('the live view goes on serving (replay a bag into it with tli_replay); '
+                  'Ctrl-C stops', flush=True)
+            # Ctrl-C and SIGTERM alike (also where SIGINT came ignored): stop the live view
+            previous = {s: signal.signal(s, raise_stopped) for s in (signal.SIGINT,
+                                                                   signal.SIGTERM)}
+            try:
+                while live['live_view'].poll() is None:
+                    time.sleep(0.5)
+            except Stopped:
+                pass
+            finally:
+                for s, handler in previous.items():
+                    signal.signal(s, handler)
+    finally:
+        stop_processes(live)
     return 0
+
+
+def _start_live(port: int, out: pathlib.Path) -> dict:
+    """The live view in its own process; says where to connect, or why it could not start."""
+    from tli_bringup.live_view import foxglove_app_url
+
+    logs = out / 'logs' / 'live_view'
+    live = start_processes({'live_view': {'port': int(port)}}, logs)
+    deadline = time.monotonic() + 10.0
+    log = logs / 'live_view.log'
+    while time.monotonic() < deadline and 'live view on' not in _read(log):
+        if live['live_view'].poll() is not None:
+            raise SystemExit(f'tli_demo: the live view did not start:\n{_read(log)}')
+        time.sleep(0.1)
+    url = f'ws://127.0.0.1:{port}'
+    print(f'live view: {url}\n  open in Foxglove: {foxglove_app_url(url)}\n  layout: '
+          f'share/tli_bringup/foxglove/tli.json (README: Watch it live)', flush=True)
+    return live
+
+
+def _read(path: pathlib.Path) -> str:
+    return path.read_text() if path.exists() else ''
 
 
 if __name__ == '__main__':

@@ -400,12 +400,12 @@ def stop_processes(processes: Mapping[str, subprocess.Popen], timeout: float = 5
             proc.wait()
 
 
-class _Stop(Exception):
-    """SIGTERM / SIGINT reached tli_graph."""
+class Stopped(Exception):
+    """SIGTERM or SIGINT arrived (`raise_stopped` as their handler): stop what runs."""
 
 
-def _raise_stop(signum, frame) -> None:
-    raise _Stop(signal.Signals(signum).name)
+def raise_stopped(signum, frame) -> None:
+    raise Stopped(signal.Signals(signum).name)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -439,7 +439,7 @@ def main(argv: list[str] | None = None) -> None:
     params = node_parameters(config)
     if args.mode == 'processes':
         log_dir = pathlib.Path(args.log_dir)
-        previous = {s: signal.signal(s, _raise_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+        previous = {s: signal.signal(s, raise_stopped) for s in (signal.SIGINT, signal.SIGTERM)}
         processes = {}
         try:
             processes = start_processes(params, log_dir, remaps=node_remaps(config),
@@ -450,7 +450,7 @@ def main(argv: list[str] | None = None) -> None:
                 time.sleep(0.2)
             failed = [n for n, p in processes.items() if p.poll() is not None]
             print(f'tli_graph: {", ".join(failed)} exited; stopping the graph', file=sys.stderr)
-        except _Stop:
+        except Stopped:
             pass
         finally:
             for s in previous:   # a second signal must not interrupt the stopping

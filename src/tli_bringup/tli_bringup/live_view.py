@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from collections import Counter, deque
 import math
+import queue
 from typing import Any
 
 from geometry_msgs.msg import PolygonStamped
@@ -45,7 +46,14 @@ IMAGE_ENCODINGS = {'rgb8', 'bgr8', 'rgba8', 'bgra8', 'mono8', 'mono16', '16UC1',
                    'yuyv'}
 OUTLINES_KEPT = 64          # outlines waiting for their recognition (by stamp)
 UNEXPLAINED_WINDOW = 50     # recognitions the unexplained share is taken over
+STATES = ('objects', 'thinking', 'series', 'device/panel')   # a new subscriber gets the latest
 OBJECT_SCHEMA = {'type': 'object'}
+
+
+def foxglove_app_url(ws_url: str) -> str:
+    """The Foxglove app's address that opens a connection to this WebSocket server."""
+    from urllib.parse import quote
+    return f'https://app.foxglove.dev/?ds=foxglove-websocket&ds.url={quote(ws_url, safe="")}'
 
 
 def stamp_ns(header) -> int:
@@ -131,19 +139,25 @@ class LiveView(Node):
         backlog = self.declare_parameter('client_backlog', 64, ParameterDescriptor(
             description='messages kept per client before a slow client loses the oldest',
             integer_range=[IntegerRange(from_value=1, to_value=1_000_000, step=1)])).value
-        self._context = foxglove.Context()
+        self._fox = foxglove.Context()   # its own: not the SDK's global one
         prefix = self.get_namespace().rstrip('/')
-        self._image = RawImageChannel(f'{prefix}/tli/camera/image', context=self._context)
+        self._image = RawImageChannel(f'{prefix}/tli/camera/image', context=self._fox)
         self._annotations = ImageAnnotationsChannel(f'{prefix}/tli/camera/annotations',
-                                                    context=self._context)
+                                                    context=self._fox)
         self._json = {name: foxglove.Channel(f'{prefix}/tli/{name}', schema=OBJECT_SCHEMA,
-                                             context=self._context)
+                                             context=self._fox)
                       for name in ('objects', 'thinking', 'plans', 'evidence', 'candidates',
                                    'verdicts', 'series', 'recognitions', 'device/panel')}
         self._outlines: dict[int, PolygonStamped] = {}
         self._series = SeriesState()
         self._panel: dict[str, Any] = {}
         self.rejected = 0    # messages the view could not show (counted, logged)
+        # the latest state messages, for a client that subscribes later (as a latched topic's
+        # late subscriber gets its last message): the server's thread queues the subscription,
+        # a timer of this node sends
+        self._latest: dict[str, dict[str, Any]] = {}
+        self._subscribed: queue.SimpleQueue[str] = queue.SimpleQueue()
+        self._topics = {channel.topic(): name for name, channel in self._json.items()}
         self.logged: Counter[str] = Counter()   # messages handed to the server, per channel
 
         events = qos.EVENT_QOS
@@ -169,10 +183,12 @@ class LiveView(Node):
         self.create_subscription(RoutineExecution, topics.EXECUTIONS, self._on_execution,
                                  events)
         self._server = foxglove.start_server(name='tli', host=host, port=int(port),
-                                             context=self._context,
+                                             context=self._fox,
+                                             server_listener=_subscriptions(self._subscribed),
                                              message_backlog_size=int(backlog))
+        self.create_timer(0.2, self._send_latest)
         self.url = f'ws://{host}:{self._server.port}'
-        self.get_logger().info(f'live view on {self.url}; open {self._server.app_url()} '
+        self.get_logger().info(f'live view on {self.url}; open {foxglove_app_url(self.url)} '
                                '(layout: share/tli_bringup/foxglove/tli.json)')
 
     @property
@@ -269,10 +285,23 @@ class LiveView(Node):
         self.logged['camera/annotations'] += 1
 
     def _log_json(self, name: str, value: dict[str, Any]) -> None:
+        if name in STATES:
+            self._latest[name] = value
         channel = self._json[name]
         if channel.has_sinks():
             channel.log(value)
             self.logged[name] += 1
+
+    def _send_latest(self) -> None:
+        while True:
+            try:
+                topic = self._subscribed.get_nowait()
+            except queue.Empty:
+                return
+            name = self._topics.get(topic)
+            if name in self._latest:
+                self._json[name].log(self._latest[name])
+                self.logged[name] += 1
 
     def _reject(self, what: str) -> None:
         self.rejected += 1
@@ -285,6 +314,18 @@ class LiveView(Node):
             server.stop()
             self._server = None
         super().destroy_node()
+
+
+def _subscriptions(subscribed: queue.SimpleQueue):
+    """The server's listener: puts the topic of each channel a client subscribes to in
+    `subscribed` (it runs in the server's thread)."""
+    import foxglove
+
+    class Subscriptions(foxglove.ServerListener):
+        def on_subscribe(self, client, channel) -> None:
+            subscribed.put(channel.topic)
+
+    return Subscriptions()
 
 
 def _timestamp(header):
