@@ -1,0 +1,136 @@
+"""Does the live view slow the graph? An experiment-1 round with and without it.
+
+Each seed runs the composed graph twice, once without a live view and once with one and a
+Foxglove WebSocket client subscribed to every channel (reading all the while, in a thread): the
+training episodes, thinking's adaptation, the test episodes with live recognition. Prints the
+seconds of the adaptation and of the whole protocol, per run and as medians, and what the
+client received.
+
+    python scripts/bench_live_view.py --seeds 1 2 3 4 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import os
+import socket
+import statistics
+import struct
+import threading
+import time
+
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
+
+from tli_bringup.graph import composed_graph, GraphConfig  # noqa: E402
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+class Reader(threading.Thread):
+    """A Foxglove client that subscribes to every channel it is offered and reads everything."""
+
+    def __init__(self, port: int) -> None:
+        super().__init__(daemon=True)
+        self.port = port
+        self.counts: collections.Counter[str] = collections.Counter()
+        self.bytes = 0
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        from websockets.sync.client import connect
+
+        deadline = time.monotonic() + 30.0
+        while True:
+            try:
+                ws = connect(f'ws://127.0.0.1:{self.port}', subprotocols=['foxglove.sdk.v1'],
+                             ping_interval=None)
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.1)
+        channels = {}
+        with ws:
+            while not self.stop.is_set():
+                try:
+                    raw = ws.recv(timeout=0.2)
+                except TimeoutError:
+                    continue
+                if isinstance(raw, str):
+                    op = json.loads(raw)
+                    if op['op'] == 'advertise':
+                        new = [c for c in op['channels'] if c['id'] not in channels]
+                        channels.update({c['id']: c['topic'] for c in new})
+                        ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                            {'id': c['id'], 'channelId': c['id']} for c in new]}))
+                    continue
+                subscription = struct.unpack_from('<I', raw, 1)[0]
+                self.counts[channels.get(subscription, '?')] += 1
+                self.bytes += len(raw)
+
+
+def run(seed: int, live: bool, scenario: str) -> dict:
+    from tli_sim.scenario import load_scenario
+
+    world = load_scenario(scenario)
+    port = free_port() if live else -1
+    config = GraphConfig(scenario=scenario, seed=seed, strategy='proposed', live_port=port)
+    reader = Reader(port) if live else None
+    started = time.monotonic()
+    with composed_graph(config, quiet=True) as driver:
+        driver.wait_for_graph()
+        if reader is not None:
+            reader.start()
+            time.sleep(1.0)     # subscribed before the run
+        began = time.monotonic()
+        train = driver.present(world.protocol.train_per_round, labelled=True)
+        driver.wait_in_memory(train, labelled=True)
+        adapt_start = time.monotonic()
+        driver.adapt()
+        adapt = time.monotonic() - adapt_start
+        test = driver.present(world.protocol.test_per_round, labelled=False)
+        driver.recognize(test, driver.objects[-1].model.model_id)
+        protocol = time.monotonic() - began
+        if reader is not None:     # before the server stops
+            time.sleep(1.0)
+            reader.stop.set()
+            reader.join(5.0)
+    return {'seed': seed, 'live': live, 'adapt_s': adapt, 'protocol_s': protocol,
+            'total_s': time.monotonic() - started,
+            'received': dict(reader.counts) if reader else {},
+            'megabytes': reader.bytes / 1e6 if reader else 0.0}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seeds', type=int, nargs='+', default=[1, 2, 3, 4, 5])
+    parser.add_argument('--scenario', default='feature_adaptation')
+    args = parser.parse_args()
+    rows = []
+    for seed in args.seeds:
+        for live in (False, True):
+            row = run(seed, live, args.scenario)
+            rows.append(row)
+            print(f'seed {seed} live {str(live):5}: adapt {row["adapt_s"]:6.2f} s, protocol '
+                  f'{row["protocol_s"]:6.2f} s' + (
+                      f'; client got {sum(row["received"].values())} messages, '
+                      f'{row["megabytes"]:.1f} MB' if live else ''), flush=True)
+    for key in ('adapt_s', 'protocol_s'):
+        off = statistics.median(r[key] for r in rows if not r['live'])
+        on = statistics.median(r[key] for r in rows if r['live'])
+        print(f'median {key[:-2]}: without {off:.2f} s, with the live view {on:.2f} s '
+              f'({100.0 * (on - off) / off:+.1f} %)')
+    last = next(r for r in reversed(rows) if r['live'])
+    print('what the client of the last live run received:',
+          json.dumps(last['received'], sort_keys=True))
+
+
+if __name__ == '__main__':
+    main()
