@@ -226,7 +226,7 @@ def test_a_client_that_never_reads_blocks_nothing_and_a_vanished_one_is_forgotte
     big = Image(header=Header(frame_id='camera'), width=640, height=480, encoding='rgb8',
                 step=1920, data=bytes(1920 * 480))
     for k in range(200):             # 184 MB the stuck client never takes: each is handed to
-        big.header.stamp = ns_to_stamp(k + 1)       # the server at once all the same
+        big.header.stamp = ns_to_stamp((k + 1) * 100_000_000)   # the server at once all the same
         robot.image.publish(big)
         assert ros_graph.spin_until(lambda n=k + 1: view.logged['camera/image'] >= n, 10.0), \
             view.logged
@@ -242,6 +242,21 @@ def test_a_client_that_never_reads_blocks_nothing_and_a_vanished_one_is_forgotte
     assert view.rejected == 0
     stuck.close()
     fresh.close()
+
+
+def test_camera_images_are_thinned_to_the_rate_by_their_stamps(ros_graph):
+    view = ros_graph.add(LiveView, port=0, max_image_rate=10.0)
+    robot = Robot(ros_graph)
+    assert ros_graph.spin_until(lambda: robot.image.get_subscription_count() > 0, 20.0)
+    client = _connected(ros_graph, view.port)
+    client.subscribe(['/tli/camera/image'])
+    assert ros_graph.spin_until(view._image.has_sinks, 10.0)
+    for k in range(30):              # 1 s of a 30 Hz camera: every third image
+        robot.image.publish(_image(1_000_000_000 + k * 33_333_333))
+        assert ros_graph.spin_until(lambda n=k + 1: view.logged['camera/image']
+                                    + view.thinned >= n, 10.0)
+    assert view.logged['camera/image'] == 10 and view.thinned == 20
+    client.close()
 
 
 def test_the_shipped_layout_is_built_and_installed_and_shows_only_the_views_channels():

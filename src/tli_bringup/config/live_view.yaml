@@ -7,6 +7,8 @@
     client_backlog: 64
     # address the WebSocket server listens on
     host: 127.0.0.1
+    # camera images served per second at most (0: every one) [Hz]
+    max_image_rate: 15.0
     # its port (0: any free port, logged)
     port: 8765
     # follow /clock (simulated or replayed time) instead of the system clock

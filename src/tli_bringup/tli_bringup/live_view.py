@@ -7,7 +7,8 @@ parameters, default 127.0.0.1:8765). Open the URL it logs, or connect Foxglove t
 
 Channels (prefixed with the node's namespace):
 
-* ``/tli/camera/image`` (foxglove.RawImage): the colour camera;
+* ``/tli/camera/image`` (foxglove.RawImage): the colour camera (at most ``max_image_rate``
+  images per second of their stamps; the others are counted, ``thinned``);
 * ``/tli/camera/annotations`` (foxglove.ImageAnnotations): perception's object outline and the
   recognised label, its confidence and whether the known categories explain it;
 * ``/tli/objects``: O_t (X_t, Y_t, M_t, A_t, R_t, revision), on every revision;
@@ -32,7 +33,7 @@ import queue
 from typing import Any
 
 from geometry_msgs.msg import PolygonStamped
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 from tli_common import qos, topics
@@ -136,6 +137,14 @@ class LiveView(Node):
         port = self.declare_parameter('port', 8765, ParameterDescriptor(
             description='its port (0: any free port, logged)', integer_range=[
                 IntegerRange(from_value=0, to_value=65535, step=1)])).value
+        rate = self.declare_parameter('max_image_rate', 15.0, ParameterDescriptor(
+            description='camera images served per second at most (0: every one) [Hz]',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1000.0)])).value
+        # 10 % short of the period: a camera's stamps jitter, and a 30 Hz camera at 10 Hz should
+        # give every third image, not every fourth
+        self._image_period_ns = int(0.9e9 / rate) if rate > 0 else 0
+        self._last_image_ns: int | None = None
+        self.thinned = 0     # camera images not served because of max_image_rate
         backlog = self.declare_parameter('client_backlog', 64, ParameterDescriptor(
             description='messages kept per client before a slow client loses the oldest',
             integer_range=[IntegerRange(from_value=1, to_value=1_000_000, step=1)])).value
@@ -200,6 +209,11 @@ class LiveView(Node):
     def _on_image(self, msg: Image) -> None:
         if not self._image.has_sinks():
             return
+        stamp = stamp_ns(msg.header)
+        if (self._image_period_ns and self._last_image_ns is not None
+                and 0 <= stamp - self._last_image_ns < self._image_period_ns):
+            self.thinned += 1
+            return
         if msg.encoding not in IMAGE_ENCODINGS or msg.step * msg.height != len(msg.data):
             self._reject(f'image {msg.encoding!r} {msg.width}x{msg.height} step {msg.step} '
                          f'with {len(msg.data)} bytes')
@@ -208,7 +222,8 @@ class LiveView(Node):
         self._image.log(RawImage(timestamp=_timestamp(msg.header), frame_id=msg.header.frame_id,
                                  width=msg.width, height=msg.height, encoding=msg.encoding,
                                  step=msg.step, data=bytes(msg.data)),
-                        log_time=stamp_ns(msg.header))
+                        log_time=stamp)
+        self._last_image_ns = stamp
         self.logged['camera/image'] += 1
 
     def _on_outline(self, msg: PolygonStamped) -> None:
