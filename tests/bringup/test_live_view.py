@@ -244,6 +244,12 @@ def test_a_client_that_never_reads_blocks_nothing_and_a_vanished_one_is_forgotte
     fresh.close()
 
 
+def test_a_taken_port_is_refused_by_name(ros_graph, live):
+    view, _ = live
+    with pytest.raises(RuntimeError, match=f'cannot serve on 127.0.0.1:{view.port}'):
+        ros_graph.add(LiveView, port=view.port)
+
+
 def test_camera_images_are_thinned_to_the_rate_by_their_stamps(ros_graph):
     view = ros_graph.add(LiveView, port=0, max_image_rate=10.0)
     robot = Robot(ros_graph)

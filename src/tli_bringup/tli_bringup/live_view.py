@@ -191,10 +191,14 @@ class LiveView(Node):
         self.create_subscription(ActionStep, topics.ACTION_STEPS, self._on_step, events)
         self.create_subscription(RoutineExecution, topics.EXECUTIONS, self._on_execution,
                                  events)
-        self._server = foxglove.start_server(name='tli', host=host, port=int(port),
-                                             context=self._fox,
-                                             server_listener=_subscriptions(self._subscribed),
-                                             message_backlog_size=int(backlog))
+        try:
+            self._server = foxglove.start_server(
+                name='tli', host=host, port=int(port), context=self._fox,
+                server_listener=_subscriptions(self._subscribed),
+                message_backlog_size=int(backlog))
+        except RuntimeError as err:   # the port is taken, the host is not this machine's
+            raise RuntimeError(f'live_view cannot serve on {host}:{port}: {err} (another '
+                               'port: -p port:=N; any free one: -p port:=0)') from None
         self.create_timer(0.2, self._send_latest)
         self.url = f'ws://{host}:{self._server.port}'
         self.get_logger().info(f'live view on {self.url}; open {foxglove_app_url(self.url)} '
