@@ -1,12 +1,13 @@
 """Does the live view slow the graph? An experiment-1 round with and without it.
 
-Each seed runs the composed graph twice, once without a live view and once with one and a
-Foxglove WebSocket client subscribed to every channel (reading all the while, in a thread): the
-training episodes, thinking's adaptation, the test episodes with live recognition. Prints the
-seconds of the adaptation and of the whole protocol, per run and as medians, and what the
-client received.
+Each seed runs the graph twice, once without a live view and once with one and a Foxglove
+WebSocket client subscribed to every channel (reading all the while, in a thread): the training
+episodes, thinking's adaptation, the test episodes with live recognition. Prints the seconds of
+the adaptation and of the whole protocol, per run and as medians, and what the client received.
+``--mode processes`` (default) runs every node in its own process as `tli_graph` and
+`tli_demo --live` do; ``composed`` puts the view into the graph's one executor with every node.
 
-    python scripts/bench_live_view.py --seeds 1 2 3 4 5
+    python scripts/bench_live_view.py --seeds 1 2 3 4 5 [--mode composed]
 """
 
 from __future__ import annotations
@@ -23,6 +24,10 @@ import time
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
+
+import contextlib  # noqa: E402
+import pathlib  # noqa: E402
+import tempfile  # noqa: E402
 
 from tli_bringup.graph import composed_graph, GraphConfig  # noqa: E402
 
@@ -76,7 +81,34 @@ class Reader(threading.Thread):
                 self.bytes += len(raw)
 
 
-def run(seed: int, live: bool, scenario: str) -> dict:
+@contextlib.contextmanager
+def processes_graph(config: GraphConfig):
+    """Every node in its own process (as tli_graph starts them) and a driver here."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from tli_bringup.driver import WorldDriver
+    from tli_bringup.graph import node_parameters, start_processes, stop_processes
+
+    logs = pathlib.Path(tempfile.mkdtemp(prefix='tli_bench_live_'))
+    processes = start_processes(node_parameters(config), logs)
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    driver = WorldDriver(spin_once=lambda t: executor.spin_once(timeout_sec=t), context=context)
+    executor.add_node(driver)
+    try:
+        yield driver
+    finally:
+        executor.remove_node(driver)
+        driver.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
+        stop_processes(processes)
+
+
+def run(seed: int, live: bool, scenario: str, mode: str) -> dict:
     from tli_sim.scenario import load_scenario
 
     world = load_scenario(scenario)
@@ -84,7 +116,8 @@ def run(seed: int, live: bool, scenario: str) -> dict:
     config = GraphConfig(scenario=scenario, seed=seed, strategy='proposed', live_port=port)
     reader = Reader(port) if live else None
     started = time.monotonic()
-    with composed_graph(config, quiet=True) as driver:
+    graph = composed_graph(config, quiet=True) if mode == 'composed' else processes_graph(config)
+    with graph as driver:
         driver.wait_for_graph()
         if reader is not None:
             reader.start()
@@ -112,11 +145,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seeds', type=int, nargs='+', default=[1, 2, 3, 4, 5])
     parser.add_argument('--scenario', default='feature_adaptation')
+    parser.add_argument('--mode', choices=('processes', 'composed'), default='processes')
     args = parser.parse_args()
     rows = []
     for seed in args.seeds:
         for live in (False, True):
-            row = run(seed, live, args.scenario)
+            row = run(seed, live, args.scenario, args.mode)
             rows.append(row)
             print(f'seed {seed} live {str(live):5}: adapt {row["adapt_s"]:6.2f} s, protocol '
                   f'{row["protocol_s"]:6.2f} s' + (

@@ -63,11 +63,13 @@ def check_nodes(nodes: list[tuple[str, Node]], declared) -> None:
           'perception_node', 'sim_node'}),
     ({'scenario': 'output_adaptation', 'namespace': 'robot1', 'bag': '/tmp/never_made',
       'seed': '4'}, {'recorder_node', 'sim_node', 'perception_node', 'thinking_node'}),
+    ({'live_port': '8765'}, {'live_view', 'thinking_node'}),
 ])
 def test_the_graph_launch_file(fake_launch, declared, given, expected):
     nodes = expand(load(LAUNCH / 'tli.launch.py'), given)
     check_nodes(nodes, declared)
     assert expected <= {n.name for _, n in nodes}
+    assert ('live_view' in {n.name for _, n in nodes}) == ('live_port' in given)
     assert {ns for ns, _ in nodes} == {given.get('namespace', '')}
     thinking = next(n for _, n in nodes if n.name == 'thinking_node')
     assert thinking.parameters[0]['seed'] == int(given.get('seed', 0))
