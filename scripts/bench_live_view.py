@@ -1,9 +1,10 @@
 """Does the live view slow the graph? An experiment-1 round with and without it.
 
 Each seed runs the graph twice, once without a live view and once with one and a Foxglove
-WebSocket client subscribed to every channel (reading all the while, in a thread): the training
-episodes, thinking's adaptation, the test episodes with live recognition. Prints the seconds of
-the adaptation and of the whole protocol, per run and as medians, and what the client received.
+WebSocket client subscribed to every channel (reading all the while, in a process of its own,
+as the Foxglove app is): the training episodes, thinking's adaptation, the test episodes with
+live recognition. Prints the seconds of the adaptation and of the whole protocol, per run and
+as medians, and what the client received.
 ``--mode processes`` (default) runs every node in its own process as `tli_graph` and
 `tli_demo --live` do; ``composed`` puts the view into the graph's one executor with every node.
 
@@ -19,7 +20,6 @@ import os
 import socket
 import statistics
 import struct
-import threading
 import time
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -38,47 +38,60 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-class Reader(threading.Thread):
-    """A Foxglove client that subscribes to every channel it is offered and reads everything."""
+def read_all(port: int, stop, results) -> None:
+    """A Foxglove client (its own process, as the Foxglove app is) that subscribes to every
+    channel it is offered and reads everything until `stop` is set; puts what it got."""
+    from websockets.sync.client import connect
+
+    deadline = time.monotonic() + 30.0
+    while True:
+        try:
+            ws = connect(f'ws://127.0.0.1:{port}', subprotocols=['foxglove.sdk.v1'],
+                         ping_interval=None)
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)
+    channels, counts, size = {}, collections.Counter(), 0
+    with ws:
+        while not stop.is_set():
+            try:
+                raw = ws.recv(timeout=0.2)
+            except TimeoutError:
+                continue
+            if isinstance(raw, str):
+                op = json.loads(raw)
+                if op['op'] == 'advertise':
+                    new = [c for c in op['channels'] if c['id'] not in channels]
+                    channels.update({c['id']: c['topic'] for c in new})
+                    ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                        {'id': c['id'], 'channelId': c['id']} for c in new]}))
+                continue
+            counts[channels.get(struct.unpack_from('<I', raw, 1)[0], '?')] += 1
+            size += len(raw)
+    results.put((dict(counts), size))
+
+
+class Reader:
+    """read_all in a process of its own."""
 
     def __init__(self, port: int) -> None:
-        super().__init__(daemon=True)
-        self.port = port
-        self.counts: collections.Counter[str] = collections.Counter()
+        import multiprocessing
+        ctx = multiprocessing.get_context('spawn')
+        self.stop = ctx.Event()
+        self._results = ctx.Queue()
+        self._process = ctx.Process(target=read_all, args=(port, self.stop, self._results),
+                                    daemon=True)
+        self.counts: dict[str, int] = {}
         self.bytes = 0
-        self.stop = threading.Event()
 
-    def run(self) -> None:
-        from websockets.sync.client import connect
+    def start(self) -> None:
+        self._process.start()
 
-        deadline = time.monotonic() + 30.0
-        while True:
-            try:
-                ws = connect(f'ws://127.0.0.1:{self.port}', subprotocols=['foxglove.sdk.v1'],
-                             ping_interval=None)
-                break
-            except OSError:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.1)
-        channels = {}
-        with ws:
-            while not self.stop.is_set():
-                try:
-                    raw = ws.recv(timeout=0.2)
-                except TimeoutError:
-                    continue
-                if isinstance(raw, str):
-                    op = json.loads(raw)
-                    if op['op'] == 'advertise':
-                        new = [c for c in op['channels'] if c['id'] not in channels]
-                        channels.update({c['id']: c['topic'] for c in new})
-                        ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
-                            {'id': c['id'], 'channelId': c['id']} for c in new]}))
-                    continue
-                subscription = struct.unpack_from('<I', raw, 1)[0]
-                self.counts[channels.get(subscription, '?')] += 1
-                self.bytes += len(raw)
+    def join(self, timeout: float) -> None:
+        self.counts, self.bytes = self._results.get(timeout=timeout)
+        self._process.join(timeout)
 
 
 @contextlib.contextmanager
@@ -121,7 +134,7 @@ def run(seed: int, live: bool, scenario: str, mode: str) -> dict:
         driver.wait_for_graph()
         if reader is not None:
             reader.start()
-            time.sleep(1.0)     # subscribed before the run
+            time.sleep(3.0)     # subscribed before the run
         began = time.monotonic()
         train = driver.present(world.protocol.train_per_round, labelled=True)
         driver.wait_in_memory(train, labelled=True)
