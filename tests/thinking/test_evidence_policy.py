@@ -387,11 +387,11 @@ def test_scope_knowledge_asks_a_kinds_own_outcomes_once_it_has_both_sorts():
     assert copy.by_context_ == knowledge.by_context_ and copy.too_little('category', 8)
 
 
-def test_a_weighted_outcome_counts_its_weight_and_bad_weights_are_refused():
+def test_a_partial_outcome_counts_its_share_and_bad_shares_are_refused():
     policy = EvidencePolicy()
-    policy.update('k', 'a', False, weight=0.5)
+    policy.update('k', 'a', False, share=0.5)
     assert policy.outcomes('k', 'a') == (0.0, 0.5)
     for bad in (0.0, -1.0, 1.5, float('nan')):
-        with pytest.raises(ValueError, match='weight'):
-            policy.update('k', 'a', True, weight=bad)
+        with pytest.raises(ValueError, match='share'):
+            policy.update('k', 'a', True, share=bad)
     assert policy.outcomes('k', 'a') == (0.0, 0.5)

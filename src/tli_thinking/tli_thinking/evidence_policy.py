@@ -93,20 +93,20 @@ class EvidencePolicy:
 
     # --- learning ------------------------------------------------------------------------------
 
-    def update(self, context: str, arm: str, useful: bool, weight: float = 1.0) -> None:
-        """One verification outcome of evidence from `arm` for a need of `context`; weight < 1
+    def update(self, context: str, arm: str, useful: bool, share: float = 1.0) -> None:
+        """One verification outcome of evidence from `arm` for a need of `context`; share < 1
         for an outcome that says less (e.g. a failure for want of evidence)."""
         if not context or not arm:
             raise ValueError('update needs a context and an arm')
-        if not (0 < weight <= 1 and math.isfinite(weight)):
-            raise ValueError(f'weight must be in (0, 1], got {weight}')
+        if not (0 < share <= 1 and math.isfinite(share)):
+            raise ValueError(f'share must be in (0, 1], got {share}')
         arms = self.counts_.setdefault(context, {})
         if self.discount < 1:
             for c in arms.values():
                 c[0] *= self.discount
                 c[1] *= self.discount
         c = arms.setdefault(arm, [0.0, 0.0])
-        c[0 if useful else 1] += float(weight)
+        c[0 if useful else 1] += float(share)
         if not useful:
             self.failed_at_.setdefault(context, {})[arm] = self.total(context)
 

@@ -41,7 +41,7 @@ from tli_thinking.evidence_policy import source_scope_context, ThinkingMemory
 from tli_thinking.port import DIRECT, PastPlan
 
 DIRECT_ARM = 'direct'   # the scope policy's arm for staying with the direct evidence
-SHORT_WEIGHT = 0.5      # a source's failure in a problem where it only fell short of evidence
+SHORT_SHARE = 0.5       # a source's failure in a problem where it only fell short of evidence
 
 
 @dataclass
@@ -311,7 +311,7 @@ class ProposedSelection(SelectionStrategy):
             short = not useful and all(c.inconclusive for c in problem.choices
                                        if c.source == source)
             self.memory.sources.update(context, source, useful,
-                                       weight=SHORT_WEIGHT if short else 1.0)
+                                       share=SHORT_SHARE if short else 1.0)
 
 
 SELECTIONS = {'proposed': ProposedSelection, 'no_improvement': UniformSelection,
