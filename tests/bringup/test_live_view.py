@@ -17,7 +17,8 @@ from std_msgs.msg import Header
 from tli_common import qos, topics
 from tli_common.conversions import ns_to_stamp
 from tli_common.plain import to_plain
-from tli_msgs.msg import LearningObjects, Recognition, VerificationResult
+from tli_msgs.msg import (ActionStep, DisplayReading, LearningObjects, Recognition,
+                          RoutineExecution, VerificationResult)
 from websockets.sync.client import connect
 
 from tli_bringup.live_view import LiveView, SeriesState, verdict_view
@@ -242,6 +243,35 @@ def test_a_client_that_never_reads_blocks_nothing_and_a_vanished_one_is_forgotte
     assert view.rejected == 0
     stuck.close()
     fresh.close()
+
+
+def test_the_device_panel_shows_the_lamps_and_the_step_and_the_series_the_task_time(ros_graph):
+    view = ros_graph.add(LiveView, port=0)
+    node = ros_graph.node('live_view_test_device')
+    reading = node.create_publisher(DisplayReading, topics.DISPLAY_READINGS, qos.SENSOR_QOS)
+    step = node.create_publisher(ActionStep, topics.ACTION_STEPS, qos.EVENT_QOS)
+    execution = node.create_publisher(RoutineExecution, topics.EXECUTIONS, qos.EVENT_QOS)
+    assert ros_graph.spin_until(lambda: all(p.get_subscription_count() for p in (
+        reading, step, execution)), 20.0)
+    client = _connected(ros_graph, view.port)
+    client.subscribe(['/tli/device/panel', '/tli/series'])
+    assert ros_graph.spin_until(lambda: view._json['device/panel'].has_sinks(), 10.0)
+    reading.publish(DisplayReading(valid=True, labels=['quick', 'running'], lit=[True, False],
+                                   brightness=[0.9, float('nan')], lit_labels=['quick']))
+    ros_graph.spin_for(0.3)
+    step.publish(ActionStep(routine='wash', index=2, action='press:start', success=True))
+    execution.publish(RoutineExecution(routine='wash', duration=4.0, success=True))
+    got = _receive(ros_graph, client, lambda got: sum(
+        g[0] == 'data' and g[1] == '/tli/device/panel' for g in got) >= 2 and any(
+        g[0] == 'data' and g[1] == '/tli/series' for g in got))
+    panels = [json.loads(g[3]) for g in got if g[0] == 'data' and g[1] == '/tli/device/panel']
+    assert panels[-1]['lamps'] == [{'label': 'quick', 'lit': True, 'brightness': 0.9},
+                                   {'label': 'running', 'lit': False, 'brightness': None}]
+    assert (panels[-1]['routine'], panels[-1]['step'], panels[-1]['action']) == (
+        'wash', 2, 'press:start')
+    series = json.loads(next(g[3] for g in got if g[0] == 'data' and g[1] == '/tli/series'))
+    assert series['task_time'] == 4.0 and series['task_success'] is True
+    client.close()
 
 
 def test_a_taken_port_is_refused_by_name(ros_graph, live):
