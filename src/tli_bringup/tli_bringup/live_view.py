@@ -35,6 +35,7 @@ from typing import Any
 from geometry_msgs.msg import PolygonStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from sensor_msgs.msg import Image
 from tli_common import qos, topics
 from tli_common.node_main import run_node
@@ -170,13 +171,19 @@ class LiveView(Node):
         self.logged: Counter[str] = Counter()   # messages handed to the server, per channel
 
         events = qos.EVENT_QOS
-        self.create_subscription(Image, topics.COLOR_IMAGE, self._on_image, qos.SENSOR_QOS)
+        # latched state with room for a burst (depth 1 would keep only the last of two close
+        # together); sensor streams best effort, which matches any camera driver's publisher
+        latched = QoSProfile(history=qos.LATCHED_QOS.history, depth=16,
+                             reliability=qos.LATCHED_QOS.reliability,
+                             durability=qos.LATCHED_QOS.durability)
+        sensors = qos_profile_sensor_data
+        self.create_subscription(Image, topics.COLOR_IMAGE, self._on_image, sensors)
         self.create_subscription(PolygonStamped, topics.OUTLINES, self._on_outline, events)
         self.create_subscription(Recognition, topics.RECOGNITIONS, self._on_recognition, events)
         self.create_subscription(LearningObjects, topics.LEARNING_OBJECTS, self._on_objects,
-                                 qos.LATCHED_QOS)
+                                 latched)
         self.create_subscription(ThinkingState, topics.THINKING_STATE, self._on_thinking,
-                                 qos.LATCHED_QOS)
+                                 latched)
         for msg_type, topic, name in ((LearningPlan, topics.PLANS, 'plans'),
                                       (Evidence, topics.EVIDENCE, 'evidence'),
                                       (CandidateUpdate, topics.CANDIDATES, 'candidates')):
@@ -187,7 +194,7 @@ class LiveView(Node):
                                  lambda msg: self._log_json('verdicts', verdict_view(msg)),
                                  events)
         self.create_subscription(DisplayReading, topics.DISPLAY_READINGS, self._on_reading,
-                                 qos.SENSOR_QOS)
+                                 sensors)
         self.create_subscription(ActionStep, topics.ACTION_STEPS, self._on_step, events)
         self.create_subscription(RoutineExecution, topics.EXECUTIONS, self._on_execution,
                                  events)
