@@ -35,7 +35,7 @@ from typing import Any
 from geometry_msgs.msg import PolygonStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data, QoSProfile
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 from tli_common import qos, topics
 from tli_common.node_main import run_node
@@ -171,11 +171,9 @@ class LiveView(Node):
         self.logged: Counter[str] = Counter()   # messages handed to the server, per channel
 
         events = qos.EVENT_QOS
-        # latched state with room for a burst (depth 1 would keep only the last of two close
-        # together); sensor streams best effort, which matches any camera driver's publisher
-        latched = QoSProfile(history=qos.LATCHED_QOS.history, depth=16,
-                             reliability=qos.LATCHED_QOS.reliability,
-                             durability=qos.LATCHED_QOS.durability)
+        # every state change (not only the latest); sensor streams best effort, which matches
+        # any camera driver's publisher
+        latched = qos.LATCHED_READER_QOS
         sensors = qos_profile_sensor_data
         self.create_subscription(Image, topics.COLOR_IMAGE, self._on_image, sensors)
         self.create_subscription(PolygonStamped, topics.OUTLINES, self._on_outline, events)

@@ -26,7 +26,7 @@ from tli_common.conversions import message_class
 from tli_common.counted_log import CountedLog
 from tli_common.drain import drain
 from tli_common.node_main import run_node
-from tli_common.qos import LATCHED_QOS, SENSOR_QOS, EVENT_QOS
+from tli_common.qos import EVENT_QOS, LATCHED_QOS, LATCHED_READER_QOS, SENSOR_QOS
 from tli_common.sequence import PublisherCounts, SequenceGaps
 
 LATCHED_TOPICS = {topics.LEARNING_OBJECTS, topics.THINKING_STATE, topics.DEVICE_DESCRIPTION}
@@ -87,10 +87,14 @@ class RecorderNode(Node):
         self._publisher_count = PublisherCounts(self.count_publishers)
         self._counted = CountedLog(self.get_logger().warning)
         self._flush_timer = self.create_timer(period, self.bag.flush)
+        # The bag holds the QoS the graph's publishers offer (what a player republishes with);
+        # the latched state is read with room for a burst, so that no state change is lost.
+        reading = {self.resolve_topic_name(t): LATCHED_READER_QOS for t in LATCHED_TOPICS}
         self._subs = {
             topic: self.create_subscription(
                 message_class(msgtype), topic,
-                lambda data, info, t=topic: self._on_message(t, data, info), qos, raw=True)
+                lambda data, info, t=topic: self._on_message(t, data, info),
+                reading.get(topic, qos), raw=True)
             for topic, (msgtype, qos) in resolved.items()}
         self.get_logger().info(f'recording {len(wanted)} topics to {output}')
 

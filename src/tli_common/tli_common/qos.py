@@ -21,3 +21,10 @@ EVENT_QOS = QoSProfile(
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# A reader of that state that must see every change, not only the latest (the recorder, the
+# live view): the same durability, with room for a burst (a depth-1 reader keeps only the last
+# of two states that arrive before its callback runs).
+LATCHED_READER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
