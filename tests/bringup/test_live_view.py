@@ -307,3 +307,31 @@ def test_the_shipped_layout_is_built_and_installed_and_shows_only_the_views_chan
     assert shipped.read_text() == live_layout.text()
     named = set(re.findall(r'"(/tli/[a-z/_]+)', shipped.read_text()))
     assert named == set(CHANNELS) - {'/tli/candidates', '/tli/evidence'}, named
+
+
+def test_in_a_namespace_the_channels_and_the_layout_for_it_move_with_it(tmp_path):
+    import re
+
+    import rclpy
+    from rclpy.context import Context
+
+    from tli_bringup import live_layout
+
+    context = Context()
+    rclpy.init(context=context, args=['--ros-args', '-r', '__ns:=/robot1'])
+    view = None
+    try:
+        view = LiveView(context=context, parameter_overrides=[
+            rclpy.parameter.Parameter('port', value=0)])
+        advertised = {c.topic() for c in (view._image, view._annotations,
+                                          *view._json.values())}
+        assert advertised >= {'/robot1' + c for c in CHANNELS}
+    finally:
+        if view is not None:
+            view.destroy_node()
+        rclpy.try_shutdown(context=context)
+    out = tmp_path / 'robot1.json'
+    assert live_layout.main(['--namespace', '/robot1', '--output', str(out)]) == 0
+    named = set(re.findall(r'"(/[a-z0-9]+/tli/[a-z/_]+)', out.read_text()))
+    assert named == {'/robot1' + c for c in CHANNELS} - {'/robot1/tli/candidates',
+                                                          '/robot1/tli/evidence'}

@@ -50,6 +50,16 @@ OUTLINES_KEPT = 64          # outlines waiting for their recognition (by stamp)
 UNEXPLAINED_WINDOW = 50     # recognitions the unexplained share is taken over
 STATES = ('objects', 'thinking', 'series', 'device/panel')   # a new subscriber gets the latest
 OBJECT_SCHEMA = {'type': 'object'}
+# the channels, relative: resolved in the node's namespace (`channel`), as its ROS names are
+IMAGE_CHANNEL = 'tli/camera/image'
+ANNOTATIONS_CHANNEL = 'tli/camera/annotations'
+JSON_CHANNELS = ('objects', 'thinking', 'plans', 'evidence', 'candidates', 'verdicts', 'series',
+                 'recognitions', 'device/panel')   # each as tli/<name>
+
+
+def channel(name: str, namespace: str = '/') -> str:
+    """The Foxglove channel of a relative channel name for a live view in `namespace`."""
+    return topics.resolve(name, namespace)
 
 
 def foxglove_app_url(ws_url: str) -> str:
@@ -150,14 +160,13 @@ class LiveView(Node):
             description='messages kept per client before a slow client loses the oldest',
             integer_range=[IntegerRange(from_value=1, to_value=1_000_000, step=1)])).value
         self._fox = foxglove.Context()   # its own: not the SDK's global one
-        prefix = self.get_namespace().rstrip('/')
-        self._image = RawImageChannel(f'{prefix}/tli/camera/image', context=self._fox)
-        self._annotations = ImageAnnotationsChannel(f'{prefix}/tli/camera/annotations',
+        namespace = self.get_namespace()
+        self._image = RawImageChannel(channel(IMAGE_CHANNEL, namespace), context=self._fox)
+        self._annotations = ImageAnnotationsChannel(channel(ANNOTATIONS_CHANNEL, namespace),
                                                     context=self._fox)
-        self._json = {name: foxglove.Channel(f'{prefix}/tli/{name}', schema=OBJECT_SCHEMA,
-                                             context=self._fox)
-                      for name in ('objects', 'thinking', 'plans', 'evidence', 'candidates',
-                                   'verdicts', 'series', 'recognitions', 'device/panel')}
+        self._json = {name: foxglove.Channel(channel(f'tli/{name}', namespace),
+                                             schema=OBJECT_SCHEMA, context=self._fox)
+                      for name in JSON_CHANNELS}
         self._outlines: dict[int, PolygonStamped] = {}
         self._series = SeriesState()
         self._panel: dict[str, Any] = {}
