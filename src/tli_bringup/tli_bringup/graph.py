@@ -460,6 +460,8 @@ def main(argv: list[str] | None = None) -> None:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
+    from tli_common.node_main import spin
+
     log_dir = pathlib.Path(args.log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
     param_file = log_dir / 'graph.params.yaml'
@@ -470,7 +472,7 @@ def main(argv: list[str] | None = None) -> None:
                     overrides=False)
     print(f'composed {", ".join(n.get_name() for n in nodes)}; Ctrl-C stops', flush=True)
     try:
-        executor.spin()
+        spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:   # noqa: BLE001

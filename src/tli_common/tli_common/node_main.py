@@ -1,12 +1,31 @@
-"""The Jazzy-safe main() shared by every TLI node executable."""
+"""The Jazzy-safe main() shared by every TLI node executable, and its spin loop."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+
+# Longest an executor waits before it looks at its context again (seconds).
+SHUTDOWN_CHECK_PERIOD = 1.0
+
+
+def spin(executor: Executor) -> None:
+    """`executor.spin()`, each wait bounded by SHUTDOWN_CHECK_PERIOD, until its context is shut
+    down (ExternalShutdownException as from spin()).
+
+    rclpy's signal thread wakes the executors (a guard condition) and shuts the context down in
+    C, where the context's on_shutdown callbacks (the executor's own wake-up) do not run. An
+    executor woken before the shutdown lands sees its context still ok, goes back to an
+    unbounded wait, and a stopped node then waits for a second signal (seen here: memory_node
+    after a burst, 1 stop in 5). A bounded wait sees the shut-down context within a period.
+    """
+    context = executor.context
+    while context.ok():
+        executor.spin_once(timeout_sec=SHUTDOWN_CHECK_PERIOD)
+    raise ExternalShutdownException()
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
@@ -16,7 +35,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None
         node = factory()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:   # noqa: BLE001
