@@ -6,7 +6,7 @@ import pytest
 
 from tli_bringup.device_driver import task_succeeded
 from tli_bringup.graph import composed_graph, GraphConfig
-from tli_msgs.msg import Relation
+from tli_msgs.msg import Relation, RoutineStep
 from tli_sim.device import load_device_scenario
 
 
@@ -193,3 +193,41 @@ def test_a_routine_whose_observations_matter_is_not_compressed():
         assert adopted(driver.objects[-1]) == []
         assert all(success for _, _, success in records)   # the reactive routine does the job
         assert any(c.endswith('-none') for c in driver.state.rejected_candidates)
+
+
+def test_a_worn_machine_that_drops_presses_gets_no_unverified_routine():
+    """The worn machine drops one press in ten although the button went in: the robot feels
+    every press, yet some tasks fail. Nothing tells thinking so: a candidate is adopted only
+    after all its verification runs succeeded, a failed run rejects it at once, and an adopted
+    routine that then fails a task is dropped (the next task runs the reactive routine)."""
+    device = load_device_scenario('washing_machine_worn')
+    config = GraphConfig(scenario='washing_machine_worn', seed=3, strategy='proposed')
+    with composed_graph(config, quiet=True) as driver:
+        driver.wait_for_graph()
+        records = run_tasks(driver, device, 10, seed=3)
+        executions = [e for e in driver.executions if e.execution_id]
+        candidates = {c.candidate_id for c in driver.candidates}
+        verdicts = [v for v in driver.verifications if v.candidate_id in candidates]
+    assert len(executions) == 10
+    assert sum(truth.dropped_presses for _, truth, _ in records) > 0
+    # the robot felt every press of the tasks that failed with a dropped press
+    dropped = [e for (_, truth, success), e in zip(records, executions)
+               if truth.dropped_presses and not success]
+    assert dropped and all(s.success for e in dropped for s in e.steps
+                           if s.kind == RoutineStep.KIND_ACT)
+    initial = device.robot.initial_routine.name
+    # verification runs come in blocks: each ends at its first failure or after the runs asked
+    blocks, block = [], []
+    for e in executions:
+        if e.purpose == 'verification':
+            block.append(e.success)
+            if not e.success or len(block) == 2:
+                blocks.append(block)
+                block = []
+        elif block:
+            raise AssertionError(f'a task ran in the middle of a verification: {block}')
+    assert [v.accepted for v in verdicts] == [all(b) for b in blocks], (verdicts, blocks)
+    # an adopted routine that failed a task was dropped: the next task is the reactive one
+    for e, after in zip(executions, executions[1:]):
+        if e.purpose == 'task' and e.routine != initial and not e.success:
+            assert after.routine == initial or after.purpose == 'verification', (e, after)

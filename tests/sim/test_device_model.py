@@ -155,6 +155,29 @@ def test_a_machine_that_wants_its_confirmation_pressed_twice():
     assert not again.state(4.5).running
 
 
+def test_a_worn_machine_drops_presses_that_went_in():
+    """dropped_presses: a press of a button with a role does nothing with that chance (asked
+    of the world's draw); it is registered, counted as dropped and changes no lamp."""
+    draws = iter([False, True, False, False, True, False])   # the 2nd and 5th press drop
+    model = DeviceModel(_behaviour(dropped_presses=0.1), LABELS, drop=lambda p: next(draws))
+    _press(model, 'power', 0.0)
+    _press(model, 'program', 1.0)          # dropped: still standard
+    assert model.state(1.5).selected_mode == 'standard'
+    _press(model, 'program', 2.0)
+    _press(model, 'program', 3.0)
+    assert _lit(model, 3.5) == {'quick'}
+    _press(model, 'start', 4.0)            # dropped: not running
+    assert not model.state(4.5).running
+    _press(model, 'start', 5.0)
+    state = model.state(5.5)
+    assert state.running and state.running_mode == 'quick'
+    assert (state.presses, state.dropped, state.ignored) == (6, 2, 2)
+    # without the key the draw is never asked for
+    never = DeviceModel(_behaviour(), LABELS, drop=lambda p: pytest.fail('asked'))
+    _press(never, 'power', 0.0)
+    assert never.state(0.5).powered
+
+
 def test_unknown_buttons_bad_edges_and_time_going_backwards_are_value_errors():
     model = DeviceModel(_behaviour(), LABELS)
     with pytest.raises(ValueError, match='unknown button'):
@@ -264,6 +287,11 @@ def test_bad_files_name_the_file_and_the_key(tmp_path):
         data = _base()
         data['device']['behaviour']['confirm_presses'] = bad
         assert 'device.behaviour.confirm_presses' in _error(data, tmp_path)
+
+    for bad in (-0.1, 0.6, 'often'):
+        data = _base()
+        data['device']['behaviour']['dropped_presses'] = bad
+        assert 'device.behaviour.dropped_presses' in _error(data, tmp_path)
 
     data = _base()
     data['world']['motion']['long_hold_s'] = -1.0

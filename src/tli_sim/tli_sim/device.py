@@ -150,6 +150,7 @@ class BehaviourSpec:
     display_latency_s: float = 0.0  # lamps show the state as it was this long ago
     confirm_hold_s: float = 0.0     # > 0: confirm must be held this long (checked on release)
     confirm_presses: int = 1        # confirm presses in a row (no other button between) to start
+    dropped_presses: float = 0.0    # chance that a registered press does nothing (a worn contact)
     power_on_modes: tuple[str, ...] = ()  # > 1: the mode after power-on is drawn from these
 
 
@@ -426,7 +427,7 @@ class _DeviceReader(_Reader):
         m = self.mapping(value, path, ('power', 'select', 'confirm', 'modes', 'default_mode',
                                        'running_lamp'),
                          ('boot_time_s', 'display_latency_s', 'confirm_hold_s',
-                          'confirm_presses'))
+                          'confirm_presses', 'dropped_presses'))
         names = [b.name for b in buttons]
         roles = {}
         for key in ('power', 'select', 'confirm'):
@@ -463,6 +464,10 @@ class _DeviceReader(_Reader):
             power_on_modes=tuple(choices) if len(choices) > 1 else (),
             confirm_presses=self.integer(m.get('confirm_presses', 1),
                                          _join(path, 'confirm_presses'), minimum=1),
+            # below one half: a machine that drops most presses is broken, not worn
+            dropped_presses=self.number(m.get('dropped_presses', 0.0),
+                                        _join(path, 'dropped_presses'), minimum=0.0,
+                                        maximum=0.5),
             **{k: self.number(m.get(k, 0.0), _join(path, k), minimum=0.0, maximum=10.0)
                for k in ('boot_time_s', 'display_latency_s', 'confirm_hold_s')})
 
@@ -521,8 +526,9 @@ class DeviceState:
     running_mode: str     # '' unless running
     start_time: float     # [s] sim time the running mode started; nan unless running
     presses: int          # press_down edges registered (every button, ignored ones included)
-    ignored: int          # presses that changed nothing
+    ignored: int          # presses that changed nothing (dropped ones included)
     confirms: int = 0     # confirm presses in a row so far, while fewer than confirm_presses
+    dropped: int = 0      # presses the machine dropped (dropped_presses)
 
 
 _OFF = DeviceState(powered=False, booting=False, selected_mode='', running=False,
@@ -538,17 +544,23 @@ class DeviceModel:
     With confirm_hold_s > 0, confirm acts on its release when it was held that long. With
     confirm_presses N > 1, the selected mode starts on the N-th confirm in a row (select or
     power in between starts the count again); the lamps show nothing of the count.
-    The lamps show the state as it was display_latency_s ago.
+    With dropped_presses p > 0, a press of power, select or confirm does nothing with chance p
+    (the button went in, the robot felt it, the machine did not react). The lamps show the
+    state as it was display_latency_s ago.
     """
 
     def __init__(self, behaviour: BehaviourSpec, labels: Sequence[str],
                  buttons: Sequence[str] = (),
-                 choose: Callable[[Sequence[str]], str] | None = None) -> None:
+                 choose: Callable[[Sequence[str]], str] | None = None,
+                 drop: Callable[[float], bool] | None = None) -> None:
         """labels: every lamp; buttons: every button (presses of those without a role are
         registered and ignored); by default the power, select and confirm buttons. choose:
-        picks the mode after power-on among behaviour.power_on_modes (default: the first)."""
+        picks the mode after power-on among behaviour.power_on_modes (default: the first).
+        drop(p): whether a press is dropped, asked only when behaviour.dropped_presses p > 0
+        (default: never)."""
         self.behaviour = behaviour
         self._choose = choose or (lambda modes: modes[0])
+        self._drop = drop or (lambda chance: False)
         self.labels = tuple(labels)
         missing = [x for x in (*behaviour.modes, behaviour.running_lamp)
                    if x not in self.labels]
@@ -635,6 +647,8 @@ class DeviceModel:
         ignored = replace(now, ignored=now.ignored + 1)
         if button not in (b.power, b.select, b.confirm):
             return ignored, boot
+        if b.dropped_presses > 0 and self._drop(b.dropped_presses):
+            return replace(ignored, dropped=now.dropped + 1), boot
         if not now.powered:
             if button != b.power:
                 return ignored, boot

@@ -90,6 +90,7 @@ class DeviceSimNode(SimulatorNode):
         response.sim_time = float(truth.sim_time)
         response.presses = int(truth.presses)
         response.missed_presses = int(truth.missed_presses)
+        response.dropped_presses = int(truth.dropped_presses)
         return response
 
     # -- actions ----------------------------------------------------------------------------

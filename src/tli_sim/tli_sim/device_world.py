@@ -102,6 +102,7 @@ class DeviceTruth:
     sim_time: float      # [s]
     presses: int         # presses the machine registered (through contact)
     missed_presses: int  # press attempts the world made miss
+    dropped_presses: int = 0  # presses that went in and did nothing (behaviour.dropped_presses)
 
 
 def finger_urdf(urdf_path: str, directory: str) -> str:
@@ -228,7 +229,7 @@ class DeviceWorld(PhysicsWorld):
         self._tmpdir = tempfile.mkdtemp(prefix='tli_device_')
         device = scenario.device
         self.model = DeviceModel(device.behaviour, device.display.labels, device.button_names,
-                                 choose=self._power_on_mode)
+                                 choose=self._power_on_mode, drop=self._dropped)
         cam = scenario.world.camera
         self._view = p.computeViewMatrix(cam.eye, cam.target, cam.up)
         self._projection = p.computeProjectionMatrixFOV(cam.fov, cam.width / cam.height,
@@ -287,6 +288,7 @@ class DeviceWorld(PhysicsWorld):
         self.seed = int(seed)
         self._rng = np.random.default_rng([self.seed, 0xD3])
         self._power_rng = np.random.default_rng([self.seed, 0xB0])   # the power-on mode
+        self._drop_rng = np.random.default_rng([self.seed, 0xD9])    # dropped presses
         self._update_lamps()
 
     # -- time ---------------------------------------------------------------------------------
@@ -316,6 +318,9 @@ class DeviceWorld(PhysicsWorld):
 
     def _power_on_mode(self, modes) -> str:
         return modes[int(self._power_rng.integers(len(modes)))]
+
+    def _dropped(self, chance: float) -> bool:
+        return bool(self._drop_rng.random() < chance)
 
     # -- acting -------------------------------------------------------------------------------
 
@@ -369,7 +374,8 @@ class DeviceWorld(PhysicsWorld):
         return DeviceTruth(
             powered=state.powered, selected_mode=state.selected_mode, running=state.running,
             running_mode=state.running_mode, start_time=state.start_time,
-            sim_time=self.sim_time, presses=state.presses, missed_presses=self._missed)
+            sim_time=self.sim_time, presses=state.presses, missed_presses=self._missed,
+            dropped_presses=state.dropped)
 
     def button_travel(self) -> dict[str, float]:
         """How far each button is pushed in now [m] (0 released, BUTTON_TRAVEL at its stop)."""

@@ -134,6 +134,7 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
                 'start_time': round(float(truth.start_time), 3),
                 'running_mode': truth.running_mode,
                 'missed_presses': int(truth.missed_presses),
+                'dropped_presses': int(truth.dropped_presses),
                 'adopted': bool(result.adapted) and driver.objects[-1].revision > revision
                 and _adopted_for_goal(driver.objects[-1]),
             })
