@@ -89,3 +89,32 @@ def test_a_new_category_is_formed_and_a_distractor_is_not(tmp_path):
         if topic == topics.LEARNING_OBJECTS and stamp < accepted_at:
             assert created[0] not in msg.outputs
     assert created[0] in [m for _, t, m in events if t == topics.LEARNING_OBJECTS][-1].outputs
+
+
+def test_transient_anomalies_of_every_kind_form_no_category():
+    """The open world with occlusions, partial views, motion blur and colour casts on first
+    frames: the one category formed is the new kind's, and no group of anomalous frames or
+    distractors is accepted as a category."""
+    scenario = 'output_adaptation_anomalies'
+    world = load_scenario(scenario)
+    new_categories = set(world.evaluation.new_categories)
+    with composed_graph(GraphConfig(scenario=scenario, seed=1000)) as driver:
+        driver.wait_for_graph()
+        train = driver.present(world.protocol.train_per_round, labelled=True)
+        driver.wait_in_memory(train, labelled=True)
+        driver.adapt()
+        initial = driver.objects[-1]
+        stream = driver.present(world.protocol.evidence_batch, labelled=False)
+        driver.wait_in_memory(stream, labelled=False)
+        driver.adapt()
+        final = driver.objects[-1]
+        created = [c for c in final.outputs if c not in initial.outputs]
+        anomalies = driver.truth_anomalies(train + stream)
+        formed = [c for c in driver.candidates if c.operation == CandidateUpdate.OP_ADD_OUTPUTS]
+        accepted = [c for c in formed if set(c.outputs) - set(initial.outputs)
+                    and created and created[0] in c.outputs]
+        members = driver.truth(accepted[-1].episode_ids) if accepted else []
+    kinds = {a for a in anomalies if a}
+    assert len(kinds) >= 3, f'the world showed too few anomaly kinds: {anomalies}'
+    assert len(created) == 1, f'expected one new category, got {created}'
+    assert sum(t in new_categories for t in members) >= 0.95 * len(members) > 0

@@ -10,7 +10,9 @@ from tli_common.conversions import stamp_to_ns
 from tli_msgs.msg import LabelFeedback
 from tli_msgs.srv import EpisodeTruth, PlaceObject
 from tli_sim.scenario import load_scenario, Scenario, ScenarioError
-from tli_sim.world import COLOUR_CAST, draw_object, World
+from tli_perception.features import Intrinsics, segment_object
+from tli_sim.world import (COLOUR_CAST, draw_object, MOTION_BLUR, OCCLUSION, PARTIAL_VIEW,
+                           World)
 
 from test_sim_node import Probe, SENSORS, start_sim
 from test_sim_scenario import _base as scenario_data, _set, _write, assert_refused
@@ -99,8 +101,8 @@ BAD = [
      'world.anomalies.colour_gain: min 1.4 > max 0.6'),
     ('negative gain', ('world', 'anomalies', 'colour_gain'), [-0.1, 1.0],
      'world.anomalies.colour_gain[0]: must be >= 0'),
-    ('anomaly without gain', ('world', 'anomalies'), {'probability': 0.1},
-     'world.anomalies.colour_gain: missing required key'),
+    ('anomaly without a kind', ('world', 'anomalies'), {'probability': 0.1},
+     'world.anomalies: names no anomaly kind'),
     ('unknown anomaly key', ('world', 'anomalies', 'blur'), 2,
      'world.anomalies.blur: unknown key'),
     ('unknown new category', ('evaluation', 'new_categories'), ['pear'],
@@ -313,6 +315,61 @@ def test_colour_cast_on_the_first_render_only(scenario):
                 each.step(cast.world.physics.observe_steps)
             assert np.array_equal(world.render()[0], reference.render()[0])
             assert world.truth(truth.episode_id).anomaly == COLOUR_CAST
+
+
+def _at_border(mask) -> bool:
+    return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+
+
+def _mask(world: World, rgb, depth):
+    _, _, fx, fy, cx, cy = world.camera_intrinsics()
+    return segment_object(rgb, depth, Intrinsics(fx=fx, fy=fy, cx=cx, cy=cy)).mask
+
+
+@pytest.mark.parametrize('kind, amount', [(OCCLUSION, (0.4, 0.5)), (PARTIAL_VIEW, (0.4, 0.5)),
+                                          (MOTION_BLUR, (0.04, 0.05))])
+def test_every_anomaly_kind_on_the_first_render_only(scenario, kind, amount):
+    """An occlusion puts a plate nearer than the object over part of it, a partial view cuts
+    the object at an image border, motion blur smears it; the next render is normal, and the
+    episodes are the ones the world gives without anomalies."""
+    odd = _quiet(scenario, probability=1.0, colour_gain=None, **{kind: amount})
+    clean = _quiet(scenario, probability=0.0)
+    assert odd.world.anomalies.kinds == (kind,)
+    with World(odd, 6) as world, World(clean, 6) as reference, World(odd, 6) as twin:
+        for _ in range(3):
+            truth = world.place_object()
+            other = reference.place_object()
+            assert twin.place_object() == truth
+            assert truth.instance == other.instance and truth.anomaly == kind
+            assert amount[0] <= truth.anomaly_amount <= amount[1]
+            first, first_depth = world.render()
+            again = world.render()
+            normal, normal_depth = reference.render()
+            assert np.array_equal(twin.render()[0], first)           # reproducible
+            assert np.array_equal(again[0], normal) and np.array_equal(again[1], normal_depth)
+            mask, seen = _mask(world, first, first_depth), _mask(reference, normal, normal_depth)
+            if kind == OCCLUSION:   # something much nearer than the object's top
+                assert first_depth.min() < normal_depth.min() - 0.05
+            elif kind == PARTIAL_VIEW:   # the object reaches a border it did not reach
+                assert _at_border(mask) and not _at_border(seen)
+                assert mask.sum() < seen.sum()
+            else:     # smeared over a larger area, and no longer the same colours
+                assert not np.array_equal(first, normal)
+                assert (first != normal).any(axis=2).sum() > 0.5 * seen.sum()
+
+
+def test_bad_anomaly_keys_are_refused(tmp_path):
+    for value, expected in (
+            ({'probability': 0.1, 'occlusion': [0.0, 0.5]}, 'world.anomalies.occlusion[0]'),
+            ({'probability': 0.1, 'partial_view': [0.5, 1.0]},
+             'world.anomalies.partial_view[1]'),
+            ({'probability': 0.1, 'motion_blur': [-0.01, 0.02]},
+             'world.anomalies.motion_blur[0]'),
+            ({'probability': 0.1, 'motion_blur': [0.05, 0.02]}, 'min 0.05 > max 0.02'),
+            ({'probability': 0.1, 'smudge': [0.1, 0.2]}, 'world.anomalies.smudge: unknown key')):
+        data = _base()
+        data['world']['anomalies'] = value
+        assert_refused(tmp_path, data, expected)
 
 
 def test_anomalies_are_rare_and_reproducible(scenario):

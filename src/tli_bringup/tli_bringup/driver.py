@@ -264,3 +264,8 @@ class WorldDriver(GraphDriver):
         """The world's object name of each episode (several objects may share a category)."""
         return [self.call(self._truth, EpisodeTruth.Request(episode_id=i)).object_name
                 for i in ids]
+
+    def truth_anomalies(self, ids: Sequence[str]) -> list[str]:
+        """The world's anomaly of each episode's first frame ('' none)."""
+        return [self.call(self._truth, EpisodeTruth.Request(episode_id=i)).anomaly
+                for i in ids]

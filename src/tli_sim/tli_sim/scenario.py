@@ -86,12 +86,25 @@ class NoiseSpec:
     force_std: float    # [N]
 
 
+ANOMALY_KINDS = ('colour_cast', 'occlusion', 'partial_view', 'motion_blur')
+
+
 @dataclass(frozen=True)
 class AnomalySpec:
-    """Transient sensor anomalies of an episode's first frame set (none by default)."""
+    """Transient sensor anomalies of an episode's first frame set (none by default). Each kind
+    is on when its range is given; an anomalous episode draws one of the kinds that are on."""
 
     probability: float      # per episode, that its first frame set has an anomaly [0..1]
-    colour_gain: Range      # 'colour_cast': per-channel gain of the first colour image [1]
+    colour_gain: Range | None = None   # colour_cast: per-channel gain of the colour image [1]
+    occlusion: Range | None = None     # share of the object's image box a near plate covers
+    partial_view: Range | None = None  # share of the object's image box outside the image
+    motion_blur: Range | None = None   # distance the object travels during the exposure [m]
+
+    @property
+    def kinds(self) -> tuple[str, ...]:
+        """The kinds that are on, in ANOMALY_KINDS order."""
+        ranges = (self.colour_gain, self.occlusion, self.partial_view, self.motion_blur)
+        return tuple(k for k, r in zip(ANOMALY_KINDS, ranges) if r is not None)
 
 
 NO_ANOMALIES = AnomalySpec(probability=0.0, colour_gain=(1.0, 1.0))
@@ -527,11 +540,23 @@ class _Reader:
             force_std=self.number(m['force_std'], _join(path, 'force_std'), minimum=0.0))
 
     def anomalies(self, value: Any, path: str) -> AnomalySpec:
-        m = self.mapping(value, path, ('probability', 'colour_gain'))
+        m = self.mapping(value, path, ('probability',),
+                         ('colour_gain', 'occlusion', 'partial_view', 'motion_blur'))
+        if not {'colour_gain', 'occlusion', 'partial_view', 'motion_blur'} & set(m):
+            raise self.fail(path, 'names no anomaly kind: give colour_gain, occlusion, '
+                            'partial_view or motion_blur')
+
+        def share(key: str) -> Range | None:
+            return (self.range(m[key], _join(path, key), minimum=0.05, maximum=0.95)
+                    if key in m else None)
         return AnomalySpec(
             probability=self.number(m['probability'], _join(path, 'probability'), minimum=0.0,
                                     maximum=1.0),
-            colour_gain=self.range(m['colour_gain'], _join(path, 'colour_gain'), minimum=0.0))
+            colour_gain=(self.range(m['colour_gain'], _join(path, 'colour_gain'), minimum=0.0)
+                         if 'colour_gain' in m else None),
+            occlusion=share('occlusion'), partial_view=share('partial_view'),
+            motion_blur=(self.range(m['motion_blur'], _join(path, 'motion_blur'), minimum=0.0,
+                                    maximum=0.5) if 'motion_blur' in m else None))
 
     def perception(self, value: Any, path: str) -> PerceptionSpec:
         m = self.mapping(value, path, ('offered_features', 'initial_features'))

@@ -29,7 +29,16 @@ CONTRAST_STEP = 0.05     # textures are generated at this contrast resolution
 # texture a perception node measures depend on the object's surface rather than its geometry.
 LIGHT = {'lightDirection': (0.4, 0.3, 1.0), 'lightAmbientCoeff': 0.8, 'lightDiffuseCoeff': 0.2,
          'lightSpecularCoeff': 0.0}
-COLOUR_CAST = 'colour_cast'   # anomaly: per-channel gain on the first colour image of an episode
+# Anomalies of an episode's first render (scenario world.anomalies):
+COLOUR_CAST = 'colour_cast'     # a per-channel gain on the colour image (white balance)
+OCCLUSION = 'occlusion'         # a plate between the camera and the object covers part of it
+PARTIAL_VIEW = 'partial_view'   # the camera looks off to one side: the object is cut at a border
+MOTION_BLUR = 'motion_blur'     # the object moves during the exposure (colour and depth smeared)
+BLUR_SAMPLES = 7                # renders averaged along the motion
+OCCLUDER_HALF_EXTENTS = (0.03, 0.03, 0.002)   # [m] the plate (visual only, parked out of view)
+OCCLUDER_DISTANCE = 0.4         # the plate's place between the object's top (0) and the eye (1)
+OCCLUDER_RGB = (0.32, 0.32, 0.34)
+PARKED = (0.0, 0.0, -50.0)      # [m] where the plate waits, far below the table
 
 
 @dataclass(frozen=True)
@@ -65,6 +74,10 @@ class EpisodeTruth:
     revisit_of: str = ''                            # episode whose object this one presents again
     anomaly: str = ''                               # anomaly of the first frame ('' none)
     colour_gain: Vec3 = (1.0, 1.0, 1.0)             # per-channel gain of a colour_cast
+    anomaly_amount: float = 0.0                     # occlusion / partial_view: share of the
+    #                                                 object's image box; motion_blur: travel [m]
+    anomaly_direction: float = 0.0                  # [rad] side of the cut, of the plate, of
+    #                                                 the motion
 
 
 @dataclass(frozen=True)
@@ -310,7 +323,8 @@ class World(PhysicsWorld):
         self.session = int(np.random.SeedSequence([self.seed, 0x7715]).generate_state(1)[0])
         self.episode_id = ''
         self._noise_rng = np.random.default_rng([self.seed, 0, 1])
-        self._colour_gain: np.ndarray | None = None  # anomaly pending for the next render
+        self._pending: EpisodeTruth | None = None   # an anomaly for the next render
+        self._occluder: int | None = None           # the occlusion plate, made when first used
 
     def reseed(self, seed: int) -> None:
         """Restart the random draws from `seed` and keep the scene's history (episode count,
@@ -365,28 +379,29 @@ class World(PhysicsWorld):
                     self._seq -= 1
                     raise
             instance = sample_instance(spec, rng)
-        anomaly, gain = self._draw_anomaly()
+        anomaly, gain, amount, direction = self._draw_anomaly()
         self._remove_object()
         self._object = self._build(instance)
         self.step(self.scenario.world.physics.settle_steps)
         self.episode_id = f'{self.session:08x}-{self._seq:05d}'
         self._noise_rng = np.random.default_rng([self.seed, self._seq, 1])
-        self._colour_gain = np.asarray(gain) if anomaly else None
         position, orientation = p.getBasePositionAndOrientation(self._object,
                                                                 physicsClientId=self._client)
         truth = EpisodeTruth(
             episode_id=self.episode_id, object_name=spec.name, category=spec.category,
             instance=instance, rest_position=tuple(position),
             rest_orientation=tuple(orientation), sim_time=self.sim_time,
-            revisit_of=revisit or '', anomaly=anomaly, colour_gain=gain)
+            revisit_of=revisit or '', anomaly=anomaly, colour_gain=gain,
+            anomaly_amount=amount, anomaly_direction=direction)
         self._truths[self.episode_id] = truth
+        self._pending = truth if anomaly else None
         return truth
 
     def clear(self) -> None:
         """Remove the object (the scale is empty until the next placement)."""
         self._remove_object()
         self.episode_id = ''
-        self._colour_gain = None
+        self._pending = None
 
     def label(self, episode_id: str) -> str:
         """The teacher's label of an episode: its category, or '' when its object is unlabelled.
@@ -431,11 +446,13 @@ class World(PhysicsWorld):
             p.changeVisualShape(self._arm, link, rgbaColor=rgba if visible
                                 else (*rgba[:3], 0.0), physicsClientId=self._client)
 
-    def _buffers(self) -> tuple[np.ndarray, np.ndarray]:
-        """TinyRenderer's noise-free RGBA (H x W x 4 uint8) and OpenGL depth buffer (H x W)."""
+    def _buffers(self, view=None) -> tuple[np.ndarray, np.ndarray]:
+        """TinyRenderer's noise-free RGBA (H x W x 4 uint8) and OpenGL depth buffer (H x W),
+        from the camera's view or another `view` matrix."""
         cam = self.scenario.world.camera
         _, _, rgba, depth, _ = p.getCameraImage(
-            cam.width, cam.height, self._view, self._projection, shadow=0,
+            cam.width, cam.height, self._view if view is None else view, self._projection,
+            shadow=0,
             renderer=p.ER_TINY_RENDERER, flags=p.ER_NO_SEGMENTATION_MASK,
             physicsClientId=self._client, **LIGHT)
         return (np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4),
@@ -458,21 +475,35 @@ class World(PhysicsWorld):
     def render(self) -> tuple[np.ndarray, np.ndarray]:
         """Colour (H x W x 3 uint8) and metric depth (H x W float32 [m]) with sensor noise.
 
-        The first render after a placement with a colour_cast anomaly multiplies each colour
-        channel by the episode's gain (before the noise); later renders are normal.
+        The first render after a placement with an anomaly shows it (before the noise): a
+        colour_cast multiplies each colour channel by the episode's gain; an occlusion puts a
+        plate between the camera and the object; a partial_view turns the camera so that the
+        object is cut at a border; a motion_blur averages renders along the object's motion.
+        Later renders are normal.
         """
         cam = self.scenario.world.camera
         noise = self.scenario.world.noise
-        rgba, buffer = self._buffers()
-        rgb = rgba[:, :, :3]
-        depth = metric_depth(buffer, cam.near, cam.far)
-        gain, self._colour_gain = self._colour_gain, None
-        if gain is not None:
-            rgb = rgb * gain
+        pending, self._pending = self._pending, None
+        kind = pending.anomaly if pending is not None else ''
+        if kind == MOTION_BLUR:
+            rgb, depth = self._blurred(pending.anomaly_amount, pending.anomaly_direction)
+        else:
+            if kind == PARTIAL_VIEW:
+                rgba, buffer = self._buffers(self._turned_view(pending.anomaly_amount,
+                                                               pending.anomaly_direction))
+            elif kind == OCCLUSION:
+                rgba, buffer = self._occluded(pending.anomaly_amount,
+                                              pending.anomaly_direction)
+            else:
+                rgba, buffer = self._buffers()
+            rgb = rgba[:, :, :3]
+            depth = metric_depth(buffer, cam.near, cam.far)
+        if kind == COLOUR_CAST:
+            rgb = rgb * np.asarray(pending.colour_gain)
         if noise.colour_std > 0:
             noisy = rgb + self._noise_rng.normal(0.0, noise.colour_std, rgb.shape)
             rgb = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
-        elif gain is not None:
+        elif rgb.dtype != np.uint8:
             rgb = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
         else:
             rgb = rgb.copy()
@@ -502,15 +533,161 @@ class World(PhysicsWorld):
 
     # -- internals ----------------------------------------------------------------------------
 
-    def _draw_anomaly(self) -> tuple[str, Vec3]:
-        """The anomaly of the episode being placed, from its own generator (seed, seq, 2)."""
+    def _draw_anomaly(self) -> tuple[str, Vec3, float, float]:
+        """(kind, colour gain, amount, direction) of the anomaly of the episode being placed,
+        from its own generator (seed, seq, 2); the kind is drawn only when several are on, so
+        a world with colour casts alone draws what it always did."""
         spec = self.scenario.world.anomalies
+        none = ('', (1.0, 1.0, 1.0), 0.0, 0.0)
         if spec.probability <= 0.0:
-            return '', (1.0, 1.0, 1.0)
+            return none
         rng = np.random.default_rng([self.seed, self._seq, 2])
         if rng.random() >= spec.probability:
-            return '', (1.0, 1.0, 1.0)
-        return COLOUR_CAST, tuple(float(g) for g in rng.uniform(*spec.colour_gain, 3))
+            return none
+        kinds = spec.kinds
+        kind = kinds[int(rng.integers(len(kinds)))] if len(kinds) > 1 else kinds[0]
+        if kind == COLOUR_CAST:
+            return kind, tuple(float(g) for g in rng.uniform(*spec.colour_gain, 3)), 0.0, 0.0
+        amount = float(rng.uniform(*getattr(spec, kind)))
+        return kind, (1.0, 1.0, 1.0), amount, float(rng.uniform(0.0, 2.0 * math.pi))
+
+    # -- anomalous renders (an image box: the extent of some world points in an image) -------
+
+    def _object_points(self) -> np.ndarray:
+        """World points (N x 3) of the object's surface seen in the camera's own image."""
+        cam = self.scenario.world.camera
+        _, _, _, buffer, seg = p.getCameraImage(
+            cam.width, cam.height, self._view, self._projection, shadow=0,
+            renderer=p.ER_TINY_RENDERER, physicsClientId=self._client, **LIGHT)
+        seg = np.asarray(seg).reshape(cam.height, cam.width)
+        rows, cols = np.nonzero((seg & ((1 << 24) - 1)) == self._object)
+        if not len(rows):
+            return np.zeros((0, 3))
+        buffer = np.asarray(buffer).reshape(cam.height, cam.width)[rows, cols]
+        ndc = np.stack([(cols + 0.5) / cam.width * 2.0 - 1.0,
+                        1.0 - (rows + 0.5) / cam.height * 2.0, 2.0 * buffer - 1.0,
+                        np.ones(len(rows))], axis=1)
+        world = ndc @ np.linalg.inv(self._matrix(self._view)).T
+        return world[:, :3] / world[:, 3:4]
+
+    def _matrix(self, view) -> np.ndarray:
+        """Projection x view as a 4 x 4 array (pybullet's are column-major lists)."""
+        return (np.asarray(self._projection).reshape(4, 4).T
+                @ np.asarray(view).reshape(4, 4).T)
+
+    def _image_box(self, points: np.ndarray, view=None) -> tuple[float, float, float, float]:
+        """(u0, u1, v0, v1) [px] of world points in the image of `view` (the camera's own by
+        default)."""
+        cam = self.scenario.world.camera
+        clip = np.c_[points, np.ones(len(points))] @ self._matrix(
+            self._view if view is None else view).T
+        ndc = clip[:, :2] / clip[:, 3:4]
+        u = (ndc[:, 0] + 1.0) * 0.5 * cam.width
+        v = (1.0 - ndc[:, 1]) * 0.5 * cam.height
+        return float(u.min()), float(u.max()), float(v.min()), float(v.max())
+
+    def _turned_view(self, share: float, direction: float):
+        """A view matrix from the camera's eye, looking off to one side (the border nearest
+        `direction` in the image), so that `share` of the object's image box is outside; None
+        when the object is not in the image."""
+        cam = self.scenario.world.camera
+        points = self._object_points()
+        if not len(points):
+            return None
+        side = int(((direction + math.pi / 4) % (2.0 * math.pi)) // (math.pi / 2))
+        width, height = cam.width, cam.height
+
+        def outside(offset: np.ndarray) -> float:
+            u0, u1, v0, v1 = self._image_box(points, view_at(offset))
+            cut = (u1 - width, v1 - height, -u0, -v0)[side]   # right, bottom, left, top
+            return max(0.0, min(1.0, cut / max((u1 - u0, v1 - v0)[side % 2], 1e-9)))
+
+        def view_at(offset: np.ndarray):
+            return p.computeViewMatrix(cam.eye, tuple(np.asarray(cam.target) + offset),
+                                       cam.up)
+        # the horizontal direction of the target that moves the box furthest to that border
+        best, axis = -math.inf, np.zeros(3)
+        for candidate in (np.array(a, dtype=float) for a in
+                          ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0))):
+            u0, u1, v0, v1 = self._image_box(points, view_at(candidate * 0.01))
+            moved = ((u0 + u1) / 2, (v0 + v1) / 2, -(u0 + u1) / 2, -(v0 + v1) / 2)[side]
+            if moved > best:
+                best, axis = moved, candidate
+        low, high = 0.0, 0.05
+        while outside(axis * high) < share and high < 5.0:
+            low, high = high, high * 2.0
+        for _ in range(30):
+            mid = (low + high) / 2.0
+            if outside(axis * mid) < share:
+                low = mid
+            else:
+                high = mid
+        return view_at(axis * high)
+
+    def _occluded(self, share: float, direction: float) -> tuple[np.ndarray, np.ndarray]:
+        """Buffers with a plate between the eye and the object, moved from the object's centre
+        towards `direction` (world x-y) until it covers `share` of the object's image box."""
+        c = self._client
+        hx, hy, hz = OCCLUDER_HALF_EXTENTS
+        if self._occluder is None:
+            visual = p.createVisualShape(p.GEOM_BOX, halfExtents=OCCLUDER_HALF_EXTENTS,
+                                         rgbaColor=(*OCCLUDER_RGB, 1.0), physicsClientId=c)
+            self._occluder = p.createMultiBody(0.0, -1, visual, PARKED, physicsClientId=c)
+        points = self._object_points()
+        if not len(points):
+            return self._buffers()
+        box = self._image_box(points)
+        area = max((box[1] - box[0]) * (box[3] - box[2]), 1e-9)
+        # the plate at OCCLUDER_DISTANCE of the way from the object's top to the eye
+        eye = np.asarray(self.scenario.world.camera.eye)
+        top = points[np.argmax(points[:, 2])]
+        centre = top + OCCLUDER_DISTANCE * (eye - top)
+        away = np.array([math.cos(direction), math.sin(direction), 0.0])
+        corners = np.array([[x, y, z] for x in (-hx, hx) for y in (-hy, hy) for z in (-hz, hz)])
+
+        def covered(distance: float) -> float:
+            plate = self._image_box(corners + centre + away * distance)
+            du = min(box[1], plate[1]) - max(box[0], plate[0])
+            dv = min(box[3], plate[3]) - max(box[2], plate[2])
+            return max(0.0, du) * max(0.0, dv) / area
+        low, high = 0.0, 4.0 * max(hx, hy) + float(np.ptp(points[:, :2], axis=0).max())
+        for _ in range(30):
+            mid = (low + high) / 2.0
+            if covered(mid) > share:
+                low = mid
+            else:
+                high = mid
+        p.resetBasePositionAndOrientation(self._occluder, tuple(centre + away * low),
+                                          (0.0, 0.0, 0.0, 1.0), physicsClientId=c)
+        try:
+            return self._buffers()
+        finally:
+            p.resetBasePositionAndOrientation(self._occluder, PARKED, (0.0, 0.0, 0.0, 1.0),
+                                              physicsClientId=c)
+
+    def _blurred(self, travel: float, direction: float) -> tuple[np.ndarray, np.ndarray]:
+        """Colour (float) and metric depth averaged over BLUR_SAMPLES renders with the object
+        moved along `direction` (world x-y), `travel` metres in all, centred on its pose."""
+        c = self._client
+        cam = self.scenario.world.camera
+        position, orientation = p.getBasePositionAndOrientation(self._object,
+                                                                physicsClientId=c)
+        along = np.array([math.cos(direction), math.sin(direction), 0.0])
+        rgb = np.zeros((cam.height, cam.width, 3))
+        depth = np.zeros((cam.height, cam.width))
+        try:
+            for k in range(BLUR_SAMPLES):
+                offset = (k / (BLUR_SAMPLES - 1) - 0.5) * travel
+                p.resetBasePositionAndOrientation(
+                    self._object, tuple(np.asarray(position) + along * offset), orientation,
+                    physicsClientId=c)
+                rgba, buffer = self._buffers()
+                rgb += rgba[:, :, :3]
+                depth += metric_depth(buffer, cam.near, cam.far)
+        finally:
+            p.resetBasePositionAndOrientation(self._object, position, orientation,
+                                              physicsClientId=c)
+        return rgb / BLUR_SAMPLES, (depth / BLUR_SAMPLES).astype(np.float32)
 
     def _static_box(self, half_extents: Vec3, position: Vec3, rgb: Vec3) -> int:
         c = self._client
