@@ -1,4 +1,6 @@
-"""The graph in an open world: a new category is formed from evidence, a distractor is not."""
+"""The graph in an open world: a new category is formed from evidence; a distractor is not, nor
+are first frames with transient anomalies of every kind (colour casts, occlusions, partial views,
+motion blur)."""
 
 from __future__ import annotations
 
@@ -9,7 +11,8 @@ from tli_common.bag import build_typestore
 from tli_msgs.msg import CandidateUpdate, LabelFeedback
 from tli_sim.scenario import load_scenario
 
-SCENARIO = 'output_adaptation'
+# experiment 2's world with every kind of anomaly on 16 % of the first frames
+SCENARIO = 'output_adaptation_anomalies'
 
 
 def _bag_events(bag):
@@ -57,12 +60,19 @@ def test_a_new_category_is_formed_and_a_distractor_is_not(tmp_path):
         truth = driver.truth(accepted[0].episode_ids)
         assert sum(t in new_categories for t in truth) >= 0.95 * len(truth)
 
-        # Fresh episodes: the new objects get the generated name, distractors stay unexplained.
-        novel = [e for name in novel_objects for e in driver.present(8, False, object_name=name)]
+        # No group of anomalous first frames became a category: they were in the evidence.
+        anomalies = driver.truth_anomalies(train + stream)
+        assert len({a for a in anomalies if a}) >= 3, anomalies
+
+        # Fresh episodes (their first frame normal): the new objects get the generated name,
+        # distractors stay unexplained.
+        def fresh(name):
+            shown = driver.present(12, False, object_name=name)
+            return [e for e, a in zip(shown, driver.truth_anomalies(shown)) if not a][:8]
+        novel = [e for name in novel_objects for e in fresh(name)]
         labels, explained = driver.recognize_open(novel, final.model.model_id)
         assert labels == [created[0]] * len(novel) and all(explained)
-        odd = [e for name in sorted(distractors)
-               for e in driver.present(8, False, object_name=name)]
+        odd = [e for name in sorted(distractors) for e in fresh(name)]
         labels, explained = driver.recognize_open(odd, final.model.model_id)
         assert sum(explained) <= 1, f'distractors explained as {labels}'
         # The first model could not explain the new objects either.
@@ -90,31 +100,3 @@ def test_a_new_category_is_formed_and_a_distractor_is_not(tmp_path):
             assert created[0] not in msg.outputs
     assert created[0] in [m for _, t, m in events if t == topics.LEARNING_OBJECTS][-1].outputs
 
-
-def test_transient_anomalies_of_every_kind_form_no_category():
-    """The open world with occlusions, partial views, motion blur and colour casts on first
-    frames: the one category formed is the new kind's, and no group of anomalous frames or
-    distractors is accepted as a category."""
-    scenario = 'output_adaptation_anomalies'
-    world = load_scenario(scenario)
-    new_categories = set(world.evaluation.new_categories)
-    with composed_graph(GraphConfig(scenario=scenario, seed=1000)) as driver:
-        driver.wait_for_graph()
-        train = driver.present(world.protocol.train_per_round, labelled=True)
-        driver.wait_in_memory(train, labelled=True)
-        driver.adapt()
-        initial = driver.objects[-1]
-        stream = driver.present(world.protocol.evidence_batch, labelled=False)
-        driver.wait_in_memory(stream, labelled=False)
-        driver.adapt()
-        final = driver.objects[-1]
-        created = [c for c in final.outputs if c not in initial.outputs]
-        anomalies = driver.truth_anomalies(train + stream)
-        formed = [c for c in driver.candidates if c.operation == CandidateUpdate.OP_ADD_OUTPUTS]
-        accepted = [c for c in formed if set(c.outputs) - set(initial.outputs)
-                    and created and created[0] in c.outputs]
-        members = driver.truth(accepted[-1].episode_ids) if accepted else []
-    kinds = {a for a in anomalies if a}
-    assert len(kinds) >= 3, f'the world showed too few anomaly kinds: {anomalies}'
-    assert len(created) == 1, f'expected one new category, got {created}'
-    assert sum(t in new_categories for t in members) >= 0.95 * len(members) > 0
