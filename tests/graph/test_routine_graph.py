@@ -28,7 +28,8 @@ def adopted(objects):
 
 
 @pytest.mark.parametrize('device_name', ['washing_machine', 'washing_machine_reordered',
-                                         'washing_machine_confirm', 'washing_machine_hold'])
+                                         'washing_machine_confirm', 'washing_machine_hold',
+                                         'washing_machine_locked'])
 def test_proposed_reconstructs_verifies_and_adopts(device_name):
     device = load_device_scenario(device_name)
     config = GraphConfig(scenario=device_name, seed=3, strategy='proposed')
@@ -74,7 +75,8 @@ def test_proposed_reconstructs_verifies_and_adopts(device_name):
         assert len(driver.steps) >= sum(len(e.steps) for e in driver.executions) - sum(
             s.kind == 2 for e in driver.executions for s in e.steps)
     expected = {'washing_machine': 4, 'washing_machine_reordered': 3,
-                'washing_machine_confirm': 5, 'washing_machine_hold': 4}[device_name]
+                'washing_machine_confirm': 5, 'washing_machine_hold': 4,
+                'washing_machine_locked': 5}[device_name]
     assert len(acting) == expected
     if device_name == 'washing_machine_confirm':
         # a machine that wants its start pressed twice gets a routine that presses it twice
@@ -82,6 +84,9 @@ def test_proposed_reconstructs_verifies_and_adopts(device_name):
     if device_name == 'washing_machine_hold':
         # one whose start must be held gets a routine that holds it
         assert acting[-1] == 'hold:start' and 'press:start' not in acting
+    if device_name == 'washing_machine_locked':
+        # one with a child lock gets a routine that releases it before it selects
+        assert acting[:2] == ['press:power', 'press:lock']
 
 
 def test_fixed_keeps_the_reactive_routine():

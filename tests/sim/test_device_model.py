@@ -155,6 +155,31 @@ def test_a_machine_that_wants_its_confirmation_pressed_twice():
     assert not again.state(4.5).running
 
 
+def test_a_child_lock_holds_select_and_confirm_until_released():
+    """lock: after power-on select and confirm do nothing until the lock button is pressed; a
+    second press locks again, and power off locks it."""
+    model = DeviceModel(_behaviour(lock='lock'), LABELS)
+    assert 'lock' in model.buttons
+    _press(model, 'power', 0.0)
+    _press(model, 'program', 1.0)
+    _press(model, 'start', 2.0)
+    state = model.state(2.5)
+    assert state.selected_mode == 'standard' and not state.running and state.ignored == 2
+    _press(model, 'lock', 3.0)
+    _press(model, 'program', 4.0)
+    assert _lit(model, 4.5) == {'heavy'}
+    _press(model, 'lock', 5.0)                # locked again
+    _press(model, 'program', 6.0)
+    assert model.state(6.5).selected_mode == 'heavy'
+    _press(model, 'lock', 7.0)
+    _press(model, 'start', 8.0)
+    assert model.state(8.5).running
+    _press(model, 'power', 9.0)               # off locks it
+    _press(model, 'power', 10.0)
+    _press(model, 'program', 11.0)
+    assert model.state(11.5).selected_mode == 'standard' and not model.state(11.5).unlocked
+
+
 def test_a_worn_machine_drops_presses_that_went_in():
     """dropped_presses: a press of a button with a role does nothing with that chance (asked
     of the world's draw); it is registered, counted as dropped and changes no lamp."""
@@ -287,6 +312,14 @@ def test_bad_files_name_the_file_and_the_key(tmp_path):
         data = _base()
         data['device']['behaviour']['confirm_presses'] = bad
         assert 'device.behaviour.confirm_presses' in _error(data, tmp_path)
+
+    data = _base()
+    data['device']['behaviour']['lock'] = 'child'
+    assert "device.behaviour.lock: unknown button 'child'" in _error(data, tmp_path)
+
+    data = _base()
+    data['device']['behaviour']['lock'] = 'start'
+    assert "device.behaviour.lock: button 'start' already has a role" in _error(data, tmp_path)
 
     for bad in (-0.1, 0.6, 'often'):
         data = _base()

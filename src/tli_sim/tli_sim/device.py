@@ -151,6 +151,8 @@ class BehaviourSpec:
     confirm_hold_s: float = 0.0     # > 0: confirm must be held this long (checked on release)
     confirm_presses: int = 1        # confirm presses in a row (no other button between) to start
     dropped_presses: float = 0.0    # chance that a registered press does nothing (a worn contact)
+    lock: str = ''                  # a child lock's button: select and confirm do nothing after
+    #                                 power-on until it is pressed (again: locked); '' no lock
     power_on_modes: tuple[str, ...] = ()  # > 1: the mode after power-on is drawn from these
 
 
@@ -427,10 +429,12 @@ class _DeviceReader(_Reader):
         m = self.mapping(value, path, ('power', 'select', 'confirm', 'modes', 'default_mode',
                                        'running_lamp'),
                          ('boot_time_s', 'display_latency_s', 'confirm_hold_s',
-                          'confirm_presses', 'dropped_presses'))
+                          'confirm_presses', 'dropped_presses', 'lock'))
         names = [b.name for b in buttons]
         roles = {}
-        for key in ('power', 'select', 'confirm'):
+        for key in ('power', 'select', 'confirm', 'lock'):
+            if key not in m:
+                continue
             button = self.string(m[key], _join(path, key))
             if button not in names:
                 raise self.fail(_join(path, key), f'unknown button {button!r}; the buttons are '
@@ -459,12 +463,14 @@ class _DeviceReader(_Reader):
                             f'is {labels}')
         if running in modes:
             raise self.fail(_join(path, 'running_lamp'), f'{running!r} is also a mode')
+        lock = roles.pop('lock', '')
         return BehaviourSpec(
             **roles, modes=modes, default_mode=default, running_lamp=running,
             power_on_modes=tuple(choices) if len(choices) > 1 else (),
             confirm_presses=self.integer(m.get('confirm_presses', 1),
                                          _join(path, 'confirm_presses'), minimum=1),
             # below one half: a machine that drops most presses is broken, not worn
+            lock=lock,
             dropped_presses=self.number(m.get('dropped_presses', 0.0),
                                         _join(path, 'dropped_presses'), minimum=0.0,
                                         maximum=0.5),
@@ -529,6 +535,7 @@ class DeviceState:
     ignored: int          # presses that changed nothing (dropped ones included)
     confirms: int = 0     # confirm presses in a row so far, while fewer than confirm_presses
     dropped: int = 0      # presses the machine dropped (dropped_presses)
+    unlocked: bool = False  # the child lock released (machines with a lock button)
 
 
 _OFF = DeviceState(powered=False, booting=False, selected_mode='', running=False,
@@ -544,7 +551,9 @@ class DeviceModel:
     With confirm_hold_s > 0, confirm acts on its release when it was held that long. With
     confirm_presses N > 1, the selected mode starts on the N-th confirm in a row (select or
     power in between starts the count again); the lamps show nothing of the count.
-    With dropped_presses p > 0, a press of power, select or confirm does nothing with chance p
+    With a lock button, select and confirm do nothing after power-on until the lock is released
+    by a press of it (a second press locks again; power off locks). With dropped_presses p > 0,
+    a press of power, select, confirm or the lock does nothing with chance p
     (the button went in, the robot felt it, the machine did not react). The lamps show the
     state as it was display_latency_s ago.
     """
@@ -566,7 +575,8 @@ class DeviceModel:
                    if x not in self.labels]
         if missing:
             raise ValueError(f'lamps {missing} are not in the labels {list(self.labels)}')
-        roles = (behaviour.power, behaviour.select, behaviour.confirm)
+        roles = tuple(b for b in (behaviour.power, behaviour.select, behaviour.confirm,
+                                  behaviour.lock) if b)
         self.buttons = tuple(buttons) or roles
         absent = [b for b in roles if b not in self.buttons]
         if absent:
@@ -645,7 +655,7 @@ class DeviceModel:
         """The state a registered press leads to, and the end of the current boot."""
         b = self.behaviour
         ignored = replace(now, ignored=now.ignored + 1)
-        if button not in (b.power, b.select, b.confirm):
+        if button not in (b.power, b.select, b.confirm) and not (b.lock and button == b.lock):
             return ignored, boot
         if b.dropped_presses > 0 and self._drop(b.dropped_presses):
             return replace(ignored, dropped=now.dropped + 1), boot
@@ -658,8 +668,13 @@ class DeviceModel:
             return ignored, boot
         if button == b.power:
             return replace(now, powered=False, selected_mode='', running=False,
-                           running_mode='', start_time=math.nan, confirms=0), -math.inf
+                           running_mode='', start_time=math.nan, confirms=0,
+                           unlocked=False), -math.inf
         if now.running:
+            return ignored, boot
+        if b.lock and button == b.lock:
+            return replace(now, unlocked=not now.unlocked, confirms=0), boot
+        if b.lock and not now.unlocked:
             return ignored, boot
         if button == b.select:
             modes = b.modes
