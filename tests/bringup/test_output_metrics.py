@@ -55,3 +55,17 @@ def test_closed_set_round_has_no_detection_and_no_update():
     assert m['unknown_detection_rate'] == 0.0
     assert m['new_category_formation_accuracy'] == 0.0
     assert m['model_update_success_rate'] == 0.0 and m['forgetting_rate'] == 0.0
+
+
+def test_open_set_quality_of_scores_whose_answer_is_known():
+    from tli_bringup.experiments.output_adaptation import open_set_quality
+    known = [0.1, 0.2, 0.3, 0.4]
+    # perfectly separated: AUROC 1, no false alarm at 99 % detection
+    assert open_set_quality(known + [0.8, 0.9], [False] * 4 + [True] * 2) == (1.0, 0.0)
+    # one unknown scores below two known ones: catching it flags those two (half the known)
+    auroc, false_alarm = open_set_quality(known + [0.25, 0.9], [False] * 4 + [True] * 2)
+    assert auroc == pytest.approx(0.75) and false_alarm == pytest.approx(0.5)
+    # nothing to tell apart, or no scores (closed set): not a number
+    for scores, unknown in ((known, [False] * 4), (known, [True] * 4),
+                            ([float('nan')] * 2, [False, True])):
+        assert all(x != x for x in open_set_quality(scores, unknown))

@@ -257,6 +257,12 @@ class WorldDriver(GraphDriver):
         response = self.call(self._recognize, request)
         return list(response.labels), [bool(v) for v in response.explained]
 
+    def novelty_scores(self, ids: Sequence[str], model_id: str = '') -> list[float]:
+        """The open-set novelty score of each episode under a model (higher: less explained)."""
+        request = Recognize.Request(observations=[self.observations[i] for i in ids],
+                                    model_id=model_id, open_set=True)
+        return [float(v) for v in self.call(self._recognize, request).novelty_scores]
+
     def truth(self, ids: Sequence[str]) -> list[str]:
         return [self.call(self._truth, EpisodeTruth.Request(episode_id=i)).category for i in ids]
 

@@ -24,6 +24,16 @@ Metrics (per round; the tables average them):
   counted right when given the matched name) without forgetting more than `UPDATE_FORGETTING`;
 * forgetting_rate: max(0, accuracy of M_0 - accuracy of the final model) on the known-category
   test episodes.
+
+Open-set quality of M_0 and of the final model, whatever the method (their novelty scores on
+the test episodes and on as many of every distractor, presented after the test; the episodes a
+model's outputs do not cover are its unknowns: for M_0 the new categories and the distractors,
+for the final model the distractors and any new category no created one matches):
+* open_set_auroc_initial / _final: area under the ROC curve of the scores (unknown = positive);
+* false_alarm_at_99_initial / _final: share of covered episodes called unknown at the score
+  threshold that calls 99 % of the unknowns unknown;
+* known_false_alarm_rate_final: covered test episodes the final model's own threshold calls
+  unexplained (beside known_false_alarm_rate, M_0's with the method's open-set judgement).
 """
 
 from __future__ import annotations
@@ -33,6 +43,7 @@ import time
 from typing import Any
 
 import numpy as np
+from sklearn.metrics import roc_auc_score, roc_curve
 
 from tli_bringup.experiments.protocol import ExperimentSpec, Metric, round_bag
 from tli_bringup.graph import composed_graph, GraphConfig
@@ -56,7 +67,11 @@ SPEC = ExperimentSpec(
              Metric('new_category_formation_accuracy', 'New'),
              Metric('false_category_creation_rate', 'False'),
              Metric('model_update_success_rate', 'Model'),
-             Metric('forgetting_rate', 'Forget')),
+             Metric('forgetting_rate', 'Forget'),
+             Metric('open_set_auroc_initial', 'AUROC0'),
+             Metric('false_alarm_at_99_initial', 'FA99 0'),
+             Metric('open_set_auroc_final', 'AUROC'),
+             Metric('false_alarm_at_99_final', 'FA99')),
     paper={'closed_set': {'unknown_detection_rate': 0.0, 'new_category_formation_accuracy': 0.0,
                           'false_category_creation_rate': 0.0, 'model_update_success_rate': 0.0,
                           'forgetting_rate': 0.0},
@@ -101,6 +116,17 @@ def forgetting(before: Sequence[str], after: Sequence[str], truth: Sequence[str]
     acc_before = float(np.mean(np.asarray(before) == truth))
     acc_after = float(np.mean(np.asarray(after) == truth))
     return max(0.0, acc_before - acc_after)
+
+
+def open_set_quality(scores: Sequence[float], unknown: Sequence[bool],
+                     detection: float = 0.99) -> tuple[float, float]:
+    """(AUROC, false alarm rate at `detection`) of novelty scores for telling the `unknown`
+    episodes from the others; NaN where a side is empty or a score is not finite."""
+    scores, unknown = np.asarray(scores, dtype=float), np.asarray(unknown, dtype=bool)
+    if not unknown.any() or unknown.all() or not np.isfinite(scores).all():
+        return float('nan'), float('nan')
+    fpr, tpr, _ = roc_curve(unknown, scores)
+    return float(roc_auc_score(unknown, scores)), float(fpr[np.argmax(tpr >= detection)])
 
 
 def round_metrics(created: Sequence[str], new_categories: Sequence[str], truth: Sequence[str],
@@ -170,6 +196,24 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
         created = [c for c in final.outputs if c not in initial.outputs]
         metrics = round_metrics(created, new_categories, truth, initial_labels,
                                 initial_explained, final_labels)
+        # open-set quality of both models, on the test and as many of every distractor
+        odd = [e for name in sorted(distractors)
+               for e in driver.present(per_object, labelled=False, object_name=name)]
+        judged = test + odd
+        judged_truth = truth + driver.truth(odd)
+        covered = {'initial': set(initial.outputs),
+                   'final': set(initial.outputs) | set(metrics['matches'])}
+        for name, model in (('initial', initial), ('final', final)):
+            unknown = [t not in covered[name] for t in judged_truth]
+            auroc, false_alarm = open_set_quality(
+                driver.novelty_scores(judged, model.model.model_id), unknown)
+            metrics[f'open_set_auroc_{name}'] = auroc
+            metrics[f'false_alarm_at_99_{name}'] = false_alarm
+        _, final_explained = driver.recognize_open(test, final.model.model_id)
+        final_known = [t in covered['final'] for t in truth]
+        metrics['known_false_alarm_rate_final'] = float(np.mean(
+            [not e for e, k in zip(final_explained, final_known) if k])) if any(
+            final_known) else 0.0
         # What the first open-set check of the deployment flagged, by true category.
         flagged: dict[str, int] = {}
         for check in driver.open_set_checks[checks_before:checks_before + 1]:
