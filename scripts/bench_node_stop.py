@@ -22,30 +22,16 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / 'tests'))
 
-from memory.test_memory_burst import GOOD, _burst  # noqa: E402
+from memory.test_memory_burst import _burst, GOOD, start_memory  # noqa: E402
 from rosgraph import RosGraph  # noqa: E402
-from tli_msgs.msg import LabelFeedback, Observation  # noqa: E402
 from tli_msgs.srv import Recall  # noqa: E402
-
-from tli_bringup.graph import executable  # noqa: E402
-from tli_common import topics  # noqa: E402
-from tli_common.qos import EVENT_QOS  # noqa: E402
 
 
 def trial(log: pathlib.Path, patience: float) -> float | None:
     """Seconds from SIGTERM to exit, None if it did not exit within `patience`."""
     graph = RosGraph()
-    with log.open('w') as out:
-        proc = subprocess.Popen([str(executable('tli_memory', 'memory_node'))],
-                                stdout=out, stderr=subprocess.STDOUT)
+    proc, pubs, recall = start_memory(graph, log)
     try:
-        node = graph.node('burst_source')
-        pubs = {'obs': node.create_publisher(Observation, topics.OBSERVATIONS, EVENT_QOS),
-                'label': node.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)}
-        recall = node.create_client(Recall, topics.RECALL)
-        if not graph.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values())
-                                and recall.service_is_ready(), 30.0):
-            raise RuntimeError(f'memory_node did not come up (log: {log})')
         for kind, msg in _burst():
             pubs[kind].publish(msg)
         good = [f'good-{i:05d}' for i in range(GOOD)]

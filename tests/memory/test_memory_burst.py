@@ -32,19 +32,28 @@ def _burst():
     return out
 
 
-def test_a_burst_of_5000_loses_no_good_record(tmp_path, ros_graph):
-    log = tmp_path / 'memory.log'
+def start_memory(graph, log) -> tuple[subprocess.Popen, dict, object]:
+    """The installed memory_node (its output in `log`), and a node of `graph` with publishers of
+    observations and labels and a Recall client, once memory listens and answers."""
     with log.open('w') as out:
         proc = subprocess.Popen([str(executable('tli_memory', 'memory_node'))],
                                 stdout=out, stderr=subprocess.STDOUT)
+    node = graph.node('burst_source')
+    pubs = {'obs': node.create_publisher(Observation, topics.OBSERVATIONS, EVENT_QOS),
+            'label': node.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)}
+    recall = node.create_client(Recall, topics.RECALL)
+    if not graph.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values())
+                            and recall.service_is_ready(), 30.0):
+        proc.kill()
+        proc.wait()
+        raise AssertionError(f'memory_node did not come up (log: {log})')
+    return proc, pubs, recall
+
+
+def test_a_burst_of_5000_loses_no_good_record(tmp_path, ros_graph):
+    log = tmp_path / 'memory.log'
+    proc, pubs, recall = start_memory(ros_graph, log)
     try:
-        node = ros_graph.node('burst_source')
-        pubs = {'obs': node.create_publisher(Observation, topics.OBSERVATIONS, EVENT_QOS),
-                'label': node.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)}
-        recall = node.create_client(Recall, topics.RECALL)
-        assert ros_graph.spin_until(
-            lambda: all(p.get_subscription_count() for p in pubs.values())
-            and recall.service_is_ready(), 30.0)
         burst = _burst()
         started = time.monotonic()
         for kind, msg in burst:
