@@ -2,9 +2,13 @@
 categories, the distractors and the anomalies from the known categories (no ROS).
 
 Trains the learning core's model (with its novelty detector) on `train` labelled episodes of the
-known objects, as the experiment does, then judges fresh episodes of every object by name.
+known objects, as the experiment does, then judges fresh episodes of every object by name. Also
+prints, over all seeds' fresh episodes with a normal first frame, the AUROC of the novelty
+scores for telling the objects of no training class from the others, and the false-alarm rate at
+99 % detection (experiment 2's `open_set_quality`). `--quantile` and `--margin` set the
+detector's threshold as learning_node's `novelty_quantile` and `novelty_margin` do.
 
-    python scripts/open_set_check.py output_adaptation --seeds 5
+    python scripts/open_set_check.py output_adaptation --seeds 5 [--margin 1.0] [--quantile 0.9999]
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ import time
 
 import numpy as np
 from tli_common.features import FeatureSet
+from tli_bringup.experiments.output_adaptation import open_set_quality
 from tli_learning.learner import construct_data, train_model
 from tli_perception.features import extract_features, Intrinsics
 from tli_sim.scenario import load_scenario
@@ -37,26 +42,38 @@ def main() -> None:
     parser.add_argument('scenario')
     parser.add_argument('--seeds', type=int, default=5)
     parser.add_argument('--test', type=int, default=40, help='fresh episodes per object')
+    parser.add_argument('--quantile', type=float, default=0.9999)
+    parser.add_argument('--margin', type=float, default=1.0)
     args = parser.parse_args()
+    novelty = {'quantile': args.quantile, 'margin': args.margin}
     scenario = load_scenario(args.scenario)
     features = list(scenario.perception.initial_features)
     flagged: dict[str, list[float]] = defaultdict(list)
+    scores, unknown = [], []
     started = time.monotonic()
     for seed in range(args.seeds):
         with World(scenario, seed=1000 + seed) as world:
             train = [episode(world)[0] for _ in range(scenario.protocol.train_per_round)]
-            model = train_model(construct_data(train, features), seed=seed)
+            data = construct_data(train, features)
+            model = train_model(data, seed=seed, novelty=novelty)
+            classes = set(data.y.tolist())
             for spec in scenario.objects:
                 for _ in range(args.test):
                     fs, kind = episode(world, spec.name)
                     judged = model.judge_matrix(construct_data([fs], features,
                                                                require_label=False).X)
                     flagged[kind].append(float(not judged.explained[0]))
+                    if kind != 'anomaly':      # a glitch is neither a known nor a new kind
+                        scores.append(float(judged.scores[0]))
+                        unknown.append(spec.category not in classes)
     print(f'{scenario.name}: model on {scenario.protocol.train_per_round} labelled episodes, '
           f'{args.test} fresh episodes per object, {args.seeds} seeds, '
           f'{time.monotonic() - started:.0f} s; share judged unexplained:')
     for kind, values in sorted(flagged.items()):
         print(f'  {kind:12s} {np.mean(values):.3f}  (n={len(values)})')
+    auroc, false_alarm = open_set_quality(scores, unknown)
+    print(f'novelty {novelty}: AUROC {auroc:.3f}, false alarms at 99 % detection '
+          f'{false_alarm:.3f} ({sum(unknown)} unknown, {len(unknown) - sum(unknown)} known)')
 
 
 if __name__ == '__main__':
