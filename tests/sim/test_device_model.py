@@ -293,38 +293,23 @@ def test_bad_files_name_the_file_and_the_key(tmp_path):
     assert 'world.misses.probability: must be <= 1.0' in _error(data, tmp_path)
 
     data = _base()
-    data['device']['behaviour']['select'] = 'turbo'
-    assert "device.behaviour.select: unknown button 'turbo'" in _error(data, tmp_path)
-
-    data = _base()
     data['device']['behaviour']['modes'].append('eco')
     assert "device.behaviour.modes[5]: mode 'eco' has no lamp" in _error(data, tmp_path)
 
-    data = _base()
-    data['device']['behaviour']['default_mode'] = 'running'
-    assert 'device.behaviour.default_mode' in _error(data, tmp_path)
-
-    data = _base()
-    data['device']['behaviour']['running_lamp'] = 'quick'
-    assert "device.behaviour.running_lamp: 'quick' is also a mode" in _error(data, tmp_path)
-
-    for bad in (0, 1.5, 'twice'):
+    # (behaviour key, bad value, expected text)
+    for key, bad, expected in (
+            ('select', 'turbo', "device.behaviour.select: unknown button 'turbo'"),
+            ('default_mode', 'running', 'device.behaviour.default_mode'),
+            ('running_lamp', 'quick', "device.behaviour.running_lamp: 'quick' is also a mode"),
+            *[('confirm_presses', v, 'device.behaviour.confirm_presses')
+              for v in (0, 1.5, 'twice')],
+            ('lock', 'child', "device.behaviour.lock: unknown button 'child'"),
+            ('lock', 'start', "device.behaviour.lock: button 'start' already has a role"),
+            *[('dropped_presses', v, 'device.behaviour.dropped_presses')
+              for v in (-0.1, 0.6, 'often')]):
         data = _base()
-        data['device']['behaviour']['confirm_presses'] = bad
-        assert 'device.behaviour.confirm_presses' in _error(data, tmp_path)
-
-    data = _base()
-    data['device']['behaviour']['lock'] = 'child'
-    assert "device.behaviour.lock: unknown button 'child'" in _error(data, tmp_path)
-
-    data = _base()
-    data['device']['behaviour']['lock'] = 'start'
-    assert "device.behaviour.lock: button 'start' already has a role" in _error(data, tmp_path)
-
-    for bad in (-0.1, 0.6, 'often'):
-        data = _base()
-        data['device']['behaviour']['dropped_presses'] = bad
-        assert 'device.behaviour.dropped_presses' in _error(data, tmp_path)
+        data['device']['behaviour'][key] = bad
+        assert expected in _error(data, tmp_path), (key, bad)
 
     data = _base()
     data['world']['motion']['long_hold_s'] = -1.0
