@@ -8,7 +8,7 @@ scores for telling the objects of no training class from the others, and the fal
 99 % detection (experiment 2's `open_set_quality`). `--quantile` and `--margin` set the
 detector's threshold as learning_node's `novelty_quantile` and `novelty_margin` do.
 
-    python scripts/open_set_check.py output_adaptation --seeds 5 [--margin 1.0] [--quantile 0.9999]
+    python scripts/open_set_check.py output_adaptation --seeds 5 [--margin 1.4] [--quantile 0.9999]
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import numpy as np
 from tli_common.features import FeatureSet
 from tli_bringup.experiments.output_adaptation import open_set_quality
 from tli_learning.learner import construct_data, train_model
+from tli_learning.novelty import DEFAULT_MARGIN, DEFAULT_QUANTILE
 from tli_perception.features import extract_features, Intrinsics
 from tli_sim.scenario import load_scenario
 from tli_sim.world import World
@@ -42,8 +43,8 @@ def main() -> None:
     parser.add_argument('scenario')
     parser.add_argument('--seeds', type=int, default=5)
     parser.add_argument('--test', type=int, default=40, help='fresh episodes per object')
-    parser.add_argument('--quantile', type=float, default=0.9999)
-    parser.add_argument('--margin', type=float, default=1.0)
+    parser.add_argument('--quantile', type=float, default=DEFAULT_QUANTILE)
+    parser.add_argument('--margin', type=float, default=DEFAULT_MARGIN)
     args = parser.parse_args()
     novelty = {'quantile': args.quantile, 'margin': args.margin}
     scenario = load_scenario(args.scenario)

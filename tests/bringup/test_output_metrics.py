@@ -69,3 +69,17 @@ def test_open_set_quality_of_scores_whose_answer_is_known():
     for scores, unknown in ((known, [False] * 4), (known, [True] * 4),
                             ([float('nan')] * 2, [False, True])):
         assert all(x != x for x in open_set_quality(scores, unknown))
+
+
+def test_false_unknowns_are_counted_apart_from_glitched_frames():
+    from tli_bringup.experiments.output_adaptation import split_false_alarms
+    # covered: 4 normal (1 called unexplained), 2 glitched (both); the uncovered one is ignored
+    explained = [True, False, True, True, False, False, False]
+    known = [True, True, True, True, True, True, False]
+    glitched = [False, False, False, False, True, True, False]
+    assert split_false_alarms(explained, known, glitched, 'final') == {
+        'false_unknown_final': 0.25, 'glitch_unexplained_final': 1.0}
+    # no glitched covered episode: its share is not a number, not a perfect 0
+    split = split_false_alarms(explained[:4], known[:4], glitched[:4], 'initial')
+    assert split['false_unknown_initial'] == 0.25
+    assert split['glitch_unexplained_initial'] != split['glitch_unexplained_initial']

@@ -17,12 +17,15 @@ def blobs(rng, centres, n, spread=1.0):
 
 
 CENTRES = [np.zeros(6), np.r_[8.0, np.zeros(5)], np.r_[0.0, 8.0, np.zeros(4)]]
+# The blobs below are Gaussian, so the calibration alone (margin 1) must hold on them; the
+# default margin is for rendered worlds, whose known views have heavier tails.
+EXACT = {'margin': 1.0}
 
 
 def test_unknown_blob_is_unexplained_and_known_data_is_explained():
     rng = np.random.default_rng(0)
     X, y = blobs(rng, CENTRES, 15)
-    detector = ClassNovelty(seed=0).fit(X, y)
+    detector = ClassNovelty(seed=0, **EXACT).fit(X, y)
     fresh, _ = blobs(rng, CENTRES, 200)
     novel = rng.normal(np.r_[0.0, 0.0, 8.0, 0.0, 0.0, 0.0], 1.0, size=(200, 6))
     known_alarm = 1.0 - detector.judge(fresh).explained.mean()
@@ -49,8 +52,8 @@ def test_mislabelled_looking_outliers_do_not_inflate_the_statistics():
     X, y = blobs(rng, CENTRES, 20, spread=0.3)
     glitched = X.copy()
     glitched[::10] += rng.normal(0.0, 6.0, size=glitched[::10].shape)  # 10 % sensor glitches
-    clean = ClassNovelty().fit(X, y)
-    robust = ClassNovelty().fit(glitched, y)
+    clean = ClassNovelty(**EXACT).fit(X, y)
+    robust = ClassNovelty(**EXACT).fit(glitched, y)
     novel = rng.normal(np.r_[2.0, 2.0, 0.0, 0.0, 0.0, 0.0], 0.3, size=(100, 6))
     assert np.mean(~robust.judge(novel).explained) >= 0.99
     assert robust.threshold_ < 1.5 * clean.threshold_
@@ -77,7 +80,7 @@ def _sets(X, y, prefix='e'):
 def test_trained_model_reports_open_set_judgement():
     rng = np.random.default_rng(2)
     X, y = blobs(rng, CENTRES, 15)
-    model = train_model(construct_data(_sets(X, y), ['f']), seed=0)
+    model = train_model(construct_data(_sets(X, y), ['f']), seed=0, novelty=EXACT)
     novel = rng.normal(np.r_[0.0, 0.0, 8.0, 0.0, 0.0, 0.0], 1.0, size=(5, 6))
     labels, confidences, judged = model.predict_open(_sets(novel, ['?'] * 5, 'n'))
     assert len(labels) == 5 and set(labels) <= {'k0', 'k1', 'k2'}  # closed set forces a class

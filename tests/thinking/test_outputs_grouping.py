@@ -6,6 +6,7 @@ import numpy as np
 
 from tli_common.features import FeatureSet
 from tli_thinking import loop
+from tli_thinking.categories import CategoryCriteria
 from tli_thinking.evidence_policy import ThinkingMemory
 from tli_thinking.objects import LearningObjectSet, ModelRecord
 from tli_thinking.outputs import OutputsEvaluation, OutputsRetrieval
@@ -15,6 +16,10 @@ from tli_thinking.reasoning import COMPONENT_OUTPUTS, Need
 class QuietPort:
     def log(self, level, text):
         pass
+
+
+# unexplained (beyond the open-set threshold) but short of the grouping floor
+JUST_BEYOND = (1.0 + CategoryCriteria().min_novelty) / 2
 
 
 def _material(stray_novelty: float, related: tuple[str, ...] = ()):
@@ -49,7 +54,7 @@ def _material(stray_novelty: float, related: tuple[str, ...] = ()):
 
 
 def test_a_view_just_beyond_the_threshold_joins_no_group():
-    material = _material(stray_novelty=1.1)
+    material = _material(stray_novelty=JUST_BEYOND)
     assert len(material.groups) == 1
     members = set(material.groups[0].members)
     assert members == {f'n{i}v{v}' for i in range(8) for v in (0, 1)}
@@ -65,6 +70,6 @@ def test_a_group_of_related_history_alone_answers_no_need():
     """The same group, its instances all brought in by a widened scope (another task's kind):
     not a candidate; with one instance of the situation among them, it is."""
     history = tuple(f'n{i}v0' for i in range(9))
-    assert _material(stray_novelty=1.1, related=history).groups == []
-    material = _material(stray_novelty=1.1, related=history[1:])
+    assert _material(stray_novelty=JUST_BEYOND, related=history).groups == []
+    material = _material(stray_novelty=JUST_BEYOND, related=history[1:])
     assert len(material.groups) == 1 and len(material.groups[0].instances) == 8

@@ -14,7 +14,7 @@
     # Number of trees of the tree-ensemble model types
     n_estimators: 100
     # Open set: the threshold is multiplied by this margin
-    novelty_margin: 1.0
+    novelty_margin: 1.4
     # Open set: quantile of the chi distribution, scaled to the median out-of-fold novelty score
     # of known data, that sets the threshold
     novelty_quantile: 0.9999

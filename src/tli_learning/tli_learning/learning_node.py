@@ -29,6 +29,7 @@ from tli_common.routines import RoutineError
 from tli_learning.learner import (check_feature_names, construct_data, DEFAULT_MODEL_TYPE,
                                   make_estimator, MODEL_TYPES, ModelStore, select_model_type,
                                   train_model, TrainedModel)
+from tli_learning.novelty import DEFAULT_MARGIN, DEFAULT_QUANTILE
 from tli_learning.routines import reconstruct
 
 # Pause between Recall attempts while memory catches up with the topics [s].
@@ -90,12 +91,12 @@ class LearningNode(Node):
         self.declare_parameter('seed', 0, ParameterDescriptor(
             description='Seed for models retrained without a request (e.g. after a restart)',
             integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
-        self.declare_parameter('novelty_quantile', 0.9999, ParameterDescriptor(
+        self.declare_parameter('novelty_quantile', DEFAULT_QUANTILE, ParameterDescriptor(
             description='Open set: quantile of the chi distribution, scaled to the median '
                         'out-of-fold novelty score of known data, that sets the threshold',
             floating_point_range=[FloatingPointRange(from_value=0.5, to_value=0.999999,
                                                      step=0.0)]))
-        self.declare_parameter('novelty_margin', 1.0, ParameterDescriptor(
+        self.declare_parameter('novelty_margin', DEFAULT_MARGIN, ParameterDescriptor(
             description='Open set: the threshold is multiplied by this margin',
             floating_point_range=[FloatingPointRange(from_value=1.0, to_value=10.0, step=0.0)]))
         self.declare_parameter('cache_size', 200_000, ParameterDescriptor(

@@ -34,6 +34,12 @@ from sklearn.covariance import LedoitWolf
 from sklearn.model_selection import StratifiedKFold
 from sklearn.preprocessing import StandardScaler
 
+DEFAULT_QUANTILE = 0.9999
+# The out-of-fold calibration puts the known categories' own unusual views (a pose whose
+# silhouette is rare) just beyond margin 1: 2 % of the shipped worlds' known test episodes at
+# 1.0, 0.6 % at 1.4, every new object kind still beyond it; at 1.7 a new kind shaped like a
+# known one starts to pass as known (`scripts/open_set_check.py`).
+DEFAULT_MARGIN = 1.4
 
 @dataclass(frozen=True)
 class NoveltyResult:
@@ -56,11 +62,12 @@ def standardize(scaler: StandardScaler, X: np.ndarray) -> np.ndarray:
         Z /= scaler.scale_
     return Z
 
+
 class ClassNovelty:
     """Distance-to-class-statistics novelty detector with an out-of-fold calibrated threshold."""
 
-    def __init__(self, quantile: float = 0.9999, margin: float = 1.0, folds: int = 5,
-                 seed: int = 0) -> None:
+    def __init__(self, quantile: float = DEFAULT_QUANTILE, margin: float = DEFAULT_MARGIN,
+                 folds: int = 5, seed: int = 0) -> None:
         if not 0.5 <= quantile < 1.0:
             raise ValueError(f'quantile must be in [0.5, 1), got {quantile}')
         if margin < 1.0:

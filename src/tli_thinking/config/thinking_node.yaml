@@ -26,8 +26,9 @@
     # distinct object instances a new category needs (read-only: set at start)
     category_min_instances: 6
     # members' median novelty score over the open-set threshold (the known categories' own odd
-    # observations lie just beyond the threshold) (read-only: set at start)
-    category_min_novelty: 1.5
+    # observations lie just beyond the threshold; 1.07 at learning_node's novelty_margin 1.4 is
+    # the floor of 1.5 at margin 1.0) (read-only: set at start)
+    category_min_novelty: 1.07
     # held-out members the candidate model must call the new category (read-only: set at start)
     category_min_recall: 0.9
     # evidence sources (before the plan, the plan's new episodes) a category must recur in (read-

@@ -6,14 +6,14 @@ A new category is never created from one odd observation. The steps, all on runt
    same object once more). An episode whose other view is explained was a transient anomaly
    (a sensor glitch) and leaves the pool; only instances unexplained in both views stay.
 2. Grouping: only views clearly outside the known categories are grouped (each view's novelty
-   score at least `min_novelty` times the open-set threshold; the known categories' own odd
-   observations lie just beyond it, median 1.3x, a new object kind far beyond, 1.7x at the
-   least: `scripts/novelty_ratio.py`), by agglomerative clustering (scikit-learn, average
-   linkage), standardised on the known labelled data, cut at a distance of `link_ratio` times
-   the spread of a typical known category: a group is as tight as the categories the robot
-   already knows. Groups smaller than `min_instances` are noise, which is what unrelated odd
-   objects are. (HDBSCAN was tried first; on a few dozen points it keeps only the densest core
-   of a group.)
+   score at least `min_novelty` times the open-set threshold; the few known views still beyond
+   the threshold lie from 1.01x to 2.3x, median 1.2-1.3x, a new object kind from 1.09x (a new
+   shape) or 1.23x (a new colour), median 1.5-1.7x: `scripts/novelty_ratio.py`), by
+   agglomerative clustering (scikit-learn, average linkage), standardised on the known labelled
+   data, cut at a distance of `link_ratio` times the spread of a typical known category: a
+   group is as tight as the categories the robot already knows. Groups smaller than
+   `min_instances` are noise, which is what unrelated odd objects are. (HDBSCAN was tried
+   first; on a few dozen points it keeps only the densest core of a group.)
 3. Verification of each group (`CategoryCriteria`): enough distinct instances; both views of an
    instance in the same group; seen in at least two evidence sources (before the plan and in the
    plan's new episodes: it recurs); clusterwise stability under subsampling (mean best Jaccard,
@@ -46,7 +46,7 @@ class CategoryCriteria:
     min_stability: float = 0.75       # mean best Jaccard over subsampled re-clusterings
     max_spread_ratio: float = 2.0     # group spread / median spread of the known categories
     link_ratio: float = 2.0           # grouping distance / median spread of the known categories
-    min_novelty: float = 1.5          # median novelty score of the members / the threshold
+    min_novelty: float = 1.07         # median novelty score of the members / the threshold
     min_new_recall: float = 0.9       # held-out members recognised as the new category
     max_forgetting: float = 0.05      # allowed loss of known-category accuracy on held-out data
     resamples: int = 20

@@ -614,9 +614,10 @@ class ThinkingNode(Node):
         self.declare_parameter('category_max_spread_ratio', 2.0, d(
             'group spread over the median spread of the known categories, in the inputs of '
             'M_t', ro))
-        self.declare_parameter('category_min_novelty', 1.5, d(
+        self.declare_parameter('category_min_novelty', 1.07, d(
             "members' median novelty score over the open-set threshold (the known categories' "
-            'own odd observations lie just beyond the threshold)', ro))
+            "own odd observations lie just beyond the threshold; 1.07 at learning_node's "
+            'novelty_margin 1.4 is the floor of 1.5 at margin 1.0)', ro))
         self.declare_parameter('category_min_recall', 0.9, d(
             'held-out members the candidate model must call the new category', ro))
         self.declare_parameter('category_max_forgetting', 0.05, d(

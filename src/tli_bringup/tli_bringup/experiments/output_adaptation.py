@@ -33,7 +33,12 @@ for the final model the distractors and any new category no created one matches)
 * false_alarm_at_99_initial / _final: share of covered episodes called unknown at the score
   threshold that calls 99 % of the unknowns unknown;
 * known_false_alarm_rate_final: covered test episodes the final model's own threshold calls
-  unexplained (beside known_false_alarm_rate, M_0's with the method's open-set judgement).
+  unexplained (beside known_false_alarm_rate, M_0's with the method's open-set judgement);
+* false_unknown_initial / _final: the same at each model's own threshold over the covered test
+  episodes whose first frame is normal (false unknowns), and glitch_unexplained_initial /
+  _final over those whose first frame carries the world's transient anomaly (a colour cast,
+  an occlusion: called unexplained, the criterion does its job; thinking's second view then
+  tells it from a new kind).
 """
 
 from __future__ import annotations
@@ -71,7 +76,9 @@ SPEC = ExperimentSpec(
              Metric('open_set_auroc_initial', 'AUROC0'),
              Metric('false_alarm_at_99_initial', 'FA99 0'),
              Metric('open_set_auroc_final', 'AUROC'),
-             Metric('false_alarm_at_99_final', 'FA99')),
+             Metric('false_alarm_at_99_final', 'FA99'),
+             Metric('false_unknown_initial', 'FU 0'),
+             Metric('false_unknown_final', 'FU')),
     paper={'closed_set': {'unknown_detection_rate': 0.0, 'new_category_formation_accuracy': 0.0,
                           'false_category_creation_rate': 0.0, 'model_update_success_rate': 0.0,
                           'forgetting_rate': 0.0},
@@ -127,6 +134,20 @@ def open_set_quality(scores: Sequence[float], unknown: Sequence[bool],
         return float('nan'), float('nan')
     fpr, tpr, _ = roc_curve(unknown, scores)
     return float(roc_auc_score(unknown, scores)), float(fpr[np.argmax(tpr >= detection)])
+
+
+def split_false_alarms(explained: Sequence[bool], known: Sequence[bool],
+                       glitched: Sequence[bool], name: str) -> dict[str, float]:
+    """`false_unknown_<name>`: covered episodes with a normal first frame called unexplained;
+    `glitch_unexplained_<name>`: covered episodes with a glitched first frame called so (NaN
+    where there is none)."""
+    unexplained = ~np.asarray(explained, dtype=bool)
+    known, glitched = np.asarray(known, dtype=bool), np.asarray(glitched, dtype=bool)
+    normal, odd = known & ~glitched, known & glitched
+    return {f'false_unknown_{name}': float(unexplained[normal].mean()) if normal.any()
+            else float('nan'),
+            f'glitch_unexplained_{name}': float(unexplained[odd].mean()) if odd.any()
+            else float('nan')}
 
 
 def round_metrics(created: Sequence[str], new_categories: Sequence[str], truth: Sequence[str],
@@ -214,6 +235,14 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
         metrics['known_false_alarm_rate_final'] = float(np.mean(
             [not e for e, k in zip(final_explained, final_known) if k])) if any(
             final_known) else 0.0
+        # The same false alarms at each model's own threshold, apart by the episode's first
+        # frame: a normal view of a covered object called unexplained is a false unknown; a
+        # glitched frame (the world's transient anomaly) called so is the criterion working.
+        glitched = [bool(a) for a in driver.truth_anomalies(test)]
+        _, initial_own = driver.recognize_open(test, initial.model.model_id)
+        for name, explained in (('initial', initial_own), ('final', final_explained)):
+            known = [t in covered[name] for t in truth]
+            metrics.update(split_false_alarms(explained, known, glitched, name))
         # What the first open-set check of the deployment flagged, by true category.
         flagged: dict[str, int] = {}
         for check in driver.open_set_checks[checks_before:checks_before + 1]:
