@@ -90,6 +90,18 @@ BAD = [
      'objects[3].disappears_after: must be greater than appears_after (45)'),
     ('fractional disappears_after', ('objects', 3, 'disappears_after'), 50.5,
      'objects[3].disappears_after: expected an integer'),
+    ('drift without a start', ('objects', 0, 'drift'), {'colour': [0.01, 0.0, 0.0]},
+     'objects[0].drift.after: missing required key'),
+    ('drift that changes nothing', ('objects', 0, 'drift'), {'after': 5, 'size': 0},
+     'objects[0].drift: names no change'),
+    ('drift that ends before it starts', ('objects', 0, 'drift'),
+     {'after': 5, 'until': 5, 'size': 0.01}, 'objects[0].drift.until: must be greater than'),
+    ('drift too fast', ('objects', 0, 'drift'), {'after': 0, 'colour': [0.2, 0.0, 0.0]},
+     'objects[0].drift.colour[0]: must be <= 0.1'),
+    ('drift colour of two channels', ('objects', 0, 'drift'), {'after': 0, 'colour': [0.1, 0]},
+     'objects[0].drift.colour: expected a list of 3 numbers'),
+    ('unknown drift key', ('objects', 0, 'drift'), {'after': 0, 'size': 0.01, 'hue': 1},
+     'objects[0].drift.hue: unknown key'),
     ('zero weight', ('objects', 4, 'weight'), 0, 'objects[4].weight: must be > 0'),
     ('weight not a number', ('objects', 4, 'weight'), 'rare',
      'objects[4].weight: expected a number'),
@@ -440,3 +452,34 @@ def test_node_reports_the_anomaly_of_an_episode(ros_graph):
     placed = _place(probe, ros_graph, object_name='cup')
     truth = ros_graph.call(probe.truth, EpisodeTruth.Request(episode_id=placed.episode_id))
     assert truth.success and truth.anomaly == COLOUR_CAST and truth.revisit_of == ''
+
+
+def test_a_drifting_object_changes_from_after_to_until_and_nothing_else_does():
+    """drift: the apples' mean colour moves by drift.colour per presented episode from the
+    60th to the 100th, then stays; the draws are the same as without the drift (the other
+    objects, poses and sizes do not move), and a revisit shows the instance as it was."""
+    drifting = load_scenario('drift')
+    apple = drifting.object('apple')
+    assert (apple.drift.after, apple.drift.until) == (60, 100)
+    still = dataclasses.replace(drifting, objects=tuple(
+        dataclasses.replace(o, drift=type(o.drift)()) for o in drifting.objects))
+    with World(drifting, seed=4) as world, World(still, seed=4) as control:
+        shift = np.asarray(apple.drift.colour)
+        for presented in range(120):
+            moved, kept = world.place_object(), control.place_object()
+            assert moved.object_name == kept.object_name
+            assert moved.instance.dimensions == kept.instance.dimensions
+            steps = min(max(presented - 60, 0), 40)
+            if moved.object_name != 'apple' or steps == 0:
+                assert moved.instance == kept.instance
+                continue
+            expected = np.clip(np.clip(np.asarray(apple.colour.rgb) + steps * shift, 0, 1)
+                               + np.asarray(kept.instance.rgb) - np.asarray(apple.colour.rgb),
+                               0, 1)
+            assert np.allclose(moved.instance.rgb, expected, atol=1e-9)
+            if presented >= 105:   # long after the drift stopped: the instance as it was
+                again = world.place_object(revisit=moved.episode_id)
+                assert again.instance.rgb == moved.instance.rgb and steps == 40
+                break
+        else:
+            pytest.fail('no apple after the drift')

@@ -148,3 +148,20 @@ def test_random_expansion_is_seeded_and_in_range():
     assert all(set(p) <= set(cands) for p in picks)
     assert picks[:5] == [random_expansion(cands, np.random.default_rng(s)) for s in range(5)]
     assert random_expansion([], np.random.default_rng(0)) == []
+
+
+def test_an_outdated_model_is_a_need_only_when_its_errors_are_significant():
+    from tli_thinking.reasoning import COMPONENT_MODEL, identify_outdated_model
+    # 8 wrong of 40 (accuracy 0.8 against 0.9): p = 0.042 < 0.05
+    need = identify_outdated_model([True] * 32 + [False] * 8, 0.9, 0.05, 'm1')
+    assert need.component == COMPONENT_MODEL and need.kind == 'outdated_model'
+    assert need.score == pytest.approx(0.8) and need.threshold == 0.9
+    assert 'm1' in need.description and '32 of the 40' in need.description
+    # 7 wrong of 40 (0.825) could be bad luck of a model at 0.9; so could one error in a row
+    assert identify_outdated_model([True] * 33 + [False] * 7, 0.9, 0.05, 'm1') is None
+    assert identify_outdated_model([False], 0.9, 0.05, 'm1') is None
+    # a stricter test asks for more
+    assert identify_outdated_model([True] * 32 + [False] * 8, 0.9, 0.01, 'm1') is None
+    # nothing judged: no need; where every answer must be right, one error is one
+    assert identify_outdated_model([], 0.9, 0.05, 'm1') is None
+    assert identify_outdated_model([True] * 39 + [False], 1.0, 0.05, 'm1') is not None

@@ -149,6 +149,26 @@ class ColourSpec:
 
 
 @dataclass(frozen=True)
+class DriftSpec:
+    """A slow change of an object's look: from `after` presented episodes on (to `until`, -1:
+    for ever), every further episode moves the mean colour by `colour` and scales every
+    dimension by another `size` (relative; the mass with the volume)."""
+
+    after: int = 0
+    until: int = -1
+    colour: Vec3 = (0.0, 0.0, 0.0)   # per episode [0..1 per channel]
+    size: float = 0.0                # relative change of the dimensions per episode
+
+    def episodes(self, presented: int) -> int:
+        """How many episodes of drift have accumulated once `presented` were presented."""
+        end = presented if self.until < 0 else min(presented, self.until)
+        return max(0, end - self.after)
+
+
+NO_DRIFT = DriftSpec()
+
+
+@dataclass(frozen=True)
 class TextureSpec:
     """A generated grey pattern that modulates the colour."""
 
@@ -183,6 +203,7 @@ class ObjectSpec:
     disappears_after: int = -1   # ... and no more once this many were (-1: never)
     weight: float = 1.0      # relative probability of a random draw among the objects offered
     labelled: bool = True    # the teacher knows it (LabelFeedback on request); False: never
+    drift: DriftSpec = NO_DRIFT
 
     def offered(self, presented: int) -> bool:
         """Whether a random draw offers it once `presented` episodes were presented."""
@@ -604,7 +625,7 @@ class _Reader:
         m = self.mapping(value, path, ('name', 'category', 'shape', 'dimensions', 'mass',
                                        'colour', 'placement'),
                          ('orientations', 'texture', 'appears_after', 'disappears_after',
-                          'weight', 'labelled'))
+                          'weight', 'labelled', 'drift'))
         shape = self.string(m['shape'], _join(path, 'shape'), SHAPES)
         appears = self.integer(m.get('appears_after', 0), _join(path, 'appears_after'),
                                minimum=0)
@@ -621,7 +642,28 @@ class _Reader:
             appears_after=appears,
             disappears_after=self._disappears(m, path, appears),
             weight=self.number(m.get('weight', 1.0), _join(path, 'weight'), positive=True),
-            labelled=self.boolean(m.get('labelled', True), _join(path, 'labelled')))
+            labelled=self.boolean(m.get('labelled', True), _join(path, 'labelled')),
+            drift=self.drift(m.get('drift'), _join(path, 'drift')))
+
+    def drift(self, value: Any, path: str) -> DriftSpec:
+        if value is None:
+            return NO_DRIFT
+        m = self.mapping(value, path, ('after',), ('until', 'colour', 'size'))
+        after = self.integer(m['after'], _join(path, 'after'), minimum=0)
+        until = -1
+        if 'until' in m:
+            until = self.integer(m['until'], _join(path, 'until'), minimum=1)
+            if until <= after:
+                raise self.fail(_join(path, 'until'), f'must be greater than after ({after}): '
+                                'the object would never drift')
+        colour = (self.vector(m['colour'], _join(path, 'colour'), 3, minimum=-0.1, maximum=0.1)
+                  if 'colour' in m else (0.0, 0.0, 0.0))
+        size = (self.number(m['size'], _join(path, 'size'), minimum=-0.05, maximum=0.05)
+                if 'size' in m else 0.0)
+        if not any(colour) and size == 0.0:
+            raise self.fail(path, 'names no change: give colour (per episode) or size '
+                            '(relative, per episode), not zero')
+        return DriftSpec(after, until, colour, size)
 
     def dimensions(self, value: Any, path: str, shape: str) -> dict[str, Any]:
         keys = SHAPE_DIMENSIONS[shape]

@@ -88,25 +88,35 @@ class CameraFrame:
     orientation: tuple[float, float, float, float]  # quaternion (x, y, z, w)
 
 
-def sample_instance(spec: ObjectSpec, rng: np.random.Generator) -> ObjectInstance:
-    """Draw one instance of an object from its scenario ranges."""
+DRIFT_SCALE = (0.25, 4.0)   # a size drift stops at these factors of the drawn dimensions
+
+
+def sample_instance(spec: ObjectSpec, rng: np.random.Generator,
+                    presented: int = 0) -> ObjectInstance:
+    """Draw one instance of an object from its scenario ranges, drifted as far as `presented`
+    episodes take its drift (the same draws from `rng` with and without a drift)."""
+    drifted = spec.drift.episodes(presented)
+    scale = float(np.clip((1.0 + spec.drift.size) ** drifted, *DRIFT_SCALE))
     dims: dict[str, Any] = {}
     for key, value in spec.dimensions.items():
         if key == 'half_extents':
-            dims[key] = tuple(float(rng.uniform(*r)) for r in value)
+            dims[key] = tuple(scale * float(rng.uniform(*r)) for r in value)
         else:
-            dims[key] = float(rng.uniform(*value))
+            dims[key] = scale * float(rng.uniform(*value))
     probabilities = np.array([o.probability for o in spec.orientations])
     orientation = spec.orientations[int(rng.choice(len(probabilities),
                                                    p=probabilities / probabilities.sum()))]
     jitter = rng.normal(0.0, spec.colour.jitter, 3) if spec.colour.jitter > 0 else 0.0
-    rgb = np.clip(np.asarray(spec.colour.rgb, dtype=float) + jitter, 0.0, 1.0)
+    mean = np.asarray(spec.colour.rgb, dtype=float)
+    if drifted:
+        mean = np.clip(mean + drifted * np.asarray(spec.drift.colour, dtype=float), 0.0, 1.0)
+    rgb = np.clip(mean + jitter, 0.0, 1.0)
     tex = spec.texture
     contrast = round(float(rng.uniform(*tex.contrast)) / CONTRAST_STEP) * CONTRAST_STEP
     frequency = int(round(float(rng.uniform(*tex.frequency))))
     return ObjectInstance(
         shape=spec.shape, dimensions=dims, orientation=orientation.name,
-        rpy=orientation.rpy, mass=float(rng.uniform(*spec.mass)),
+        rpy=orientation.rpy, mass=scale ** 3 * float(rng.uniform(*spec.mass)),
         rgb=tuple(float(c) for c in rgb),
         texture_pattern=tex.pattern, texture_contrast=round(contrast, 4),
         texture_frequency=max(1, frequency), texture_variant=int(rng.integers(TEXTURE_VARIANTS)),
@@ -378,7 +388,7 @@ class World(PhysicsWorld):
                 except ValueError:
                     self._seq -= 1
                     raise
-            instance = sample_instance(spec, rng)
+            instance = sample_instance(spec, rng, self._seq - 1)
         anomaly, gain, amount, direction = self._draw_anomaly()
         self._remove_object()
         self._object = self._build(instance)

@@ -144,3 +144,9 @@
     verify_holdout_fraction: 0.3
     # repeated train/check splits in Verify (read-only: set at start)
     verify_repeats: 5
+    # autonomous mode: significance of the binomial test that says M_t fell below
+    # sufficient_accuracy on the watched episodes
+    watch_alpha: 0.05
+    # autonomous mode: M_t is judged on its latest this many labelled episodes it was not trained
+    # on, and learned again at once when too few are right (0: no watch)
+    watch_window: 40

@@ -47,13 +47,12 @@ from tli_thinking.policy import CandidateBook
 from tli_thinking.port import (CandidateRecord, DIRECT, EvidenceRecord, PlanRecord, Port,
                                HISTORY_SOURCES, RELATIONS, Request, Verdict,
                                VerdictRecord)
-from tli_thinking.reasoning import Need, Protocol as VerificationProtocol
+from tli_thinking.reasoning import COMPONENT_MODEL, Need, Protocol as VerificationProtocol
 from tli_thinking.selection import Choice, make_selection, Problem, SelectionStrategy
 
 # ThinkingState.PHASE_*
 IDLE, EVALUATE, IDENTIFY_NEED, PLAN_EVIDENCE, COLLECT, LEARN, VERIFY, UPDATE = range(8)
 
-COMPONENT_MODEL = 3
 COMPONENT_NAMES = {1: 'inputs', 2: 'outputs', 3: 'model', 4: 'actions'}
 
 # Cycle outcomes

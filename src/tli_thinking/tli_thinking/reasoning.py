@@ -20,6 +20,7 @@ from tli_common.features import FeatureSet
 COMPONENT_NONE = 0
 COMPONENT_INPUTS = 1
 COMPONENT_OUTPUTS = 2
+COMPONENT_MODEL = 3
 COMPONENT_ACTIONS = 4
 
 
@@ -97,6 +98,28 @@ def identify_output_need(unexplained: int, fresh: int, checked: int, outputs: Se
                              f'explained by the outputs {list(outputs)} ({fresh} not examined '
                              f'yet); they may be a category of their own'),
                 score=1.0 - share, threshold=float(min_unexplained))
+
+
+def identify_outdated_model(correct: Sequence[bool], sufficient_accuracy: float,
+                            alpha: float, model_id: str) -> Need | None:
+    """IdentifyNeed for M_t while it is deployed: `correct` says, for the latest labelled
+    episodes M_t was not trained on, whether it named them right. A need when so few are right
+    that an accuracy of `sufficient_accuracy` is implausible (one-sided exact binomial test at
+    `alpha`): the world has moved away from the evidence M_t learned from (a property that
+    drifts), and the model is to be learned again on what memory now holds. A single error,
+    or a few among many, is no need."""
+    n, right = len(correct), int(sum(bool(c) for c in correct))
+    if n == 0:
+        return None
+    p = float(stats.binomtest(right, n, sufficient_accuracy, alternative='less').pvalue)
+    if p >= alpha:
+        return None
+    return Need(component=COMPONENT_MODEL, kind='outdated_model',
+                description=(f'M_t ({model_id}) named {right} of the {n} latest labelled '
+                             f'episodes it was not trained on right ({right / n:.3f} < '
+                             f'{sufficient_accuracy:.3f}, binomial p = {p:.2g}): the evidence '
+                             'it learned from no longer describes the world'),
+                score=right / n, threshold=sufficient_accuracy)
 
 
 def screen_candidates(samples: Sequence[FeatureSet], candidates: Sequence[str],

@@ -16,6 +16,7 @@ to the core, which may adapt A_t.
 from __future__ import annotations
 
 import base64
+from collections import deque
 from collections.abc import Sequence
 import json
 import math
@@ -23,7 +24,7 @@ import time
 from typing import Any
 
 import numpy as np
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
@@ -52,7 +53,7 @@ from tli_thinking.loop import (ACCEPTED, COLLECTED, Config, CycleError, IDLE, RE
 from tli_thinking.port import (CandidateRecord, Collected, EvidenceRecord, LabelRecord,
                                LearnAnswer, LearnSpec, OpenSetAnswer, OpenSetRecord, PastPlan,
                                PastUpdate, PlanRecord, PortError, Proposal, VerdictRecord)
-from tli_thinking.reasoning import Protocol
+from tli_thinking.reasoning import identify_outdated_model, Need, Protocol
 from tli_thinking.routine_run import RoutineRun
 
 __all__ = ['STRATEGIES', 'ROUTINE_STRATEGIES', 'ThinkingNode', 'main']
@@ -475,7 +476,14 @@ class ThinkingNode(Node):
         self.core = ThinkingCore(config, self.port, memory)
         restored = self._restore()
         self._busy = False
+        self._checking = False     # the autonomous check is looking
         self._last_total = -1
+        # the accuracy watch: labelled episodes M_t has been judged on or trained with, and
+        # whether it named each of the latest right
+        self._watched_model = ''
+        self._watched: set[str] = set()
+        self._watch_total = 0
+        self._watch_results: deque[bool] = deque()
 
         self._pub_objects = self.create_publisher(
             LearningObjects, topics.LEARNING_OBJECTS, LATCHED_QOS)
@@ -595,6 +603,15 @@ class ThinkingNode(Node):
         self.declare_parameter('autonomous_period', 1.0, d('[s] autonomous check period', ro))
         self.declare_parameter('evaluate_every', 20, d(
             'autonomous mode: new labelled episodes between two evaluations'))
+        self.declare_parameter('watch_window', 40, d(
+            'autonomous mode: M_t is judged on its latest this many labelled episodes it was '
+            'not trained on, and learned again at once when too few are right (0: no watch)',
+            low=0))
+        alpha = d('autonomous mode: significance of the binomial test that says M_t fell '
+                  'below sufficient_accuracy on the watched episodes')
+        alpha.floating_point_range = [FloatingPointRange(from_value=1e-6, to_value=0.5,
+                                                         step=0.0)]
+        self.declare_parameter('watch_alpha', 0.05, alpha)
         self.declare_parameter('open_set', True, d(
             'judge whether unlabelled observations are explained by Y_t (false: closed set)', ro))
         self.declare_parameter('min_unexplained', 3, d(
@@ -828,8 +845,10 @@ class ThinkingNode(Node):
     def _on_timer(self) -> None:
         # The check awaits services, so it runs as an executor task: a coroutine callback would
         # hold this node's callback group, and with it the service responses it waits for.
-        if not self._busy:
-            self._busy = True
+        # Looking (counts, the accuracy watch) does not hold thinking: an Adapt goal may start
+        # meanwhile, and the check then leaves the cycles to it.
+        if not self._busy and not self._checking:
+            self._checking = True
             self.executor.create_task(self._autonomous_check())
 
     async def _autonomous_check(self) -> None:
@@ -838,9 +857,15 @@ class ThinkingNode(Node):
             every = int(self.get_parameter('evaluate_every').value)
             total = await self.port.count_labelled()
             if total - max(self._last_total, 0) < every:
+                need = await self._watch_accuracy(total)
+                if need is None:
+                    return
+                self.get_logger().info(f'{need.description}: learning M_t again')
+            if self._busy:      # a goal started while we looked
                 return
+            self._busy = ran = True
             self._last_total = total
-            ran = True
+            self._watch_results.clear()
             situation = Situation()
             for _ in range(int(self.get_parameter('max_cycles').value)):
                 if await self.core.cycle(situation) not in (ACCEPTED, REJECTED, COLLECTED):
@@ -848,9 +873,43 @@ class ThinkingNode(Node):
         except (CycleError, PortError, TimeoutError, ValueError) as exc:
             self.get_logger().error(f'autonomous cycle failed: {exc}')
         finally:
-            self._busy = False
+            self._checking = False
             if ran:
+                self._busy = False
                 self.core.set_phase(IDLE)
+
+    async def _watch_accuracy(self, total: int) -> Need | None:
+        """Judge the deployed M_t on the labelled episodes memory received since the last look
+        (none it was trained on: what memory held when M_t was adopted counts as seen); the
+        need when the latest `watch_window` of them say it no longer holds."""
+        window = int(self.get_parameter('watch_window').value)
+        model_id = self.core.objects.model.model_id
+        if window <= 0 or not model_id:
+            return None
+        if model_id != self._watched_model:
+            self._watched_model = model_id
+            self._watched = set(await self.port.labels(labelled_only=True))
+            self._watch_total = total
+            self._watch_results = deque(maxlen=window)
+            return None
+        # look once the window can fill, then every quarter window of new labels
+        if total - self._watch_total < max(window - len(self._watch_results), window // 4, 1):
+            return None
+        labels = await self.port.labels(labelled_only=True)
+        fresh = [e for e in labels if e not in self._watched]
+        self._watch_total = total
+        self._watched.update(fresh)
+        samples = await self.port.observations(fresh) if fresh else []
+        if samples:
+            answer = await self.port.recognize_open(samples, model_id)
+            self._watch_results.extend(
+                predicted == labels[s.episode_id]
+                for s, predicted in zip(samples, answer.labels))
+        if len(self._watch_results) < window:
+            return None
+        return identify_outdated_model(
+            list(self._watch_results), self.core.config.sufficient_accuracy,
+            float(self.get_parameter('watch_alpha').value), model_id)
 
     # ------------------------------------------------------------------ PerformTask
     def _on_description(self, msg: DeviceDescription) -> None:
