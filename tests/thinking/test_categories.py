@@ -82,6 +82,51 @@ def test_scattered_noise_never_passes_screening():
                     if all(c.passed for c in screen_group(g, CategoryCriteria()))]
 
 
+def two_pose_pool(rng, count, prefix, poses=(np.r_[0, 0, 6.0, 0], np.r_[0, 0, 0, 6.0])):
+    """count instances of a kind with two looks: each view shows one of them at random (a
+    capsule on its side or standing), so an instance's two views may look unlike each other."""
+    pool, views = {}, {}
+    for i in range(count):
+        first, again = f'{prefix}{i}', f'{prefix}{i}-view'
+        for name in (first, again):
+            pool[name] = rng.normal(poses[int(rng.integers(2))], 0.5)
+        views[again] = first
+    return pool, views
+
+
+def test_a_kind_whose_look_depends_on_its_pose_forms_one_group():
+    """Its two looks are two clusters; the instances seen both ways link them into one group
+    whose views are consistent and whose spread is judged within each look."""
+    rng = np.random.default_rng(6)
+    X, y = reference(rng)
+    novel, views = two_pose_pool(rng, 12, 'n')
+    source = {f'n{i}': ('before' if i % 2 else 'batch') for i in range(12)}
+    criteria = CategoryCriteria()
+    groups = find_groups(novel, X, y, views, source, criteria, seed=0)
+    assert len(groups) == 1 and set(groups[0].members) == set(novel)
+    assert groups[0].view_consistency == 1.0
+    assert groups[0].stability >= criteria.min_stability
+    assert all(c.passed for c in screen_group(groups[0], criteria))
+    # without the links the same views are two groups, and neither is consistent
+    unlinked = find_groups(novel, X, y, views, source,
+                           CategoryCriteria(link_share=2.0), seed=0)
+    assert len(unlinked) == 2 and max(g.view_consistency for g in unlinked) < 0.7
+
+
+def test_clusters_join_only_when_their_instances_say_so():
+    from tli_thinking.categories import link_views
+    labels = np.array([0, 0, 0, 0, 1, 1, 1, 1, 2])
+    # clusters 0 and 1 share instances a and b (half of the smaller); 2 shares none
+    keys = ['a', 'b', 'c', 'd', 'a', 'b', 'e', 'f', 'g']
+    assert link_views(labels, keys, 0.5).tolist() == [0, 0, 0, 0, 0, 0, 0, 0, 2]
+    # one shared instance of four is not enough
+    keys = ['a', 'b', 'c', 'd', 'a', 'x', 'e', 'f', 'g']
+    assert link_views(labels, keys, 0.5).tolist() == labels.tolist()
+    # a lone view whose instance is in a cluster joins it
+    keys = ['a', 'b', 'c', 'd', 'e', 'f', 'g', 'h', 'c']
+    assert link_views(labels, keys, 0.5).tolist() == [0, 0, 0, 0, 1, 1, 1, 1, 0]
+
+
 def test_instance_splits_keep_the_views_of_an_instance_together():
     known_ids = [f'k{i}' for i in range(30)]
     known_labels = ['a', 'b', 'c'] * 10

@@ -11,7 +11,9 @@ A new category is never created from one odd observation. The steps, all on runt
    shape) or 1.23x (a new colour), median 1.5-1.7x: `scripts/novelty_ratio.py`), by
    agglomerative clustering (scikit-learn, average linkage), standardised on the known labelled
    data, cut at a distance of `link_ratio` times the spread of a typical known category: a
-   group is as tight as the categories the robot already knows. Groups smaller than
+   group is as tight as the categories the robot already knows. A kind whose look depends on
+   its pose falls into several clusters; the views of one instance link them (`link_views`:
+   an instance seen in two clusters is one object in two poses). Groups smaller than
    `min_instances` are noise, which is what unrelated odd objects are. (HDBSCAN was tried
    first; on a few dozen points it keeps only the densest core of a group.)
 3. Verification of each group (`CategoryCriteria`): enough distinct instances; both views of an
@@ -46,6 +48,7 @@ class CategoryCriteria:
     min_stability: float = 0.75       # mean best Jaccard over subsampled re-clusterings
     max_spread_ratio: float = 2.0     # group spread / median spread of the known categories
     link_ratio: float = 2.0           # grouping distance / median spread of the known categories
+    link_share: float = 0.25          # clusters sharing this share of instances are one kind
     min_novelty: float = 1.07         # median novelty score of the members / the threshold
     min_new_recall: float = 0.9       # held-out members recognised as the new category
     max_forgetting: float = 0.05      # allowed loss of known-category accuracy on held-out data
@@ -128,12 +131,52 @@ def known_spread(Z: np.ndarray, labels: Sequence[str]) -> float:
     return float(np.median(values)) if values else float('nan')
 
 
-def _cluster(Z: np.ndarray, min_size: int, distance: float) -> np.ndarray:
-    """Cluster labels; members of clusters smaller than min_size are noise (-1)."""
+def _agglomerate(Z: np.ndarray, distance: float) -> np.ndarray:
+    """Average-linkage clusters cut at `distance` (every row in one when there is one row)."""
+    if len(Z) < 2:
+        return np.zeros(len(Z), dtype=int)
+    return AgglomerativeClustering(n_clusters=None, distance_threshold=distance,
+                                   linkage='average').fit(Z).labels_
+
+
+def link_views(labels: np.ndarray, keys: Sequence[str], share: float,
+               min_pose: int = 1) -> np.ndarray:
+    """Clusters that hold views of the same object instances are one kind seen in different
+    poses. Two clusters of at least `min_pose` instances each (a look that recurs) are joined
+    when the instances they share are at least `share` of the smaller one's; a smaller
+    cluster (a few odd views, which may lie near anything) joins another only when every
+    instance it holds is in that one too. Joined clusters are judged again as one until
+    nothing more joins; each is labelled by its smallest member cluster's label."""
+    merged = {int(c): {int(c)} for c in set(labels.tolist())}   # label -> raw clusters
+    instances: dict[int, set[str]] = {}
+    for c, k in zip(labels.tolist(), keys):
+        instances.setdefault(int(c), set()).add(k)
+    changed = True
+    while changed:
+        changed = False
+        for a, b in sorted((a, b) for a in instances for b in instances if a < b):
+            shared = len(instances[a] & instances[b])
+            smaller = min(len(instances[a]), len(instances[b]))
+            if shared and shared >= (share * smaller if smaller >= min_pose else smaller):
+                instances[a] |= instances.pop(b)
+                merged[a] |= merged.pop(b)
+                changed = True
+                break
+    label_of = {raw: label for label, raws in merged.items() for raw in raws}
+    return np.array([label_of[int(c)] for c in labels.tolist()], dtype=int)
+
+
+def _cluster(Z: np.ndarray, min_size: int, distance: float,
+             keys: Sequence[str] | None = None, link_share: float = 0.25,
+             raw: np.ndarray | None = None) -> np.ndarray:
+    """Cluster labels; members of clusters smaller than min_size are noise (-1). With `keys`
+    (each row's object instance), clusters linked by their instances' views are joined first
+    (`link_views`). `raw`: the agglomerative clusters of these rows, if already computed."""
     if len(Z) < max(2, min_size):
         return np.full(len(Z), -1)
-    labels = AgglomerativeClustering(n_clusters=None, distance_threshold=distance,
-                                     linkage='average').fit(Z).labels_
+    labels = _agglomerate(Z, distance) if raw is None else raw
+    if keys is not None:
+        labels = link_views(labels, keys, link_share, max(1, math.ceil(min_size / 2)))
     sizes = np.bincount(labels)
     out = np.full(len(Z), -1)
     for new, c in enumerate(c for c in np.argsort(-sizes, kind='stable') if sizes[c] >= min_size):
@@ -142,8 +185,10 @@ def _cluster(Z: np.ndarray, min_size: int, distance: float) -> np.ndarray:
 
 
 def stability(Z: np.ndarray, members: np.ndarray, min_cluster_size: int, distance: float,
-              resamples: int, fraction: float, seed: int) -> float:
-    """Clusterwise stability: mean over subsamples of the best Jaccard match of the group."""
+              resamples: int, fraction: float, seed: int,
+              keys: Sequence[str] | None = None, link_share: float = 0.25) -> float:
+    """Clusterwise stability: mean over subsamples of the best Jaccard match of the group
+    (re-clustered as the group was found: with `keys`, linked by instances)."""
     rng = np.random.default_rng(seed)
     n = len(Z)
     size = max(min_cluster_size, int(round(fraction * n)))
@@ -152,7 +197,8 @@ def stability(Z: np.ndarray, members: np.ndarray, min_cluster_size: int, distanc
     values = []
     for _ in range(resamples):
         idx = np.sort(rng.choice(n, size=size, replace=False))
-        labels = _cluster(Z[idx], min_cluster_size, distance)
+        labels = _cluster(Z[idx], min_cluster_size, distance,
+                          None if keys is None else [keys[i] for i in idx], link_share)
         target = members[idx]
         if not target.any():
             continue
@@ -180,12 +226,19 @@ def find_groups(pool: Mapping[str, np.ndarray], reference: np.ndarray,
     if not space.ids or not space.usable:
         return []
     distance = criteria.link_ratio * space.typical
-    labels = _cluster(space.Z, criteria.min_instances, distance)
+    keys = instance_keys(space.ids, views)
+    row_keys = [keys[e] for e in space.ids]
+    raw = _agglomerate(space.Z, distance)
+    labels = _cluster(space.Z, criteria.min_instances, distance, row_keys,
+                      criteria.link_share, raw)
     groups = []
     for index, c in enumerate(sorted(set(labels.tolist()) - {-1})):
-        members = [e for e, m in zip(space.ids, labels == c) if m]
+        inside = labels == c
+        members = [e for e, m in zip(space.ids, inside) if m]
+        poses = [[e for e, m in zip(space.ids, inside & (raw == r)) if m]
+                 for r in sorted(set(raw[inside].tolist()))]
         groups.append(assess_group(f'{prefix}-{index}', members, space, views, source_of,
-                                   criteria, seed + index, model_space))
+                                   criteria, seed + index, model_space, poses))
     return groups
 
 
@@ -205,17 +258,34 @@ class GroupSpace:
     def usable(self) -> bool:
         return bool(np.isfinite(self.typical) and self.typical > 0)
 
-    def spread_ratio(self, members: Sequence[str]) -> float:
-        rows = [self.row[e] for e in members if e in self.row]
-        return spread(self.Z[rows]) / self.typical if self.usable else math.inf
+    def spread_ratio(self, members: Sequence[str],
+                     poses: Sequence[Sequence[str]] = ()) -> float:
+        """Spread of the members over the known spread; with `poses` (a partition of the
+        members into the clusters their instances' views linked), the root mean square
+        distance of each member to its own pose's centroid: a kind is as tight as a known
+        category in every pose, not over all its poses at once."""
+        if not self.usable:
+            return math.inf
+        if len(poses) < 2:
+            rows = [self.row[e] for e in members if e in self.row]
+            return spread(self.Z[rows]) / self.typical
+        squares, count = 0.0, 0
+        for pose in poses:
+            Z = self.Z[[self.row[e] for e in pose if e in self.row]]
+            if len(Z):
+                squares += float(np.sum((Z - Z.mean(axis=0)) ** 2))
+                count += len(Z)
+        return math.sqrt(squares / count) / self.typical if count else 0.0
 
 
 def assess_group(group_id: str, members: Sequence[str], space: GroupSpace,
                  views: Mapping[str, str], source_of: Mapping[str, str],
                  criteria: CategoryCriteria, seed: int,
-                 model_space: GroupSpace | None = None) -> Group:
+                 model_space: GroupSpace | None = None,
+                 poses: Sequence[Sequence[str]] = ()) -> Group:
     """The Group of given members of a pool: its instances, view consistency, evidence
-    sources, stability (re-clustering subsamples of the pool) and spread ratio."""
+    sources, stability (re-clustering subsamples of the pool) and spread ratio (within each
+    of `poses` when the grouping linked several clusters)."""
     members = sorted(set(members) & set(space.ids))
     keys = instance_keys(space.ids, views)
     instances = sorted({keys[e] for e in members})
@@ -230,9 +300,10 @@ def assess_group(group_id: str, members: Sequence[str], space: GroupSpace,
         view_consistency=consistent / len(instances) if instances else 0.0,
         sources=len({source_of.get(k, '') for k in instances}),
         stability=stability(space.Z, inside, criteria.min_instances, distance,
-                            criteria.resamples, criteria.subsample, seed)
+                            criteria.resamples, criteria.subsample, seed,
+                            [keys[e] for e in space.ids], criteria.link_share)
         if space.usable and members else 0.0,
-        spread_ratio=judged.spread_ratio(members))
+        spread_ratio=judged.spread_ratio(members, poses))
 
 
 def screen_group(group: Group, criteria: CategoryCriteria) -> list[Criterion]:
