@@ -101,15 +101,14 @@ def test_a_kind_whose_look_depends_on_its_pose_forms_one_group():
     X, y = reference(rng)
     novel, views = two_pose_pool(rng, 12, 'n')
     source = {f'n{i}': ('before' if i % 2 else 'batch') for i in range(12)}
-    criteria = CategoryCriteria()
+    criteria = CategoryCriteria(link_share=0.25)
     groups = find_groups(novel, X, y, views, source, criteria, seed=0)
     assert len(groups) == 1 and set(groups[0].members) == set(novel)
     assert groups[0].view_consistency == 1.0
     assert groups[0].stability >= criteria.min_stability
     assert all(c.passed for c in screen_group(groups[0], criteria))
-    # without the links the same views are two groups, and neither is consistent
-    unlinked = find_groups(novel, X, y, views, source,
-                           CategoryCriteria(link_share=2.0), seed=0)
+    # without the links (the default) the same views are two groups, neither consistent
+    unlinked = find_groups(novel, X, y, views, source, CategoryCriteria(), seed=0)
     assert len(unlinked) == 2 and max(g.view_consistency for g in unlinked) < 0.7
 
 

@@ -48,7 +48,8 @@ class CategoryCriteria:
     min_stability: float = 0.75       # mean best Jaccard over subsampled re-clusterings
     max_spread_ratio: float = 2.0     # group spread / median spread of the known categories
     link_ratio: float = 2.0           # grouping distance / median spread of the known categories
-    link_share: float = 0.25          # clusters sharing this share of instances are one kind
+    link_share: float = 0.0           # clusters sharing this share of instances are one
+                                      # kind (0: clusters are never joined)
     min_novelty: float = 1.07         # median novelty score of the members / the threshold
     min_new_recall: float = 0.9       # held-out members recognised as the new category
     max_forgetting: float = 0.05      # allowed loss of known-category accuracy on held-out data
@@ -167,7 +168,7 @@ def link_views(labels: np.ndarray, keys: Sequence[str], share: float,
 
 
 def _cluster(Z: np.ndarray, min_size: int, distance: float,
-             keys: Sequence[str] | None = None, link_share: float = 0.25,
+             keys: Sequence[str] | None = None, link_share: float = 0.0,
              raw: np.ndarray | None = None) -> np.ndarray:
     """Cluster labels; members of clusters smaller than min_size are noise (-1). With `keys`
     (each row's object instance), clusters linked by their instances' views are joined first
@@ -175,7 +176,7 @@ def _cluster(Z: np.ndarray, min_size: int, distance: float,
     if len(Z) < max(2, min_size):
         return np.full(len(Z), -1)
     labels = _agglomerate(Z, distance) if raw is None else raw
-    if keys is not None:
+    if keys is not None and link_share > 0:
         labels = link_views(labels, keys, link_share, max(1, math.ceil(min_size / 2)))
     sizes = np.bincount(labels)
     out = np.full(len(Z), -1)
@@ -186,7 +187,7 @@ def _cluster(Z: np.ndarray, min_size: int, distance: float,
 
 def stability(Z: np.ndarray, members: np.ndarray, min_cluster_size: int, distance: float,
               resamples: int, fraction: float, seed: int,
-              keys: Sequence[str] | None = None, link_share: float = 0.25) -> float:
+              keys: Sequence[str] | None = None, link_share: float = 0.0) -> float:
     """Clusterwise stability: mean over subsamples of the best Jaccard match of the group
     (re-clustered as the group was found: with `keys`, linked by instances)."""
     rng = np.random.default_rng(seed)

@@ -628,6 +628,11 @@ class ThinkingNode(Node):
             'recur in', ro))
         self.declare_parameter('category_min_stability', 0.75, d(
             'mean best Jaccard of the group over subsampled re-clusterings', ro))
+        self.declare_parameter('category_link_share', 0.0, d(
+            'kinds whose look depends on the pose: clusters holding views of the same object '
+            "instances join when they share this share of the smaller one's instances (0: "
+            'never, the default: at 0.25 experiment 2 once accepted a fringe of known views as '
+            'a category; README, experiment 2)', ro))
         self.declare_parameter('category_max_spread_ratio', 2.0, d(
             'group spread over the median spread of the known categories, in the inputs of '
             'M_t', ro))
@@ -687,6 +692,7 @@ class ThinkingNode(Node):
             min_sources=int(gp('category_min_sources').value),
             min_stability=float(gp('category_min_stability').value),
             max_spread_ratio=float(gp('category_max_spread_ratio').value),
+            link_share=float(gp('category_link_share').value),
             min_novelty=float(gp('category_min_novelty').value),
             min_new_recall=float(gp('category_min_recall').value),
             max_forgetting=float(gp('category_max_forgetting').value))
