@@ -12,8 +12,9 @@ A new category is never created from one odd observation. The steps, all on runt
    agglomerative clustering (scikit-learn, average linkage), standardised on the known labelled
    data, cut at a distance of `link_ratio` times the spread of a typical known category: a
    group is as tight as the categories the robot already knows. A kind whose look depends on
-   its pose falls into several clusters; the views of one instance link them (`link_views`:
-   an instance seen in two clusters is one object in two poses). Groups smaller than
+   its pose falls into several clusters; with `link_share` > 0 (default 0: off) the views of
+   one instance link them (`link_views`: an instance seen in two clusters is one object in two
+   poses). Groups smaller than
    `min_instances` are noise, which is what unrelated odd objects are. (HDBSCAN was tried
    first; on a few dozen points it keeps only the densest core of a group.)
 3. Verification of each group (`CategoryCriteria`): enough distinct instances; both views of an
