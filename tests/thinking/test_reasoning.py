@@ -165,3 +165,21 @@ def test_an_outdated_model_is_a_need_only_when_its_errors_are_significant():
     # nothing judged: no need; where every answer must be right, one error is one
     assert identify_outdated_model([], 0.9, 0.05, 'm1') is None
     assert identify_outdated_model([True] * 39 + [False], 1.0, 0.05, 'm1') is not None
+
+
+def test_the_accuracy_watch_judges_only_what_m_t_was_not_trained_on():
+    from tli_thinking.reasoning import AccuracyWatch
+    watch = AccuracyWatch()
+    watch.adopt('m1', 4, ['a', 'b'], total=2)          # a, b: its training data
+    assert not watch.due(5)                             # 3 new labels cannot fill 4
+    assert watch.due(6)
+    assert watch.take(['a', 'b', 'c', 'd', 'e', 'f'], 6) == ['c', 'd', 'e', 'f']
+    watch.record([True, True, True, True])
+    assert watch.need(0.9, 0.05) is None
+    assert not watch.due(6) and watch.due(7)            # full: every quarter window (>= 1)
+    assert watch.take(['a', 'c', 'g'], 7) == ['g']      # nothing is judged twice
+    watch.record([False, False, False, False])          # the window keeps the latest 4
+    need = watch.need(0.9, 0.05)
+    assert need is not None and need.score == 0.0 and 'm1' in need.description
+    watch.adopt('m2', 4, ['a', 'b', 'c', 'd', 'e', 'f', 'g'], total=7)   # a new M_t
+    assert watch.need(0.9, 0.05) is None and watch.take(['g', 'h'], 8) == ['h']

@@ -6,6 +6,7 @@ data coming from perception, feedback and memory.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 import math
@@ -120,6 +121,48 @@ def identify_outdated_model(correct: Sequence[bool], sufficient_accuracy: float,
                              f'{sufficient_accuracy:.3f}, binomial p = {p:.2g}): the evidence '
                              'it learned from no longer describes the world'),
                 score=right / n, threshold=sufficient_accuracy)
+
+
+class AccuracyWatch:
+    """What the accuracy watch knows of the deployed M_t: the labelled episodes it has been
+    trained with or judged on, and whether it named each of the latest `window` right."""
+
+    def __init__(self, window: int = 0) -> None:
+        self.model_id = ''
+        self.window = window
+        self.seen: set[str] = set()
+        self.total = 0                  # labelled episodes in memory at the last look
+        self.results: deque[bool] = deque(maxlen=max(window, 1))
+
+    def adopt(self, model_id: str, window: int, held: Sequence[str], total: int) -> None:
+        """A new M_t (or window): what memory holds now counts as its training data."""
+        self.model_id, self.window, self.total = model_id, window, total
+        self.seen = set(held)
+        self.results = deque(maxlen=max(window, 1))
+
+    def due(self, total: int) -> bool:
+        """Look once the window can fill, then every quarter window of new labels."""
+        return total - self.total >= max(self.window - len(self.results), self.window // 4, 1)
+
+    def take(self, labelled: Sequence[str], total: int) -> list[str]:
+        """The labelled episodes not seen yet, in memory's order; from now on seen."""
+        fresh = [e for e in labelled if e not in self.seen]
+        self.seen.update(fresh)
+        self.total = total
+        return fresh
+
+    def record(self, correct: Sequence[bool]) -> None:
+        self.results.extend(bool(c) for c in correct)
+
+    def clear(self) -> None:
+        self.results.clear()
+
+    def need(self, sufficient_accuracy: float, alpha: float) -> Need | None:
+        """The outdated-model need once the window is full (`identify_outdated_model`)."""
+        if len(self.results) < self.window:
+            return None
+        return identify_outdated_model(list(self.results), sufficient_accuracy, alpha,
+                                       self.model_id)
 
 
 def screen_candidates(samples: Sequence[FeatureSet], candidates: Sequence[str],

@@ -16,7 +16,6 @@ to the core, which may adapt A_t.
 from __future__ import annotations
 
 import base64
-from collections import deque
 from collections.abc import Sequence
 import json
 import math
@@ -53,7 +52,7 @@ from tli_thinking.loop import (ACCEPTED, COLLECTED, Config, CycleError, IDLE, RE
 from tli_thinking.port import (CandidateRecord, Collected, EvidenceRecord, LabelRecord,
                                LearnAnswer, LearnSpec, OpenSetAnswer, OpenSetRecord, PastPlan,
                                PastUpdate, PlanRecord, PortError, Proposal, VerdictRecord)
-from tli_thinking.reasoning import identify_outdated_model, Need, Protocol
+from tli_thinking.reasoning import AccuracyWatch, Need, Protocol
 from tli_thinking.routine_run import RoutineRun
 
 __all__ = ['STRATEGIES', 'ROUTINE_STRATEGIES', 'ThinkingNode', 'main']
@@ -478,12 +477,7 @@ class ThinkingNode(Node):
         self._busy = False
         self._checking = False     # the autonomous check is looking
         self._last_total = -1
-        # the accuracy watch: labelled episodes M_t has been judged on or trained with, and
-        # whether it named each of the latest right
-        self._watched_model = ''
-        self._watched: set[str] = set()
-        self._watch_total = 0
-        self._watch_results: deque[bool] = deque()
+        self._watch = AccuracyWatch()
 
         self._pub_objects = self.create_publisher(
             LearningObjects, topics.LEARNING_OBJECTS, LATCHED_QOS)
@@ -871,7 +865,7 @@ class ThinkingNode(Node):
                 return
             self._busy = ran = True
             self._last_total = total
-            self._watch_results.clear()
+            self._watch.clear()
             situation = Situation()
             for _ in range(int(self.get_parameter('max_cycles').value)):
                 if await self.core.cycle(situation) not in (ACCEPTED, REJECTED, COLLECTED):
@@ -890,32 +884,24 @@ class ThinkingNode(Node):
         need when the latest `watch_window` of them say it no longer holds."""
         window = int(self.get_parameter('watch_window').value)
         model_id = self.core.objects.model.model_id
+        watch = self._watch
         if window <= 0 or not model_id:
             return None
-        if model_id != self._watched_model:
-            self._watched_model = model_id
-            self._watched = set(await self.port.labels(labelled_only=True))
-            self._watch_total = total
-            self._watch_results = deque(maxlen=window)
+        if (model_id, window) != (watch.model_id, watch.window):
+            watch.adopt(model_id, window, list(await self.port.labels(labelled_only=True)),
+                        total)
             return None
-        # look once the window can fill, then every quarter window of new labels
-        if total - self._watch_total < max(window - len(self._watch_results), window // 4, 1):
+        if not watch.due(total):
             return None
         labels = await self.port.labels(labelled_only=True)
-        fresh = [e for e in labels if e not in self._watched]
-        self._watch_total = total
-        self._watched.update(fresh)
+        fresh = watch.take(list(labels), total)
         samples = await self.port.observations(fresh) if fresh else []
         if samples:
             answer = await self.port.recognize_open(samples, model_id)
-            self._watch_results.extend(
-                predicted == labels[s.episode_id]
-                for s, predicted in zip(samples, answer.labels))
-        if len(self._watch_results) < window:
-            return None
-        return identify_outdated_model(
-            list(self._watch_results), self.core.config.sufficient_accuracy,
-            float(self.get_parameter('watch_alpha').value), model_id)
+            watch.record([predicted == labels[s.episode_id]
+                          for s, predicted in zip(samples, answer.labels)])
+        return watch.need(self.core.config.sufficient_accuracy,
+                          float(self.get_parameter('watch_alpha').value))
 
     # ------------------------------------------------------------------ PerformTask
     def _on_description(self, msg: DeviceDescription) -> None:
