@@ -203,7 +203,8 @@ HOLDOUT_BATCH = 8
 
 def _first_verdict(port, extensions):
     core = _core(port, holdout_batch=HOLDOUT_BATCH, protocol=Protocol(
-        repeats=4, holdout_confidence=0.9, holdout_extensions=extensions))
+        repeats=4, holdout_confidence=1.0 - 0.0667 * (1 + extensions),
+        holdout_extensions=extensions))
     _run(core, loop.Situation(), cycles=2)
     verdict = next(r for r in port.published if isinstance(r, VerdictRecord))
     fresh = [r for r in port.published if isinstance(r, EvidenceRecord)
@@ -212,9 +213,10 @@ def _first_verdict(port, extensions):
 
 
 def test_a_held_out_gain_that_may_be_chance_is_decided_on_more_fresh_episodes():
-    """2 of 8 fresh episodes won, none lost (sign test p 0.25) is undecided: another batch is
-    collected and 4 of 16 won (p 0.06) accepts; a gain that stays 2:1 is rejected once the
-    extensions are spent, on all 24 fresh episodes; without extensions 2:0 is a rejection."""
+    """At a level of 0.0667 a look: 2 of 8 fresh episodes won, none lost (sign test p 0.25) is
+    undecided: another batch is collected and 4 of 16 won (p 0.06) accepts; a gain that stays
+    2:1 is rejected once the extensions are spent, on all 24 fresh episodes; without extensions
+    2:0 is a rejection."""
     clear, batches = _first_verdict(ScriptedHoldout(weak=False), extensions=2)
     assert clear.accepted, clear.reason
     assert len(batches) == 2 and (clear.holdout_baseline, clear.holdout_candidate) == (0.75, 1.0)

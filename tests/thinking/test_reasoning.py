@@ -120,6 +120,38 @@ def test_a_fresh_held_out_gain_must_be_no_chance():
         verify(*splits, p, 0.375, 0.5, holdout_disagreements=(-1, 0))
 
 
+def test_the_sign_tests_level_is_shared_among_the_looks():
+    """A check that may look three times at growing fresh sets tests each look at a third of
+    the level: 5 of 5 won (p 0.031) is enough for one look at 0.05, not for one of three, where
+    6 of 6 (p 0.016) is; the undecided verdict lets the caller look again."""
+    splits = ([0.4, 0.4, 0.6, 0.4, 0.4], [0.6, 0.6, 0.8, 0.6, 0.6])
+    one = Protocol(repeats=5, holdout_confidence=0.95, holdout_extensions=0)
+    three = Protocol(repeats=5, holdout_confidence=0.95, holdout_extensions=2)
+    assert one.holdout_alpha == pytest.approx(0.05)
+    assert three.holdout_alpha == pytest.approx(0.05 / 3)
+    assert verify(*splits, one, 0.375, 0.688, holdout_disagreements=(5, 0)).accepted
+    undecided = verify(*splits, three, 0.375, 0.688, holdout_disagreements=(5, 0))
+    assert not undecided.accepted and undecided.holdout_undecided
+    assert 'p 0.031 > 0.017' in undecided.reason
+    assert verify(*splits, three, 0.375, 0.75, holdout_disagreements=(6, 0)).accepted
+    # a chance gain of a useless candidate: over many draws of 16 fresh episodes the whole
+    # sequential check (up to three looks at 16, 32, 48) accepts it at most 5 % of the time
+    rng = np.random.default_rng(3)
+    accepted = 0
+    for _ in range(2000):
+        won = lost = 0
+        for _look in range(3):
+            flips = rng.random(16) < 0.25          # a quarter of the episodes disagree
+            sides = rng.random(16) < 0.5           # either model by chance
+            won += int(np.sum(flips & sides))
+            lost += int(np.sum(flips & ~sides))
+            v = verify(*splits, three, 0.5, 0.5 + 0.1, holdout_disagreements=(won, lost))
+            if not v.holdout_undecided:
+                accepted += v.accepted
+                break
+    assert accepted / 2000 <= 0.05
+
+
 def test_learning_objects_revisions():
     o = LearningObjectSet(input_features=('a',)).with_offered({'a', 'b', 'c'})
     assert o.revision == 0 and o.candidate_features == ('b', 'c')

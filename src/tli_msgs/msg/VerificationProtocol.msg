@@ -7,6 +7,7 @@ float64 min_win_fraction      # fraction of repeats in which the candidate must 
 float64 confidence            # one-sided confidence level of the lower bound on the gain (0..1)
 bool use_fresh_holdout        # also check on fresh held-out episodes never used in training
 float64 holdout_confidence    # one-sided confidence that the fresh held-out gain is no chance
-                              # (exact sign test on the episodes the two models disagree on)
+                              # (exact sign test on the episodes the two models disagree on,
+                              # its level shared among the 1 + holdout_extensions looks)
 uint32 holdout_extensions     # more fresh batches verification may collect while the held-out
                               # gain is large enough but may still be chance

@@ -67,9 +67,9 @@
     # fresh world episodes held out for verification per plan (0: none) (read-only: set at start)
     holdout_batch: 20
     # one-sided confidence that the gain on the fresh held-out episodes is no chance (an exact
-    # sign test on the episodes the two models disagree on; 0: any gain) (read-only: set at
-    # start)
-    holdout_confidence: 0.9
+    # sign test on the episodes the two models disagree on, its level shared among the 1 +
+    # holdout_extensions looks; 0: any gain) (read-only: set at start)
+    holdout_confidence: 0.95
     # more fresh held-out batches Verify may collect while the gain on them is large enough but
     # may still be chance (decided again on all of them) (read-only: set at start)
     holdout_extensions: 2

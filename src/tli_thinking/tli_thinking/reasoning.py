@@ -233,8 +233,15 @@ class Protocol:
     min_win_fraction: float = 0.8
     confidence: float = 0.95
     use_fresh_holdout: bool = True
-    holdout_confidence: float = 0.9
+    holdout_confidence: float = 0.95
     holdout_extensions: int = 2
+
+    @property
+    def holdout_alpha(self) -> float:
+        """The sign test's level at each look at the fresh episodes: the sequential check looks
+        up to 1 + holdout_extensions times, so each look gets an equal share (Bonferroni) and the
+        whole check calls a chance gain real with probability <= 1 - holdout_confidence."""
+        return (1.0 - self.holdout_confidence) / (1 + max(0, self.holdout_extensions))
 
 
 @dataclass(frozen=True)
@@ -270,11 +277,12 @@ def verify(baseline_scores: Sequence[float], candidate_scores: Sequence[float],
     min_win_fraction of the repeats; the one-sided Student-t lower confidence bound of the gain is
     > 0; and, when a fresh held-out set was used, the gain there is >= min_improvement and, given
     `holdout_disagreements` (held-out episodes only the candidate got right, only the current
-    objects got right), no chance at `holdout_confidence`: a one-sided exact sign test on the
-    episodes where the two disagree. The repeated splits share their records, so their t bound
-    is optimistic on a small pool; the fresh episodes are the independent check. A verdict that
-    fails the sign test alone is `holdout_undecided`: the caller may collect more fresh episodes
-    (up to `holdout_extensions` times) and verify again on all of them.
+    objects got right), no chance: a one-sided exact sign test on the episodes where the two
+    disagree, at `Protocol.holdout_alpha` (the level `1 - holdout_confidence` shared among the
+    looks the sequential check may take). The repeated splits share their records, so their t
+    bound is optimistic on a small pool; the fresh episodes are the independent check. A verdict
+    that fails the sign test alone is `holdout_undecided`: the caller may collect more fresh
+    episodes (up to `holdout_extensions` times) and verify again on all of them.
     """
     b = np.asarray(baseline_scores, dtype=float)
     c = np.asarray(candidate_scores, dtype=float)
@@ -313,10 +321,10 @@ def verify(baseline_scores: Sequence[float], candidate_scores: Sequence[float],
                 raise ValueError(f'disagreements must be counts, got {holdout_disagreements}')
             p = float(stats.binomtest(won, won + lost, 0.5, alternative='greater').pvalue) \
                 if won + lost else 1.0
-            if p > 1.0 - protocol.holdout_confidence:
+            if p > protocol.holdout_alpha:
                 return Verdict(False, reason=f'fresh held-out gain {gain:+.3f} may be chance '
                                f'({won} episodes won, {lost} lost: p {p:.3f} > '
-                               f'{1.0 - protocol.holdout_confidence:.3f})',
+                               f'{protocol.holdout_alpha:.3f})',
                                holdout_undecided=True, **base)
     return Verdict(True, reason=f'gain {mean:+.3f} (lower bound {lower:+.3f}, won {wins:.0%}), '
                    f'held-out {holdout_baseline:.3f} -> {holdout_candidate:.3f}', **base)

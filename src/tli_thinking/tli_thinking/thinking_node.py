@@ -558,9 +558,10 @@ class ThinkingNode(Node):
         self.declare_parameter('min_win_fraction', 0.8, d(
             'fraction of repeats a candidate must win', ro))
         self.declare_parameter('confidence', 0.95, d('one-sided confidence of the gain bound', ro))
-        self.declare_parameter('holdout_confidence', 0.9, d(
+        self.declare_parameter('holdout_confidence', 0.95, d(
             'one-sided confidence that the gain on the fresh held-out episodes is no chance (an '
-            'exact sign test on the episodes the two models disagree on; 0: any gain)', ro))
+            'exact sign test on the episodes the two models disagree on, its level shared among '
+            'the 1 + holdout_extensions looks; 0: any gain)', ro))
         self.declare_parameter('holdout_extensions', 2, d(
             'more fresh held-out batches Verify may collect while the gain on them is large '
             'enough but may still be chance (decided again on all of them)', ro, low=0))
