@@ -20,7 +20,7 @@ from tli_bringup.graph import (composed_graph, GraphConfig, node_parameters, sta
                                stop_processes)
 from tli_common import topics
 from tli_common.bag import build_typestore
-from tli_msgs.msg import Feature, Observation
+from tli_msgs.msg import EvidenceRequest, Feature, Observation
 from tli_msgs.srv import Learn, PlaceObject, Recognize
 from tli_sim.scenario import load_scenario
 
@@ -43,7 +43,13 @@ def _check_adaptation(driver: WorldDriver, result, useful: set[str]) -> None:
     for v in accepted:
         assert v.mean_improvement >= 0.03 and v.lower_bound > 0
         assert v.holdout_candidate > v.holdout_baseline
-    assert driver.state.evidence_cost == SMALL['evidence_batch'] + SMALL['holdout_batch']
+    # the training batch and every fresh held-out batch the sequential check took (one, or
+    # more while the gain there might still be chance)
+    held = [e for e in driver.evidence if e.purpose == EvidenceRequest.PURPOSE_HOLDOUT
+            and e.source == 'world']
+    assert 1 <= len(held) <= 3 and all(e.records == SMALL['holdout_batch'] for e in held)
+    assert driver.state.evidence_cost == SMALL['evidence_batch'] + SMALL['holdout_batch'] \
+        * len(held)
 
 
 def _check_bag(bag: pathlib.Path) -> None:
