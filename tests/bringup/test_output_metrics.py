@@ -1,8 +1,12 @@
 """The metrics of experiment 2, computed on cases whose answer is known."""
 
+import dataclasses
+from types import SimpleNamespace
+
 import pytest
-from tli_bringup.experiments.output_adaptation import (forgetting, match_categories,
-                                                       round_metrics)
+from tli_bringup.experiments.output_adaptation import (forgetting, hard_forgetting,
+                                                       match_categories, round_metrics)
+from tli_sim.scenario import load_scenario
 
 TRUTH = ['a'] * 10 + ['b'] * 10 + ['new'] * 10
 
@@ -83,3 +87,54 @@ def test_false_unknowns_are_counted_apart_from_glitched_frames():
     split = split_false_alarms(explained[:4], known[:4], glitched[:4], 'initial')
     assert split['false_unknown_initial'] == 0.25
     assert split['glitch_unexplained_initial'] != split['glitch_unexplained_initial']
+
+
+class _Driver:
+    """What hard_forgetting asks of a driver: presented episodes and two models' answers."""
+
+    def __init__(self, wrong_after: set[str]):
+        self.asked: list[tuple[str, str, int]] = []
+        self.objects: dict[str, str] = {}
+        self.wrong_after = wrong_after
+
+    def present(self, count, labelled, object_name='', anomaly=''):
+        assert not labelled
+        self.asked.append((object_name, anomaly, count))
+        ids = [f'{object_name}-{anomaly}-{k}' for k in range(count)]
+        self.objects.update({e: object_name for e in ids})
+        return ids
+
+    def truth(self, ids):
+        return [self.objects[e] for e in ids]
+
+    def recognize(self, ids, model_id):
+        return ['x' if model_id == 'final' and e.split('-')[1] in self.wrong_after
+                else self.objects[e] for e in ids]
+
+
+def _world(probability, **ranges):
+    world = load_scenario('output_adaptation_anomalies')
+    anomalies = dataclasses.replace(world.world.anomalies, probability=probability, **ranges)
+    return dataclasses.replace(world, world=dataclasses.replace(world.world,
+                                                                anomalies=anomalies))
+
+
+def test_forgetting_measured_harder_shares_the_test_among_the_worlds_anomaly_kinds():
+    model = SimpleNamespace
+    initial = model(model=model(model_id='initial'))
+    final = model(model=model(model_id='final'))
+    driver = _Driver(wrong_after={'occlusion'})
+    got = hard_forgetting(driver, _world(0.16), ['apple', 'cup'], 15, initial, final)
+    # four kinds: 4 episodes of each per object (15 shared, rounded up), every kind asked for
+    assert driver.asked == [(name, kind, 4) for name in ('apple', 'cup') for kind in
+                            ('colour_cast', 'occlusion', 'partial_view', 'motion_blur')]
+    assert got['accuracy_hard_initial'] == 1.0
+    assert got['accuracy_hard_final'] == pytest.approx(0.75)   # the occluded quarter lost
+    assert got['forgetting_hard'] == pytest.approx(0.25)
+    one = _Driver(wrong_after=set())
+    got = hard_forgetting(one, _world(0.16, occlusion=None, partial_view=None,
+                                      motion_blur=None), ['apple'], 15, initial, final)
+    assert one.asked == [('apple', 'colour_cast', 15)] and got['forgetting_hard'] == 0.0
+    calm = _Driver(wrong_after=set())
+    got = hard_forgetting(calm, _world(0.0), ['apple'], 15, initial, final)
+    assert calm.asked == [] and all(v != v for v in got.values())   # NaN: nothing to measure

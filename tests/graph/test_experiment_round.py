@@ -45,6 +45,8 @@ def test_an_experiment_2_round_is_deterministic_in_an_unseen_open_world():
     assert first['model_update_success_rate'] == 1.0
     assert first['unknown_detection_rate'] >= 0.9
     assert first['forgetting_rate'] <= 0.05
+    # forgetting measured harder: the known objects again, each first frame colour-cast
+    assert first['accuracy_hard_initial'] >= 0.8 and first['forgetting_hard'] <= 0.05
 
 
 def test_experiment_3_rounds_are_deterministic_on_another_machine():

@@ -11,8 +11,8 @@ from tli_msgs.msg import LabelFeedback
 from tli_msgs.srv import EpisodeTruth, PlaceObject
 from tli_sim.scenario import load_scenario, Scenario, ScenarioError
 from tli_perception.features import Intrinsics, segment_object
-from tli_sim.world import (COLOUR_CAST, draw_object, MOTION_BLUR, OCCLUSION, PARTIAL_VIEW,
-                           World)
+from tli_sim.world import (COLOUR_CAST, draw_object, MOTION_BLUR, NO_ANOMALY, OCCLUSION,
+                           PARTIAL_VIEW, World)
 
 from test_sim_node import Probe, SENSORS, start_sim
 from test_sim_scenario import _base as scenario_data, _set, _write, assert_refused
@@ -370,6 +370,34 @@ def test_every_anomaly_kind_on_the_first_render_only(scenario, kind, amount):
                 assert (first != normal).any(axis=2).sum() > 0.5 * seen.sum()
 
 
+def test_an_evaluator_can_ask_for_an_anomaly_or_for_none(scenario):
+    """place_object(anomaly=kind) gives that anomaly (amount in the world's range), 'none' a
+    normal first frame set; the objects and poses are the ones drawn without the request, so
+    the draws after it are too; a kind the world does not draw is refused before anything
+    changes."""
+    every = _quiet(scenario, probability=0.5, occlusion=(0.3, 0.4), partial_view=(0.3, 0.4))
+    with World(every, 3) as world, World(every, 3) as reference:
+        for kind in (OCCLUSION, PARTIAL_VIEW, COLOUR_CAST, NO_ANOMALY, OCCLUSION):
+            forced = world.place_object('apple', anomaly=kind)
+            drawn = reference.place_object('apple')
+            assert forced.instance == drawn.instance and forced.episode_id == drawn.episode_id
+            assert forced.anomaly == ('' if kind == NO_ANOMALY else kind)
+            if kind in (OCCLUSION, PARTIAL_VIEW):
+                assert 0.3 <= forced.anomaly_amount <= 0.4
+        seq = world.episode_id
+        with pytest.raises(ValueError, match='motion_blur'):
+            world.place_object('apple', anomaly=MOTION_BLUR)
+        with pytest.raises(ValueError, match='smudge'):
+            world.place_object(anomaly='smudge')
+        assert world.episode_id == seq
+        assert world.place_object() == reference.place_object()
+    with World(_quiet(scenario, probability=0.0), 3) as calm:
+        assert calm.anomaly_kinds == ()
+        with pytest.raises(ValueError, match='colour_cast'):
+            calm.place_object(anomaly=COLOUR_CAST)
+        assert calm.place_object(anomaly=NO_ANOMALY).anomaly == ''
+
+
 def test_bad_anomaly_keys_are_refused(tmp_path):
     for value, expected in (
             ({'probability': 0.1, 'occlusion': [0.0, 0.5]}, 'world.anomalies.occlusion[0]'),
@@ -452,6 +480,18 @@ def test_node_reports_the_anomaly_of_an_episode(ros_graph):
     placed = _place(probe, ros_graph, object_name='cup')
     truth = ros_graph.call(probe.truth, EpisodeTruth.Request(episode_id=placed.episode_id))
     assert truth.success and truth.anomaly == COLOUR_CAST and truth.revisit_of == ''
+
+
+def test_node_forces_an_anomaly_when_asked_and_refuses_a_kind_it_does_not_draw(open_sim,
+                                                                              ros_graph):
+    node, probe = open_sim
+    placed = _place(probe, ros_graph, object_name='cup', anomaly=COLOUR_CAST)
+    truth = ros_graph.call(probe.truth, EpisodeTruth.Request(episode_id=placed.episode_id))
+    assert truth.success and truth.anomaly == COLOUR_CAST
+    bad = ros_graph.call(probe.place, PlaceObject.Request(object_name='cup',
+                                                          anomaly='occlusion'))
+    assert not bad.success and 'occlusion' in bad.message
+    assert node.world.episode_id == placed.episode_id
 
 
 def test_a_drifting_object_changes_from_after_to_until_and_nothing_else_does():

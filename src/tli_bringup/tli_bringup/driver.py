@@ -195,19 +195,21 @@ class WorldDriver(GraphDriver):
     # ------------------------------------------------------------------ protocol steps
     def present(self, count: int, labelled: bool,
                 progress: Callable[[int], None] | None = None,
-                max_outstanding: int = 8, object_name: str = '') -> list[str]:
+                max_outstanding: int = 8, object_name: str = '',
+                anomaly: str = '') -> list[str]:
         """Present `count` new episodes; returns their ids once perception observed them all.
 
         At most `max_outstanding` episodes wait for perception at any time (flow control).
-        object_name asks the world for that object ('' : the world chooses).
+        object_name asks the world for that object ('' : the world chooses); anomaly for that
+        anomaly of the first frame set ('' : as the world draws; 'none': a normal one).
         """
         ids = []
         for _ in range(count):
             self.spin_until(
                 lambda: sum(i not in self.observations for i in ids) < max_outstanding, 60.0,
                 'perception to catch up')
-            response = self.call(self._place, PlaceObject.Request(provide_label=labelled,
-                                                                  object_name=object_name))
+            response = self.call(self._place, PlaceObject.Request(
+                provide_label=labelled, object_name=object_name, anomaly=anomaly))
             ids.append(response.episode_id)
             if progress:
                 progress(1)

@@ -244,17 +244,19 @@ class SimNode(SimulatorNode):
             self._pub_label.publish(feedback)
         return stamp
 
-    def _place(self, name: str, provide_label: bool, revisit: str = '') -> tuple[str, Time, bool]:
+    def _place(self, name: str, provide_label: bool, revisit: str = '',
+               anomaly: str = '') -> tuple[str, Time, bool]:
         """Present an object and publish its frame set: (episode id, stamp, labelled).
 
-        revisit: an earlier episode whose object is presented again. ValueError for an unknown
-        name or episode. The label is published when asked for and the teacher knows the object.
+        revisit: an earlier episode whose object is presented again; anomaly: '' as the world
+        draws, else forced (see World.place_object). ValueError for an unknown name, episode or
+        anomaly. The label is published when asked for and the teacher knows the object.
         """
         home = self.world
         if revisit:   # the object of an earlier episode, in the world it was presented in
             self._switch(self._world_of(revisit))
         try:
-            truth = self.world.place_object(name or None, revisit or None)
+            truth = self.world.place_object(name or None, revisit or None, anomaly or None)
             label = self.world.label(truth.episode_id) if provide_label else ''
             return truth.episode_id, self._publish_frame(label), bool(label)
         finally:
@@ -311,7 +313,8 @@ class SimNode(SimulatorNode):
                   response: PlaceObject.Response) -> PlaceObject.Response:
         try:
             response.episode_id, response.stamp, response.labelled = self._place(
-                request.object_name, request.provide_label, request.revisit_episode_id)
+                request.object_name, request.provide_label, request.revisit_episode_id,
+                request.anomaly)
         except ValueError as exc:
             response.success = False
             response.message = str(exc)

@@ -39,6 +39,7 @@ OCCLUDER_HALF_EXTENTS = (0.03, 0.03, 0.002)   # [m] the plate (visual only, park
 OCCLUDER_DISTANCE = 0.4         # the plate's place between the object's top (0) and the eye (1)
 OCCLUDER_RGB = (0.32, 0.32, 0.34)
 PARKED = (0.0, 0.0, -50.0)      # [m] where the plate waits, far below the table
+NO_ANOMALY = 'none'             # place_object(anomaly=NO_ANOMALY): a normal first frame set
 
 
 @dataclass(frozen=True)
@@ -359,17 +360,28 @@ class World(PhysicsWorld):
 
     # -- episodes -----------------------------------------------------------------------------
 
-    def place_object(self, name: str | None = None,
-                     revisit: str | None = None) -> EpisodeTruth:
+    @property
+    def anomaly_kinds(self) -> tuple[str, ...]:
+        """The anomalies this world draws (none when its probability is 0)."""
+        spec = self.scenario.world.anomalies
+        return spec.kinds if spec.probability > 0.0 else ()
+
+    def place_object(self, name: str | None = None, revisit: str | None = None,
+                     anomaly: str | None = None) -> EpisodeTruth:
         """Remove the previous object, drop a sampled one on the scale and let it settle.
 
         name selects the object (ValueError if the scenario has none of that name); None or ''
         draws one at random among the objects whose appears_after is at most the number of
         episodes presented in this session, weighted by their weight. revisit (an episode id of
         this World; ValueError if unknown) presents that episode's object instance again with a
-        new drop pose; a name given with it must be that object's. Raises before anything
-        changes.
+        new drop pose; a name given with it must be that object's. anomaly (for an evaluator
+        that wants a harder test): None draws as the world does, NO_ANOMALY presents a normal
+        first frame set, a kind the world's anomalies give a range for (ValueError for any
+        other) that anomaly, its amount drawn as usual. Raises before anything changes.
         """
+        if anomaly not in (None, NO_ANOMALY) and anomaly not in self.anomaly_kinds:
+            raise ValueError(f"anomaly {anomaly!r} is none of this world's kinds "
+                             f'{list(self.anomaly_kinds)} (nor {NO_ANOMALY!r})')
         spec = self.scenario.object(name) if name else None
         previous = self.truth(revisit) if revisit else None
         if previous is not None:
@@ -389,7 +401,7 @@ class World(PhysicsWorld):
                     self._seq -= 1
                     raise
             instance = sample_instance(spec, rng, self._seq - 1)
-        anomaly, gain, amount, direction = self._draw_anomaly()
+        anomaly, gain, amount, direction = self._draw_anomaly(anomaly)
         self._remove_object()
         self._object = self._build(instance)
         self.step(self.scenario.world.physics.settle_steps)
@@ -543,19 +555,23 @@ class World(PhysicsWorld):
 
     # -- internals ----------------------------------------------------------------------------
 
-    def _draw_anomaly(self) -> tuple[str, Vec3, float, float]:
+    def _draw_anomaly(self, forced: str | None = None) -> tuple[str, Vec3, float, float]:
         """(kind, colour gain, amount, direction) of the anomaly of the episode being placed,
         from its own generator (seed, seq, 2); the kind is drawn only when several are on, so
-        a world with colour casts alone draws what it always did."""
+        a world with colour casts alone draws what it always did. `forced`: see place_object
+        (a forced kind draws its amount from the same generator, after the same two draws)."""
         spec = self.scenario.world.anomalies
         none = ('', (1.0, 1.0, 1.0), 0.0, 0.0)
-        if spec.probability <= 0.0:
+        if forced == NO_ANOMALY or (forced is None and spec.probability <= 0.0):
             return none
         rng = np.random.default_rng([self.seed, self._seq, 2])
-        if rng.random() >= spec.probability:
-            return none
+        happens = rng.random() < spec.probability
         kinds = spec.kinds
         kind = kinds[int(rng.integers(len(kinds)))] if len(kinds) > 1 else kinds[0]
+        if forced is not None:
+            kind = forced
+        elif not happens:
+            return none
         if kind == COLOUR_CAST:
             return kind, tuple(float(g) for g in rng.uniform(*spec.colour_gain, 3)), 0.0, 0.0
         amount = float(rng.uniform(*getattr(spec, kind)))

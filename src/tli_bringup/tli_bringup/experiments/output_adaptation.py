@@ -39,6 +39,12 @@ for the final model the distractors and any new category no created one matches)
   _final over those whose first frame carries the world's transient anomaly (a colour cast,
   an occlusion: called unexplained, the criterion does its job; thinking's second view then
   tells it from a new kind).
+
+Forgetting measured harder (issue 15), last of all: as many episodes of every known object as
+the test has, shared among the world's anomaly kinds, each with its first frame set carrying
+one (the evaluator forces it through PlaceObject's `anomaly`):
+* accuracy_hard_initial / _final: the two models' accuracy on them;
+* forgetting_hard: max(0, the first minus the second).
 """
 
 from __future__ import annotations
@@ -78,7 +84,8 @@ SPEC = ExperimentSpec(
              Metric('open_set_auroc_final', 'AUROC'),
              Metric('false_alarm_at_99_final', 'FA99'),
              Metric('false_unknown_initial', 'FU 0'),
-             Metric('false_unknown_final', 'FU')),
+             Metric('false_unknown_final', 'FU'),
+             Metric('forgetting_hard', 'Forget hard')),
     paper={'closed_set': {'unknown_detection_rate': 0.0, 'new_category_formation_accuracy': 0.0,
                           'false_category_creation_rate': 0.0, 'model_update_success_rate': 0.0,
                           'forgetting_rate': 0.0},
@@ -178,6 +185,28 @@ def round_metrics(created: Sequence[str], new_categories: Sequence[str], truth: 
     }
 
 
+def hard_forgetting(driver, world, known_objects: Sequence[str], per_object: int,
+                    initial, final) -> dict[str, float]:
+    """`accuracy_hard_initial` / `_final` and `forgetting_hard` on a harder known test:
+    `per_object` episodes of every known object, shared among the world's anomaly kinds (each
+    episode's first frame set carries one, forced through PlaceObject's `anomaly`); poses as
+    the world draws them. NaN for a world without anomalies."""
+    spec = world.world.anomalies
+    kinds = spec.kinds if spec.probability > 0 else ()
+    if not kinds or not known_objects:
+        return {'accuracy_hard_initial': float('nan'), 'accuracy_hard_final': float('nan'),
+                'forgetting_hard': float('nan')}
+    each = max(1, -(-per_object // len(kinds)))
+    hard = [e for name in known_objects for kind in kinds
+            for e in driver.present(each, labelled=False, object_name=name, anomaly=kind)]
+    truth = np.asarray(driver.truth(hard))
+    before = np.asarray(driver.recognize(hard, initial.model.model_id))
+    after = np.asarray(driver.recognize(hard, final.model.model_id))
+    return {'accuracy_hard_initial': float(np.mean(before == truth)),
+            'accuracy_hard_final': float(np.mean(after == truth)),
+            'forgetting_hard': forgetting(before, after, truth)}
+
+
 def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
               base_seed: int = 1000, bag_dir: str = '') -> dict[str, Any]:
     """One round of one method; every method of a round sees the same world seed."""
@@ -243,6 +272,9 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
         for name, explained in (('initial', initial_own), ('final', final_explained)):
             known = [t in covered[name] for t in truth]
             metrics.update(split_false_alarms(explained, known, glitched, name))
+        # Forgetting measured harder: every known object again in each of the world's anomaly
+        # kinds (first frame set), after everything else, recognised by both models.
+        metrics.update(hard_forgetting(driver, world, known_objects, per_object, initial, final))
         # What the first open-set check of the deployment flagged, by true category.
         flagged: dict[str, int] = {}
         for check in driver.open_set_checks[checks_before:checks_before + 1]:
