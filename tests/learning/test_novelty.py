@@ -45,6 +45,35 @@ def test_threshold_comes_from_out_of_fold_scores():
     assert np.median(loose.oof_scores_) > np.median(loose.score(X))
     chi = np.sqrt(stats.chi2.ppf(0.999, 6) / stats.chi2.ppf(0.5, 6))
     assert loose.threshold_ == pytest.approx(1.5 * np.median(loose.oof_scores_) * chi)
+    # equal blobs: every class's scale is about the pooled one
+    assert np.allclose(loose.class_scales_, 1.0, atol=0.25)
+
+
+def test_a_wide_class_keeps_its_own_scale_when_a_tight_class_joins():
+    """One class varies three times as much as the others (a pose-dependent look): with its own
+    scale its fresh members stay explained, and a tight class added later (a new category)
+    does not make the wide one's threshold tighter; a kind as far from the classes as they
+    are from each other is still unknown."""
+    rng = np.random.default_rng(5)
+    centres = [np.zeros(6), np.r_[12.0, np.zeros(5)], np.r_[0.0, 12.0, np.zeros(4)]]
+    spreads = (1.0, 3.0, 1.0)
+    def draw(n, which=range(3)):
+        X = np.vstack([rng.normal(centres[i], spreads[i], size=(n, 6)) for i in which])
+        return X, np.repeat([f'k{i}' for i in which], n)
+    X, y = draw(20)
+    tight = np.r_[0.0, 0.0, 12.0, 0.0, 0.0, 0.0]
+    Xt = np.vstack([X, rng.normal(tight, 0.3, size=(20, 6))])
+    yt = np.r_[y, ['k3'] * 20]
+    before = ClassNovelty(seed=0, **EXACT).fit(X, y)
+    after = ClassNovelty(seed=0, **EXACT).fit(Xt, yt)
+    assert before.class_scales_[1] > 2.0 * before.class_scales_[0]
+    wide, _ = draw(300, which=[1])
+    for detector in (before, after):
+        assert np.mean(~detector.judge(wide).explained) <= 0.03
+    novel = rng.normal(np.r_[-12.0, 0.0, 0.0, 0.0, 0.0, 0.0], 1.0, size=(200, 6))
+    assert np.mean(~after.judge(novel).explained) >= 0.99
+    # without data for folds every class keeps scale 1
+    assert np.all(ClassNovelty().fit(X[[0, 20, 40]], y[[0, 20, 40]]).class_scales_ == 1.0)
 
 
 def test_mislabelled_looking_outliers_do_not_inflate_the_statistics():

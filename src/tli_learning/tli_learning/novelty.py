@@ -15,12 +15,23 @@ Gaussian detectors of open-set recognition (Mahalanobis distance with a shared c
   chi 0.99 point (relative to the median distance of the kept ones) until the kept set is
   stable, at most 5 times (a reweighted estimator; scikit-learn's MinCovDet was tried and is
   unstable with 15 samples a class in 11 dimensions);
-* the novelty score of x is its smallest Mahalanobis distance to a class mean;
+* every class has its own scale: the shared covariance fits the classes' pooled spread, but a
+  class whose look varies more (a long object seen lying in any direction) lies wider than the
+  others, and a tight class would pull the pooled figure down for all; out of fold, the median
+  distance of a class's members to their own mean, relative to that of all members, is the
+  class's scale (1 with too little data for folds);
+* the novelty score of x is its smallest distance to a class mean in units of that class's
+  scale;
 * the threshold is calibrated on data, not assumed: the training data is split into stratified
   folds, each fold is scored by statistics fitted without it, and the out-of-fold scores are
   what unseen members of known classes look like. Their median, robust to the glitched
   samples, sets the scale; the chi distribution with as many degrees of freedom as features
   sets the shape: threshold = margin * median * sqrt(chi2(quantile) / chi2(0.5)).
+
+Measured offline (`scripts/open_set_check.py`-style, 6 seeds, 30 fresh episodes of every known
+object with a normal first frame): the class scales halved the known objects called unknown,
+before and after a new class was added (which, with one pooled scale, made the wide classes'
+threshold tighter), and detected more of a new kind lying near a wide class.
 """
 
 from __future__ import annotations
@@ -45,7 +56,7 @@ DEFAULT_MARGIN = 1.4
 class NoveltyResult:
     """Per-observation novelty scores and whether the known classes explain each observation."""
 
-    scores: np.ndarray     # smallest Mahalanobis distance to a known class mean [sigma]
+    scores: np.ndarray     # smallest distance to a known class mean [that class's scale]
     explained: np.ndarray  # bool, scores <= threshold
     nearest: list[str]     # the class whose mean is nearest
     threshold: float
@@ -137,7 +148,18 @@ class ClassNovelty:
             raise ValueError(f'need a non-empty 2-D X with one label per row, got {X.shape} '
                              f'and {len(y)} labels')
         self.scaler_, self.classes_, self.means_, self.precision_ = self._statistics(X, y)
-        self.oof_scores_ = self._out_of_fold(X, y)
+        self.class_scales_ = np.ones(len(self.classes_))
+        oof = self._out_of_fold(X, y)
+        if oof.size:
+            index = np.array([self.classes_.index(c) for c in y])
+            own = oof[np.arange(len(X)), index]
+            pooled = float(np.median(own))
+            if pooled > 0:
+                self.class_scales_ = np.maximum([float(np.median(own[index == c])) / pooled
+                                                 for c in range(len(self.classes_))], 1e-6)
+            self.oof_scores_ = (oof / self.class_scales_).min(axis=1)
+        else:
+            self.oof_scores_ = np.zeros(0)
         # Too little data for folds: the in-sample distances, which are optimistic.
         scores = self.oof_scores_ if self.oof_scores_.size else self.score(X)
         self.threshold_ = (self.margin * float(np.median(scores))
@@ -145,27 +167,32 @@ class ClassNovelty:
         return self
 
     def _out_of_fold(self, X: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Out-of-fold distances (n x classes) of every sample to every class mean, each fold
+        scored by statistics fitted without it; empty with too little data for folds."""
         counts = Counter(y.tolist())
         k = min(self.folds, min(counts.values()))
         if k < 2 or len(counts) < 1:
             return np.zeros(0)
         splitter = StratifiedKFold(n_splits=k, shuffle=True, random_state=self.seed)
-        scores = np.zeros(len(X))
+        distances = np.zeros((len(X), len(self.classes_)))
         # A single class cannot be stratified; plain folds split it just as well.
         split_y = y if len(counts) > 1 else np.zeros(len(y))
         for train, test in splitter.split(X, split_y):
+            # every class has at least k members, so every training fold holds all classes
             scaler, _, means, precision = self._statistics(X[train], y[train])
-            scores[test] = self._distances(standardize(scaler, X[test]), means, precision).min(1)
-        return scores
+            distances[test] = self._distances(standardize(scaler, X[test]), means, precision)
+        return distances
 
     # -- scoring ------------------------------------------------------------------------------
 
     def _class_distances(self, X: np.ndarray) -> np.ndarray:
-        """Mahalanobis distance of every row to every known class mean (n x classes)."""
+        """Mahalanobis distance of every row to every known class mean, in units of the
+        class's scale (n x classes)."""
         X = np.asarray(X, dtype=float)
         if X.shape[0] == 0:
             return np.zeros((0, len(self.classes_)))
-        return self._distances(standardize(self.scaler_, X), self.means_, self.precision_)
+        return (self._distances(standardize(self.scaler_, X), self.means_, self.precision_)
+                / self.class_scales_)
 
     def score(self, X: np.ndarray) -> np.ndarray:
         return self._class_distances(X).min(axis=1)
