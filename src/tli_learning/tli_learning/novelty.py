@@ -49,7 +49,8 @@ DEFAULT_QUANTILE = 0.9999
 # The out-of-fold calibration puts the known categories' own unusual views (a pose whose
 # silhouette is rare) just beyond margin 1: 2 % of the shipped worlds' known test episodes at
 # 1.0, 0.6 % at 1.4, every new object kind still beyond it; at 1.7 a new kind shaped like a
-# known one starts to pass as known (`scripts/open_set_check.py`).
+# known one starts to pass as known (`scripts/open_set_check.py`; measured with one pooled
+# scale for all classes, before the class scales).
 DEFAULT_MARGIN = 1.4
 
 @dataclass(frozen=True)
