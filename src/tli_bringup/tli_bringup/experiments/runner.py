@@ -34,7 +34,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--scenario', default='', help='another scenario file for the world')
     parser.add_argument('--seed', type=int, default=1000, help='base seed (round i: seed+i)')
     parser.add_argument('--jobs', type=int, default=min(2, os.cpu_count() or 1),
-                        help='rounds run in parallel worker processes (own ROS domain each)')
+                        help='rounds run in parallel worker processes, on the ROS domains '
+                        'ROS_DOMAIN_ID + 1 .. + jobs (keep other runs off them)')
     parser.add_argument('--no-bags', dest='bags', action='store_false',
                         help="do not record each round's events to output/<experiment>/bags")
     args = parser.parse_args(argv)
