@@ -6,15 +6,21 @@ known objects, as the experiment does, then judges fresh episodes of every objec
 prints, over all seeds' fresh episodes with a normal first frame, the AUROC of the novelty
 scores for telling the objects of no training class from the others, and the false-alarm rate at
 99 % detection (experiment 2's `open_set_quality`). `--quantile` and `--margin` set the
-detector's threshold as learning_node's `novelty_quantile` and `novelty_margin` do.
+detector's threshold as learning_node's `novelty_quantile` and `novelty_margin` do, `--pooled`
+gives every class one pooled scale (`novelty_class_scales` false). `--with-new K` also trains
+the final model of an update, with K labelled episodes of every new category added (normal
+first frames), and prints the share of the known objects' fresh normal episodes it calls
+unexplained.
 
     python scripts/open_set_check.py output_adaptation --seeds 5 [--margin 1.4] [--quantile 0.9999]
+        [--pooled] [--with-new 15]
 """
 
 from __future__ import annotations
 
 import argparse
 from collections import defaultdict
+import dataclasses
 import time
 
 import numpy as np
@@ -45,11 +51,18 @@ def main() -> None:
     parser.add_argument('--test', type=int, default=40, help='fresh episodes per object')
     parser.add_argument('--quantile', type=float, default=DEFAULT_QUANTILE)
     parser.add_argument('--margin', type=float, default=DEFAULT_MARGIN)
+    parser.add_argument('--pooled', action='store_true', help='one pooled scale for all classes')
+    parser.add_argument('--with-new', type=int, default=0, metavar='K',
+                        help='also the final model with K labelled episodes of every new category')
     args = parser.parse_args()
-    novelty = {'quantile': args.quantile, 'margin': args.margin}
+    novelty = {'quantile': args.quantile, 'margin': args.margin,
+               'class_scales': not args.pooled}
     scenario = load_scenario(args.scenario)
     features = list(scenario.perception.initial_features)
     flagged: dict[str, list[float]] = defaultdict(list)
+    after: dict[str, list[float]] = defaultdict(list)
+    new_objects = [o.name for o in scenario.objects
+                   if o.category in scenario.evaluation.new_categories]
     scores, unknown = [], []
     started = time.monotonic()
     for seed in range(args.seeds):
@@ -67,11 +80,39 @@ def main() -> None:
                     if kind != 'anomaly':      # a glitch is neither a known nor a new kind
                         scores.append(float(judged.scores[0]))
                         unknown.append(spec.category not in classes)
+            if args.with_new and new_objects:
+                added = []
+                for name in new_objects:
+                    label = scenario.object(name).category
+                    while sum(fs.label == label for fs in added) < args.with_new:
+                        fs, kind = episode(world, name)
+                        if kind != 'anomaly':
+                            added.append(dataclasses.replace(fs, label=label))
+                final = train_model(construct_data(train + added, features), seed=seed,
+                                    novelty=novelty)
+                for spec in scenario.objects:
+                    if spec.category not in classes:
+                        continue
+                    judged_ok = 0
+                    while judged_ok < args.test:
+                        fs, kind = episode(world, spec.name)
+                        if kind == 'anomaly':
+                            continue
+                        judged_ok += 1
+                        j = final.judge_matrix(construct_data([fs], features,
+                                                              require_label=False).X)
+                        after[spec.name].append(float(not j.explained[0]))
     print(f'{scenario.name}: model on {scenario.protocol.train_per_round} labelled episodes, '
           f'{args.test} fresh episodes per object, {args.seeds} seeds, '
           f'{time.monotonic() - started:.0f} s; share judged unexplained:')
     for kind, values in sorted(flagged.items()):
         print(f'  {kind:12s} {np.mean(values):.3f}  (n={len(values)})')
+    if after:
+        share = np.mean([v for values in after.values() for v in values])
+        print(f'final model (+{args.with_new} labelled episodes of each of {new_objects}): '
+              f'known objects unexplained {share:.3f}')
+        for name, values in sorted(after.items()):
+            print(f'  {name:12s} {np.mean(values):.3f}  (n={len(values)})')
     auroc, false_alarm = open_set_quality(scores, unknown)
     print(f'novelty {novelty}: AUROC {auroc:.3f}, false alarms at 99 % detection '
           f'{false_alarm:.3f} ({sum(unknown)} unknown, {len(unknown) - sum(unknown)} known)')

@@ -72,6 +72,13 @@ def test_a_wide_class_keeps_its_own_scale_when_a_tight_class_joins():
         assert np.mean(~detector.judge(wide).explained) <= 0.03
     novel = rng.normal(np.r_[-12.0, 0.0, 0.0, 0.0, 0.0, 0.0], 1.0, size=(200, 6))
     assert np.mean(~after.judge(novel).explained) >= 0.99
+    # one pooled scale (novelty_class_scales false): the wide class's members are called
+    # unknown, more so once the tight class has joined
+    pooled = [ClassNovelty(seed=0, class_scales=False, **EXACT).fit(*data)
+              for data in ((X, y), (Xt, yt))]
+    assert all(np.all(p.class_scales_ == 1.0) for p in pooled)
+    alarms = [np.mean(~p.judge(wide).explained) for p in pooled]
+    assert 0.5 <= alarms[0] < alarms[1]
     # without data for folds every class keeps scale 1
     assert np.all(ClassNovelty().fit(X[[0, 20, 40]], y[[0, 20, 40]]).class_scales_ == 1.0)
 

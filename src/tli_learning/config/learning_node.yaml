@@ -13,6 +13,8 @@
     max_models: 50
     # Number of trees of the tree-ensemble model types
     n_estimators: 100
+    # Open set: every class its own out-of-fold scale (false: one pooled scale for all classes)
+    novelty_class_scales: true
     # Open set: the threshold is multiplied by this margin
     novelty_margin: 1.4
     # Open set: quantile of the chi distribution, scaled to the median out-of-fold novelty score

@@ -99,6 +99,9 @@ class LearningNode(Node):
         self.declare_parameter('novelty_margin', DEFAULT_MARGIN, ParameterDescriptor(
             description='Open set: the threshold is multiplied by this margin',
             floating_point_range=[FloatingPointRange(from_value=1.0, to_value=10.0, step=0.0)]))
+        self.declare_parameter('novelty_class_scales', True, ParameterDescriptor(
+            description='Open set: every class its own out-of-fold scale (false: one pooled '
+                        'scale for all classes)'))
         self.declare_parameter('cache_size', 200_000, ParameterDescriptor(
             description='Observations kept in RAM so that memory sends each one once',
             integer_range=[IntegerRange(from_value=1, to_value=100_000_000, step=1)],
@@ -137,7 +140,8 @@ class LearningNode(Node):
 
     def _novelty(self) -> dict[str, float]:
         return {'quantile': float(self.get_parameter('novelty_quantile').value),
-                'margin': float(self.get_parameter('novelty_margin').value)}
+                'margin': float(self.get_parameter('novelty_margin').value),
+                'class_scales': bool(self.get_parameter('novelty_class_scales').value)}
 
     def _recall_timeout(self) -> float:
         return float(self.get_parameter('recall_timeout').value)

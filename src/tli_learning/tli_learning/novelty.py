@@ -79,7 +79,7 @@ class ClassNovelty:
     """Distance-to-class-statistics novelty detector with an out-of-fold calibrated threshold."""
 
     def __init__(self, quantile: float = DEFAULT_QUANTILE, margin: float = DEFAULT_MARGIN,
-                 folds: int = 5, seed: int = 0) -> None:
+                 folds: int = 5, seed: int = 0, class_scales: bool = True) -> None:
         if not 0.5 <= quantile < 1.0:
             raise ValueError(f'quantile must be in [0.5, 1), got {quantile}')
         if margin < 1.0:
@@ -88,6 +88,7 @@ class ClassNovelty:
         self.margin = margin
         self.folds = folds
         self.seed = seed
+        self.class_scales = bool(class_scales)   # False: one pooled scale, every class 1
 
     # -- fitting ------------------------------------------------------------------------------
 
@@ -155,7 +156,7 @@ class ClassNovelty:
             index = np.array([self.classes_.index(c) for c in y])
             own = oof[np.arange(len(X)), index]
             pooled = float(np.median(own))
-            if pooled > 0:
+            if pooled > 0 and self.class_scales:
                 self.class_scales_ = np.maximum([float(np.median(own[index == c])) / pooled
                                                  for c in range(len(self.classes_))], 1e-6)
             self.oof_scores_ = (oof / self.class_scales_).min(axis=1)
