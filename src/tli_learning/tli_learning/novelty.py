@@ -28,10 +28,10 @@ Gaussian detectors of open-set recognition (Mahalanobis distance with a shared c
   samples, sets the scale; the chi distribution with as many degrees of freedom as features
   sets the shape: threshold = margin * median * sqrt(chi2(quantile) / chi2(0.5)).
 
-Measured offline (`scripts/open_set_check.py`-style, 6 seeds, 30 fresh episodes of every known
-object with a normal first frame): the class scales halved the known objects called unknown,
-before and after a new class was added (which, with one pooled scale, made the wide classes'
-threshold tighter), and detected more of a new kind lying near a wide class.
+Experiment 2, 30 rounds (README): with the class scales the first model calls 0.5 % of the
+known test episodes with a normal first frame unknown (1.1 % with one pooled scale), the final
+model, after the new category joined, 0.7 % (2.1 %), every new-kind episode still unknown.
+`scripts/open_set_check.py SCENARIO --with-new 15 [--pooled]` compares the two offline.
 """
 
 from __future__ import annotations
