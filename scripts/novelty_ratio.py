@@ -6,7 +6,7 @@ known objects of an open world (experiment 4's problem size by default), then pr
 quantiles of novelty score / threshold for fresh known episodes judged unexplained (false
 alarms), for the new objects and for the distractors.
 
-    python scripts/novelty_ratio.py output_adaptation --seeds 4
+    python scripts/novelty_ratio.py output_adaptation --seeds 4 [--pooled]
 """
 
 from __future__ import annotations
@@ -27,6 +27,9 @@ def main() -> None:
     parser.add_argument('--train', type=int, default=24)
     parser.add_argument('--test', type=int, default=30, help='fresh episodes per object')
     parser.add_argument('--trees', type=int, default=25)
+    parser.add_argument('--pooled', action='store_true',
+                        help='one pooled novelty scale for all classes (novelty_class_scales '
+                             'false)')
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
     new = set(scenario.evaluation.new_categories)
@@ -38,6 +41,7 @@ def main() -> None:
         with World(scenario, seed) as world:
             train = [episode(world, known[i % len(known)])[0] for i in range(args.train)]
             model = train_model(construct_data(train, features), 'random_forest', seed,
+                                novelty={'class_scales': not args.pooled},
                                 n_estimators=args.trees)
             for spec in scenario.objects:
                 for _ in range(args.test):
