@@ -106,6 +106,11 @@ class AnomalySpec:
         ranges = (self.colour_gain, self.occlusion, self.partial_view, self.motion_blur)
         return tuple(k for k, r in zip(ANOMALY_KINDS, ranges) if r is not None)
 
+    @property
+    def drawn_kinds(self) -> tuple[str, ...]:
+        """The kinds the world really draws: none when its probability is 0."""
+        return self.kinds if self.probability > 0.0 else ()
+
 
 NO_ANOMALIES = AnomalySpec(probability=0.0, colour_gain=(1.0, 1.0))
 

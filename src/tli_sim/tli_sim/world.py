@@ -363,8 +363,7 @@ class World(PhysicsWorld):
     @property
     def anomaly_kinds(self) -> tuple[str, ...]:
         """The anomalies this world draws (none when its probability is 0)."""
-        spec = self.scenario.world.anomalies
-        return spec.kinds if spec.probability > 0.0 else ()
+        return self.scenario.world.anomalies.drawn_kinds
 
     def place_object(self, name: str | None = None, revisit: str | None = None,
                      anomaly: str | None = None) -> EpisodeTruth:

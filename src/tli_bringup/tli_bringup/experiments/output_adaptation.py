@@ -191,8 +191,7 @@ def hard_forgetting(driver, world, known_objects: Sequence[str], per_object: int
     `per_object` episodes of every known object, shared among the world's anomaly kinds (each
     episode's first frame set carries one, forced through PlaceObject's `anomaly`); poses as
     the world draws them. NaN for a world without anomalies."""
-    spec = world.world.anomalies
-    kinds = spec.kinds if spec.probability > 0 else ()
+    kinds = world.world.anomalies.drawn_kinds
     if not kinds or not known_objects:
         return {'accuracy_hard_initial': float('nan'), 'accuracy_hard_final': float('nan'),
                 'forgetting_hard': float('nan')}
