@@ -61,7 +61,8 @@ def main() -> int:
         return 2
     differ = 0
     for rel in common:
-        a, b = (json.loads(d[rel].read_text()) for d in (first, second))
+        # a round file from before `params` were recorded ran with the defaults
+        a, b = ({'params': {}, **json.loads(d[rel].read_text())} for d in (first, second))
         found = differences(a, b)
         differ += bool(found)
         print(f'{rel}: ' + ('same' if not found else

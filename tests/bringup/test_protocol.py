@@ -63,6 +63,29 @@ def test_a_failing_round_is_reported_the_others_run_and_the_next_run_retries_it(
     assert calls == [('a', 1)] and [r['score'] for r in results['a']] == [0.0, 0.1, 0.2]
 
 
+def test_rounds_record_their_parameters_and_a_run_with_others_is_refused(tmp_path):
+    calls = []
+
+    def one(method, index):
+        calls.append(index)
+        return {'score': 1.0, 'cost': 1.0}
+
+    params = {'thinking_node': {'category_extensions': 2}}
+    results = run_rounds(SPEC, tmp_path, 2, ['a'], one, params=params)
+    assert [r['params'] for r in results['a']] == [params, params]
+    run_rounds(SPEC, tmp_path, 2, ['a'], one, params=params)   # the same: resumed, none run
+    assert calls == [0, 1]
+    with pytest.raises(ValueError, match='another --output'):
+        run_rounds(SPEC, tmp_path, 3, ['a'], one)    # the defaults would mix with them
+    assert calls == [0, 1]
+    # a round file from before parameters were recorded ran with the defaults
+    data = json.loads(round_path(tmp_path, 'a', 0).read_text())
+    del data['params']
+    round_path(tmp_path, 'a', 0).write_text(json.dumps(data))
+    with pytest.raises(ValueError, match='round_00.json was run with the parameters {}'):
+        run_rounds(SPEC, tmp_path, 1, ['a'], one, params=params)
+
+
 def test_unknown_method_is_refused(tmp_path):
     with pytest.raises(ValueError, match="no method 'c'"):
         run_rounds(SPEC, tmp_path, 1, ['c'], lambda m, i: {})

@@ -62,6 +62,8 @@ class GraphConfig:
     lean: bool = False           # composed only: no parameter services and no default QoS-event
                                  # handlers (see `make_lean`; the experiments' measured runs)
     live_port: int = -1          # >= 0: the live view (Foxglove WebSocket) on this port
+    params: Mapping[str, Mapping[str, Any]] | None = None   # node -> parameter -> value, over
+                                 # everything above (`tli_experiment --param`)
 
 
 # A device world beside a tabletop one: its camera, clock and reset move out of the tabletop's
@@ -131,7 +133,7 @@ def device_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
         'learning_node': {'seed': int(config.seed), **sim_time},
         'thinking_node': thinking,
     }
-    return _with_state(_with_recorder(params, config), config)
+    return _with_params(_with_state(_with_recorder(params, config), config), config)
 
 
 def _with_recorder(params: dict[str, dict[str, Any]], config: GraphConfig):
@@ -148,6 +150,16 @@ def _with_state(params: dict[str, dict[str, Any]], config: GraphConfig):
         state = pathlib.Path(config.state_dir).resolve()
         params['memory_node']['store'] = str(state / 'memory.sqlite')
         params['thinking_node']['state_file'] = str(state / 'thinking.json')
+    return params
+
+
+def _with_params(params: dict[str, dict[str, Any]], config: GraphConfig):
+    """The run's own parameters (GraphConfig.params) over the derived ones; a node the graph
+    does not run is an error, not a parameter nobody reads."""
+    for node, values in (config.params or {}).items():
+        if node not in params:
+            raise ValueError(f'no node {node!r} in this graph; it runs {sorted(params)}')
+        params[node].update(dict(values))
     return params
 
 
@@ -191,7 +203,7 @@ def node_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
     if config.device:
         params['device_sim_node'] = device['device_sim_node']
         params['display_node'] = {**device['display_node'], 'use_sim_time': False}
-    return _with_state(_with_recorder(params, config), config)
+    return _with_params(_with_state(_with_recorder(params, config), config), config)
 
 
 def node_classes() -> dict[str, type]:
@@ -259,6 +271,11 @@ def compose(context, executor, params: Mapping[str, Mapping[str, Any]],
         if lean:
             extra['start_parameter_services'] = False
         node = classes[name](context=context, parameter_overrides=given, **extra)
+        unknown = sorted(k for k in params[name] if overrides and not node.has_parameter(k))
+        if unknown:   # an override the node never declared would be silently ignored
+            node.destroy_node()
+            destroy(executor, nodes)
+            raise ValueError(f'{name} has no parameter(s) {unknown}')
         if lean:
             make_lean(node)
         executor.add_node(node)

@@ -8,6 +8,7 @@ the world's ground truth and with the scenario's `evaluation.useful_features`.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 import time
 from typing import Any
 
@@ -39,7 +40,8 @@ DEFAULT_SCENARIO = 'feature_adaptation'
 
 
 def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
-              base_seed: int = 1000, bag_dir: str = '') -> dict[str, Any]:
+              base_seed: int = 1000, bag_dir: str = '',
+              params: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
     """One round of one method; every method of a round sees the same world seed."""
     from tli_sim.scenario import load_scenario
 
@@ -48,7 +50,7 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
     started = time.monotonic()
     bag = round_bag(bag_dir, method, index) if bag_dir else ''
     config = GraphConfig(scenario=scenario, seed=seed, strategy=method, bag=bag,
-                         recognition=False, lean=True)
+                         recognition=False, lean=True, params=params)
     with composed_graph(config, quiet=True) as driver:
         driver.wait_for_graph()
         initial = list(driver.objects[-1].input_features)

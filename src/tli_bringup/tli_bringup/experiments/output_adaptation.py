@@ -49,7 +49,7 @@ one (the evaluator forces it through PlaceObject's `anomaly`):
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 import time
 from typing import Any
 
@@ -207,7 +207,8 @@ def hard_forgetting(driver, world, known_objects: Sequence[str], per_object: int
 
 
 def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
-              base_seed: int = 1000, bag_dir: str = '') -> dict[str, Any]:
+              base_seed: int = 1000, bag_dir: str = '',
+              params: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
     """One round of one method; every method of a round sees the same world seed."""
     from tli_sim.scenario import load_scenario
 
@@ -222,7 +223,8 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
     started = time.monotonic()
     bag = round_bag(bag_dir, method, index) if bag_dir else ''
     config = GraphConfig(scenario=scenario, seed=seed, strategy=strategy, bag=bag,
-                         thinking_overrides={'open_set': open_set}, recognition=False, lean=True)
+                         thinking_overrides={'open_set': open_set}, recognition=False, lean=True,
+                         params=params)
     with composed_graph(config, quiet=True) as driver:
         driver.wait_for_graph()
         protocol = world.protocol

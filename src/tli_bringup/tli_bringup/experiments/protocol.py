@@ -120,8 +120,13 @@ def stop_pool(pool, timeout: float = 5.0) -> None:
 def run_rounds(spec: ExperimentSpec, out: pathlib.Path, rounds: int, methods: Sequence[str],
                run_one: Callable[[str, int], Mapping[str, Any]],
                progress: Callable[[str, int, bool], None] | None = None,
-               jobs: int = 1) -> dict[str, list]:
+               jobs: int = 1, params: Mapping[str, Mapping[str, Any]] | None = None
+               ) -> dict[str, list]:
     """Run every missing round; return all complete results per method (round order).
+
+    ``params``: the node parameters `run_one` runs the graph with (`tli_experiment --param`),
+    recorded in every round file; a complete round run with other ones is an error, not a
+    round to mix into this run's tables.
 
     With jobs > 1 the missing rounds run in that many worker processes, each on its own ROS
     domain; every round is independent and seeded, so the results do not depend on `jobs`.
@@ -131,19 +136,26 @@ def run_rounds(spec: ExperimentSpec, out: pathlib.Path, rounds: int, methods: Se
     for method in methods:
         if method not in spec.methods:
             raise ValueError(f'{spec.name} has no method {method!r}; it has {spec.methods}')
+    params = {node: dict(values) for node, values in (params or {}).items()}
     todo = []
     for method in methods:
         for index in range(rounds):
-            if load_round(round_path(out, method, index)) is None:
+            done = load_round(round_path(out, method, index))
+            if done is None:
                 todo.append((method, index))
-            elif progress:
+                continue
+            if done.get('params', {}) != params:
+                raise ValueError(f'{round_path(out, method, index)} was run with the '
+                                 f'parameters {done.get("params", {})}, this run has {params}; '
+                                 'give it another --output')
+            if progress:
                 progress(method, index, True)
 
     failures: list[tuple[str, int, BaseException]] = []
 
     def finish(method: str, index: int, result: Mapping[str, Any]) -> None:
         write_round(round_path(out, method, index),
-                    {**result, 'round': index, 'method': method})
+                    {**result, 'round': index, 'method': method, 'params': params})
         if progress:
             progress(method, index, False)
 

@@ -23,6 +23,7 @@ Metrics (per round; the tables average them), judged on the device's ground trut
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 import time
 from typing import Any
 
@@ -97,7 +98,8 @@ def round_metrics(method: str, tasks: list[dict[str, Any]],
 
 
 def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
-              base_seed: int = 1000, bag_dir: str = '') -> dict[str, Any]:
+              base_seed: int = 1000, bag_dir: str = '',
+              params: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
     """One round of one method; every method of a round sees the same world seeds."""
     from tli_sim.device import load_device_scenario
 
@@ -107,7 +109,7 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
     started = time.monotonic()
     bag = round_bag(bag_dir, method, index) if bag_dir else ''
     config = GraphConfig(scenario=scenario, seed=seed, strategy=method, bag=bag,
-                         recognition=False, lean=True)
+                         recognition=False, lean=True, params=params)
     records: list[dict[str, Any]] = []
     with composed_graph(config, quiet=True) as driver:
         driver.wait_for_graph()

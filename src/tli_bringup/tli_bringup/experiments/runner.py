@@ -10,6 +10,7 @@ import signal
 import sys
 
 from tqdm import tqdm
+import yaml
 
 from tli_bringup.experiments import (feature_adaptation, output_adaptation, routine_adaptation,
                                      thinking_adaptation)
@@ -22,6 +23,42 @@ EXPERIMENTS = {
     'routine_adaptation': routine_adaptation,
     'thinking_adaptation': thinking_adaptation,
 }
+
+
+def parse_param(text: str) -> tuple[str, str, object]:
+    """``NODE.NAME:=VALUE`` (as ``ros2 run ... -p``: the value read as YAML) -> its parts."""
+    key, sep, raw = text.partition(':=')
+    node, dot, name = key.partition('.')
+    if not sep or not dot or not node or not name:
+        raise argparse.ArgumentTypeError(f'{text!r} is not NODE.NAME:=VALUE '
+                                         '(e.g. thinking_node.category_extensions:=2)')
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        raise argparse.ArgumentTypeError(f'{text!r}: the value is not YAML ({exc})') from exc
+    return node, name, value
+
+
+def check_params(params: dict[str, dict[str, object]]) -> str:
+    """'' when every node is one of the graph's and declares every parameter, else why not
+    (before any round: a misspelt name would fail every round, or be ignored by the node)."""
+    from tli_bringup.graph import ALL_NODES
+    from tli_bringup.params import declared
+
+    nodes = [n for _, _, n in ALL_NODES]
+    for node, values in params.items():
+        if node not in nodes:
+            return f'--param: no node {node!r}; the graph has {nodes}'
+        known = declared(node)
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            return f'--param: {node} has no parameter(s) {unknown}'
+        for name, value in values.items():
+            default = known[name][0]
+            if default is not None and type(value) is not type(default):
+                return (f'--param: {node}.{name} is a {type(default).__name__} '
+                        f'(default {default!r}), not {value!r}')
+    return ''
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -38,7 +75,18 @@ def main(argv: list[str] | None = None) -> int:
                         'ROS_DOMAIN_ID + 1 .. + jobs (keep other runs off them)')
     parser.add_argument('--no-bags', dest='bags', action='store_false',
                         help="do not record each round's events to output/<experiment>/bags")
+    parser.add_argument('--param', '-p', dest='params', action='append', default=[],
+                        type=parse_param, metavar='NODE.NAME:=VALUE',
+                        help="a node parameter over the experiment's own (repeatable), "
+                        'e.g. learning_node.novelty_class_scales:=false; recorded in every '
+                        'round file, so give such a run its own --output')
     args = parser.parse_args(argv)
+    params: dict[str, dict[str, object]] = {}
+    for node, name, value in args.params:
+        params.setdefault(node, {})[name] = value
+    problem = check_params(params)
+    if problem:
+        parser.error(problem)
 
     def terminated(signum, frame):    # `kill`, a supervisor stopping: as Ctrl-C (the pool ends)
         raise KeyboardInterrupt
@@ -54,7 +102,8 @@ def main(argv: list[str] | None = None) -> int:
         scenario = args.scenario or module.DEFAULT_SCENARIO
         out = pathlib.Path(args.output) / spec.name
         run_one = functools.partial(module.run_round, scenario=scenario, base_seed=args.seed,
-                                    bag_dir=str(out / 'bags') if args.bags else '')
+                                    bag_dir=str(out / 'bags') if args.bags else '',
+                                    params=params)
         bar = tqdm(total=args.rounds * len(methods), desc=spec.name, unit='round')
 
         def progress(method: str, index: int, resumed: bool) -> None:
@@ -64,12 +113,16 @@ def main(argv: list[str] | None = None) -> int:
 
         try:
             results = run_rounds(spec, out, args.rounds, methods, run_one, progress,
-                                 jobs=args.jobs)
+                                 jobs=args.jobs, params=params)
         except KeyboardInterrupt:
             bar.close()
             print(f'{spec.name}: interrupted; the complete rounds are kept in {out}/rounds, '
                   'the same command resumes', file=sys.stderr, flush=True)
             return 130
+        except ValueError as exc:   # a graph these parameters cannot make, rounds run otherwise
+            bar.close()
+            print(f'{spec.name}: {exc}', file=sys.stderr, flush=True)
+            return 2
         except RoundsFailed as exc:
             bar.close()
             print(f'{spec.name}: {exc}; the complete rounds are kept in {out}/rounds, the '

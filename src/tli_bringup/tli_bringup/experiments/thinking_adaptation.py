@@ -43,6 +43,7 @@ plans, evidence and verdicts thinking published (the round's bag holds them too)
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 import time
 from typing import Any
 
@@ -274,7 +275,8 @@ class Evaluator:
 
 def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
               base_seed: int = 1000, per_kind: int = PER_KIND, adaptation: int = ADAPTATION,
-              bag_dir: str = '', state_dir: str = '') -> dict[str, Any]:
+              bag_dir: str = '', state_dir: str = '',
+              params: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
     """One round of one method; every method of a round meets the same problems.
 
     ``per_kind`` and ``adaptation``: a shorter round (the demo's); ``state_dir``: keep K_t and
@@ -291,7 +293,7 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
     bag = round_bag(bag_dir, method, index) if bag_dir else ''
     config = GraphConfig(scenario=names[0], device=names[2], seed=seed, strategy=method,
                          bag=bag, thinking_overrides=THINKING, learning_overrides=LEARNING,
-                         state_dir=state_dir, recognition=False, lean=True)
+                         state_dir=state_dir, recognition=False, lean=True, params=params)
     rows = []
     with composed_graph(config, quiet=True) as driver:
         driver.wait_for_graph()
