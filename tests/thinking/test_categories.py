@@ -60,6 +60,34 @@ def test_a_compact_recurring_group_is_found_and_distractors_are_not():
     assert group.stability >= 0.9
 
 
+def test_an_odd_view_in_no_cluster_does_not_count_against_its_instance():
+    """A glitched frame (a colour cast) of some instances lies far from their kind and from
+    everything else: it is odd itself and says nothing of where the kind lies. The group
+    stays consistent; the same instances seen in another cluster would not be."""
+    rng = np.random.default_rng(8)
+    X, y = reference(rng)
+    novel, views = pool_with_views(rng, np.r_[0, 0, 6.0, 0], 10, 0.5, 'n')
+    glitched = [again for again, first in sorted(views.items())][:4]
+    for k, e in enumerate(glitched):     # each cast a different way: no cluster of their own
+        novel[e] = novel[views[e]] + 9.0 * np.eye(4)[k]
+    source = {e: ('before' if int(e[1]) % 2 else 'batch') for e in novel}
+    criteria = CategoryCriteria()
+    groups = find_groups(novel, X, y, views, source, criteria, seed=0)
+    assert len(groups) == 1 and not set(glitched) & set(groups[0].members)
+    assert groups[0].view_consistency == 1.0 and len(groups[0].instances) == 10
+    assert all(c.passed for c in screen_group(groups[0], criteria))
+    # the four views together with another instance's two: a cluster, which splits them
+    for e in glitched:
+        novel[e] = np.r_[6.0, 0, 0, 0] + rng.normal(0, 0.3, 4)
+    extra, extra_views = pool_with_views(rng, np.r_[6.0, 0, 0, 0], 1, 0.3, 'x')
+    novel.update(extra)
+    views.update(extra_views)
+    source.update({e: 'batch' for e in extra})
+    groups = find_groups(novel, X, y, views, source, criteria, seed=0)
+    kind = max(groups, key=lambda g: len(g.instances))
+    assert kind.view_consistency == 0.6
+
+
 def test_a_group_seen_in_one_evidence_source_only_fails_screening():
     rng = np.random.default_rng(4)
     X, y = reference(rng)
@@ -109,7 +137,8 @@ def test_a_kind_whose_look_depends_on_its_pose_forms_one_group():
     assert all(c.passed for c in screen_group(groups[0], criteria))
     # without the links (the default) the same views are two groups, neither consistent
     unlinked = find_groups(novel, X, y, views, source, CategoryCriteria(), seed=0)
-    assert len(unlinked) == 2 and max(g.view_consistency for g in unlinked) < 0.7
+    assert len(unlinked) == 2
+    assert max(g.view_consistency for g in unlinked) < CategoryCriteria().min_view_consistency
 
 
 def test_clusters_join_only_when_their_instances_say_so():

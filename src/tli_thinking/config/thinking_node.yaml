@@ -41,9 +41,9 @@
     category_min_sources: 2
     # mean best Jaccard of the group over subsampled re-clusterings (read-only: set at start)
     category_min_stability: 0.75
-    # share of instances whose views all fall into the group (a glitched view of one instance
-    # falls outside it) (read-only: set at start)
-    category_min_view_consistency: 0.7
+    # share of instances none of whose views lies in another cluster (a view in no cluster, such
+    # as a glitched frame, is odd itself and does not count) (read-only: set at start)
+    category_min_view_consistency: 0.8
     # times the world is asked again for collected episodes that did not reach memory
     collect_retries: 2
     # [s] how long to wait for collected episodes to reach memory

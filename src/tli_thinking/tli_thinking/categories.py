@@ -17,18 +17,21 @@ A new category is never created from one odd observation. The steps, all on runt
    poses). Groups smaller than
    `min_instances` are noise, which is what unrelated odd objects are. (HDBSCAN was tried
    first; on a few dozen points it keeps only the densest core of a group.)
-3. Verification of each group (`CategoryCriteria`): enough distinct instances; both views of an
-   instance in the same group; seen in at least two evidence sources (before the plan and in the
-   plan's new episodes: it recurs); clusterwise stability under subsampling (mean best Jaccard,
-   Hennig 2007); compactness relative to the known categories; clearly outside the known ones
-   (the members' median novelty score at least `min_novelty` times the open-set threshold, which
-   the grouping floor already ensures for groups thinking forms); and, through learning, separable
-   from the known categories without forgetting them on held-out splits (`category_verdict`).
+3. Verification of each group (`CategoryCriteria`): enough distinct instances; the views of an
+   instance in the same group (a view in another cluster counts against it; a view that falls into
+   no cluster, an outlier of the pool such as a colour-cast frame, does not: it is odd itself, and
+   says nothing of where the instance's kind lies); seen in at least two evidence sources (before
+   the plan and in the plan's new episodes: it recurs); clusterwise stability under subsampling
+   (mean best Jaccard, Hennig 2007); compactness relative to the known categories; clearly outside
+   the known ones (the members' median novelty score at least `min_novelty` times the open-set
+   threshold, which the grouping floor already ensures for groups thinking forms); and, through
+   learning, separable from the known categories without forgetting them on held-out splits
+   (`category_verdict`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 import math
 
@@ -44,7 +47,7 @@ class CategoryCriteria:
     """What a group of unexplained observations must show before it becomes a category."""
 
     min_instances: int = 6            # distinct object instances (an instance has >= 1 views)
-    min_view_consistency: float = 0.7  # instances whose views all fall into the group
+    min_view_consistency: float = 0.8  # instances none of whose views is in another cluster
     min_sources: int = 2              # evidence sources the instances come from
     min_stability: float = 0.75       # mean best Jaccard over subsampled re-clusterings
     max_spread_ratio: float = 2.0     # group spread / median spread of the known categories
@@ -233,6 +236,7 @@ def find_groups(pool: Mapping[str, np.ndarray], reference: np.ndarray,
     raw = _agglomerate(space.Z, distance)
     labels = _cluster(space.Z, criteria.min_instances, distance, row_keys,
                       criteria.link_share, raw)
+    outliers = {e for e, c in zip(space.ids, labels) if c < 0}
     groups = []
     for index, c in enumerate(sorted(set(labels.tolist()) - {-1})):
         inside = labels == c
@@ -240,7 +244,7 @@ def find_groups(pool: Mapping[str, np.ndarray], reference: np.ndarray,
         poses = [[e for e, m in zip(space.ids, inside & (raw == r)) if m]
                  for r in sorted(set(raw[inside].tolist()))]
         groups.append(assess_group(f'{prefix}-{index}', members, space, views, source_of,
-                                   criteria, seed + index, model_space, poses))
+                                   criteria, seed + index, model_space, poses, outliers))
     return groups
 
 
@@ -284,18 +288,28 @@ def assess_group(group_id: str, members: Sequence[str], space: GroupSpace,
                  views: Mapping[str, str], source_of: Mapping[str, str],
                  criteria: CategoryCriteria, seed: int,
                  model_space: GroupSpace | None = None,
-                 poses: Sequence[Sequence[str]] = ()) -> Group:
+                 poses: Sequence[Sequence[str]] = (),
+                 outliers: Collection[str] | None = None) -> Group:
     """The Group of given members of a pool: its instances, view consistency, evidence
     sources, stability (re-clustering subsamples of the pool) and spread ratio (within each
-    of `poses` when the grouping linked several clusters)."""
+    of `poses` when the grouping linked several clusters). `outliers`: the pool's views that
+    fall into no cluster, if the caller has clustered the pool (else clustered here)."""
     members = sorted(set(members) & set(space.ids))
     keys = instance_keys(space.ids, views)
     instances = sorted({keys[e] for e in members})
-    # An instance is consistent when every view of it that is in the pool is in the group.
-    views_of = {k: [e for e in space.ids if keys[e] == k] for k in instances}
-    consistent = sum(all(e in members for e in v) for v in views_of.values())
-    inside = np.array([e in set(members) for e in space.ids])
     distance = criteria.link_ratio * space.typical if space.usable else 0.0
+    if outliers is None:
+        labels = _cluster(space.Z, criteria.min_instances, distance,
+                          [keys[e] for e in space.ids], criteria.link_share) \
+            if space.usable else np.full(len(space.ids), -1)
+        outliers = {e for e, c in zip(space.ids, labels) if c < 0}
+    # An instance is consistent when every view of it that is in the pool is in the group or
+    # in no cluster at all; a view in another cluster places the instance elsewhere.
+    inside_set = set(members)
+    views_of = {k: [e for e in space.ids if keys[e] == k] for k in instances}
+    consistent = sum(all(e in inside_set or e in outliers for e in v)
+                     for v in views_of.values())
+    inside = np.array([e in inside_set for e in space.ids])
     judged = model_space if model_space is not None else space
     return Group(
         group_id=group_id, members=tuple(members), instances=tuple(instances),

@@ -20,7 +20,7 @@ For every source that gives a pool the plan then collects what the category crit
 more unlabelled world episodes (does the kind recur?), another view of every pooled
 observation (a transient anomaly does not persist), the known labelled categories. A widened
 scope adds related unexplained history (shared inputs). Verify (`categories`): enough distinct
-instances; both views of an instance in the group; seen before the plan and in its new episodes;
+instances; no view of an instance in another cluster; seen before the plan and in its new episodes;
 stable under subsampling; no wider than a known category *in M_t's input space*, whatever the
 grouping space; and, through learning on instance-grouped train/check splits, held-out members
 recalled without forgetting the known categories. UpdateObject: a generated name, the members'

@@ -615,9 +615,9 @@ class ThinkingNode(Node):
             'most other views requested per plan (one per unexplained observation)', ro))
         self.declare_parameter('category_min_instances', 6, d(
             'distinct object instances a new category needs', ro))
-        self.declare_parameter('category_min_view_consistency', 0.7, d(
-            'share of instances whose views all fall into the group (a glitched view of '
-            'one instance falls outside it)', ro))
+        self.declare_parameter('category_min_view_consistency', 0.8, d(
+            'share of instances none of whose views lies in another cluster (a view in no '
+            'cluster, such as a glitched frame, is odd itself and does not count)', ro))
         self.declare_parameter('category_min_sources', 2, d(
             "evidence sources (before the plan, the plan's new episodes) a category must "
             'recur in', ro))
