@@ -13,7 +13,7 @@ test: setup
 	$(ENV) python -m pytest tests $(PYTEST_ARGS)
 
 experiments: setup
-	$(ENV) tli_experiment $(EXPERIMENTS) --rounds $(ROUNDS)
+	$(ENV) tli_experiment $(EXPERIMENTS) --rounds $(ROUNDS) $(EXPERIMENT_ARGS)
 
 setup:
 	@bash scripts/setup_env.sh
