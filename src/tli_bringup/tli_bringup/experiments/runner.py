@@ -119,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f'{spec.name}: interrupted; the complete rounds are kept in {out}/rounds, '
                   'the same command resumes', file=sys.stderr, flush=True)
             return 130
-        except ValueError as exc:   # a graph these parameters cannot make, rounds run otherwise
+        except ValueError as exc:   # rounds on record with other parameters, an unknown method
             bar.close()
             print(f'{spec.name}: {exc}', file=sys.stderr, flush=True)
             return 2
