@@ -304,7 +304,8 @@ def assess_group(group_id: str, members: Sequence[str], space: GroupSpace,
             if space.usable else np.full(len(space.ids), -1)
         outliers = {e for e, c in zip(space.ids, labels) if c < 0}
     # An instance is consistent when every view of it that is in the pool is in the group or
-    # in no cluster at all; a view in another cluster places the instance elsewhere.
+    # in no cluster at all; a view the clustering put in a cluster, but not in this group,
+    # places the instance elsewhere.
     inside_set = set(members)
     views_of = {k: [e for e in space.ids if keys[e] == k] for k in instances}
     consistent = sum(all(e in inside_set or e in outliers for e in v)
