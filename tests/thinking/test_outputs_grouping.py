@@ -6,7 +6,7 @@ import numpy as np
 
 from tli_common.features import FeatureSet
 from tli_thinking import loop
-from tli_thinking.categories import CategoryCriteria
+from tli_thinking.categories import CategoryCriteria, screen_group
 from tli_thinking.evidence_policy import ThinkingMemory
 from tli_thinking.objects import LearningObjectSet, ModelRecord
 from tli_thinking.outputs import OutputsEvaluation, OutputsRetrieval
@@ -22,9 +22,11 @@ class QuietPort:
 JUST_BEYOND = (1.0 + CategoryCriteria().min_novelty) / 2
 
 
-def _material(stray_novelty: float, related: tuple[str, ...] = ()):
+def _material(stray_novelty: float, related: tuple[str, ...] = (), regions=(),
+              stray_at=None):
     """Three known classes, eight new instances (two views each, far outside the known ones)
-    and one stray instance among them whose views are only just unexplained."""
+    and one stray instance among them whose views are only just unexplained (``stray_at``:
+    elsewhere than among them). ``regions``: the plan's past-category regions."""
     rng = np.random.default_rng(0)
     objects = LearningObjectSet(revision=1, input_features=('f',), outputs=('a', 'b', 'c'),
                                 model=ModelRecord('m1', 'random_forest', ('f',),
@@ -36,7 +38,7 @@ def _material(stray_novelty: float, related: tuple[str, ...] = ()):
              for c, label in enumerate('abc') for i in range(10)]
     pool = {}
     for i in range(9):
-        centre = [4.5, 4.0]
+        centre = [4.5, 4.0] if i < 8 or stray_at is None else stray_at
         for view in (0, 1):
             e = f'n{i}v{view}'
             pool[e] = FeatureSet(e, 100 + 2 * i + view, {'f': rng.normal(centre, 0.15)})
@@ -46,7 +48,8 @@ def _material(stray_novelty: float, related: tuple[str, ...] = ()):
     ev = OutputsEvaluation(known, dict(pool), set(pool), set(pool))
     need = Need(COMPONENT_OUTPUTS, 'unexplained_observations', '', 18.0, 6.0)
     retrieval = loop.Retrieval(records=len(pool), related=related,
-                               payload=OutputsRetrieval(space=('f',)))
+                               payload=OutputsRetrieval(space=('f',),
+                                                        regions=list(regions)))
     plan = loop.Plan('plan-1', None, need, source='f', retrieval=retrieval)
     evidence = loop.Evidence(list(pool), len(pool), payload={'pool': pool,
                                                              'unexplained': set(pool)})
@@ -73,3 +76,19 @@ def test_a_group_of_related_history_alone_answers_no_need():
     assert _material(stray_novelty=JUST_BEYOND, related=history).groups == []
     material = _material(stray_novelty=JUST_BEYOND, related=history[1:])
     assert len(material.groups) == 1 and len(material.groups[0].instances) == 8
+
+
+def test_a_stray_in_a_past_categorys_region_leaves_the_group_taken_from_it():
+    """Past similar tasks: the pooled views in a past category's region are one group, but an
+    instance that lies in the region's margin, far from the rest, is not of that kind."""
+    region = [(np.array([4.5, 4.5]), 2.0)]
+    material = _material(stray_novelty=3.0, regions=region, stray_at=[4.5, 5.8])
+    assert len(material.groups) == 1
+    group = material.groups[0]
+    assert not {'n8v0', 'n8v1'} & set(group.members)
+    # (the median moved a little towards the stray: one edge view of the kind left with it)
+    assert len(group.instances) == 8
+    assert all(c.passed for c in screen_group(group, CategoryCriteria()))
+    # the same stray next to the rest stays in
+    material = _material(stray_novelty=3.0, regions=region)
+    assert {'n8v0', 'n8v1'} <= set(material.groups[0].members)

@@ -12,19 +12,22 @@ a space to group them in.
 * unknown sample clusters: the pool grouped on M_t's inputs;
 * partial input matches: the pool plus unexplained observations of K_t near it in M_t's inputs;
 * past similar tasks: the pool members lying in a category a past problem of this kind
-  verified (its members' region in M_t's inputs);
+  verified (its members' region in M_t's inputs), less the strays far from the rest;
 * a noise control: a random subset of the pool;
 * executions: nothing to group.
 
 For every source that gives a pool the plan then collects what the category criteria need:
 more unlabelled world episodes (does the kind recur?), another view of every pooled
 observation (a transient anomaly does not persist), the known labelled categories. A widened
-scope adds related unexplained history (shared inputs). Verify (`categories`): enough distinct
-instances; no view of an instance in another cluster; seen before the plan and in its new episodes;
-stable under subsampling; no wider than a known category *in M_t's input space*, whatever the
-grouping space; and, through learning on instance-grouped train/check splits, held-out members
-recalled without forgetting the known categories. UpdateObject: a generated name, the members'
-labels to memory, M_t retrained with the model type reselected by validation.
+scope adds related unexplained history, each pooled view's nearest observations of K_t in M_t's
+inputs (shared inputs; shared outputs: of those M_t gives the pool's labels), so that a
+widening adds as much as the situation holds however large K_t grows. Verify (`categories`):
+enough distinct instances; no view of an instance in another cluster; seen before the plan and
+in its new episodes; stable under subsampling; no wider than a known category *in M_t's input
+space*, whatever the grouping space; and, through learning on instance-grouped train/check
+splits, held-out members recalled without forgetting the known categories. UpdateObject: a
+generated name, the members' labels to memory, M_t retrained with the model type reselected by
+validation.
 """
 
 from __future__ import annotations
@@ -48,10 +51,25 @@ from tli_thinking.port import (Criterion, DIRECT, FAILED, LabelRecord, LearnSpec
                                TRAIN, Verdict, VerdictRecord, WORLD)
 from tli_thinking.reasoning import (accuracy, COMPONENT_OUTPUTS, identify_output_need, Need)
 
-NEIGHBOURS = 4
+NEIGHBOURS = 4          # related observations per pooled view (shared inputs; shared outputs:
+                        # four times as many, before those of other categories leave)
 # criteria more observations of the same kind can settle
 SETTLED_BY_MORE = frozenset({'instances', 'stability', 'new_recall'})
 BEFORE_PLAN = 'before-plan'
+
+
+def nearest_each(rows: np.ndarray, candidates: Sequence[FeatureSet], features: Sequence[str],
+                 k: int) -> list[FeatureSet]:
+    """The union of every row's `k` nearest candidates (Euclidean in `features`, as memory
+    ranks them), closest first (ties: the candidates' order)."""
+    if not candidates or k <= 0 or not len(rows):
+        return []
+    X = np.vstack([c.vector(features) for c in candidates])
+    distance = np.linalg.norm(np.asarray(rows, dtype=float)[:, None, :] - X[None, :, :], axis=2)
+    k = min(k, len(candidates))
+    nearest = np.argsort(distance, axis=1, kind='stable')[:, :k]
+    chosen = sorted(set(nearest.ravel().tolist()), key=lambda i: (distance[:, i].min(), i))
+    return [candidates[i] for i in chosen]
 
 
 @dataclass
@@ -245,32 +263,32 @@ class OutputsBranch:
 
     async def _related(self, ev: OutputsEvaluation, pool: Mapping[str, FeatureSet],
                        relation: str) -> list[FeatureSet]:
-        """Unexplained observations of K_t related to the pool (not in the situation)."""
+        """Unexplained observations of K_t related to the pool (not in the situation): each
+        pooled view's nearest ones in M_t's inputs (`nearest_each`), so a widening adds as
+        much as the situation asks for, however much history K_t holds."""
         features = self._features()
         own = set(ev.checked) | {s.episode_id for s in ev.known}
-        if relation == SHARED_INPUTS and pool:
-            rows = np.vstack([s.vector(features) for s in pool.values()])
-            found = await self.port.related_observations(features=features, rows=rows,
-                                                         max_results=NEIGHBOURS + len(own))
-        elif relation == SHARED_OUTPUTS and pool:
+        if not pool or relation not in (SHARED_INPUTS, SHARED_OUTPUTS):
+            return []
+        rows = np.vstack([s.vector(features) for s in pool.values()])
+        # memory ranks the situation's own observations too: ask for as many more
+        per_view = NEIGHBOURS if relation == SHARED_INPUTS else NEIGHBOURS * 4
+        found = await self.port.related_observations(features=features, rows=rows,
+                                                     max_results=per_view + len(own))
+        if relation == SHARED_OUTPUTS and found:
             # observations M_t gives the same labels as the pool's (the ones it forces them into)
             answer = await self.port.recognize_open(list(pool.values()),
                                                     self.core.objects.model.model_id)
-            found = await self.port.related_observations(
-                features=features, rows=np.vstack([s.vector(features) for s in pool.values()]),
-                max_results=NEIGHBOURS * 4 + len(own))
             predicted = set(answer.labels)
-            if found:
-                again = await self.port.recognize_open(found, self.core.objects.model.model_id)
-                found = [s for s, label in zip(found, again.labels) if label in predicted]
-        else:
-            return []
+            again = await self.port.recognize_open(found, self.core.objects.model.model_id)
+            found = [s for s, label in zip(found, again.labels) if label in predicted]
         # the ones Y_t does not explain: unlabelled, or labelled with a category Y_t lacks (one
         # a past problem verified, which a task started again from O_0 does not know); a
         # label of Y_t's is that category's already
         outputs = set(self.core.objects.outputs)
-        fresh = {s.episode_id: s for s in found if s.episode_id not in own
-                 and s.episode_id not in pool and s.label not in outputs}
+        found = [s for s in found if s.episode_id not in own and s.episode_id not in pool
+                 and s.label not in outputs]
+        fresh = {s.episode_id: s for s in nearest_each(rows, found, features, per_view)}
         self.past_labels.update({e: s.label for e, s in fresh.items() if s.label})
         unexplained, checked = await self._open_set(
             [FeatureSet(s.episode_id, s.stamp_ns, s.features) for s in fresh.values()])
@@ -424,6 +442,11 @@ class OutputsBranch:
                 groups = [assess_group(f'{prefix}-0', members, space, self.views,
                                        {e: self.source_of.get(e, BEFORE_PLAN) for e in kept},
                                        self.core.config.criteria, seed, model)]
+                if payload.regions:
+                    # what lies in a past category's region, without the strays that lie there
+                    # too but far from the rest (the noise control stays as drawn)
+                    groups = [self._consolidate(g, kept, ev, features, model, seed)
+                              for g in groups]
             else:
                 groups = self._group(kept, ev, payload.space, self.views, seed, model, prefix)
                 if tuple(payload.space) != tuple(features):
@@ -455,9 +478,12 @@ class OutputsBranch:
     def _consolidate(self, group: Group, kept: Mapping[str, FeatureSet],
                      ev: OutputsEvaluation, space: Sequence[str], model: GroupSpace,
                      seed: int) -> Group:
-        """A group found in another space than M_t's inputs, made a category of the
-        recognition relation: members farther from its median in M_t's inputs than the
-        grouping distance (a stray that only the one feature put there) leave it."""
+        """A group found in another space than M_t's inputs, or taken whole from a past
+        category's region, made a category of the recognition relation: members farther from
+        its median in M_t's inputs than the grouping distance (a stray that only the one
+        feature, or the region's margin, put there) leave it."""
+        if not group.members:
+            return group
         rows = np.array([model.row[e] for e in group.members])
         Z = model.Z[rows]
         distance = np.linalg.norm(Z - np.median(Z, axis=0), axis=1)
