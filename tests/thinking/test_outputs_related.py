@@ -8,7 +8,7 @@ from tli_common.features import FeatureSet
 from tli_thinking import loop
 from tli_thinking.evidence_policy import ThinkingMemory
 from tli_thinking.objects import LearningObjectSet, ModelRecord
-from tli_thinking.outputs import nearest_each, NEIGHBOURS, OutputsEvaluation
+from tli_thinking.outputs import OutputsEvaluation
 from tli_thinking.port import OpenSetAnswer, SHARED_INPUTS
 
 
@@ -97,40 +97,3 @@ def test_a_category_met_again_keeps_the_name_a_past_problem_verified():
     assert outputs._name_of(_group(['past-0', 'past-1', 'other-0'],
                                    ['past-0', 'past-1', 'other-0']),
                             'category_9') == 'category_9'
-
-
-def test_nearest_each_is_the_union_of_every_rows_nearest_closest_first():
-    candidates = [FeatureSet(f'c{i}', i, {'f': np.array([float(x)])})
-                  for i, x in enumerate([0.0, 1.0, 2.0, 10.0, 11.0, 12.0, 30.0])]
-    rows = np.array([[0.4], [10.9]])
-    chosen = nearest_each(rows, candidates, ['f'], 2)
-    assert [c.episode_id for c in chosen] == ['c4', 'c0', 'c1', 'c3']
-    assert nearest_each(rows, candidates, ['f'], 0) == []
-    assert nearest_each(rows, [], ['f'], 3) == []
-    assert len(nearest_each(rows, candidates, ['f'], 100)) == len(candidates)
-
-
-def test_a_widening_adds_the_pooled_views_neighbours_however_much_history_k_t_holds():
-    """Each pooled view brings its nearest related observations: the widened pool is as large
-    with 2000 history records as with 200, and made of the closest ones."""
-    objects = LearningObjectSet(revision=1, input_features=('f',), outputs=('a', 'b'),
-                                model=ModelRecord('m1', 'random_forest', ('f',), ('a', 'b')))
-    pool = {'p0': FeatureSet('p0', 0, {'f': np.array([5.0])}),
-            'p1': FeatureSet('p1', 1, {'f': np.array([15.0])})}
-    ev = OutputsEvaluation([FeatureSet('k', 0, {'f': np.array([0.0])}, 'a')], dict(pool),
-                           set(pool), set(pool))
-    sizes = []
-    for count in (200, 2000):
-        rng = np.random.default_rng(count)
-        history = [FeatureSet(f'h{i}', 10 + i, {'f': np.array([x])})
-                   for i, x in enumerate(rng.uniform(0.0, 20.0, count))]
-        core = loop.ThinkingCore(loop.Config(initial_features=('f',), seed=1),
-                                 HistoryPort(history), ThinkingMemory(), objects)
-        related = asyncio.run(core.outputs._related(ev, pool, SHARED_INPUTS))
-        sizes.append(len(related))
-        kept = {s.episode_id for s in related}
-        for view in pool.values():
-            centre = view.features['f'][0]
-            nearest = sorted(history, key=lambda s: abs(s.features['f'][0] - centre))
-            assert {s.episode_id for s in nearest[:NEIGHBOURS]} <= kept
-    assert sizes == [2 * NEIGHBOURS, 2 * NEIGHBOURS]

@@ -19,14 +19,12 @@ a space to group them in.
 For every source that gives a pool the plan then collects what the category criteria need:
 more unlabelled world episodes (does the kind recur?), another view of every pooled
 observation (a transient anomaly does not persist), the known labelled categories. A widened
-scope adds related unexplained history, each pooled view's nearest observations of K_t in M_t's
-inputs (shared inputs; shared outputs: of those M_t gives the pool's labels), so that a
-widening adds as much as the situation holds however large K_t grows. Verify (`categories`):
-enough distinct instances; no view of an instance in another cluster; seen before the plan and
-in its new episodes; stable under subsampling; no wider than a known category *in M_t's input
-space*, whatever the grouping space; and, through learning on instance-grouped train/check
-splits, held-out members recalled without forgetting the known categories. UpdateObject: a
-generated name, the members' labels to memory, M_t retrained with the model type reselected by
+scope adds related unexplained history (shared inputs). Verify (`categories`): enough distinct
+instances; no view of an instance in another cluster; seen before the plan and in its new
+episodes; stable under subsampling; no wider than a known category *in M_t's input space*,
+whatever the grouping space; and, through learning on instance-grouped train/check splits,
+held-out members recalled without forgetting the known categories. UpdateObject: a generated
+name, the members' labels to memory, M_t retrained with the model type reselected by
 validation.
 """
 
@@ -51,25 +49,10 @@ from tli_thinking.port import (Criterion, DIRECT, FAILED, LabelRecord, LearnSpec
                                TRAIN, Verdict, VerdictRecord, WORLD)
 from tli_thinking.reasoning import (accuracy, COMPONENT_OUTPUTS, identify_output_need, Need)
 
-NEIGHBOURS = 4          # related observations per pooled view (shared inputs; shared outputs:
-                        # four times as many, before those of other categories leave)
+NEIGHBOURS = 4
 # criteria more observations of the same kind can settle
 SETTLED_BY_MORE = frozenset({'instances', 'stability', 'new_recall'})
 BEFORE_PLAN = 'before-plan'
-
-
-def nearest_each(rows: np.ndarray, candidates: Sequence[FeatureSet], features: Sequence[str],
-                 k: int) -> list[FeatureSet]:
-    """The union of every row's `k` nearest candidates (Euclidean in `features`, as memory
-    ranks them), closest first (ties: the candidates' order)."""
-    if not candidates or k <= 0 or not len(rows):
-        return []
-    X = np.vstack([c.vector(features) for c in candidates])
-    distance = np.linalg.norm(np.asarray(rows, dtype=float)[:, None, :] - X[None, :, :], axis=2)
-    k = min(k, len(candidates))
-    nearest = np.argsort(distance, axis=1, kind='stable')[:, :k]
-    chosen = sorted(set(nearest.ravel().tolist()), key=lambda i: (distance[:, i].min(), i))
-    return [candidates[i] for i in chosen]
 
 
 @dataclass
@@ -263,32 +246,32 @@ class OutputsBranch:
 
     async def _related(self, ev: OutputsEvaluation, pool: Mapping[str, FeatureSet],
                        relation: str) -> list[FeatureSet]:
-        """Unexplained observations of K_t related to the pool (not in the situation): each
-        pooled view's nearest ones in M_t's inputs (`nearest_each`), so a widening adds as
-        much as the situation asks for, however much history K_t holds."""
+        """Unexplained observations of K_t related to the pool (not in the situation)."""
         features = self._features()
         own = set(ev.checked) | {s.episode_id for s in ev.known}
-        if not pool or relation not in (SHARED_INPUTS, SHARED_OUTPUTS):
-            return []
-        rows = np.vstack([s.vector(features) for s in pool.values()])
-        # memory ranks the situation's own observations too: ask for as many more
-        per_view = NEIGHBOURS if relation == SHARED_INPUTS else NEIGHBOURS * 4
-        found = await self.port.related_observations(features=features, rows=rows,
-                                                     max_results=per_view + len(own))
-        if relation == SHARED_OUTPUTS and found:
+        if relation == SHARED_INPUTS and pool:
+            rows = np.vstack([s.vector(features) for s in pool.values()])
+            found = await self.port.related_observations(features=features, rows=rows,
+                                                         max_results=NEIGHBOURS + len(own))
+        elif relation == SHARED_OUTPUTS and pool:
             # observations M_t gives the same labels as the pool's (the ones it forces them into)
             answer = await self.port.recognize_open(list(pool.values()),
                                                     self.core.objects.model.model_id)
+            found = await self.port.related_observations(
+                features=features, rows=np.vstack([s.vector(features) for s in pool.values()]),
+                max_results=NEIGHBOURS * 4 + len(own))
             predicted = set(answer.labels)
-            again = await self.port.recognize_open(found, self.core.objects.model.model_id)
-            found = [s for s, label in zip(found, again.labels) if label in predicted]
+            if found:
+                again = await self.port.recognize_open(found, self.core.objects.model.model_id)
+                found = [s for s, label in zip(found, again.labels) if label in predicted]
+        else:
+            return []
         # the ones Y_t does not explain: unlabelled, or labelled with a category Y_t lacks (one
         # a past problem verified, which a task started again from O_0 does not know); a
         # label of Y_t's is that category's already
         outputs = set(self.core.objects.outputs)
-        found = [s for s in found if s.episode_id not in own and s.episode_id not in pool
-                 and s.label not in outputs]
-        fresh = {s.episode_id: s for s in nearest_each(rows, found, features, per_view)}
+        fresh = {s.episode_id: s for s in found if s.episode_id not in own
+                 and s.episode_id not in pool and s.label not in outputs}
         self.past_labels.update({e: s.label for e, s in fresh.items() if s.label})
         unexplained, checked = await self._open_set(
             [FeatureSet(s.episode_id, s.stamp_ns, s.features) for s in fresh.values()])
