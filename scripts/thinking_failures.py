@@ -6,14 +6,15 @@ Per method: per kind of need, the test selections that led to a verified update 
 repeated errors (a failed selection of a (source, scope) that had failed before for that kind in
 the round) with their round, problem and verdict, and how often each category criterion was
 among a failed category selection's reasons (its last verdict's: with several groups, the last
-one rejected). Also the mean repeat rate over rounds (the table's
-figure) and the widened pools' sizes (related records per widened selection).
+one rejected). Also the mean repeat rate over rounds (the table's figure) and the widened
+pools' sizes (related records per widened selection).
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
+import math
 import pathlib
 import re
 import sys
@@ -49,9 +50,9 @@ def main() -> int:
         repeats, related = [], []
         for data in rounds:
             for problem in data['problems']:
+                if problem['phase'] != 'test':
+                    continue
                 for s in problem['selections']:
-                    if problem['phase'] != 'test':
-                        continue
                     useful[problem['kind']][0] += bool(s['useful'])
                     useful[problem['kind']][1] += 1
                     if s['scope']:
@@ -64,7 +65,7 @@ def main() -> int:
         for kind, (good, total) in sorted(useful.items()):
             print(f'  {kind}: {good}/{total} test selections useful')
         rates = [d['repeated_error_rate'] for d in rounds
-                 if d['repeated_error_rate'] == d['repeated_error_rate']]
+                 if math.isfinite(d['repeated_error_rate'])]
         print(f'  repeated errors: {len(repeats)}; repeat rate (mean over rounds) '
               f'{np.mean(rates) if rates else float("nan"):.4f}')
         for r, p, kind, source, scope, reason in repeats:
