@@ -204,7 +204,9 @@ def test_a_worn_machine_that_drops_presses_gets_no_unverified_routine():
     """The worn machine drops one press in ten although the button went in: the robot feels
     every press, yet some tasks fail. Nothing tells thinking so: a candidate is adopted only
     after all its verification runs succeeded, a failed run rejects it at once, and an adopted
-    routine that then fails a task is dropped (the next task runs the reactive routine)."""
+    routine that then fails a task is dropped (the next task runs the reactive routine) unless
+    its record beats the reactive routine's (R_t^act then carries its success rate, below 1;
+    the rule itself: tests/thinking/test_actions_branch.py)."""
     device = load_device_scenario('washing_machine_worn')
     config = GraphConfig(scenario='washing_machine_worn', seed=3, strategy='proposed')
     with composed_graph(config, quiet=True) as driver:
@@ -213,6 +215,8 @@ def test_a_worn_machine_that_drops_presses_gets_no_unverified_routine():
         executions = [e for e in driver.executions if e.execution_id]
         candidates = {c.candidate_id for c in driver.candidates}
         verdicts = [v for v in driver.verifications if v.candidate_id in candidates]
+        kept = {r.routine for o in driver.objects for r in o.relations
+                if r.kind == Relation.KIND_ACTION and r.reliability < 1.0}
     assert len(executions) == 10
     assert sum(truth.dropped_presses for _, truth, _ in records) > 0
     # the robot felt every press of the tasks that failed with a dropped press
@@ -232,7 +236,9 @@ def test_a_worn_machine_that_drops_presses_gets_no_unverified_routine():
         elif block:
             raise AssertionError(f'a task ran in the middle of a verification: {block}')
     assert [v.accepted for v in verdicts] == [all(b) for b in blocks], (verdicts, blocks)
-    # an adopted routine that failed a task was dropped: the next task is the reactive one
+    # an adopted routine that failed a task was dropped (the next task is the reactive one) or
+    # kept on its record
     for e, after in zip(executions, executions[1:]):
         if e.purpose == 'task' and e.routine != initial and not e.success:
-            assert after.routine == initial or after.purpose == 'verification', (e, after)
+            assert (after.routine == initial or after.purpose == 'verification'
+                    or after.routine in kept), (e, after)

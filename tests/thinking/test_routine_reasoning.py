@@ -4,8 +4,10 @@ from tli_common.routines import (ACT, DECIDE, ExecutedStep, Execution, open_loop
                                  parse_routine, SENSE)
 from tli_thinking.objects import LearningObjectSet
 from tli_thinking.reasoning import COMPONENT_ACTIONS
+import pytest
+
 from tli_thinking.routine_reasoning import (evaluate_routine, identify_routine_need,
-                                            routine_verdict)
+                                            routine_verdict, weigh_failed_routine)
 
 REACTIVE = parse_routine('a0', ['press:x', {'loop': ['press:y', 'observe', 'judge'], 'max': 5},
                                 'press:z'])
@@ -51,6 +53,33 @@ def test_verdict_waits_for_every_run_and_rejects_on_any_failure():
     missed = execution(SHORT, [ACT] * 3, reached=False)
     assert routine_verdict(SHORT, 8.0, [missed], 2).accepted is False
     assert routine_verdict(SHORT, 3.0, [ok, ok], 2).accepted is False   # not shorter
+
+
+def runs_of(routine, successes, failures):
+    """`successes` executions in time, then `failures` that reached the goal too late."""
+    return ([execution(routine, [ACT] * 3) for _ in range(successes)]
+            + [execution(routine, [ACT] * 3, in_time=False) for _ in range(failures)])
+
+
+def test_a_failed_routine_stays_only_while_its_record_beats_the_fallback():
+    never_in_time = runs_of(REACTIVE, 0, 5)
+    # 6 of 9 against 0 of 5: Fisher one-sided p = C(9,6) / C(14,6) = 84 / 3003
+    kept = weigh_failed_routine(runs_of(SHORT, 6, 3), never_in_time, 0.95)
+    assert kept.keep and (kept.successes, kept.runs) == (6, 9)
+    assert (kept.fallback_successes, kept.fallback_runs) == (0, 5)
+    assert kept.p_value == pytest.approx(84 / 3003) and 'kept' in kept.reason
+    # the first failure after two verification runs: 2 of 3 against 0 of 2 is no evidence
+    early = weigh_failed_routine(runs_of(SHORT, 2, 1), runs_of(REACTIVE, 0, 2), 0.95)
+    assert not early.keep and early.p_value == pytest.approx(3 / 10)
+    # a fallback that does the job: any failure of the faster routine loses
+    assert not weigh_failed_routine(runs_of(SHORT, 8, 1), runs_of(REACTIVE, 5, 0), 0.95).keep
+    # nothing to weigh against, or confidence 1 (the strict rule): dropped
+    alone = weigh_failed_routine(runs_of(SHORT, 9, 1), [], 0.95)
+    assert not alone.keep and 'no record of the fallback' in alone.reason
+    assert not weigh_failed_routine(runs_of(SHORT, 9, 1), runs_of(REACTIVE, 0, 10), 1.0).keep
+    assert weigh_failed_routine(runs_of(SHORT, 9, 1), runs_of(REACTIVE, 0, 10), 0.99).keep
+    with pytest.raises(ValueError, match='confidence'):
+        weigh_failed_routine(runs_of(SHORT, 1, 1), never_in_time, 1.5)
 
 
 def test_a_t_and_the_action_relation_change_together_and_fall_back():

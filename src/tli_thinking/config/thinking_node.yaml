@@ -107,6 +107,10 @@
     # most other views requested per plan (one per unexplained observation) (read-only: set at
     # start)
     review_limit: 60
+    # an adopted routine that fails a task stays only when its record beats the reactive
+    # routine's at this confidence (one-sided Fisher exact test); 1: any failure drops it (read-
+    # only: set at start)
+    routine_keep_confidence: 0.95
     # a reactive routine whose acting steps are a smaller share of its steps is inefficient
     # (read-only: set at start)
     routine_min_efficiency: 0.5

@@ -19,8 +19,11 @@ Verify: the candidate runs the next `routine_verify_runs` tasks (the evaluator p
 device for each, as for any task); any failure rejects it, all successes in time with fewer
 steps accept it. Until then the verdict is pending and the problem stays open; a problem whose
 evidence was too little waits for more executions. UpdateObject: A_t gains the routine and
-R_t^act relates it to the goal with its verified success rate; an adopted routine that ever
-fails a task is dropped and the goal falls back to the reactive routine.
+R_t^act relates it to the goal with its verified success rate. When an adopted routine fails a
+task, its record for the goal (every execution of it since the goal's task was restarted) is
+weighed against the reactive routine's (`routine_reasoning.weigh_failed_routine`): it stays,
+R_t^act carrying the record's success rate, only when it does the job more often by the test;
+otherwise it is dropped (kept as evidence) and the goal falls back to the reactive routine.
 
 The baselines: ``fixed`` keeps A_0; ``random`` (random action search) and ``rl`` (tabular
 Q-learning) try open-loop sequences as tasks, without verification.
@@ -34,7 +37,8 @@ from typing import Any
 
 import numpy as np
 
-from tli_common.routines import (ACT, Execution, kind_of, open_loop, ORIGIN_SEARCHED, Routine)
+from tli_common.routines import (ACT, Execution, kind_of, open_loop, ORIGIN_INITIAL,
+                                 ORIGIN_SEARCHED, Routine)
 
 from tli_thinking.loop import (Candidate, candidate_record, Evidence, evidence_record, Plan,
                                Retrieval, REJECTED, Situation)
@@ -43,7 +47,8 @@ from tli_thinking.port import (Criterion, DIRECT, EXECUTION, FAILED, HOLDOUT, ME
                                SHARED_ACTIONS, SHARED_GOAL, SUCCESSFUL, TRAIN, Verdict)
 from tli_thinking.reasoning import COMPONENT_ACTIONS, Need
 from tli_thinking.routine_reasoning import (evaluate_routine, identify_routine_need,
-                                            RoutineEvaluation, routine_verdict)
+                                            RoutineEvaluation, routine_verdict,
+                                            weigh_failed_routine)
 from tli_thinking.routine_search import QLearningSearch, RandomActionSearch
 
 PURPOSE_TASK = 'task'
@@ -156,14 +161,10 @@ class ActionsBranch:
         elif execution.purpose == PURPOSE_TRIAL and goal in self.searches:
             self._search_step(goal, execution)
         elif (mode == 'verified' and not routine.reactive and not execution.success
-              and routine.origin != 'initial'):
-            # An adopted routine failed: fall back to the reactive routine, keep it as evidence.
+              and routine.origin != ORIGIN_INITIAL):
+            # An adopted routine failed: weigh its record against the reactive routine's.
             # (The search baselines keep what they adopted: they neither verify nor monitor.)
-            self.rejected_[f'{routine.name}@{execution.execution_id}'] = (
-                f'failed in task {execution.execution_id}; fell back to the reactive routine',
-                self.count)
-            core.replace_objects(core.objects.without_routine_for(goal))
-            self.port.log('warning', f'{routine.name!r} failed: back to the reactive routine')
+            await self._weigh_failure(goal, routine, execution)
         elif mode != 'fixed' and learn:
             await self._adapt(goal, routine, mode)
         problem = self._problem(goal)
@@ -171,6 +172,34 @@ class ActionsBranch:
                            problem_id=problem.problem_id if problem else '',
                            problem_open=problem is not None and not problem.closed
                            or goal in self.verifying)
+
+    async def _weigh_failure(self, goal: str, routine: Routine, execution: Execution) -> None:
+        """Keep the adopted routine that failed this task, or fall back (see the module doc)."""
+        core = self.core
+        executions = await self.port.executions(goal=goal)
+        wanted = self.since.get(goal)
+        if wanted is not None:
+            keep = set(wanted)
+            executions = [e for e in executions if e.execution_id in keep]
+        if execution.execution_id not in {e.execution_id for e in executions}:
+            executions.append(execution)
+        planned = routine.acting_actions
+        record = [e for e in executions if e.routine == routine.name
+                  and e.acting_actions == planned[:len(e.acting_actions)]]
+        fallback = [e for e in executions if e.origin == ORIGIN_INITIAL]
+        weighed = weigh_failed_routine(record, fallback, core.config.routine_keep_confidence)
+        if weighed.keep:
+            core.replace_objects(core.objects.with_routine(
+                routine, goal, weighed.successes / weighed.runs, core.objects.last_candidate_id))
+            self.port.log('warning', f'{routine.name!r} failed task {execution.execution_id}: '
+                                     f'{weighed.reason}')
+            return
+        self.rejected_[f'{routine.name}@{execution.execution_id}'] = (
+            f'failed in task {execution.execution_id}: {weighed.reason}; fell back to the '
+            'reactive routine', self.count)
+        core.replace_objects(core.objects.without_routine_for(goal))
+        self.port.log('warning', f'{routine.name!r} failed: {weighed.reason}; back to the '
+                                 'reactive routine')
 
     def _problem(self, goal: str):
         for key, problem in self.core.problems.items():

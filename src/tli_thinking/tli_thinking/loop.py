@@ -100,6 +100,7 @@ class Config:
     criteria: CategoryCriteria = field(default_factory=CategoryCriteria)
     routine_min_support: int = 2
     routine_verify_runs: int = 2
+    routine_keep_confidence: float = 0.95   # an adopted routine that failed stays (see actions)
     routine_min_efficiency: float = 0.5
     routine_search_budget: int = 10
 
@@ -111,6 +112,9 @@ class Config:
                              f'{ROUTINE_STRATEGIES}')
         if self.budget < 1:
             raise ValueError(f'the evidence budget must be >= 1, got {self.budget}')
+        if not 0.0 <= self.routine_keep_confidence <= 1.0:
+            raise ValueError('routine_keep_confidence must lie in [0, 1], got '
+                             f'{self.routine_keep_confidence}')
 
     def _strategy(self, component: str) -> str:
         if component == 'actions':

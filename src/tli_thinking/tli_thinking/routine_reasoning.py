@@ -4,13 +4,17 @@ Evaluate: how efficient the routine serving a goal is, from its executions (acti
 executed step, executions within the time limit). IdentifyNeed: a reactive routine that reaches
 the goal but spends most of its steps sensing and deciding, or misses the time limit, is a need
 on A_t. Verify: a candidate routine replaces A_t only after a run of successful repeated
-executions; any failure rejects it (kept, with the evidence it failed on).
+executions; any failure rejects it (kept, with the evidence it failed on). Monitor: when an
+adopted routine fails a task, its whole record is weighed against the fallback's
+(`weigh_failed_routine`): it stays only while the evidence says it does the job better.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+
+from scipy import stats
 
 from tli_common.routines import ACT, Execution, Routine
 
@@ -101,3 +105,41 @@ def routine_verdict(candidate: Routine, current_length: float, runs: Sequence[Ex
                           f'{candidate.name!r} reached the goal in time in all {len(runs)} '
                           f'verification runs with {mean_length:.1f} steps instead of '
                           f'{current_length:.1f}', criteria)
+
+
+@dataclass(frozen=True)
+class RecordComparison:
+    """An adopted routine that failed a task, weighed against the routine it would fall back
+    to; successes are executions that reached the goal in time."""
+
+    keep: bool
+    successes: int
+    runs: int
+    fallback_successes: int
+    fallback_runs: int
+    p_value: float            # one-sided: the adopted routine does no better than the fallback
+    reason: str
+
+
+def weigh_failed_routine(record: Sequence[Execution], fallback: Sequence[Execution],
+                         confidence: float) -> RecordComparison:
+    """Keep an adopted routine after a failed task only when its record (every execution of it
+    for the goal: verification runs, earlier candidates of the same sequence, tasks, the
+    failure) succeeds more often than the fallback's record by a one-sided Fisher exact test at
+    1 - `confidence`. Without a fallback record, or at `confidence` 1, it is dropped."""
+    if not 0.0 <= confidence <= 1.0:
+        raise ValueError(f'confidence must lie in [0, 1], got {confidence}')
+    s, n = sum(e.success for e in record), len(record)
+    fs, fn = sum(e.success for e in fallback), len(fallback)
+    if n == 0 or fn == 0:
+        p = 1.0
+    else:
+        p = float(stats.fisher_exact([[s, n - s], [fs, fn - fs]], alternative='greater').pvalue)
+    keep = n > 0 and fn > 0 and p <= 1.0 - confidence
+    verdict = ('kept: it does the job more often than the fallback' if keep else
+               'dropped: no evidence that it does better than the fallback' if fn else
+               'dropped: no record of the fallback to weigh it against')
+    return RecordComparison(keep, s, n, fs, fn, p,
+                            f'{s} of {n} executions in time against {fs} of {fn} of the '
+                            f'fallback (Fisher p = {p:.3g}, level {1.0 - confidence:.3g}); '
+                            + verdict)

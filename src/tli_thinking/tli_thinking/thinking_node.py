@@ -652,6 +652,11 @@ class ThinkingNode(Node):
         self.declare_parameter('routine_verify_runs', 2, d(
             'successful repeated executions a candidate routine needs before it replaces A_t',
             ro, low=1))
+        keep = d('an adopted routine that fails a task stays only when its record beats the '
+                 "reactive routine's at this confidence (one-sided Fisher exact test); 1: any "
+                 'failure drops it', ro)
+        keep.floating_point_range = [FloatingPointRange(from_value=0.0, to_value=1.0, step=0.0)]
+        self.declare_parameter('routine_keep_confidence', 0.95, keep)
         self.declare_parameter('routine_min_efficiency', 0.5, d(
             'a reactive routine whose acting steps are a smaller share of its steps is '
             'inefficient', ro))
@@ -709,6 +714,7 @@ class ThinkingNode(Node):
             category_extensions=int(gp('category_extensions').value), criteria=criteria,
             routine_min_support=int(gp('routine_min_support').value),
             routine_verify_runs=int(gp('routine_verify_runs').value),
+            routine_keep_confidence=float(gp('routine_keep_confidence').value),
             routine_min_efficiency=float(gp('routine_min_efficiency').value),
             routine_search_budget=int(gp('routine_search_budget').value))
 
