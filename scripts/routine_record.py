@@ -17,7 +17,7 @@ import argparse
 import os
 
 from tli_bringup.device_driver import task_succeeded
-from tli_bringup.experiments.runner import check_params, parse_param
+from tli_bringup.experiments.runner import checked_params, parse_param
 from tli_bringup.graph import composed_graph, GraphConfig
 from tli_msgs.msg import Relation
 from tli_sim.device import load_device_scenario
@@ -70,12 +70,7 @@ def main() -> None:
     parser.add_argument('-p', '--param', action='append', type=parse_param, default=[],
                         metavar='NODE.NAME:=VALUE')
     args = parser.parse_args()
-    params: dict[str, dict[str, object]] = {}
-    for node, name, value in args.param:
-        params.setdefault(node, {})[name] = value
-    problem = check_params(params)
-    if problem:
-        parser.error(problem)
+    params = checked_params(parser, args.param)
     total: dict[str, int] = {}
     half = args.tasks - args.tasks // 2
     for seed in range(args.first_seed, args.first_seed + args.seeds):

@@ -39,6 +39,19 @@ def parse_param(text: str) -> tuple[str, str, object]:
     return node, name, value
 
 
+def checked_params(parser: argparse.ArgumentParser,
+                   items: list[tuple[str, str, object]]) -> dict[str, dict[str, object]]:
+    """`parse_param`'s parts -> node -> parameter -> value; the parser's error (exit 2) when
+    `check_params` finds a problem."""
+    params: dict[str, dict[str, object]] = {}
+    for node, name, value in items:
+        params.setdefault(node, {})[name] = value
+    problem = check_params(params)
+    if problem:
+        parser.error(problem)
+    return params
+
+
 def check_params(params: dict[str, dict[str, object]]) -> str:
     """'' when every node is one of the graph's and declares every parameter, else why not
     (before any round: a misspelt name would fail every round, or be ignored by the node)."""
@@ -81,12 +94,7 @@ def main(argv: list[str] | None = None) -> int:
                         'e.g. learning_node.novelty_class_scales:=false; recorded in every '
                         'round file, so give such a run its own --output')
     args = parser.parse_args(argv)
-    params: dict[str, dict[str, object]] = {}
-    for node, name, value in args.params:
-        params.setdefault(node, {})[name] = value
-    problem = check_params(params)
-    if problem:
-        parser.error(problem)
+    params = checked_params(parser, args.params)
 
     def terminated(signum, frame):    # `kill`, a supervisor stopping: as Ctrl-C (the pool ends)
         raise KeyboardInterrupt
