@@ -1,11 +1,11 @@
 """Evaluate / IdentifyNeed / Verify for action routines, and A_t, R_t^act in O_t (no ROS)."""
 
+import pytest
+
 from tli_common.routines import (ACT, DECIDE, ExecutedStep, Execution, open_loop,
                                  parse_routine, SENSE)
 from tli_thinking.objects import LearningObjectSet
 from tli_thinking.reasoning import COMPONENT_ACTIONS
-import pytest
-
 from tli_thinking.routine_reasoning import (evaluate_routine, identify_routine_need,
                                             routine_verdict, weigh_failed_routine)
 

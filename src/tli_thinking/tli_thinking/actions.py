@@ -176,11 +176,7 @@ class ActionsBranch:
     async def _weigh_failure(self, goal: str, routine: Routine, execution: Execution) -> None:
         """Keep the adopted routine that failed this task, or fall back (see the module doc)."""
         core = self.core
-        executions = await self.port.executions(goal=goal)
-        wanted = self.since.get(goal)
-        if wanted is not None:
-            keep = set(wanted)
-            executions = [e for e in executions if e.execution_id in keep]
+        executions = await self._executions(goal)
         if execution.execution_id not in {e.execution_id for e in executions}:
             executions.append(execution)
         planned = routine.acting_actions
@@ -207,13 +203,18 @@ class ActionsBranch:
                 return problem
         return self._last_problem.get(goal)
 
-    async def evaluate(self, situation: Situation) -> ActionsEvaluation:
-        routine = situation.routine
-        executions = await self.port.executions(routine=routine.name, goal=situation.goal)
-        wanted = self.since.get(situation.goal)
+    async def _executions(self, goal: str, routine: str = '') -> list[Execution]:
+        """Memory's executions for the goal (of one routine, or all) since its task's restart."""
+        executions = await self.port.executions(routine=routine, goal=goal)
+        wanted = self.since.get(goal)
         if wanted is not None:
             keep = set(wanted)
             executions = [e for e in executions if e.execution_id in keep]
+        return executions
+
+    async def evaluate(self, situation: Situation) -> ActionsEvaluation:
+        routine = situation.routine
+        executions = await self._executions(situation.goal, routine.name)
         return ActionsEvaluation(situation.goal, routine, executions,
                                  evaluate_routine(routine, executions))
 
