@@ -3,6 +3,8 @@ SHELL := /bin/bash
 ENV := source scripts/env.sh &&
 EXPERIMENTS ?=
 ROUNDS ?= 30
+# pytest-xdist workers of `make test` (each on a block of ROS domains of its own; 0: in-process)
+TEST_JOBS ?= 2
 
 .PHONY: demo test experiments setup build clean lint
 
@@ -10,7 +12,7 @@ demo: setup
 	$(ENV) tli_demo $(DEMO_ARGS)
 
 test: setup
-	$(ENV) python -m pytest tests $(PYTEST_ARGS)
+	$(ENV) python -m pytest tests -n $(TEST_JOBS) --dist worksteal $(PYTEST_ARGS)
 
 experiments: setup
 	$(ENV) tli_experiment $(EXPERIMENTS) --rounds $(ROUNDS) $(EXPERIMENT_ARGS)
