@@ -188,3 +188,23 @@ def test_slop_takes_the_nearest_set_that_lacks_the_stream():
     assert synced.stamp_ns == 108 and synced.messages['depth'] == 'depth@107'
     with pytest.raises(ValueError, match='slop_ns'):
         StampSynchronizer(REQUIRED, slop_ns=-1)
+
+
+def test_the_wall_clock_net_waits_while_messages_still_come():
+    """A set waiting for its scale reading is released by a timer tick only after a whole
+    period in which nothing arrived: a receiver that falls behind (its messages still queued)
+    keeps the readings, a stream that went silent does not hold a set back for ever."""
+    sync = StampSynchronizer(REQUIRED, optional=('weight',), grace_messages=100)
+    for stream in REQUIRED:
+        feed(sync, stream, 1)
+    assert sync.quiet_tick() == []                # the messages of set 1 came in this period
+    feed(sync, 'color', 2)                        # a slow period, but not a silent one
+    assert sync.quiet_tick() == []
+    (synced,) = feed(sync, 'weight', 1)
+    assert synced.stamp_ns == 1 and synced.missing == ()
+    for stream in REQUIRED[1:]:
+        feed(sync, stream, 2)
+    assert sync.quiet_tick() == []                # set 2 only now waits for its reading
+    (released,) = sync.quiet_tick()               # a whole period without any message
+    assert released.stamp_ns == 2 and released.missing == ('weight',)
+    assert sync.quiet_tick() == [] and sync.waiting() == []

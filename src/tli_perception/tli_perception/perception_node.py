@@ -197,7 +197,6 @@ class PerceptionNode(Node):
         self._sync = StampSynchronizer(required=required, optional=optional,
                                        max_pending=max_pending, grace_messages=grace,
                                        slop_ns=int(round(slop * 1e9)))
-        self._waiting_at_last_tick: set[int] = set()
         self._captures: list[Future] = []      # service: calls waiting for the next set
         self._last_depth: np.ndarray | None = None   # steady: the previous set's depth
         self._still = 0                        # steady: still sets in a row
@@ -272,11 +271,9 @@ class PerceptionNode(Node):
         self._feed(EPISODE, msg.header.stamp, msg)
 
     def _on_timeout(self) -> None:
-        # Sets still waiting since the previous tick have waited at least one period.
-        stale = self._waiting_at_last_tick.intersection(self._sync.waiting())
-        for synced in self._sync.release(stale):
+        # Sets that waited through a whole period without any message arriving.
+        for synced in self._sync.quiet_tick():
             self._process(synced)
-        self._waiting_at_last_tick = set(self._sync.waiting())
 
     def _feed(self, stream: str, stamp: Time, msg: Any) -> None:
         dropped = self._sync.dropped

@@ -58,6 +58,8 @@ class StampSynchronizer:
         self._pending: dict[int, dict[str, Any]] = {}
         self._deadline: dict[int, int] = {}  # stamp -> message count at which its grace ends
         self._received = 0
+        self._received_at_tick = 0           # quiet_tick: the count at the previous tick
+        self._waiting_at_tick: set[int] = set()   # and the stamps waiting then
         self._finished: deque[int] = deque(maxlen=4 * self.max_pending)
         self._finished_set: set[int] = set()
 
@@ -114,6 +116,18 @@ class StampSynchronizer:
     def release(self, stamps: Iterable[int]) -> list[SyncedSet]:
         """End the grace of the given stamps now (those still waiting); return their sets."""
         return [self._emit(s) for s in sorted(set(stamps)) if s in self._deadline]
+
+    def quiet_tick(self) -> list[SyncedSet]:
+        """One period of a wall-clock safety net passed: the sets that waited through a whole
+        period in which no message came at all (a silent optional stream, the sender gone).
+
+        While messages keep coming, the grace counted in messages ends the wait (the outcome
+        stays a function of the arrival order), however slowly the receiver takes them."""
+        quiet = self._received == self._received_at_tick
+        out = self.release(self._waiting_at_tick) if quiet else []
+        self._received_at_tick = self._received
+        self._waiting_at_tick = set(self._deadline)
+        return out
 
     def flush(self) -> list[SyncedSet]:
         """End the grace of every waiting stamp now; return their sets."""
