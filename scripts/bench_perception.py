@@ -9,6 +9,7 @@ QoS, depth 10). perception_node runs in its own process, so on its own core, wit
 
     python scripts/bench_perception.py --rate 30 --seconds 20 --size 320x240
     python scripts/bench_perception.py --episode-source steady
+    python scripts/bench_perception.py --core 1     # perception on one core, the camera apart
 
 It prints frame sets published, observations received, the rate in and out, perception's own
 counts of sensor messages lost before it (sequence gaps) and of sets lost in synchronisation
@@ -45,8 +46,11 @@ def _frame(width: int, height: int, k: int, rng):
     return rgb, depth.astype(np.float32), (fx, fx, cx, cy)
 
 
-def perceive(source: str, ready, stop, counts) -> None:
-    """The perception process: perception_node alone on a single-threaded executor."""
+def perceive(source: str, ready, stop, counts, core: int | None = None) -> None:
+    """The perception process: perception_node alone on a single-threaded executor (with
+    `core`, the process and every thread of it, the middleware's too, on that core only)."""
+    if core is not None:
+        os.sched_setaffinity(0, {core})
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
@@ -58,10 +62,11 @@ def perceive(source: str, ready, stop, counts) -> None:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     ready.set()
-    started = time.process_time()
+    started, thread_started = time.process_time(), time.thread_time()
     while not stop.is_set():
         executor.spin_once(timeout_sec=0.05)
     counts['cpu_s'] = time.process_time() - started
+    counts['thread_cpu_s'] = time.thread_time() - thread_started
     counts['dropped'] = node._sync.dropped
     counts['late'] = node._sync.late
     counts['lost'] = node.lost
@@ -77,6 +82,9 @@ def main() -> None:
     parser.add_argument('--seconds', type=float, default=20.0)
     parser.add_argument('--size', default='320x240', help='WIDTHxHEIGHT')
     parser.add_argument('--episode-source', default='every', choices=['every', 'steady'])
+    parser.add_argument('--core', type=int, default=None,
+                        help="pin perception's process (all its threads) to this CPU; the "
+                             'camera then runs on the others')
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.split('x'))
 
@@ -90,8 +98,13 @@ def main() -> None:
     ctx = multiprocessing.get_context('spawn')
     ready, stop = ctx.Event(), ctx.Event()
     counts = ctx.Manager().dict()
-    worker = ctx.Process(target=perceive, args=(args.episode_source, ready, stop, counts))
+    worker = ctx.Process(target=perceive,
+                         args=(args.episode_source, ready, stop, counts, args.core))
     worker.start()
+    if args.core is not None:
+        others = os.sched_getaffinity(0) - {args.core}
+        if others:
+            os.sched_setaffinity(0, others)
 
     rclpy.init()
     node = rclpy.create_node('bench_camera')
@@ -158,7 +171,9 @@ def main() -> None:
           f"publisher's sequence gaps: transport, or a full reader queue)")
     print(f'lost in synchronisation     dropped {counts.get("dropped", "?")}, '
           f'late {counts.get("late", "?")}')
-    print(f'perception CPU              {counts.get("cpu_s", float("nan")) / wall:.2f} s per s')
+    print(f'perception CPU              {counts.get("cpu_s", float("nan")) / wall:.2f} s per s '
+          f'(its executor thread {counts.get("thread_cpu_s", float("nan")) / wall:.2f}), '
+          + (f'pinned to core {args.core}' if args.core is not None else 'not pinned'))
 
 
 if __name__ == '__main__':

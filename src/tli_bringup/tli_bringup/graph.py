@@ -256,8 +256,13 @@ def compose(context, executor, params: Mapping[str, Mapping[str, Any]],
     overrides: the parameters are given to each node as overrides (they win over any parameter
     file); False: the context's arguments carry them (a parameters file the user's own
     ``--ros-args`` may override, as in processes mode). lean: nodes without parameter services
-    (`ros2 param` cannot reach them) and without default QoS-event handlers (`make_lean`)."""
+    (`ros2 param` cannot reach them) and without default QoS-event handlers (`make_lean`).
+    The process's BLAS is limited to one thread, as in every node process (`tli_common.threads`).
+    """
     from rclpy.parameter import Parameter
+    from tli_common.threads import limit_blas_threads
+
+    limit_blas_threads()
 
     classes = node_classes()
     nodes = []

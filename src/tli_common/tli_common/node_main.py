@@ -8,6 +8,8 @@ import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from tli_common.threads import limit_blas_threads
+
 # Longest an executor waits before it looks at its context again (seconds).
 SHUTDOWN_CHECK_PERIOD = 1.0
 
@@ -29,6 +31,7 @@ def spin(executor: Executor) -> None:
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
+    limit_blas_threads()
     rclpy.init(args=args)
     node = None
     try:
