@@ -35,6 +35,7 @@ from tli_common import topics  # noqa: E402
 from tli_common.cache import FeatureCache  # noqa: E402
 from tli_common.conversions import observation_from_msg, observation_to_msg  # noqa: E402
 from tli_common.features import FeatureSet  # noqa: E402
+from tli_common.threads import limit_blas_threads  # noqa: E402
 from tli_learning.learning_node import LearningNode  # noqa: E402
 from tli_memory.memory_node import ingest, MemoryNode  # noqa: E402
 from tli_msgs.msg import LabelFeedback  # noqa: E402
@@ -111,6 +112,7 @@ def main() -> None:
           f'{args.window}; median of {args.repeats} [ms]')
     print(f'{"K_t":>8} | {"all labelled":>12} | {"window, first":>13} | {"window, again":>13} '
           f'| {"moved":>6}')
+    limit_blas_threads()      # as the nodes' executables (run_node) do
     for n in args.sizes:
         context = Context()
         rclpy.init(context=context)

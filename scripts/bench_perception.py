@@ -54,8 +54,10 @@ def perceive(source: str, ready, stop, counts, core: int | None = None) -> None:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
+    from tli_common.threads import limit_blas_threads
     from tli_perception.perception_node import PerceptionNode
 
+    limit_blas_threads()      # as perception_node's executable (run_node) does
     rclpy.init()
     node = PerceptionNode(parameter_overrides=[
         Parameter('episode_source', value=source), Parameter('use_scale', value=False)])

@@ -42,8 +42,10 @@ def serve(ready, stop) -> None:
     from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import Trigger
     from tli_learning.learner import construct_data, train_model
+    from tli_common.threads import limit_blas_threads
     from tli_learning.learning_node import LearningNode
 
+    limit_blas_threads()      # as learning_node's executable (run_node) does
     rclpy.init()
     learning = LearningNode()
     model = train_model(construct_data(_observations(400, 0), list(FEATURES)), seed=0,
