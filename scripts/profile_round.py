@@ -5,7 +5,10 @@ the main thread's stack says what a round is doing at any moment. A sampler thre
 every `--period` seconds and charges the sample to the innermost frame of our packages on it
 (a scikit-learn fit called by learning counts as learning, pybullet called by the simulator as
 the simulator; learning's joblib threads are waited for by that fit), or to the executor's wait
-when the thread sits in rclpy waiting for the next callback:
+when the thread sits in rclpy waiting for the next callback. Waits are also listed by the
+driver or evaluator step that waits (an answer, a result, the start-up handshake, a settling
+pause), and a module body being run is charged to imports (once per process: an experiment's
+worker pays it in its first round only):
 
     python scripts/profile_round.py thinking_adaptation --method proposed --seed 1000
     python scripts/profile_round.py feature_adaptation --method fixed --top 25
@@ -33,6 +36,9 @@ PACKAGES = {
     'tli_thinking': 'thinking',
 }
 IDLE = 'executor waiting for the next callback'
+IMPORTS = 'imports (once per process)'
+# driver helpers that only wait: a wait is charged to the step that called them
+WAIT_HELPERS = {'spin_until', '_pause', 'call', '<lambda>', 'spin_once', 'settle'}
 
 
 def classify(frame) -> tuple[str, str]:
@@ -40,6 +46,8 @@ def classify(frame) -> tuple[str, str]:
     innermost = frame
     while frame is not None:
         path = frame.f_code.co_filename.replace(os.sep, '/')
+        if frame.f_code.co_name == '<module>' and '/tli_' in path:
+            return IMPORTS, _where(frame)
         for package, phase in PACKAGES.items():
             if f'/{package}/' in path:
                 return phase, _where(frame)
@@ -56,6 +64,22 @@ def classify(frame) -> tuple[str, str]:
     return 'other', _where(innermost) if innermost is not None else '?'
 
 
+def waiter(frame) -> str:
+    """The driver or evaluator step an executor wait is for: the innermost tli_bringup frame
+    that is not a waiting helper, with the helper it called (``settle``, ``call``, ...)."""
+    helper = ''
+    while frame is not None:
+        path = frame.f_code.co_filename.replace(os.sep, '/')
+        if '/tli_bringup/' in path:
+            if frame.f_code.co_name in WAIT_HELPERS:
+                if frame.f_code.co_name not in ('<lambda>', 'spin_until', 'spin_once'):
+                    helper = frame.f_code.co_name
+            else:
+                return _where(frame) + (f' -> {helper}' if helper else '')
+        frame = frame.f_back
+    return '?'
+
+
 def _where(frame) -> str:
     code = frame.f_code
     path = code.co_filename.replace(os.sep, '/')
@@ -69,6 +93,7 @@ class Sampler(threading.Thread):
         self.period = period
         self.phases: collections.Counter[str] = collections.Counter()
         self.functions: collections.Counter[tuple[str, str]] = collections.Counter()
+        self.waits: collections.Counter[str] = collections.Counter()
         self.samples = 0
         self._stop_event = threading.Event()
         self._main = threading.main_thread().ident
@@ -81,6 +106,8 @@ class Sampler(threading.Thread):
             phase, where = classify(frame)
             self.phases[phase] += 1
             self.functions[(phase, where)] += 1
+            if phase == IDLE:
+                self.waits[waiter(frame)] += 1
             self.samples += 1
 
     def stop(self) -> None:
@@ -117,6 +144,10 @@ def main() -> None:
     print('\nmost seen functions of ours (innermost on the stack):')
     for (phase, where), count in sampler.functions.most_common(args.top):
         print(f'  {100 * count / n:5.1f} %  {where}  [{phase}]')
+    if sampler.waits:
+        print('\nexecutor waits by the step that waits:')
+        for where, count in sampler.waits.most_common(args.top):
+            print(f'  {wall * count / n:6.1f} s  {100 * count / n:5.1f} %  {where}')
 
 
 if __name__ == '__main__':
