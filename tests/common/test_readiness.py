@@ -55,3 +55,25 @@ def test_tli_health_reports_what_a_node_waits_for(ros_graph):
     ros_graph.spin_until(lambda: proc.poll() is not None, 60.0)
     assert proc.returncode == 0, proc.stdout.read()
     assert proc.stdout.read().strip() == '/health_memory/ready: ready'
+
+
+def test_unmatched_lists_the_in_process_pairs_that_have_not_matched(ros_graph):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from tli_common.readiness import unmatched
+
+    a, b = ros_graph.node('pairs_a'), ros_graph.node('pairs_b')
+    a.create_publisher(String, '/pairs_test/ok', EVENT_QOS)
+    b.create_subscription(String, '/pairs_test/ok', lambda m: None, EVENT_QOS)
+    a.create_publisher(String, '/pairs_test/alone', EVENT_QOS)   # no peer here: nothing owed
+    assert ros_graph.spin_until(lambda: not unmatched([a, b]), 10.0), unmatched([a, b])
+    # a best-effort publisher never matches a reliable subscription: both stay listed
+    a.create_publisher(String, '/pairs_test/qos', QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    b.create_subscription(String, '/pairs_test/qos', lambda m: None, EVENT_QOS)
+    ros_graph.spin_for(0.5)
+    assert sorted(unmatched([a, b])) == [
+        'publisher /pairs_test/qos: 0 of 1 subscription(s) matched',
+        'subscription /pairs_test/qos: 0 of 1 publisher(s) matched']
+    # only the nodes asked about count: b alone owes nothing on the topics a publishes
+    assert unmatched([b]) == []

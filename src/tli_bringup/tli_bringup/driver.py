@@ -15,7 +15,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 from tli_common import topics
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
-from tli_common.readiness import endpoint_state
+from tli_common.readiness import endpoint_state, unmatched
 from tli_msgs.action import Adapt
 from tli_msgs.msg import (CandidateUpdate, Evidence, LearningObjects, LearningPlan, Observation,
                           OpenSetCheck, ThinkingState, VerificationResult)
@@ -38,6 +38,8 @@ class GraphDriver(Node):
                  **kwargs) -> None:
         super().__init__(name, **kwargs)
         self._spin_once = spin_once
+        # the graph's other nodes when they are all in this process (`settle`), else None
+        self.peers: list[Node] | None = None
         self.objects: list[LearningObjects] = []
         self.state: ThinkingState | None = None
         self.plans: list[LearningPlan] = []
@@ -151,9 +153,16 @@ class GraphDriver(Node):
 
     def settle(self, seconds: float = 1.0) -> None:
         """A moment for endpoints to match: discovery shows one slightly before the publishers
-        have matched it."""
+        have matched it. With `peers` set (a composed graph: every node is in this process)
+        the moment ends as soon as every endpoint pair among them has matched; `seconds` bounds
+        it either way (a pair whose QoS cannot match never does)."""
         deadline = time.monotonic() + seconds
-        self.spin_until(lambda: time.monotonic() > deadline, seconds + 5.0, 'endpoint matching')
+        nodes = None if self.peers is None else [*self.peers, self]
+
+        def done() -> bool:
+            return time.monotonic() > deadline or (nodes is not None and not unmatched(nodes))
+
+        self.spin_until(done, seconds + 5.0, 'endpoint matching')
 
 
 class WorldDriver(GraphDriver):

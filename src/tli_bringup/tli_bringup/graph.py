@@ -337,6 +337,7 @@ def composed_graph(config: GraphConfig, quiet: bool = False):
         if config.lean:
             make_lean(driver)
         executor.add_node(driver)
+        driver.peers = list(nodes)
         nodes.append(driver)
         yield driver
     finally:

@@ -12,6 +12,7 @@ first episode (`tli_bringup.driver.GraphDriver.wait_ready`); so can a user's lau
 
 from __future__ import annotations
 
+import collections
 from collections.abc import Iterable
 
 from rclpy.node import Node
@@ -38,6 +39,31 @@ def endpoint_state(node: Node, endpoint: Publisher | Subscription,
         role = 'subscription'
     ok = matched >= known and (matched >= 1 or not required)
     return ok, f'{role} {topic}: {matched} of {known} {peers}(s) matched'
+
+
+def unmatched(nodes: Iterable[Node]) -> list[str]:
+    """The endpoints of `nodes` (all in one process, e.g. a composed graph) that have not yet
+    matched every peer among them: a publisher fewer subscriptions of its topic than these
+    nodes hold, a subscription fewer publishers. Peers elsewhere may only add to the counts, so
+    an empty list means every in-process pair has matched (pairs whose QoS cannot match never
+    do: a caller bounds its wait)."""
+    nodes = list(nodes)
+    publishers = [p for node in nodes for p in node.publishers]
+    subscriptions = [s for node in nodes for s in node.subscriptions]
+    readers = collections.Counter(s.topic_name for s in subscriptions)
+    writers = collections.Counter(p.topic_name for p in publishers)
+    waiting = []
+    for pub in publishers:
+        matched = pub.get_subscription_count()
+        if matched < readers[pub.topic_name]:
+            waiting.append(f'publisher {pub.topic_name}: {matched} of '
+                           f'{readers[pub.topic_name]} subscription(s) matched')
+    for sub in subscriptions:
+        matched = sub.get_publisher_count()
+        if matched < writers[sub.topic_name]:
+            waiting.append(f'subscription {sub.topic_name}: {matched} of '
+                           f'{writers[sub.topic_name]} publisher(s) matched')
+    return waiting
 
 
 class Readiness:
