@@ -69,7 +69,29 @@ class GraphDriver(Node):
         self.spin_until(client.service_is_ready, timeout, f'service {client.srv_name}')
         future = client.call_async(request)
         self.spin_until(future.done, timeout, f'an answer from {client.srv_name}')
-        response = future.result()
+        return self._checked(client, future.result())
+
+    def call_many(self, client, requests: Sequence[Any], timeout: float = 60.0,
+                  window: int = 8) -> list:
+        """The answers to `requests` (in their order), up to `window` of them in flight at once
+        (a service's request queue keeps the last 10: more in flight could lose some), each
+        checked as `call` checks one; `timeout` bounds each answer's wait."""
+        self.spin_until(client.service_is_ready, timeout, f'service {client.srv_name}')
+        answers: list[Any] = [None] * len(requests)
+        pending: dict[int, Any] = {}
+        sent = 0
+        while sent < len(requests) or pending:
+            while sent < len(requests) and len(pending) < window:
+                pending[sent] = client.call_async(requests[sent])
+                sent += 1
+            self.spin_until(lambda: any(f.done() for f in pending.values()), timeout,
+                            f'an answer from {client.srv_name}')
+            for index in [i for i, f in pending.items() if f.done()]:
+                answers[index] = self._checked(client, pending.pop(index).result())
+        return answers
+
+    @staticmethod
+    def _checked(client, response):
         if hasattr(response, 'success') and not response.success:
             raise DriverError(f'{client.srv_name}: {response.message}')
         return response
@@ -274,15 +296,16 @@ class WorldDriver(GraphDriver):
                                     model_id=model_id, open_set=True)
         return [float(v) for v in self.call(self._recognize, request).novelty_scores]
 
+    def _truths(self, ids: Sequence[str]) -> list[EpisodeTruth.Response]:
+        return self.call_many(self._truth, [EpisodeTruth.Request(episode_id=i) for i in ids])
+
     def truth(self, ids: Sequence[str]) -> list[str]:
-        return [self.call(self._truth, EpisodeTruth.Request(episode_id=i)).category for i in ids]
+        return [t.category for t in self._truths(ids)]
 
     def truth_objects(self, ids: Sequence[str]) -> list[str]:
         """The world's object name of each episode (several objects may share a category)."""
-        return [self.call(self._truth, EpisodeTruth.Request(episode_id=i)).object_name
-                for i in ids]
+        return [t.object_name for t in self._truths(ids)]
 
     def truth_anomalies(self, ids: Sequence[str]) -> list[str]:
         """The world's anomaly of each episode's first frame ('' none)."""
-        return [self.call(self._truth, EpisodeTruth.Request(episode_id=i)).anomaly
-                for i in ids]
+        return [t.anomaly for t in self._truths(ids)]
