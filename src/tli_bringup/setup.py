@@ -14,6 +14,7 @@ setup(
         ('share/tli_bringup/config', glob('config/*.yaml')),
         ('share/tli_bringup/launch', glob('launch/*.launch.py')),
         ('share/tli_bringup/foxglove', glob('foxglove/*.json')),
+        ('share/tli_bringup/dds', glob('dds/*.xml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
