@@ -8,7 +8,7 @@ import textwrap
 
 import pytest
 
-PUBLISHER = textwrap.dedent('''
+PUBLISHER = textwrap.dedent("""
     import time, rclpy
     from sensor_msgs.msg import Image
     from tli_common.qos import SENSOR_QOS
@@ -20,9 +20,9 @@ PUBLISHER = textwrap.dedent('''
     while time.monotonic() < deadline:
         pub.publish(frame)
         rclpy.spin_once(node, timeout_sec=0.05)
-''')
+""")
 
-SUBSCRIBER = textwrap.dedent('''
+SUBSCRIBER = textwrap.dedent("""
     import time, rclpy
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import Image
@@ -35,7 +35,7 @@ SUBSCRIBER = textwrap.dedent('''
     while len(sizes) < 5 and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.1)
     print(len(sizes), sizes[-1] if sizes else 0)
-''')
+""")
 
 
 def _profile() -> pathlib.Path:
