@@ -37,8 +37,10 @@ PACKAGES = {
 }
 IDLE = 'executor waiting for the next callback'
 IMPORTS = 'imports (once per process)'
-# driver helpers that only wait: a wait is charged to the step that called them
-WAIT_HELPERS = {'spin_until', '_pause', 'call', '<lambda>', 'spin_once', 'settle'}
+# driver helpers that only wait: a wait is charged to the step that called them, naming the
+# helper; the spinning frames between are passed over
+WAIT_HELPERS = {'_pause', 'call', 'call_many', 'settle'}
+SPINNING = {'spin_until', 'spin_once', '<lambda>'}
 
 
 def classify(frame) -> tuple[str, str]:
@@ -70,12 +72,11 @@ def waiter(frame) -> str:
     helper = ''
     while frame is not None:
         path = frame.f_code.co_filename.replace(os.sep, '/')
-        if '/tli_bringup/' in path:
-            if frame.f_code.co_name in WAIT_HELPERS:
-                if frame.f_code.co_name not in ('<lambda>', 'spin_until', 'spin_once'):
-                    helper = frame.f_code.co_name
-            else:
+        name = frame.f_code.co_name
+        if '/tli_bringup/' in path and name not in SPINNING:
+            if name not in WAIT_HELPERS:
                 return _where(frame) + (f' -> {helper}' if helper else '')
+            helper = name
         frame = frame.f_back
     return '?'
 
