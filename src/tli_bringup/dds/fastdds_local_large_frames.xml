@@ -2,13 +2,13 @@
 <!--
   Fast DDS (rmw_fastrtps_cpp) profile for a TLI graph on ONE machine with a camera whose frame
   sets are large. Fast DDS's shared-memory transport gives each participant a 512 kB segment by
-  default, less than a 320x240 rgb8 image (230 kB) and its 32FC1 depth (307 kB) together:
-  scripts/bench_perception.py (30 Hz for 20 s, perception not pinned) lost 43-71 sensor
-  messages on the way and completed 528-555 of 600 frame sets; with this profile none was lost,
-  598-600 completed. Here every participant gets a 2 MB segment (a few frame sets; 2 MB per
-  process also fits Docker's default 64 MB /dev/shm) and UDP stays on the loopback interface
-  (nothing leaves the machine; for a graph spread over machines, raise segment_size in your own
-  profile instead). `source scripts/env.sh` sets it when no profile is set; elsewhere:
+  default, less than a 320x240 rgb8 image (230 kB) and its 32FC1 depth (307 kB) together, and
+  frame sets get lost between the camera's process and perception's (scripts/bench_perception.py
+  counts them; the README's "Large frames over Fast DDS" has the figures). Here every
+  participant gets a 2 MB segment (a few frame sets; 2 MB per process also fits Docker's
+  default 64 MB /dev/shm) and UDP stays on the loopback interface (nothing leaves the machine;
+  for a graph spread over machines, raise segment_size in your own profile instead).
+  `source scripts/env.sh` sets it when no profile is set; elsewhere:
       export FASTRTPS_DEFAULT_PROFILES_FILE=$(ros2 pkg prefix tli_bringup)/share/tli_bringup/dds/fastdds_local_large_frames.xml
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
