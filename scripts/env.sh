@@ -17,11 +17,4 @@ if [ "${1:-}" != "--no-workspace" ] && [ -f "$_tli_root/ros2_ws/install/local_se
   # shellcheck disable=SC1091
   source "$_tli_root/ros2_ws/install/local_setup.bash"
 fi
-# Fast DDS: shared memory with room for a camera's frame sets, UDP on loopback only
-# (share/tli_bringup/dds/fastdds_local_large_frames.xml says why); a profile already set is kept.
-_tli_dds="$_tli_root/ros2_ws/install/tli_bringup/share/tli_bringup/dds/fastdds_local_large_frames.xml"
-if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ] && [ -z "${FASTDDS_DEFAULT_PROFILES_FILE:-}" ] \
-    && [ "${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}" = rmw_fastrtps_cpp ] && [ -f "$_tli_dds" ]; then
-  export FASTRTPS_DEFAULT_PROFILES_FILE="$_tli_dds"
-fi
-unset _tli_root _tli_site _tli_dds
+unset _tli_root _tli_site

@@ -8,7 +8,7 @@
   participant gets a 2 MB segment (a few frame sets; 2 MB per process also fits Docker's
   default 64 MB /dev/shm) and UDP stays on the loopback interface (nothing leaves the machine;
   for a graph spread over machines, raise segment_size in your own profile instead).
-  `source scripts/env.sh` sets it when no profile is set; elsewhere:
+  Opt in with:
       export FASTRTPS_DEFAULT_PROFILES_FILE=$(ros2 pkg prefix tli_bringup)/share/tli_bringup/dds/fastdds_local_large_frames.xml
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
