@@ -10,10 +10,13 @@ detector's threshold as learning_node's `novelty_quantile` and `novelty_margin` 
 gives every class one pooled scale (`novelty_class_scales` false). `--with-new K` also trains
 the final model of an update, with K labelled episodes of every new category added (normal
 first frames), and prints the share of the known objects' fresh normal episodes it calls
-unexplained.
+unexplained. `--views K` also looks at every fresh instance K times (the first view, then K - 1
+revisits: the same object dropped anew, as thinking's other views are) and prints, per object,
+how many of an instance's views M_0 calls unexplained (normal frames and anomalous ones alike):
+how often a kind whose look depends on its pose is explained in one view and not in another.
 
     python scripts/open_set_check.py output_adaptation --seeds 5 [--margin 1.4] [--quantile 0.9999]
-        [--pooled] [--with-new 15]
+        [--pooled] [--with-new 15] [--views 3]
 """
 
 from __future__ import annotations
@@ -33,9 +36,10 @@ from tli_sim.scenario import load_scenario
 from tli_sim.world import World
 
 
-def episode(world: World, name: str | None = None) -> tuple[FeatureSet, str]:
+def episode(world: World, name: str | None = None,
+            revisit: str | None = None) -> tuple[FeatureSet, str]:
     _, _, fx, fy, cx, cy = world.camera_intrinsics()
-    truth = world.place_object(name)
+    truth = world.place_object(name, revisit)
     rgb, depth = world.render()
     feats = extract_features(rgb, depth, Intrinsics(fx=fx, fy=fy, cx=cx, cy=cy),
                              force_n=world.scale_force())
@@ -54,6 +58,8 @@ def main() -> None:
     parser.add_argument('--pooled', action='store_true', help='one pooled scale for all classes')
     parser.add_argument('--with-new', type=int, default=0, metavar='K',
                         help='also the final model with K labelled episodes of every new category')
+    parser.add_argument('--views', type=int, default=0, metavar='K',
+                        help='K views of every fresh instance: unexplained views per instance')
     args = parser.parse_args()
     novelty = {'quantile': args.quantile, 'margin': args.margin,
                'class_scales': not args.pooled}
@@ -64,6 +70,7 @@ def main() -> None:
     new_objects = [o.name for o in scenario.objects
                    if o.category in scenario.evaluation.new_categories]
     scores, unknown = [], []
+    per_instance: dict[str, list[int]] = defaultdict(list)   # object -> unexplained views
     started = time.monotonic()
     for seed in range(args.seeds):
         with World(scenario, seed=1000 + seed) as world:
@@ -77,6 +84,13 @@ def main() -> None:
                     judged = model.judge_matrix(construct_data([fs], features,
                                                                require_label=False).X)
                     flagged[kind].append(float(not judged.explained[0]))
+                    if args.views > 1:
+                        count = int(not judged.explained[0])
+                        for _ in range(args.views - 1):
+                            again, _ = episode(world, spec.name, fs.episode_id)
+                            count += int(not model.judge_matrix(construct_data(
+                                [again], features, require_label=False).X).explained[0])
+                        per_instance[spec.name].append(count)
                     if kind != 'anomaly':      # a glitch is neither a known nor a new kind
                         scores.append(float(judged.scores[0]))
                         unknown.append(spec.category not in classes)
@@ -113,6 +127,12 @@ def main() -> None:
               f'known objects unexplained {share:.3f}')
         for name, values in sorted(after.items()):
             print(f'  {name:12s} {np.mean(values):.3f}  (n={len(values)})')
+    if per_instance:
+        print(f'instances by how many of their {args.views} views are unexplained (0 ... '
+              f'{args.views}):')
+        for name, counts in sorted(per_instance.items()):
+            shares = np.bincount(counts, minlength=args.views + 1) / len(counts)
+            print(f'  {name:12s} ' + ' '.join(f'{v:.3f}' for v in shares) + f'  (n={len(counts)})')
     auroc, false_alarm = open_set_quality(scores, unknown)
     print(f'novelty {novelty}: AUROC {auroc:.3f}, false alarms at 99 % detection '
           f'{false_alarm:.3f} ({sum(unknown)} unknown, {len(unknown) - sum(unknown)} known)')

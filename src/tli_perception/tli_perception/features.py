@@ -349,13 +349,16 @@ def _in_plane_basis(normal: np.ndarray) -> np.ndarray:
 
 
 def _size(seg: Segmentation, intrinsics: Intrinsics) -> np.ndarray:
-    """[length, width, height] [m]: sides of the footprint's smallest rectangle, top height.
+    """[length, width, height] [m]: the footprint's width and its extent across it, top height.
 
-    The footprint is the object's points projected onto the support plane. Its smallest
-    enclosing rectangle gives the same axes as in-plane PCA for elongated objects, and the right
-    extents for square ones, whose PCA axes are arbitrary (a diagonal would read 41 % long).
-    The height is the maximum of the 3x3 median-filtered heights: a plain maximum would grow
-    with the depth noise (about +3 sigma over a thousand pixels).
+    The footprint is the object's points projected onto the support plane. Width is its
+    smallest caliper width, length its extent along the caliper: the same axes as in-plane PCA
+    for elongated objects and the right extents for square ones, whose PCA axes are arbitrary
+    (a diagonal would read 41 % long). The smallest-area rectangle was used before; for a
+    moderately elongated footprint (a capsule lying, 85 x 46 mm) a square box at 45 degrees
+    can be as small once the outline is pixelated, and at most yaws the capsule then read as a
+    63 x 63 mm disc. The height is the maximum of the 3x3 median-filtered heights: a plain
+    maximum would grow with the depth noise (about +3 sigma over a thousand pixels).
     """
     footprint = seg.points - np.outer(seg.heights, seg.plane.normal)
     coords = footprint @ _in_plane_basis(seg.plane.normal)
@@ -363,7 +366,7 @@ def _size(seg: Segmentation, intrinsics: Intrinsics) -> np.ndarray:
     if vertices is None:
         extents = np.sort(np.ptp(coords, axis=0))[::-1]
     else:
-        extents = np.array(_min_area_rectangle(vertices)[1:])
+        extents = np.array(_min_width_rectangle(vertices))
     # Point extents run between pixel centres; add one pixel's footprint at the object's depth.
     pitch = float(np.median(seg.points[:, 2])) * 2.0 / (intrinsics.fx + intrinsics.fy)
     length, width = extents + pitch
@@ -420,19 +423,35 @@ def _hull_vertices(points: np.ndarray) -> np.ndarray | None:
         return None
 
 
-def _min_area_rectangle(vertices: np.ndarray) -> tuple[float, float, float]:
-    """(area, long side, short side) of the smallest rectangle enclosing a convex polygon.
-
-    One side of that rectangle lies on an edge of the polygon, so only edge directions are tried.
-    """
+def _edge_rectangles(vertices: np.ndarray) -> np.ndarray:
+    """(A, 2): the sides of the rectangles enclosing a convex polygon with a side on one of its
+    edge directions (every direction modulo 90 degrees once)."""
     edges = np.roll(vertices, -1, axis=0) - vertices
     angles = np.unique(np.mod(np.arctan2(edges[:, 1], edges[:, 0]), np.pi / 2.0))
     cos, sin = np.cos(angles), np.sin(angles)
     rotation = np.stack([np.stack([cos, sin], -1), np.stack([-sin, cos], -1)], -1)  # (A, 2, 2)
     rotated = np.einsum('nd,ade->ane', vertices, rotation)
-    sides = np.stack([np.ptp(rotated[..., 0], axis=1), np.ptp(rotated[..., 1], axis=1)], -1)
+    return np.stack([np.ptp(rotated[..., 0], axis=1), np.ptp(rotated[..., 1], axis=1)], -1)
+
+
+def _min_area_rectangle(vertices: np.ndarray) -> tuple[float, float, float]:
+    """(area, long side, short side) of the smallest rectangle enclosing a convex polygon.
+
+    One side of that rectangle lies on an edge of the polygon, so only edge directions are tried.
+    """
+    sides = _edge_rectangles(vertices)
     a, b = sides[int(np.argmin(sides[:, 0] * sides[:, 1]))]
     return float(a * b), float(max(a, b)), float(min(a, b))
+
+
+def _min_width_rectangle(vertices: np.ndarray) -> tuple[float, float]:
+    """(length, width) of a convex polygon: its smallest caliper width and its extent along
+    that caliper. The smallest width is across one of its edges (rotating calipers), so only
+    edge directions are tried; a tie goes to the squarer rectangle."""
+    sides = _edge_rectangles(vertices)
+    short, long = sides.min(axis=1), sides.max(axis=1)
+    order = np.lexsort((long, short))
+    return float(long[order[0]]), float(short[order[0]])
 
 
 def _inner(mask: np.ndarray) -> np.ndarray:
