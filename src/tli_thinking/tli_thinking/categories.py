@@ -73,6 +73,8 @@ class Group:
     stability: float
     spread_ratio: float
     novelty: float = math.inf          # median novelty of the members / the open-set threshold
+    poses: tuple[tuple[str, ...], ...] = ()   # the members by the cluster their views linked
+                                              # (one pose each; empty: not linked)
 
 
 @dataclass(frozen=True)
@@ -312,6 +314,8 @@ def assess_group(group_id: str, members: Sequence[str], space: GroupSpace,
                      for v in views_of.values())
     inside = np.array([e in inside_set for e in space.ids])
     judged = model_space if model_space is not None else space
+    poses = [tuple(e for e in pose if e in inside_set) for pose in poses]
+    poses = tuple(pose for pose in poses if pose) if len(poses) > 1 else ()
     return Group(
         group_id=group_id, members=tuple(members), instances=tuple(instances),
         view_consistency=consistent / len(instances) if instances else 0.0,
@@ -320,7 +324,8 @@ def assess_group(group_id: str, members: Sequence[str], space: GroupSpace,
                             criteria.resamples, criteria.subsample, seed,
                             [keys[e] for e in space.ids], criteria.link_share)
         if space.usable and members else 0.0,
-        spread_ratio=judged.spread_ratio(members, poses))
+        spread_ratio=judged.spread_ratio(members, poses),
+        poses=poses if len(poses) > 1 else ())
 
 
 def screen_group(group: Group, criteria: CategoryCriteria) -> list[Criterion]:

@@ -463,24 +463,27 @@ class OutputsBranch:
                      seed: int) -> Group:
         """A group found in another space than M_t's inputs, or taken whole from a past
         category's region, made a category of the recognition relation: members farther from
-        its median in M_t's inputs than the grouping distance (a stray that only the one
-        feature, or the region's margin, put there) leave it."""
+        their median in M_t's inputs than the grouping distance (a stray that only the one
+        feature, or the region's margin, put there) leave it. In a group whose clusters the
+        views of its instances linked, each member is measured against its own pose's median:
+        a kind seen lying and standing keeps both."""
         if not group.members:
             return group
-        rows = np.array([model.row[e] for e in group.members])
-        Z = model.Z[rows]
-        distance = np.linalg.norm(Z - np.median(Z, axis=0), axis=1)
         limit = self.core.config.criteria.link_ratio * model.typical
-        members = [e for e, d in zip(group.members, distance) if d <= limit]
+        members = []
+        for pose in group.poses or (group.members,):
+            Z = model.Z[np.array([model.row[e] for e in pose])]
+            distance = np.linalg.norm(Z - np.median(Z, axis=0), axis=1)
+            members += [e for e, d in zip(pose, distance) if d <= limit]
         if len(members) == len(group.members):
             return group
         names = list(space)
         source = GroupSpace({e: s.vector(names) for e, s in kept.items()},
                             np.vstack([s.vector(names) for s in ev.known]),
                             [s.label for s in ev.known])
-        return assess_group(group.group_id, members, source, self.views,
+        return assess_group(group.group_id, sorted(members), source, self.views,
                             {e: self.source_of.get(e, BEFORE_PLAN) for e in kept},
-                            self.core.config.criteria, seed, model)
+                            self.core.config.criteria, seed, model, group.poses)
 
     # --- Learn / Verify / UpdateObject -----------------------------------------------------
 
