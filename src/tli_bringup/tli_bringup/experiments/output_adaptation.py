@@ -45,16 +45,22 @@ the test has, shared among the world's anomaly kinds, each with its first frame 
 one (the evaluator forces it through PlaceObject's `anomaly`):
 * accuracy_hard_initial / _final: the two models' accuracy on them;
 * forgetting_hard: max(0, the first minus the second).
+
+formed_from: every accepted category's member views by the world's truth ('object' or
+'object/anomaly' of the first frame -> views), to see what a false category was made of;
+final_confusion: the final model's labels of the test episodes by true category.
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Mapping, Sequence
 import time
 from typing import Any
 
 import numpy as np
 from sklearn.metrics import roc_auc_score, roc_curve
+from tli_msgs.msg import CandidateUpdate
 
 from tli_bringup.experiments.protocol import ExperimentSpec, Metric, round_bag
 from tli_bringup.graph import composed_graph, GraphConfig
@@ -283,11 +289,28 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
                 if not ok:
                     category = driver.truth([e])[0]
                     flagged[category] = flagged.get(category, 0) + 1
+        # What each accepted category was formed from, by the world's truth (object and the
+        # first frame's anomaly of every member view): where a false category comes from.
+        accepted = {v.candidate_id for v in driver.verifications if v.accepted}
+        formed_from = {}
+        for c in driver.candidates:
+            if c.candidate_id in accepted and c.operation == CandidateUpdate.OP_ADD_OUTPUTS \
+                    and c.episode_ids:
+                ids = list(c.episode_ids)
+                kinds = [f'{o}/{a}' if a else o for o, a in
+                         zip(driver.truth_objects(ids), driver.truth_anomalies(ids))]
+                formed_from[','.join(c.outputs)] = dict(sorted(Counter(kinds).items()))
+        confusion: dict[str, dict[str, int]] = {}
+        for t, p in zip(truth, final_labels):
+            confusion.setdefault(t, {}).setdefault(p, 0)
+            confusion[t][p] += 1
         return {
             'seed': seed,
             'bag': bag,
             'scenario': scenario,
             **metrics,
+            'formed_from': formed_from,
+            'final_confusion': {t: dict(sorted(c.items())) for t, c in sorted(confusion.items())},
             'initial_outputs': list(initial.outputs),
             'final_outputs': list(final.outputs),
             'created_categories': created,
