@@ -1,5 +1,7 @@
 """Category formation in the thinking core (no ROS): persistence, grouping, verification."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -83,9 +85,14 @@ def test_an_odd_view_in_no_cluster_does_not_count_against_its_instance():
     novel.update(extra)
     views.update(extra_views)
     source.update({e: 'batch' for e in extra})
-    groups = find_groups(novel, X, y, views, source, criteria, seed=0)
+    unlinked = dataclasses.replace(criteria, link_share=0.0)
+    groups = find_groups(novel, X, y, views, source, unlinked, seed=0)
     kind = max(groups, key=lambda g: len(g.instances))
     assert kind.view_consistency == 0.6
+    # linked by their instances (the default), that cluster is a second look of the kind
+    groups = find_groups(novel, X, y, views, source, criteria, seed=0)
+    assert len(groups) == 1 and len(groups[0].poses) == 2
+    assert groups[0].view_consistency == 1.0
 
 
 def test_a_group_seen_in_one_evidence_source_only_fails_screening():
@@ -131,12 +138,14 @@ def test_a_kind_whose_look_depends_on_its_pose_forms_one_group():
     source = {f'n{i}': ('before' if i % 2 else 'batch') for i in range(12)}
     criteria = CategoryCriteria(link_share=0.25)
     groups = find_groups(novel, X, y, views, source, criteria, seed=0)
-    assert len(groups) == 1 and set(groups[0].members) == set(novel)
+    # every view but a stray or two (a view in a cluster of its own is noise, in no group)
+    assert len(groups) == 1 and len(set(novel) - set(groups[0].members)) <= 2
     assert groups[0].view_consistency == 1.0
     assert groups[0].stability >= criteria.min_stability
     assert all(c.passed for c in screen_group(groups[0], criteria))
-    # without the links (the default) the same views are two groups, neither consistent
-    unlinked = find_groups(novel, X, y, views, source, CategoryCriteria(), seed=0)
+    assert CategoryCriteria().link_share == criteria.link_share      # the default
+    # without the links the same views are two groups, neither consistent
+    unlinked = find_groups(novel, X, y, views, source, CategoryCriteria(link_share=0.0), seed=0)
     assert len(unlinked) == 2
     assert max(g.view_consistency for g in unlinked) < CategoryCriteria().min_view_consistency
 
@@ -150,9 +159,9 @@ def test_clusters_join_only_when_their_instances_say_so():
     # one shared instance of four is not enough
     keys = ['a', 'b', 'c', 'd', 'a', 'x', 'e', 'f', 'g']
     assert link_views(labels, keys, 0.5).tolist() == labels.tolist()
-    # a lone view whose instance is in a cluster joins it
+    # a lone view (a glitched frame, say) joins no cluster, even one holding its instance
     keys = ['a', 'b', 'c', 'd', 'e', 'f', 'g', 'h', 'c']
-    assert link_views(labels, keys, 0.5).tolist() == [0, 0, 0, 0, 1, 1, 1, 1, 0]
+    assert link_views(labels, keys, 0.5, min_pose=2).tolist() == labels.tolist()
 
 
 def test_instance_splits_keep_the_views_of_an_instance_together():

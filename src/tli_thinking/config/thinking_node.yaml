@@ -18,10 +18,9 @@
     # the grown pool (0: off) (read-only: set at start)
     category_extensions: 0
     # kinds whose look depends on the pose: clusters holding views of the same object instances
-    # join when they share this share of the smaller one's instances (0: never, the default: at
-    # 0.25 experiment 2 once accepted a fringe of known views as a category; README, experiment
-    # 2) (read-only: set at start)
-    category_link_share: 0.0
+    # join when they share this share of the smaller one's instances (0: never; README,
+    # experiment 2) (read-only: set at start)
+    category_link_share: 0.25
     # allowed mean loss of held-out accuracy on the known categories (one error in a check split
     # of 14 known episodes is 0.07) (read-only: set at start)
     category_max_forgetting: 0.05

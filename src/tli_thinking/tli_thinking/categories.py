@@ -12,7 +12,7 @@ A new category is never created from one odd observation. The steps, all on runt
    agglomerative clustering (scikit-learn, average linkage), standardised on the known labelled
    data, cut at a distance of `link_ratio` times the spread of a typical known category: a
    group is as tight as the categories the robot already knows. A kind whose look depends on
-   its pose falls into several clusters; with `link_share` > 0 (default 0: off) the views of
+   its pose falls into several clusters; with `link_share` > 0 (default 0.25) the views of
    one instance link them (`link_views`: an instance seen in two clusters is one object in two
    poses). Groups smaller than
    `min_instances` are noise, which is what unrelated odd objects are. (HDBSCAN was tried
@@ -52,7 +52,7 @@ class CategoryCriteria:
     min_stability: float = 0.75       # mean best Jaccard over subsampled re-clusterings
     max_spread_ratio: float = 2.0     # group spread / median spread of the known categories
     link_ratio: float = 2.0           # grouping distance / median spread of the known categories
-    link_share: float = 0.0           # clusters sharing this share of instances are one
+    link_share: float = 0.25          # clusters sharing this share of instances are one
                                       # kind (0: clusters are never joined)
     min_novelty: float = 1.07         # median novelty score of the members / the threshold
     min_new_recall: float = 0.9       # held-out members recognised as the new category
@@ -150,10 +150,11 @@ def link_views(labels: np.ndarray, keys: Sequence[str], share: float,
                min_pose: int = 1) -> np.ndarray:
     """Clusters that hold views of the same object instances are one kind seen in different
     poses. Two clusters of at least `min_pose` instances each (a look that recurs) are joined
-    when the instances they share are at least `share` of the smaller one's; a smaller
-    cluster (a few odd views, which may lie near anything) joins another only when every
-    instance it holds is in that one too. Joined clusters are judged again as one until
-    nothing more joins; each is labelled by its smallest member cluster's label."""
+    when the instances they share are at least `share` of the smaller one's; a smaller cluster
+    (a few odd views, such as a glitched frame, which may lie near anything) joins none: it
+    stays noise, and noise does not count against an instance. Joined clusters are judged
+    again as one until nothing more joins; each is labelled by its smallest member cluster's
+    label."""
     merged = {int(c): {int(c)} for c in set(labels.tolist())}   # label -> raw clusters
     instances: dict[int, set[str]] = {}
     for c, k in zip(labels.tolist(), keys):
@@ -164,7 +165,7 @@ def link_views(labels: np.ndarray, keys: Sequence[str], share: float,
         for a, b in sorted((a, b) for a in instances for b in instances if a < b):
             shared = len(instances[a] & instances[b])
             smaller = min(len(instances[a]), len(instances[b]))
-            if shared and shared >= (share * smaller if smaller >= min_pose else smaller):
+            if smaller >= min_pose and shared and shared >= share * smaller:
                 instances[a] |= instances.pop(b)
                 merged[a] |= merged.pop(b)
                 changed = True

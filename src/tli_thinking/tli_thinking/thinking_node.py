@@ -623,11 +623,10 @@ class ThinkingNode(Node):
             'recur in', ro))
         self.declare_parameter('category_min_stability', 0.75, d(
             'mean best Jaccard of the group over subsampled re-clusterings', ro))
-        self.declare_parameter('category_link_share', 0.0, d(
+        self.declare_parameter('category_link_share', 0.25, d(
             'kinds whose look depends on the pose: clusters holding views of the same object '
             "instances join when they share this share of the smaller one's instances (0: "
-            'never, the default: at 0.25 experiment 2 once accepted a fringe of known views as '
-            'a category; README, experiment 2)', ro))
+            'never; README, experiment 2)', ro))
         self.declare_parameter('category_max_spread_ratio', 2.0, d(
             'group spread over the median spread of the known categories, in the inputs of '
             'M_t', ro))
