@@ -57,7 +57,7 @@ objects:
   - name: apple
     category: apple
     shape: sphere
-    dimensions: {radius: [0.033, 0.040]}
+    dimensions: {radius: [0.031, 0.040]}
     mass: [0.15, 0.3]
     colour: {rgb: [0.35, 0.65, 0.15], jitter: 0.03}
     texture: {pattern: noise, contrast: [0.0, 0.3], frequency: [2, 8]}
@@ -66,7 +66,7 @@ objects:
   - name: tomato
     category: tomato
     shape: sphere
-    dimensions: {radius: [0.026, 0.033]}
+    dimensions: {radius: [0.026, 0.034]}
     mass: [0.05, 0.12]
     colour: {rgb: [0.80, 0.12, 0.12], jitter: 0.03}
     texture: {pattern: noise, contrast: [0.0, 0.3], frequency: [2, 8]}
