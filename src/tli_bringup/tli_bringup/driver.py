@@ -296,16 +296,18 @@ class WorldDriver(GraphDriver):
                                     model_id=model_id, open_set=True)
         return [float(v) for v in self.call(self._recognize, request).novelty_scores]
 
-    def _truths(self, ids: Sequence[str]) -> list[EpisodeTruth.Response]:
+    def truths(self, ids: Sequence[str]) -> list[EpisodeTruth.Response]:
+        """The world's whole truth of each episode (category, object, anomaly, ...): one
+        pipelined lookup per episode."""
         return self.call_many(self._truth, [EpisodeTruth.Request(episode_id=i) for i in ids])
 
     def truth(self, ids: Sequence[str]) -> list[str]:
-        return [t.category for t in self._truths(ids)]
+        return [t.category for t in self.truths(ids)]
 
     def truth_objects(self, ids: Sequence[str]) -> list[str]:
         """The world's object name of each episode (several objects may share a category)."""
-        return [t.object_name for t in self._truths(ids)]
+        return [t.object_name for t in self.truths(ids)]
 
     def truth_anomalies(self, ids: Sequence[str]) -> list[str]:
         """The world's anomaly of each episode's first frame ('' none)."""
-        return [t.anomaly for t in self._truths(ids)]
+        return [t.anomaly for t in self.truths(ids)]

@@ -315,8 +315,9 @@ def assess_group(group_id: str, members: Sequence[str], space: GroupSpace,
                      for v in views_of.values())
     inside = np.array([e in inside_set for e in space.ids])
     judged = model_space if model_space is not None else space
-    poses = [tuple(e for e in pose if e in inside_set) for pose in poses]
-    poses = tuple(pose for pose in poses if pose) if len(poses) > 1 else ()
+    poses = tuple(kept for kept in (tuple(e for e in pose if e in inside_set)
+                                    for pose in poses) if kept)
+    poses = poses if len(poses) > 1 else ()
     return Group(
         group_id=group_id, members=tuple(members), instances=tuple(instances),
         view_consistency=consistent / len(instances) if instances else 0.0,
@@ -326,7 +327,7 @@ def assess_group(group_id: str, members: Sequence[str], space: GroupSpace,
                             [keys[e] for e in space.ids], criteria.link_share)
         if space.usable and members else 0.0,
         spread_ratio=judged.spread_ratio(members, poses),
-        poses=poses if len(poses) > 1 else ())
+        poses=poses)
 
 
 def screen_group(group: Group, criteria: CategoryCriteria) -> list[Criterion]:

@@ -296,21 +296,18 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
         for c in driver.candidates:
             if c.candidate_id in accepted and c.operation == CandidateUpdate.OP_ADD_OUTPUTS \
                     and c.episode_ids:
-                ids = list(c.episode_ids)
-                kinds = [f'{o}/{a}' if a else o for o, a in
-                         zip(driver.truth_objects(ids), driver.truth_anomalies(ids))]
+                kinds = [f'{t.object_name}/{t.anomaly}' if t.anomaly else t.object_name
+                         for t in driver.truths(list(c.episode_ids))]
                 formed_from[','.join(c.outputs)] = dict(sorted(Counter(kinds).items()))
-        confusion: dict[str, dict[str, int]] = {}
-        for t, p in zip(truth, final_labels):
-            confusion.setdefault(t, {}).setdefault(p, 0)
-            confusion[t][p] += 1
+        confusion = {t: dict(sorted(Counter(p for u, p in zip(truth, final_labels)
+                                            if u == t).items())) for t in set(truth)}
         return {
             'seed': seed,
             'bag': bag,
             'scenario': scenario,
             **metrics,
             'formed_from': formed_from,
-            'final_confusion': {t: dict(sorted(c.items())) for t, c in sorted(confusion.items())},
+            'final_confusion': dict(sorted(confusion.items())),
             'initial_outputs': list(initial.outputs),
             'final_outputs': list(final.outputs),
             'created_categories': created,
