@@ -4,7 +4,9 @@ The grouping of unexplained observations measures every distance in units of a t
 category's spread (`tli_thinking.categories.known_spread`: the median over the classes of the
 root mean square distance to the class centroid, in the space standardised on the labelled
 data). Outlying labelled views (a colour cast, an occlusion) inflate a root mean square; the
-median distance to the class median does not move much. Prints both, per class, for the first
+median distance to the class median does not move much. The grouping leaves such views out
+(`GroupSpace`, `reference_inliers`). Prints the spread with and without them, and per class
+the root mean square and the median distance, for the first
 `--labelled` labelled episodes of each bag (experiment 2's training episodes).
 
     python scripts/known_spread.py output/output_adaptation/bags/proposed/round_04 \
@@ -21,7 +23,7 @@ from rosbags.highlevel import AnyReader
 from sklearn.preprocessing import StandardScaler
 
 from tli_common.bag import build_typestore
-from tli_thinking.categories import known_spread, spread
+from tli_thinking.categories import GroupSpace, known_spread, reference_inliers, spread
 
 
 def labelled(bag: pathlib.Path, features: list[str], count: int
@@ -54,7 +56,10 @@ def main() -> int:
     for bag in args.bags:
         X, y = labelled(bag, args.features, args.labelled)
         Z = StandardScaler().fit_transform(X)
-        print(f'{bag}: {len(y)} labelled, typical spread (rms) {known_spread(Z, y):.2f}')
+        kept = reference_inliers(Z, y)
+        print(f'{bag}: {len(y)} labelled, typical spread (rms) {known_spread(Z, y):.2f}; '
+              f'as the grouping takes it, without {int(np.sum(~kept))} odd views '
+              f'(tli_thinking.categories.reference_inliers): {GroupSpace({}, X, y).typical:.2f}')
         for c in sorted(set(y.tolist())):
             members = Z[y == c]
             median = float(np.median(np.linalg.norm(members - np.median(members, axis=0),

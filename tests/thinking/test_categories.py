@@ -5,9 +5,12 @@ import dataclasses
 import numpy as np
 import pytest
 
+from sklearn.preprocessing import StandardScaler
+
 from tli_thinking.categories import (category_name, category_verdict, CategoryCriteria,
-                                     Criterion, find_groups, instance_keys, instance_splits,
-                                     random_groups, screen_group, split_persistent)
+                                     Criterion, find_groups, GroupSpace, instance_keys,
+                                     instance_splits, known_spread, random_groups,
+                                     reference_inliers, screen_group, split_persistent)
 from tli_thinking.reasoning import COMPONENT_OUTPUTS, identify_output_need
 
 KNOWN = {'k0': np.zeros(4), 'k1': np.r_[6.0, 0, 0, 0], 'k2': np.r_[0, 6.0, 0, 0]}
@@ -93,6 +96,35 @@ def test_an_odd_view_in_no_cluster_does_not_count_against_its_instance():
     groups = find_groups(novel, X, y, views, source, criteria, seed=0)
     assert len(groups) == 1 and len(groups[0].poses) == 2
     assert groups[0].view_consistency == 1.0
+
+
+@pytest.mark.parametrize('seed', range(5))
+def test_odd_labelled_views_do_not_widen_the_known_spread(seed):
+    """A labelled view of each class with a colour cast (its first feature eight class widths
+    off) would widen the known spread, the unit of every grouping distance, by about half;
+    the grouping space is standardised and measured without them."""
+    rng = np.random.default_rng(seed)
+    centres = [np.zeros(4), np.r_[6.0, 0, 6.0, 0], np.r_[0, 6.0, 0, 6.0]]
+    X = np.vstack([rng.normal(c, 0.5, size=(15, 4)) for c in centres])
+    y = np.repeat(['k0', 'k1', 'k2'], 15)
+    cast = X.copy()
+    cast[[0, 15, 30], 0] += 4.0
+    plain = known_spread(StandardScaler().fit_transform(cast), y)   # every labelled view
+    clean = GroupSpace({}, X, y).typical
+    assert plain > 1.2 * clean
+    assert GroupSpace({}, cast, y).typical == pytest.approx(clean, rel=0.1)
+    inliers = reference_inliers(StandardScaler().fit_transform(cast), y)
+    masked = set(np.flatnonzero(~inliers).tolist())
+    assert masked <= {0, 15, 30} and len(masked) >= 2   # (a cast short of the median's 3.5x
+                                                        # widths stays)
+
+
+def test_compact_classes_keep_every_labelled_view():
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        X = rng.normal(0.0, 1.0, size=(45, 10))
+        y = np.repeat(['a', 'b', 'c'], 15)
+        assert reference_inliers(X, y).all()
 
 
 def test_a_group_seen_in_one_evidence_source_only_fails_screening():

@@ -11,10 +11,12 @@ A new category is never created from one odd observation. The steps, all on runt
    shape) or 1.23x (a new colour), median 1.5-1.7x: `scripts/novelty_ratio.py`), by
    agglomerative clustering (scikit-learn, average linkage), standardised on the known labelled
    data, cut at a distance of `link_ratio` times the spread of a typical known category: a
-   group is as tight as the categories the robot already knows. A kind whose look depends on
-   its pose falls into several clusters; with `link_share` > 0 (default 0.25) the views of
-   one instance link them (`link_views`: an instance seen in two clusters is one object in two
-   poses). Groups smaller than
+   group is as tight as the categories the robot already knows. Both the standardisation and
+   the known spread are taken from the labelled views that show their class
+   (`reference_inliers`): a few odd labelled frames would widen every distance. A kind whose
+   look depends on its pose falls into several clusters; with `link_share` > 0 (default 0.25)
+   the views of one instance link them (`link_views`: an instance seen in two clusters is one
+   object in two poses). Groups smaller than
    `min_instances` are noise, which is what unrelated odd objects are. (HDBSCAN was tried
    first; on a few dozen points it keeps only the densest core of a group.)
 3. Verification of each group (`CategoryCriteria`): enough distinct instances; the views of an
@@ -138,6 +140,30 @@ def known_spread(Z: np.ndarray, labels: Sequence[str]) -> float:
     return float(np.median(values)) if values else float('nan')
 
 
+# A labelled view farther from its class's median than this many times the class's median
+# distance is an odd view of it (a colour cast, an occlusion), not the class's width: far beyond
+# a compact class's own tail (none of 20 draws of 10-dimensional normal classes loses a view).
+# Of experiment 2's 45 labelled views per round it sets aside 0.4 without anomalies and 3.2 in
+# the anomalies world, whose known spread falls from 1.91 to 1.61 (1.57 -> 1.56 without
+# anomalies): `python scripts/known_spread.py BAG...` over 30 rounds of each.
+OUTLIER_RATIO = 3.5
+
+
+def reference_inliers(Z: np.ndarray, labels: Sequence[str],
+                      ratio: float = OUTLIER_RATIO) -> np.ndarray:
+    """Rows of labelled data within `ratio` times their class's median distance of the
+    class's median (coordinate-wise): the mask of the views that show what a class is like."""
+    labels = np.asarray(labels)
+    keep = np.ones(len(labels), dtype=bool)
+    for c in set(labels.tolist()):
+        rows = np.flatnonzero(labels == c)
+        distance = np.linalg.norm(Z[rows] - np.median(Z[rows], axis=0), axis=1)
+        width = np.median(distance)
+        if width > 0:          # (a class of identical views has no width to judge by)
+            keep[rows] = distance <= ratio * width
+    return keep
+
+
 def _agglomerate(Z: np.ndarray, distance: float) -> np.ndarray:
     """Average-linkage clusters cut at `distance` (every row in one when there is one row)."""
     if len(Z) < 2:
@@ -257,11 +283,17 @@ class GroupSpace:
     def __init__(self, pool: Mapping[str, np.ndarray], reference: np.ndarray,
                  reference_labels: Sequence[str]) -> None:
         self.ids = sorted(pool)
-        scaler = StandardScaler().fit(reference)
+        # standardised and measured on the labelled views that show their class: a few odd
+        # labelled views (colour casts, occlusions) would widen both the scale and the known
+        # spread, and with them every grouping distance
+        labels = np.asarray(reference_labels)
+        inliers = reference_inliers(StandardScaler().fit_transform(reference), labels) \
+            if len(reference) else np.ones(0, dtype=bool)
+        scaler = StandardScaler().fit(reference[inliers])
         self.Z = scaler.transform(np.vstack([pool[e] for e in self.ids])) if self.ids \
             else np.zeros((0, reference.shape[1]))
         self.row = {e: i for i, e in enumerate(self.ids)}
-        self.typical = known_spread(scaler.transform(reference), reference_labels)
+        self.typical = known_spread(scaler.transform(reference[inliers]), labels[inliers])
 
     @property
     def usable(self) -> bool:
@@ -420,12 +452,10 @@ def random_groups(pool: Mapping[str, np.ndarray], reference: np.ndarray,
     ids = sorted(pool)
     if not ids or rng.random() >= create_probability:
         return []
-    scaler = StandardScaler().fit(reference)
-    typical = known_spread(scaler.transform(reference), reference_labels)
-    Z = scaler.transform(np.vstack([pool[e] for e in ids]))
-    if len(ids) == 1 or not (np.isfinite(typical) and typical > 0):
+    space = GroupSpace(pool, reference, reference_labels)
+    if len(ids) == 1 or not space.usable:
         labels = np.zeros(len(ids), dtype=int)
     else:
-        labels = _cluster(Z, 1, criteria.link_ratio * typical)
+        labels = _cluster(space.Z, 1, criteria.link_ratio * space.typical)
     chosen = int(rng.integers(labels.max() + 1))
     return [[e for e, c in zip(ids, labels) if c == chosen]]

@@ -48,7 +48,8 @@ one (the evaluator forces it through PlaceObject's `anomaly`):
 
 formed_from: every accepted category's member views by the world's truth ('object' or
 'object/anomaly' of the first frame -> views), to see what a false category was made of;
-final_confusion: the final model's labels of the test episodes by true category.
+final_confusion: the final model's labels of the test episodes by true category, those whose
+first frame carries an anomaly apart ('category/anomaly').
 """
 
 from __future__ import annotations
@@ -299,8 +300,9 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
                 kinds = [f'{t.object_name}/{t.anomaly}' if t.anomaly else t.object_name
                          for t in driver.truths(list(c.episode_ids))]
                 formed_from[','.join(c.outputs)] = dict(sorted(Counter(kinds).items()))
-        confusion = {t: dict(sorted(Counter(p for u, p in zip(truth, final_labels)
-                                            if u == t).items())) for t in set(truth)}
+        shown = [f'{t}/{a}' if a else t for t, a in zip(truth, driver.truth_anomalies(test))]
+        confusion = {t: dict(sorted(Counter(p for u, p in zip(shown, final_labels)
+                                            if u == t).items())) for t in set(shown)}
         return {
             'seed': seed,
             'bag': bag,
