@@ -131,10 +131,12 @@ def test_forgetting_measured_harder_shares_the_test_among_the_worlds_anomaly_kin
     assert got['accuracy_hard_initial'] == 1.0
     assert got['accuracy_hard_final'] == pytest.approx(0.75)   # the occluded quarter lost
     assert got['forgetting_hard'] == pytest.approx(0.25)
+    assert got['hard_lost'] == {'apple -> x': 4, 'cup -> x': 4}
     one = _Driver(wrong_after=set())
     got = hard_forgetting(one, _world(0.16, occlusion=None, partial_view=None,
                                       motion_blur=None), ['apple'], 15, initial, final)
     assert one.asked == [('apple', 'colour_cast', 15)] and got['forgetting_hard'] == 0.0
     calm = _Driver(wrong_after=set())
     got = hard_forgetting(calm, _world(0.0), ['apple'], 15, initial, final)
-    assert calm.asked == [] and all(v != v for v in got.values())   # NaN: nothing to measure
+    assert calm.asked == [] and got.pop('hard_lost') == {}
+    assert all(v != v for v in got.values())   # NaN: nothing to measure

@@ -44,7 +44,8 @@ Forgetting measured harder (issue 15), last of all: as many episodes of every kn
 the test has, shared among the world's anomaly kinds, each with its first frame set carrying
 one (the evaluator forces it through PlaceObject's `anomaly`):
 * accuracy_hard_initial / _final: the two models' accuracy on them;
-* forgetting_hard: max(0, the first minus the second).
+* forgetting_hard: max(0, the first minus the second);
+* hard_lost: the episodes M_0 names right and the final model does not ('true -> final').
 
 formed_from: every accepted category's member views by the world's truth ('object' or
 'object/anomaly' of the first frame -> views), to see what a false category was made of;
@@ -201,16 +202,18 @@ def hard_forgetting(driver, world, known_objects: Sequence[str], per_object: int
     kinds = world.world.anomalies.drawn_kinds
     if not kinds or not known_objects:
         return {'accuracy_hard_initial': float('nan'), 'accuracy_hard_final': float('nan'),
-                'forgetting_hard': float('nan')}
+                'forgetting_hard': float('nan'), 'hard_lost': {}}
     each = max(1, -(-per_object // len(kinds)))
     hard = [e for name in known_objects for kind in kinds
             for e in driver.present(each, labelled=False, object_name=name, anomaly=kind)]
     truth = np.asarray(driver.truth(hard))
     before = np.asarray(driver.recognize(hard, initial.model.model_id))
     after = np.asarray(driver.recognize(hard, final.model.model_id))
+    lost = Counter(f'{t} -> {a}' for t, b, a in zip(truth, before, after) if b == t != a)
     return {'accuracy_hard_initial': float(np.mean(before == truth)),
             'accuracy_hard_final': float(np.mean(after == truth)),
-            'forgetting_hard': forgetting(before, after, truth)}
+            'forgetting_hard': forgetting(before, after, truth),
+            'hard_lost': dict(sorted(lost.items()))}
 
 
 def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
