@@ -50,7 +50,8 @@ one (the evaluator forces it through PlaceObject's `anomaly`):
 formed_from: every accepted category's member views by the world's truth ('object' or
 'object/anomaly' of the first frame -> views), to see what a false category was made of;
 final_confusion: the final model's labels of the test episodes by true category, those whose
-first frame carries an anomaly apart ('category/anomaly').
+first frame carries an anomaly apart ('category/anomaly'); final_unexplained: the covered test
+episodes the final model's own threshold calls unexplained, by the same keys.
 """
 
 from __future__ import annotations
@@ -306,6 +307,8 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
         shown = [f'{t}/{a}' if a else t for t, a in zip(truth, driver.truth_anomalies(test))]
         confusion = {t: dict(sorted(Counter(p for u, p in zip(shown, final_labels)
                                             if u == t).items())) for t in set(shown)}
+        unexplained = Counter(u for u, k, e in zip(shown, final_known, final_explained)
+                              if k and not e)
         return {
             'seed': seed,
             'bag': bag,
@@ -313,6 +316,7 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
             **metrics,
             'formed_from': formed_from,
             'final_confusion': dict(sorted(confusion.items())),
+            'final_unexplained': dict(sorted(unexplained.items())),
             'initial_outputs': list(initial.outputs),
             'final_outputs': list(final.outputs),
             'created_categories': created,
