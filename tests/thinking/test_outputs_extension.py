@@ -2,12 +2,14 @@
 another unlabelled batch with other views, the groups formed and verified again."""
 
 import asyncio
+import dataclasses
 
 import numpy as np
 import pytest
 
 from tli_common.features import FeatureSet
 from tli_thinking import loop
+from tli_thinking.categories import CategoryCriteria
 from tli_thinking.evidence_policy import ThinkingMemory
 from tli_thinking.objects import LearningObjectSet, ModelRecord
 from tli_thinking.outputs import OutputsEvaluation, OutputsRetrieval
@@ -31,6 +33,7 @@ class World:
         self.published: list = []
         self.collected: list[tuple[int, tuple[str, ...]]] = []
         self.count = 0
+        self.specs: list = []
 
     def _new(self, centre=NEW) -> FeatureSet:
         self.count += 1
@@ -55,6 +58,7 @@ class World:
                              tuple(False for _ in samples), tuple(3.0 for _ in samples), 1.0)
 
     async def learn(self, spec):
+        self.specs.append(spec)
         new = {e for e in spec.train_ids if e in spec.assigned}
         knows = len(new) >= 2 * self.enough            # two views per instance
         predictions = tuple((spec.assigned[e] if knows else 'a') if e in spec.assigned
@@ -66,19 +70,30 @@ class World:
     def publish(self, record):
         self.published.append(record)
 
+    async def wait_labelled(self, episode_ids):
+        pass
+
     def log(self, level, text):
         pass
 
 
-def _verify(world: World, instances: int, extensions: int, batch: int = 4, others: int = 0):
+OTHER = np.array([-4.0, 4.0])
+
+
+def _verify(world: World, instances: int, extensions: int, batch: int = 4, others: int = 0,
+            split: int = 0, disputes: int = 1, link_share: float = 0.25, odd: int = 0):
     """Three known classes and `instances` instances (two views each) of the new kind at hand,
-    `others` of another odd kind that only one evidence batch holds; Verify of the first
-    candidate."""
+    `others` of another odd kind that only one evidence batch holds (the last `split` of the
+    new kind's instances show their second view with those, the first `odd` of them a second
+    view far from everything, each somewhere else); Verify of the first candidate."""
     objects = LearningObjectSet(revision=1, input_features=('f',), outputs=('a', 'b', 'c'),
                                 model=ModelRecord('m1', 'random_forest', ('f',),
                                                   ('a', 'b', 'c')))
     core = loop.ThinkingCore(loop.Config(initial_features=('f',), seed=1,
-                                         category_extensions=extensions), world,
+                                         category_extensions=extensions,
+                                         dispute_views=disputes,
+                                         criteria=CategoryCriteria(link_share=link_share)),
+                             world,
                              ThinkingMemory(), objects)
     branch = core.outputs
     rng = np.random.default_rng(1)
@@ -89,7 +104,10 @@ def _verify(world: World, instances: int, extensions: int, batch: int = 4, other
     for i in range(instances):
         for view in (0, 1):
             e = f'n{i}v{view}'
-            pool[e] = FeatureSet(e, 100 + 2 * i + view, {'f': NEW + rng.normal(0.0, 0.15, 2)})
+            centre = OTHER if view and i >= instances - split else NEW
+            if view and i < odd:
+                centre = NEW + np.array([12.0 * (i + 1), -6.0 * (i + 1)])
+            pool[e] = FeatureSet(e, 100 + 2 * i + view, {'f': centre + rng.normal(0.0, 0.15, 2)})
             world.memory[e] = pool[e]
             branch.novelty[e] = 3.0
             branch.source_of[e] = 'before-plan' if i % 2 else 'world'
@@ -97,8 +115,7 @@ def _verify(world: World, instances: int, extensions: int, batch: int = 4, other
     for i in range(others):
         for view in (0, 1):
             e = f'o{i}v{view}'
-            pool[e] = FeatureSet(e, 200 + 2 * i + view, {'f': np.array([-4.0, 4.0])
-                                                         + rng.normal(0.0, 0.15, 2)})
+            pool[e] = FeatureSet(e, 200 + 2 * i + view, {'f': OTHER + rng.normal(0.0, 0.15, 2)})
             world.memory[e] = pool[e]
             branch.novelty[e] = 3.0
             branch.source_of[e] = 'world'
@@ -111,10 +128,15 @@ def _verify(world: World, instances: int, extensions: int, batch: int = 4, other
     evidence = loop.Evidence(['plan-1-train'], len(pool),
                              payload={'pool': dict(pool), 'unexplained': set(pool)})
 
-    async def go():
+    async def go(update=None):
+        """Verify; with `update` (called with the candidate first), UpdateObject too."""
         material = await branch.construct_data(plan, evidence, ev)
         candidate = await branch.learn(plan, material)
-        return await branch.verify(plan, candidate, material), candidate, material
+        verdict = await branch.verify(plan, candidate, material)
+        if update is not None:
+            update(candidate)
+            await branch.update_object(plan, candidate, material, verdict)
+        return verdict, candidate, material
     return go, plan
 
 
@@ -169,3 +191,57 @@ def test_too_few_instances_alone_is_left_to_a_wider_scope():
     assert not verdict.accepted and verdict.inconclusive
     assert [c.name for c in verdict.criteria if not c.passed] == ['instances']
     assert world.collected == []
+
+
+def test_a_group_disputed_by_some_instances_views_looks_at_them_once_more():
+    """Three of eight instances show their second view in another odd kind's cluster (with
+    the pose link off: clusters are never joined): view consistency below 0.8. Thinking looks at
+    those three once more, not at new unlabelled episodes; the third views fall with the
+    kind, which is then consistent and accepted."""
+    world = World(enough=1)
+    go, _ = _verify(world, instances=8, extensions=0, others=6, split=3, link_share=0.0)
+    verdict, candidate, _ = asyncio.run(go())
+    assert verdict.accepted, verdict.reason
+    # the disputed ones (a split view the clustering leaves in no cluster does not dispute)
+    [(count, again)] = world.collected                              # no new batch
+    assert count == len(again) >= 2 and set(again) <= {'n5v0', 'n6v0', 'n7v0'}
+    rejected = [r.verdict for r in _records(world, VerdictRecord)]
+    failed = {c.name: c.value for c in rejected[0].criteria if not c.passed}
+    assert set(failed) == {'view_consistency'}
+    assert failed['view_consistency'] == pytest.approx(1 - len(again) / 8)
+    group = candidate.payload[2]
+    assert len(group.instances) == 8 and group.view_consistency == 1.0 and not group.disputed
+    assert [r.evidence_id for r in _records(world, EvidenceRecord)] == ['plan-1-views-2']
+
+
+def test_without_dispute_views_a_disputed_group_is_rejected():
+    world = World(enough=1)
+    go, _ = _verify(world, instances=8, extensions=1, others=6, split=3, link_share=0.0,
+                    disputes=0)
+    verdict, _, _ = asyncio.run(go())
+    assert not verdict.accepted and 'view_consistency' in verdict.reason
+    assert world.collected == []
+
+
+def test_the_category_is_learnt_from_one_view_per_instance_and_pose():
+    """UpdateObject's training data: each instance's first view (its second is a twin in the
+    same look; an odd view, in no cluster, is left out); with the group in two poses, one view
+    per instance in each."""
+    world = World(enough=1)
+    go, _ = _verify(world, instances=8, extensions=0, odd=2)
+    verdict, candidate, _ = asyncio.run(go(update=lambda candidate: None))
+    assert verdict.accepted, verdict.reason
+    assert {'n0v1', 'n1v1'}.isdisjoint(candidate.payload[2].members)
+    assert set(world.specs[-1].assigned) == {f'n{i}v0' for i in range(8)}
+
+    def two_looks(candidate):    # as if the second views were another look of the kind
+        name, groups, group = candidate.payload
+        poses = (tuple(e for e in group.members if e.endswith('v0')),
+                 tuple(e for e in group.members if e.endswith('v1')))
+        candidate.payload = (name, groups, dataclasses.replace(group, poses=poses))
+
+    world = World(enough=1)
+    go, _ = _verify(world, instances=8, extensions=0)
+    verdict, _, _ = asyncio.run(go(update=two_looks))
+    assert verdict.accepted, verdict.reason
+    assert set(world.specs[-1].assigned) == {f'n{i}v{v}' for i in range(8) for v in (0, 1)}

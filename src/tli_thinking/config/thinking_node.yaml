@@ -13,6 +13,11 @@
     # unlabelled world episodes a new-category plan collects (-1: evidence_batch) (read-only: set
     # at start)
     category_batch: -1
+    # times Verify may look once more at the disputed instances of a group that fails view
+    # consistency because of them (as many views in another cluster as in the group) and
+    # otherwise only what more observations settle; the groups are formed and verified again with
+    # the new views (0: off) (read-only: set at start)
+    category_dispute_views: 0
     # more such batches Verify may collect when a group fails only criteria more observations
     # settle (stability, recall of the new category); the groups are formed and verified again on
     # the grown pool (0: off) (read-only: set at start)

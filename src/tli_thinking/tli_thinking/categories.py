@@ -20,15 +20,16 @@ A new category is never created from one odd observation. The steps, all on runt
    `min_instances` are noise, which is what unrelated odd objects are. (HDBSCAN was tried
    first; on a few dozen points it keeps only the densest core of a group.)
 3. Verification of each group (`CategoryCriteria`): enough distinct instances; the views of an
-   instance in the same group (a view in another cluster counts against it; a view that falls into
-   no cluster, an outlier of the pool such as a colour-cast frame, does not: it is odd itself, and
-   says nothing of where the instance's kind lies); seen in at least two evidence sources (before
-   the plan and in the plan's new episodes: it recurs); clusterwise stability under subsampling
-   (mean best Jaccard, Hennig 2007); compactness relative to the known categories; clearly outside
-   the known ones (the members' median novelty score at least `min_novelty` times the open-set
-   threshold, which the grouping floor already ensures for groups thinking forms); and, through
-   learning, separable from the known categories without forgetting them on held-out splits
-   (`category_verdict`).
+   instance in the same group (a view in another cluster counts against it; a view that falls
+   into no cluster, an outlier of the pool such as a colour-cast frame, does not: it is odd
+   itself, and says nothing of where the instance's kind lies; an instance with as many views
+   in another cluster as in the group is disputed, and thinking may look at it once more); seen
+   in at least two evidence sources (before the plan and in the plan's new episodes: it
+   recurs); clusterwise stability under subsampling (mean best Jaccard, Hennig 2007);
+   compactness relative to the known categories; clearly outside the known ones (the members'
+   median novelty score at least `min_novelty` times the open-set threshold, which the grouping
+   floor already ensures for groups thinking forms); and, through learning, separable from the
+   known categories without forgetting them on held-out splits (`category_verdict`).
 """
 
 from __future__ import annotations
@@ -49,7 +50,8 @@ class CategoryCriteria:
     """What a group of unexplained observations must show before it becomes a category."""
 
     min_instances: int = 6            # distinct object instances (an instance has >= 1 views)
-    min_view_consistency: float = 0.8  # instances none of whose views is in another cluster
+    min_view_consistency: float = 0.8  # instances more of whose views are in the group than
+                                       # in other clusters
     min_sources: int = 2              # evidence sources the instances come from
     min_stability: float = 0.75       # mean best Jaccard over subsampled re-clusterings
     max_spread_ratio: float = 2.0     # group spread / median spread of the known categories
@@ -77,6 +79,8 @@ class Group:
     novelty: float = math.inf          # median novelty of the members / the open-set threshold
     poses: tuple[tuple[str, ...], ...] = ()   # the members by the cluster their views linked
                                               # (one pose each; empty: not linked)
+    disputed: tuple[str, ...] = ()     # instances with as many views elsewhere as here: another
+                                       # view would decide where they belong
 
 
 @dataclass(frozen=True)
@@ -338,13 +342,22 @@ def assess_group(group_id: str, members: Sequence[str], space: GroupSpace,
                           [keys[e] for e in space.ids], criteria.link_share) \
             if space.usable else np.full(len(space.ids), -1)
         outliers = {e for e, c in zip(space.ids, labels) if c < 0}
-    # An instance is consistent when every view of it that is in the pool is in the group or
-    # in no cluster at all; a view the clustering put in a cluster, but not in this group,
-    # places the instance elsewhere.
+    # An instance is consistent when more of its views in the pool are in the group than in
+    # other clusters (a view in no cluster at all, an odd frame, counts for neither): with two
+    # views, both here or one here and one odd; a view the clustering put in another cluster
+    # places the instance elsewhere as much as here (disputed: a third view decides).
     inside_set = set(members)
-    views_of = {k: [e for e in space.ids if keys[e] == k] for k in instances}
-    consistent = sum(all(e in inside_set or e in outliers for e in v)
-                     for v in views_of.values())
+    here: dict[str, int] = {k: 0 for k in instances}
+    elsewhere: dict[str, int] = {k: 0 for k in instances}
+    for e in space.ids:
+        k = keys[e]
+        if k in here:
+            if e in inside_set:
+                here[k] += 1
+            elif e not in outliers:
+                elsewhere[k] += 1
+    consistent = sum(here[k] > elsewhere[k] for k in instances)
+    disputed = tuple(k for k in instances if here[k] == elsewhere[k])
     inside = np.array([e in inside_set for e in space.ids])
     judged = model_space if model_space is not None else space
     poses = tuple(kept for kept in (tuple(e for e in pose if e in inside_set)
@@ -359,7 +372,7 @@ def assess_group(group_id: str, members: Sequence[str], space: GroupSpace,
                             [keys[e] for e in space.ids], criteria.link_share)
         if space.usable and members else 0.0,
         spread_ratio=judged.spread_ratio(members, poses),
-        poses=poses)
+        poses=poses, disputed=disputed)
 
 
 def screen_group(group: Group, criteria: CategoryCriteria) -> list[Criterion]:

@@ -97,6 +97,8 @@ class Config:
     review_limit: int = 60
     category_batch: int = -1        # unlabelled world episodes per category plan (-1: batch)
     category_extensions: int = 0    # more such batches Verify may collect (outputs.verify)
+    dispute_views: int = 0          # times Verify may look again at a group's disputed
+                                    # instances (outputs.verify)
     criteria: CategoryCriteria = field(default_factory=CategoryCriteria)
     routine_min_support: int = 2
     routine_verify_runs: int = 2

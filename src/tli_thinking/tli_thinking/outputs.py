@@ -99,6 +99,7 @@ class OutputsBranch:
         self.names: set[str] = set()           # every category name generated so far
         self.past_labels: dict[str, str] = {}  # related episode -> its category Y_t lacks
         self.novelty: dict[str, float] = {}    # episode -> novelty score / threshold (M_t's)
+        self.disputes: set[str] = set()        # disputed instances looked at once more
         self._last: OutputsEvaluation | None = None
 
     @property
@@ -348,10 +349,11 @@ class OutputsBranch:
         return evidence
 
     async def _gather(self, plan: Plan, pool: dict[str, FeatureSet], unexplained: set[str],
-                      count: int, suffix: str = '') -> list[str]:
+                      count: int, suffix: str = '', again: Sequence[str] = ()) -> list[str]:
         """`count` unlabelled world episodes, then another view of every unexplained pooled
-        observation without one: the evidence ids. `pool` grows by the new unexplained
-        episodes and every other view, `unexplained` by the ones M_t does not explain."""
+        observation without one and of every instance in `again` (the episode it was first
+        seen in): the evidence ids. `pool` grows by the new unexplained episodes and every
+        other view, `unexplained` by the ones M_t does not explain."""
         core = self.core
         ids = []
         if count > 0:
@@ -366,6 +368,7 @@ class OutputsBranch:
             pool.update({e: checked[e] for e in found})
             unexplained |= found
         views = self._needs_view(unexplained & set(pool))
+        views += [k for k in again if k not in views]
         if views:
             got = await self.port.collect_episodes(len(views), labelled=False,
                                                    revisit_ids=views)
@@ -500,32 +503,52 @@ class OutputsBranch:
 
     async def verify(self, plan: Plan, candidate: Candidate,
                      material: OutputsMaterial) -> Verdict:
-        """Every group in turn (see `_verify_groups`). When one of them failed only criteria
-        that more observations of the same kind can settle (stability, new-category recall,
-        with or without too few instances; too few instances alone is what a wider scope is
-        for), up to `category_extensions` more unlabelled world batches are collected, with
-        other views, and the groups are formed and verified again on the grown pool."""
+        """Every group in turn (see `_verify_groups`). When one of them failed view consistency
+        because of disputed instances (as many views in another cluster as in it), and
+        otherwise only what more observations settle, thinking looks at each of those
+        instances once more (up to `dispute_views` times per plan) and forms and verifies the
+        groups again: the third view decides where an instance belongs. When one failed only
+        criteria that more observations of the same kind can settle (stability, new-category
+        recall, with or without too few instances; too few instances alone is what a wider
+        scope is for), up to `category_extensions` more unlabelled world batches are
+        collected, with other views, and the groups are formed and verified again."""
+        config = self.core.config
         name, groups = candidate.payload
-        verdict, unsettled = await self._verify_groups(plan, candidate, material, name, groups)
+        verdict, unsettled, disputed = await self._verify_groups(plan, candidate, material,
+                                                                 name, groups)
         batch = next((r.count for r in plan.requests if r.source == WORLD and not r.episode_ids),
                      0)
-        for extension in range(self.core.config.category_extensions if batch > 0 else 0):
-            if verdict.accepted or not unsettled:
+        extensions = config.category_extensions if batch > 0 else 0
+        disputes = config.dispute_views
+        step = 1
+        while not verdict.accepted:
+            if disputed and disputes > 0:
+                disputes -= 1
+                self.disputes |= set(disputed[1])
+                why = (f'{disputed[0]} failed view consistency on {len(disputed[1])} disputed '
+                       'instance(s): each looked at once more')
+                count, again = 0, disputed[1]
+            elif unsettled and extensions > 0:
+                extensions -= 1
+                why = f'{unsettled[0]} failed {unsettled[1]} only: one more evidence batch'
+                count, again = batch, ()
+            else:
                 break
-            suffix = f'-{extension + 2}'
-            ids = await self._gather(plan, material.pool, material.unexplained, batch, suffix)
+            step += 1
+            ids = await self._gather(plan, material.pool, material.unexplained, count,
+                                     f'-{step}', again)
             grown = self._material(plan, material.evaluation, material.pool,
                                    material.unexplained, material.evidence_ids + tuple(ids),
-                                   f'{plan.plan_id}-x{extension + 2}-group')
+                                   f'{plan.plan_id}-x{step}-group')
             material.evidence_ids = grown.evidence_ids
             if not grown.groups:
                 break
-            self.port.log('info', f'{unsettled[0]} failed {unsettled[1]} only: groups '
-                                  f'verified again with {len(ids)} more evidence batch(es)')
+            self.port.log('info', f'{why}; groups verified again with {len(ids)} more '
+                                  'evidence record(s)')
             self._reject_group(plan, candidate, material, verdict, candidate.payload[2])
             material.groups = grown.groups
-            verdict, unsettled = await self._verify_groups(plan, candidate, material, name,
-                                                           grown.groups)
+            verdict, unsettled, disputed = await self._verify_groups(
+                plan, candidate, material, name, grown.groups)
         return verdict
 
     def _reject_group(self, plan: Plan, candidate: Candidate, material: OutputsMaterial,
@@ -539,13 +562,17 @@ class OutputsBranch:
 
     async def _verify_groups(self, plan: Plan, candidate: Candidate, material: OutputsMaterial,
                              name: str, groups: Sequence[Group]
-                             ) -> tuple[Verdict, tuple[str, list[str]] | None]:
+                             ) -> tuple[Verdict, tuple[str, list[str]] | None,
+                                        tuple[str, tuple[str, ...]] | None]:
         """Every group in turn (largest first) until one passes all criteria; the verdicts of
         the groups before it are published here, the last one by UpdateKnowledge. Also the
-        first group (its id, the failed criteria) that more evidence may settle, if any."""
+        first group (its id, the failed criteria) that more evidence may settle, and the
+        first (its id, the instances to look at again) that another view of its disputed
+        instances may settle, if any."""
         verdict = None
         short = False
         unsettled = None
+        disputed = None
         for index, group in enumerate(groups):
             if verdict is not None:   # the previous group was rejected
                 self._reject_group(plan, candidate, material, verdict, groups[index - 1])
@@ -559,11 +586,24 @@ class OutputsBranch:
             failed = {c.name for c in verdict.criteria if not c.passed}
             short = short or failed == {'instances'}
             if verdict.accepted:
-                return verdict, None
+                return verdict, None, None
             if unsettled is None and failed <= SETTLED_BY_MORE and not failed <= {'instances'}:
                 unsettled = (group.group_id, sorted(failed))
+            again = self._disputed(group)
+            if disputed is None and again and 'view_consistency' in failed \
+                    and failed - {'view_consistency'} <= SETTLED_BY_MORE:
+                disputed = (group.group_id, again)
         few = plan.retrieval.records < 2 * self.core.config.criteria.min_instances
-        return replace(verdict, inconclusive=short or few), unsettled
+        return replace(verdict, inconclusive=short or few), unsettled, disputed
+
+    def _disputed(self, group: Group) -> tuple[str, ...]:
+        """The group's disputed instances not yet looked at again, when another view of each
+        could make it consistent enough (were they all to fall in it)."""
+        again = tuple(k for k in group.disputed if k not in self.disputes)
+        n = len(group.instances)
+        reachable = n and group.view_consistency + len(again) / n \
+            >= self.core.config.criteria.min_view_consistency
+        return again if reachable else ()
 
     def _name_of(self, group: Group, generated: str) -> str:
         """The name a group would get: the category a past problem verified when the group
@@ -632,13 +672,17 @@ class OutputsBranch:
                             verdict: Verdict) -> None:
         name, _, group = candidate.payload
         self.judged |= set(group.members)
-        # One view per instance becomes a labelled member: two views of one object are not two
-        # samples, and twins would make every cross-validation (model selection, the novelty
-        # calibration) optimistic.
+        # One view per instance and pose becomes a labelled member: two views of one object in
+        # one look are not two samples, and twins would make every cross-validation (model
+        # selection, the novelty calibration) optimistic; in two looks (a capsule lying and
+        # standing, the group's poses) they are no twins. (Its odd views, in no cluster, are
+        # left out: learnt as the kind's, every occluded or blurred known object was called the
+        # new category in the anomalies world, forgetting on the hard test 0.007 -> 0.051.)
         keys = instance_keys(group.members, self.views)
-        first: dict[str, str] = {}
+        pose_of = {e: i for i, pose in enumerate(group.poses) for e in pose}
+        first: dict[tuple[str, int], str] = {}
         for e in sorted(group.members, key=lambda e: (e != keys[e], e)):
-            first.setdefault(keys[e], e)
+            first.setdefault((keys[e], pose_of.get(e, 0)), e)
         await self.add_category(name, sorted(first.values()),
                                 [s.episode_id for s in material.known], material.features,
                                 plan.plan_id, candidate.candidate_id, material.evidence_ids,

@@ -552,6 +552,11 @@ class ThinkingNode(Node):
             'more such batches Verify may collect when a group fails only criteria more '
             'observations settle (stability, recall of the new category); the groups are '
             'formed and verified again on the grown pool (0: off)', ro, low=0))
+        self.declare_parameter('category_dispute_views', 0, d(
+            'times Verify may look once more at the disputed instances of a group that fails '
+            'view consistency because of them (as many views in another cluster as in the '
+            'group) and otherwise only what more observations settle; the groups are formed '
+            'and verified again with the new views (0: off)', ro, low=0))
         self.declare_parameter('verify_repeats', 5, d('repeated train/check splits in Verify', ro))
         self.declare_parameter('verify_holdout_fraction', 0.3, d('check fraction per split', ro))
         self.declare_parameter('min_improvement', 0.03, d('minimum accuracy gain to accept', ro))
@@ -710,7 +715,8 @@ class ThinkingNode(Node):
             open_set=bool(gp('open_set').value), min_unexplained=int(gp('min_unexplained').value),
             review_limit=int(gp('review_limit').value),
             category_batch=int(gp('category_batch').value),
-            category_extensions=int(gp('category_extensions').value), criteria=criteria,
+            category_extensions=int(gp('category_extensions').value),
+            dispute_views=int(gp('category_dispute_views').value), criteria=criteria,
             routine_min_support=int(gp('routine_min_support').value),
             routine_verify_runs=int(gp('routine_verify_runs').value),
             routine_keep_confidence=float(gp('routine_keep_confidence').value),
