@@ -81,7 +81,7 @@ OTHER = np.array([-4.0, 4.0])
 
 
 def _verify(world: World, instances: int, extensions: int, batch: int = 4, others: int = 0,
-            split: int = 0, disputes: int = 1, link_share: float = 0.25, odd: int = 0):
+            split: int = 0, disputes: int = 0, link_share: float = 0.25, odd: int = 0):
     """Three known classes and `instances` instances (two views each) of the new kind at hand,
     `others` of another odd kind that only one evidence batch holds (the last `split` of the
     new kind's instances show their second view with those, the first `odd` of them a second
@@ -199,7 +199,8 @@ def test_a_group_disputed_by_some_instances_views_looks_at_them_once_more():
     those three once more, not at new unlabelled episodes; the third views fall with the
     kind, which is then consistent and accepted."""
     world = World(enough=1)
-    go, _ = _verify(world, instances=8, extensions=0, others=6, split=3, link_share=0.0)
+    go, _ = _verify(world, instances=8, extensions=0, others=6, split=3, link_share=0.0,
+                    disputes=1)
     verdict, candidate, _ = asyncio.run(go())
     assert verdict.accepted, verdict.reason
     # the disputed ones (a split view the clustering leaves in no cluster does not dispute)

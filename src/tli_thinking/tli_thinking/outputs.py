@@ -600,10 +600,10 @@ class OutputsBranch:
         """The group's disputed instances not yet looked at again, when another view of each
         could make it consistent enough (were they all to fall in it)."""
         again = tuple(k for k in group.disputed if k not in self.disputes)
-        n = len(group.instances)
-        reachable = n and group.view_consistency + len(again) / n \
-            >= self.core.config.criteria.min_view_consistency
-        return again if reachable else ()
+        if not again:
+            return ()
+        reachable = group.view_consistency + len(again) / len(group.instances)
+        return again if reachable >= self.core.config.criteria.min_view_consistency else ()
 
     def _name_of(self, group: Group, generated: str) -> str:
         """The name a group would get: the category a past problem verified when the group
