@@ -37,6 +37,7 @@ RANSAC_TRIALS = 100
 RANSAC_SEED = 0
 MAX_STACKED_SUPPORTS = 2      # e.g. a scale on a table: descend at most this many supports
 PARALLEL_TOLERANCE_DEG = 10.0  # a stacked support must be this parallel to the one below it
+EIGHT_NEIGHBOURS = np.ones((3, 3), dtype=bool)
 EDGE_MARGIN_PX = 2            # erosion before colour and texture, away from mixed edge pixels
 MIN_INNER_PIXELS = 10         # below this the eroded mask is too small; use the whole mask
 MIN_MEAN_GREY = 0.02          # floor of the brightness used to normalise texture (dark objects)
@@ -301,7 +302,7 @@ def _least_squares_plane(points: np.ndarray) -> Plane | None:
 
 
 def _largest_component(mask: np.ndarray) -> np.ndarray:
-    labels, count = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
+    labels, count = ndimage.label(mask, structure=EIGHT_NEIGHBOURS)
     if count == 0:
         return np.zeros_like(mask, dtype=bool)
     sizes = np.bincount(labels.ravel())[1:]
@@ -334,8 +335,17 @@ def _stacked_support(cloud: np.ndarray, mask: np.ndarray, plane: Plane, threshol
             math.radians(PARALLEL_TOLERANCE_DEG)):
         return None
     heights = upper.height(cloud)
-    above = int(_largest_component(mask & (heights > threshold)).sum())
+    rising = _largest_component(mask & (heights > threshold))
+    above = int(rising.sum())
     if above < max(min_pixels, 1) or above > 0.5 * n_region:
+        return None
+    # What rests on a support meets it in a step: its outline stands above the support next
+    # to it. The top of a round object rises smoothly out of its own upper layer (the dome of
+    # an upright capsule seen from above passes the two tests above) and holds nothing.
+    ring = ndimage.binary_dilation(rising, structure=EIGHT_NEIGHBOURS) & mask & ~rising
+    outline = rising & ndimage.binary_dilation(ring, structure=EIGHT_NEIGHBOURS)
+    if ring.any() and not (np.nanmedian(heights[outline]) - np.nanmedian(heights[ring])
+                           >= threshold):
         return None
     return upper, heights
 
