@@ -10,7 +10,8 @@ detector's threshold as learning_node's `novelty_quantile` and `novelty_margin` 
 gives every class one pooled scale (`novelty_class_scales` false). `--with-new K` also trains
 the final model of an update, with K labelled episodes of every new category added (normal
 first frames), and prints the share of the known objects' fresh normal episodes it calls
-unexplained. `--views K` also looks at every fresh instance K times (the first view, then K - 1
+unexplained, and the share of the new objects' fresh normal episodes. `--views K` also looks
+at every fresh instance K times (the first view, then K - 1
 revisits: the same object dropped anew, as thinking's other views are) and prints, per object,
 how many of an instance's views M_0 calls unexplained (normal frames and anomalous ones alike):
 how often a kind whose look depends on its pose is explained in one view and not in another.
@@ -30,7 +31,7 @@ import numpy as np
 from tli_common.features import FeatureSet
 from tli_bringup.experiments.output_adaptation import open_set_quality
 from tli_learning.learner import construct_data, train_model
-from tli_learning.novelty import DEFAULT_MARGIN, DEFAULT_QUANTILE
+from tli_learning.novelty import DEFAULT_MARGIN, DEFAULT_QUANTILE, DEFAULT_LOOK_MIN
 from tli_perception.features import extract_features, Intrinsics
 from tli_sim.scenario import load_scenario
 from tli_sim.world import World
@@ -55,6 +56,9 @@ def main() -> None:
     parser.add_argument('--test', type=int, default=40, help='fresh episodes per object')
     parser.add_argument('--quantile', type=float, default=DEFAULT_QUANTILE)
     parser.add_argument('--margin', type=float, default=DEFAULT_MARGIN)
+    parser.add_argument('--look-min', type=int, default=DEFAULT_LOOK_MIN,
+                        help='members far from their class together that make another look '
+                             'of it (learning_node novelty_look_min; 0: one look a class)')
     parser.add_argument('--pooled', action='store_true', help='one pooled scale for all classes')
     parser.add_argument('--with-new', type=int, default=0, metavar='K',
                         help='also the final model with K labelled episodes of every new category')
@@ -62,7 +66,7 @@ def main() -> None:
                         help='K views of every fresh instance: unexplained views per instance')
     args = parser.parse_args()
     novelty = {'quantile': args.quantile, 'margin': args.margin,
-               'class_scales': not args.pooled}
+               'class_scales': not args.pooled, 'look_min': args.look_min}
     scenario = load_scenario(args.scenario)
     features = list(scenario.perception.initial_features)
     flagged: dict[str, list[float]] = defaultdict(list)
@@ -105,7 +109,7 @@ def main() -> None:
                 final = train_model(construct_data(train + added, features), seed=seed,
                                     novelty=novelty)
                 for spec in scenario.objects:
-                    if spec.category not in classes:
+                    if spec.category not in classes and spec.name not in new_objects:
                         continue
                     judged_ok = 0
                     while judged_ok < args.test:
@@ -122,9 +126,12 @@ def main() -> None:
     for kind, values in sorted(flagged.items()):
         print(f'  {kind:12s} {np.mean(values):.3f}  (n={len(values)})')
     if after:
-        share = np.mean([v for values in after.values() for v in values])
+        share = np.mean([v for name, values in after.items() if name not in new_objects
+                         for v in values])
+        new_share = np.mean([v for name, values in after.items() if name in new_objects
+                             for v in values])
         print(f'final model (+{args.with_new} labelled episodes of each of {new_objects}): '
-              f'known objects unexplained {share:.3f}')
+              f'known objects unexplained {share:.3f}, the new ones {new_share:.3f}')
         for name, values in sorted(after.items()):
             print(f'  {name:12s} {np.mean(values):.3f}  (n={len(values)})')
     if per_instance:

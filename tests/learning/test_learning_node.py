@@ -251,6 +251,15 @@ def test_default_model_type_parameter_is_validated(ros_graph):
     assert learning.set_parameters([Parameter('default_model_type', value='svm')])[0].successful
 
 
+def test_a_look_of_one_member_is_refused(ros_graph):
+    learning = ros_graph.add(LearningNode)
+    refused = learning.set_parameters([Parameter('novelty_look_min', value=1)])
+    assert not refused[0].successful and 'glitch' in refused[0].reason
+    assert learning.get_parameter('novelty_look_min').value == 0
+    assert learning.set_parameters([Parameter('novelty_look_min', value=2)])[0].successful
+    assert learning._novelty()['look_min'] == 2
+
+
 def test_assigned_labels_open_set_and_model_selection(graph):
     """A category thinking forms: its members are unlabelled in memory, their labels come with
     the request; the open-set judgement separates them until a model knows them."""

@@ -83,19 +83,46 @@ def test_a_wide_class_keeps_its_own_scale_when_a_tight_class_joins():
     assert np.all(ClassNovelty().fit(X[[0, 20, 40]], y[[0, 20, 40]]).class_scales_ == 1.0)
 
 
-def test_mislabelled_looking_outliers_do_not_inflate_the_statistics():
+@pytest.mark.parametrize('look_min', [0, 2])
+def test_mislabelled_looking_outliers_do_not_inflate_the_statistics(look_min):
     rng = np.random.default_rng(7)
     X, y = blobs(rng, CENTRES, 20, spread=0.3)
     glitched = X.copy()
     glitched[::10] += rng.normal(0.0, 6.0, size=glitched[::10].shape)  # 10 % sensor glitches
-    clean = ClassNovelty(**EXACT).fit(X, y)
-    robust = ClassNovelty(**EXACT).fit(glitched, y)
+    clean = ClassNovelty(look_min=look_min, **EXACT).fit(X, y)
+    robust = ClassNovelty(look_min=look_min, **EXACT).fit(glitched, y)
     novel = rng.normal(np.r_[2.0, 2.0, 0.0, 0.0, 0.0, 0.0], 0.3, size=(100, 6))
     assert np.mean(~robust.judge(novel).explained) >= 0.99
     assert robust.threshold_ < 1.5 * clean.threshold_
+    # scattered glitches are no look of their class
+    assert len(robust.owner_) == len(CENTRES)
 
 
-@pytest.mark.parametrize('kwargs', [{'quantile': 0.2}, {'quantile': 1.0}, {'margin': 0.5}])
+@pytest.mark.parametrize('seed', range(4))
+def test_a_class_seen_in_two_looks_explains_both(seed):
+    """Three of a class's 20 members are another look of it, far from the rest (a capsule
+    standing among lying ones): as glitches they are left out of the statistics and that
+    look's fresh members are unknown; as a look of their own they are explained, and a kind
+    as far from every class is still unknown."""
+    rng = np.random.default_rng(seed)
+    X, y = blobs(rng, CENTRES, 20)
+    standing = np.r_[0.0, 0.0, 0.0, 12.0, 0.0, 0.0]
+    X[:3] = rng.normal(standing, 1.0, size=(3, 6))          # k0's members 0-2
+    one = ClassNovelty(seed=0, **EXACT).fit(X, y)
+    two = ClassNovelty(seed=0, look_min=2, **EXACT).fit(X, y)
+    assert len(one.owner_) == 3 and sorted(two.owner_.tolist()) == [0, 0, 1, 2]
+    fresh = rng.normal(standing, 1.0, size=(200, 6))
+    assert np.mean(~one.judge(fresh).explained) >= 0.9
+    assert np.mean(~two.judge(fresh).explained) <= 0.05
+    assert set(two.judge(fresh).nearest) == {'k0'}
+    others, _ = blobs(rng, CENTRES, 100)
+    assert np.mean(~two.judge(others).explained) <= 0.05
+    novel = rng.normal(np.r_[0.0, 0.0, 0.0, 0.0, 12.0, 0.0], 1.0, size=(200, 6))
+    assert np.mean(~two.judge(novel).explained) >= 0.99
+
+
+@pytest.mark.parametrize('kwargs', [{'quantile': 0.2}, {'quantile': 1.0}, {'margin': 0.5},
+                                    {'look_min': 1}, {'look_min': -2}])
 def test_bad_parameters_are_refused(kwargs):
     with pytest.raises(ValueError):
         ClassNovelty(**kwargs)

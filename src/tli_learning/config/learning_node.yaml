@@ -15,6 +15,10 @@
     n_estimators: 100
     # Open set: every class its own out-of-fold scale (false: one pooled scale for all classes)
     novelty_class_scales: true
+    # Open set: members of a class far from its mean but near each other, at least this many, are
+    # another look of it (a component of their own), not glitches; 0: one look a class (1 is
+    # refused)
+    novelty_look_min: 0
     # Open set: the threshold is multiplied by this margin
     novelty_margin: 1.4
     # Open set: quantile of the chi distribution, scaled to the median out-of-fold novelty score

@@ -29,7 +29,7 @@ from tli_common.routines import RoutineError
 from tli_learning.learner import (check_feature_names, construct_data, DEFAULT_MODEL_TYPE,
                                   make_estimator, MODEL_TYPES, ModelStore, select_model_type,
                                   train_model, TrainedModel)
-from tli_learning.novelty import DEFAULT_MARGIN, DEFAULT_QUANTILE
+from tli_learning.novelty import ClassNovelty, DEFAULT_LOOK_MIN, DEFAULT_MARGIN, DEFAULT_QUANTILE
 from tli_learning.routines import reconstruct
 
 # Pause between Recall attempts while memory catches up with the topics [s].
@@ -102,12 +102,18 @@ class LearningNode(Node):
         self.declare_parameter('novelty_class_scales', True, ParameterDescriptor(
             description='Open set: every class its own out-of-fold scale (false: one pooled '
                         'scale for all classes)'))
+        self.declare_parameter('novelty_look_min', DEFAULT_LOOK_MIN, ParameterDescriptor(
+            description='Open set: members of a class far from its mean but near each other, '
+                        'at least this many, are another look of it (a component of their '
+                        'own), not glitches; 0: one look a class (1 is refused)',
+            integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)]))
         self.declare_parameter('cache_size', 200_000, ParameterDescriptor(
             description='Observations kept in RAM so that memory sends each one once',
             integer_range=[IntegerRange(from_value=1, to_value=100_000_000, step=1)],
             read_only=True))
         default_type = self.get_parameter('default_model_type').value
         make_estimator(default_type)  # a bad default is a configuration error: fail at startup
+        ClassNovelty(**self._novelty())
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.models = ModelStore(max_models=self.get_parameter('max_models').value)
         self._cache = FeatureCache(int(self.get_parameter('cache_size').value))
@@ -133,6 +139,10 @@ class LearningNode(Node):
                 return SetParametersResult(
                     successful=False, reason=f'unknown model type {parameter.value!r}; known '
                                              f'types: {list(MODEL_TYPES)}')
+            if parameter.name == 'novelty_look_min' and parameter.value == 1:
+                return SetParametersResult(
+                    successful=False, reason='novelty_look_min must be 0 (one look a class) '
+                                             'or >= 2: one far member is a glitch')
         return SetParametersResult(successful=True)
 
     def _hyper(self) -> dict[str, Any]:
@@ -141,7 +151,8 @@ class LearningNode(Node):
     def _novelty(self) -> dict[str, float]:
         return {'quantile': float(self.get_parameter('novelty_quantile').value),
                 'margin': float(self.get_parameter('novelty_margin').value),
-                'class_scales': bool(self.get_parameter('novelty_class_scales').value)}
+                'class_scales': bool(self.get_parameter('novelty_class_scales').value),
+                'look_min': int(self.get_parameter('novelty_look_min').value)}
 
     def _recall_timeout(self) -> float:
         return float(self.get_parameter('recall_timeout').value)

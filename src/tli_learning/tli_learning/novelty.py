@@ -38,9 +38,11 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass
+import math
 
 import numpy as np
 from scipy import stats
+from scipy.cluster.hierarchy import fcluster, linkage
 from sklearn.covariance import LedoitWolf
 from sklearn.model_selection import StratifiedKFold
 from sklearn.preprocessing import StandardScaler
@@ -52,6 +54,7 @@ DEFAULT_QUANTILE = 0.9999
 # known one starts to pass as known (`scripts/open_set_check.py`; measured with one pooled
 # scale for all classes, before the class scales).
 DEFAULT_MARGIN = 1.4
+DEFAULT_LOOK_MIN = 0
 
 @dataclass(frozen=True)
 class NoveltyResult:
@@ -79,7 +82,8 @@ class ClassNovelty:
     """Distance-to-class-statistics novelty detector with an out-of-fold calibrated threshold."""
 
     def __init__(self, quantile: float = DEFAULT_QUANTILE, margin: float = DEFAULT_MARGIN,
-                 folds: int = 5, seed: int = 0, class_scales: bool = True) -> None:
+                 folds: int = 5, seed: int = 0, class_scales: bool = True,
+                 look_min: int = DEFAULT_LOOK_MIN) -> None:
         if not 0.5 <= quantile < 1.0:
             raise ValueError(f'quantile must be in [0.5, 1), got {quantile}')
         if margin < 1.0:
@@ -89,6 +93,9 @@ class ClassNovelty:
         self.folds = folds
         self.seed = seed
         self.class_scales = bool(class_scales)   # False: one pooled scale, every class 1
+        if look_min < 0 or look_min == 1:
+            raise ValueError(f'look_min must be 0 (one look a class) or >= 2, got {look_min}')
+        self.look_min = int(look_min)
 
     # -- fitting ------------------------------------------------------------------------------
 
@@ -118,7 +125,8 @@ class ClassNovelty:
 
     @classmethod
     def _statistics(cls, X: np.ndarray, y: np.ndarray, iterations: int = 5):
-        """Class means and shared precision, refitted without far samples until stable."""
+        """Class means and shared precision, refitted without far samples until stable;
+        and which samples were kept."""
         classes = sorted(set(y.tolist()))
         index = np.array([classes.index(c) for c in y])
         keep = np.ones(len(X), dtype=bool)
@@ -135,7 +143,55 @@ class ClassNovelty:
                 break
             keep = new
             fitted = cls._fit_once(X, y, keep)
-        return fitted
+        return fitted, keep
+
+    def _looks(self, X: np.ndarray, y: np.ndarray):
+        """The statistics with a class's second look as a component of its own: (scaler,
+        component means, shared precision, every component's class as an index into the
+        sorted classes).
+
+        The reweighting drops a class's members far from its mean as glitches; but members
+        that lie far from the mean *together* (single linkage at the distance the class's 0.99
+        extent puts between two of its members, at least `look_min` of them, their mean beyond
+        twice that extent) are another look of the class (a capsule standing among lying ones),
+        not glitches or its tail: with them dropped, every view of that look would be called
+        unexplained. Such a group becomes a component, and the distance to a class is the
+        distance to its nearest component."""
+        classes = sorted(set(y.tolist()))
+        index = np.array([classes.index(c) for c in y])
+        (scaler, _, means, precision), keep = self._statistics(X, y)
+        parts = index.copy()
+        if self.look_min >= 2:
+            Z = standardize(scaler, X)
+            W = Z @ np.linalg.cholesky(precision)   # Euclidean here = Mahalanobis there
+            own = self._distances(Z, means, precision)[np.arange(len(X)), index]
+            extent = float(np.median(own[keep])) * self._chi_ratio(0.99, X.shape[1])
+            for c in range(len(classes)):
+                far = np.flatnonzero((index == c) & ~keep)
+                if len(far) < self.look_min:
+                    continue
+                # two members of one look lie sqrt(2) times as far apart as from their mean
+                groups = fcluster(linkage(W[far], method='single'), t=math.sqrt(2.0) * extent,
+                                  criterion='distance')
+                for g in np.unique(groups):
+                    members = far[groups == g]
+                    centre = Z[members].mean(axis=0, keepdims=True)
+                    # beyond twice the extent: a mode of its own, not the class's tail
+                    if (len(members) >= self.look_min and self._distances(
+                            centre, means[c:c + 1], precision)[0, 0] > 2.0 * extent):
+                        parts[members] = parts.max() + 1
+        if np.array_equal(parts, index):
+            return scaler, means, precision, np.arange(len(classes))
+        owner = np.array([index[np.flatnonzero(parts == p)[0]] for p in range(parts.max() + 1)])
+        (scaler, _, means, precision), _ = self._statistics(X, parts)
+        return scaler, means, precision, owner
+
+    @classmethod
+    def _nearest_look(cls, Z: np.ndarray, means: np.ndarray, precision: np.ndarray,
+                      owner: np.ndarray, classes: int) -> np.ndarray:
+        """Distance of every row to every class: to the nearest of its components."""
+        d = cls._distances(Z, means, precision)
+        return np.column_stack([d[:, owner == c].min(axis=1) for c in range(classes)])
 
     @staticmethod
     def _distances(Z: np.ndarray, means: np.ndarray, precision: np.ndarray) -> np.ndarray:
@@ -149,7 +205,8 @@ class ClassNovelty:
         if X.ndim != 2 or len(X) != len(y) or len(X) == 0:
             raise ValueError(f'need a non-empty 2-D X with one label per row, got {X.shape} '
                              f'and {len(y)} labels')
-        self.scaler_, self.classes_, self.means_, self.precision_ = self._statistics(X, y)
+        self.classes_ = sorted(set(y.tolist()))
+        self.scaler_, self.means_, self.precision_, self.owner_ = self._looks(X, y)
         self.class_scales_ = np.ones(len(self.classes_))
         oof = self._out_of_fold(X, y)
         if oof.size:
@@ -181,8 +238,9 @@ class ClassNovelty:
         split_y = y if len(counts) > 1 else np.zeros(len(y))
         for train, test in splitter.split(X, split_y):
             # every class has at least k members, so every training fold holds all classes
-            scaler, _, means, precision = self._statistics(X[train], y[train])
-            distances[test] = self._distances(standardize(scaler, X[test]), means, precision)
+            scaler, means, precision, owner = self._looks(X[train], y[train])
+            distances[test] = self._nearest_look(standardize(scaler, X[test]), means,
+                                                 precision, owner, len(self.classes_))
         return distances
 
     # -- scoring ------------------------------------------------------------------------------
@@ -193,7 +251,8 @@ class ClassNovelty:
         X = np.asarray(X, dtype=float)
         if X.shape[0] == 0:
             return np.zeros((0, len(self.classes_)))
-        return (self._distances(standardize(self.scaler_, X), self.means_, self.precision_)
+        return (self._nearest_look(standardize(self.scaler_, X), self.means_,
+                                   self.precision_, self.owner_, len(self.classes_))
                 / self.class_scales_)
 
     def score(self, X: np.ndarray) -> np.ndarray:
