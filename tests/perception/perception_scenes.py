@@ -44,13 +44,12 @@ class Cylinder:
 
 @dataclass(frozen=True)
 class Sphere:
-    """A ball lying on the plane (or its lowest point `base` [m] above it)."""
+    """A ball lying on the plane."""
 
     a: float
     b: float
     radius: float
     colour: tuple[float, float, float]
-    base: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -148,7 +147,7 @@ def _cylinder(cyl: Cylinder, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, 
 
 
 def _sphere(sph: Sphere, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    oc = o - np.array([sph.a, sph.b, sph.base + sph.radius])
+    oc = o - np.array([sph.a, sph.b, sph.radius])
     qa = np.sum(d * d, axis=1)
     qb = 2.0 * (d @ oc)
     qc = oc @ oc - sph.radius ** 2
