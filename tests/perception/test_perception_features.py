@@ -176,6 +176,21 @@ def test_square_footprint_is_measured_along_its_sides():
     np.testing.assert_allclose(cube['size'].values, [0.06, 0.06, 0.06], rtol=0.06)
 
 
+@pytest.mark.parametrize('shift', [0.03, 0.045])
+def test_a_plate_between_camera_and_object_is_not_part_of_it(shift):
+    # The plate floats 15 cm above a box and covers part of it in the image: region growing
+    # above the support joined the two (height 0.2 m, the plate's grey in the colour); across
+    # the depth step they are two surfaces, and the object is the one resting on the support.
+    box = Box(0.0, 0.0, 0.08, 0.05, 0.04, RED)
+    plate = Box(shift, 0.0, 0.06, 0.06, 0.004, (0.32, 0.32, 0.34), base=0.19)
+    alone = features_of([box], 320, 240)
+    feats = features_of([box, plate], 320, 240)
+    length, width, height = feats['size'].values
+    assert height == pytest.approx(0.04, rel=0.1)
+    assert 0.02 < width <= length <= 0.085     # the part of the box the plate leaves visible
+    np.testing.assert_allclose(feats['colour'].values, alone['colour'].values, atol=0.05)
+
+
 def test_flat_topped_object_is_not_taken_for_a_support():
     book = Box(0.0, 0.0, 0.20, 0.15, 0.03, BLUE)
     feats = features_of([book], 320, 240)

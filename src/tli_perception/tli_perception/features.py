@@ -38,6 +38,7 @@ RANSAC_SEED = 0
 MAX_STACKED_SUPPORTS = 2      # e.g. a scale on a table: descend at most this many supports
 PARALLEL_TOLERANCE_DEG = 10.0  # a stacked support must be this parallel to the one below it
 EIGHT_NEIGHBOURS = np.ones((3, 3), dtype=bool)
+DEPTH_STEP = 0.03             # [m] neighbouring pixels further apart in depth: other surfaces
 EDGE_MARGIN_PX = 2            # erosion before colour and texture, away from mixed edge pixels
 MIN_INNER_PIXELS = 10         # below this the eroded mask is too small; use the whole mask
 MIN_MEAN_GREY = 0.02          # floor of the brightness used to normalise texture (dark objects)
@@ -209,6 +210,7 @@ def segment_object(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics, *
             break
         plane, heights = stacked
         mask = _largest_component(mask & (heights > plane_threshold))
+    mask = _resting_part(mask, depth, heights, min_object_pixels)
     n_object = int(mask.sum())
     if n_object < max(min_object_pixels, 1):
         raise PerceptionError(f'no object found: the largest region higher than '
@@ -307,6 +309,39 @@ def _largest_component(mask: np.ndarray) -> np.ndarray:
         return np.zeros_like(mask, dtype=bool)
     sizes = np.bincount(labels.ravel())[1:]
     return labels == (int(np.argmax(sizes)) + 1)
+
+
+def _resting_part(mask: np.ndarray, depth: np.ndarray, heights: np.ndarray,
+                  min_pixels: int) -> np.ndarray:
+    """The part of the region that rests on the support.
+
+    The region above the support may join surfaces at different depths: a plate between the
+    camera and the object, an arm over it, touch the object's outline in the image. Neighbouring
+    pixels more than DEPTH_STEP apart in depth lie on different surfaces; when such steps cut
+    the region into parts, the object is the part of at least `min_pixels` lowest above the
+    support (median height); the region as it is when nothing is cut off or no part is that
+    large.
+    """
+    inside = np.where(mask, depth, np.nan)
+    step = np.zeros_like(mask)
+    with np.errstate(invalid='ignore'):
+        rows = np.abs(np.diff(inside, axis=0)) > DEPTH_STEP
+        cols = np.abs(np.diff(inside, axis=1)) > DEPTH_STEP
+    step[1:] |= rows
+    step[:-1] |= rows
+    step[:, 1:] |= cols
+    step[:, :-1] |= cols
+    if not step.any():
+        return mask
+    labels, count = ndimage.label(mask & ~step, structure=EIGHT_NEIGHBOURS)
+    if count < 2:
+        return mask
+    sizes = np.bincount(labels.ravel(), minlength=count + 1)
+    parts = [k for k in range(1, count + 1) if sizes[k] >= max(min_pixels, 1)]
+    if len(parts) < 2:
+        return mask
+    lowest = min(parts, key=lambda k: float(np.nanmedian(heights[labels == k])))
+    return labels == lowest
 
 
 def _stacked_support(cloud: np.ndarray, mask: np.ndarray, plane: Plane, threshold: float,
