@@ -242,3 +242,20 @@ def test_a_worn_machine_that_drops_presses_gets_no_unverified_routine():
         if e.purpose == 'task' and e.routine != initial and not e.success:
             assert (after.routine == initial or after.purpose == 'verification'
                     or after.routine in kept), (e, after)
+
+
+def test_a_closed_graph_leaves_no_action_server_behind():
+    """rclpy's destroy_node leaves action servers to the garbage collector: the earlier graphs'
+    PerformTask servers stayed on the domain while anything still referred to them (a test's
+    driver, a traceback), and a later graph's client waited on four of them."""
+    config = GraphConfig(scenario='washing_machine', seed=3, strategy='proposed')
+    with composed_graph(config, quiet=True) as first:
+        first.wait_for_graph()
+    with composed_graph(config, quiet=True) as driver:
+        driver.wait_for_graph()
+        name = driver.resolve_service_name(driver._perform._action_name)
+        send_goal = f'{name}/_action/send_goal'
+        driver.spin_until(lambda: driver.count_services(send_goal) <= 1, 10.0,
+                          "the first graph's PerformTask server to leave the graph")
+        assert driver.count_services(send_goal) == 1
+    assert first.peers   # the first graph's nodes are still referred to here

@@ -14,6 +14,7 @@ from rclpy.action import ActionClient
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 from tli_common import topics
+from tli_common.node_main import destroy_actions
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_common.readiness import endpoint_state, unmatched
 from tli_msgs.action import Adapt
@@ -54,6 +55,10 @@ class GraphDriver(Node):
                                  EVENT_QOS)
         self.create_subscription(VerificationResult, topics.VERIFICATIONS,
                                  self.verifications.append, EVENT_QOS)
+
+    def destroy_node(self) -> None:
+        destroy_actions(self)
+        super().destroy_node()
 
     def _on_state(self, msg: ThinkingState) -> None:
         self.state = msg

@@ -1,10 +1,12 @@
-"""The Jazzy-safe main() shared by every TLI node executable, and its spin loop."""
+"""The Jazzy-safe main() shared by every TLI node executable, its spin loop, and the action
+servers and clients a node destroys with itself."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
 import rclpy
+from rclpy.action import ActionClient, ActionServer
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -12,6 +14,20 @@ from tli_common.threads import limit_blas_threads
 
 # Longest an executor waits before it looks at its context again (seconds).
 SHUTDOWN_CHECK_PERIOD = 1.0
+
+
+def destroy_actions(node: Node) -> None:
+    """Destroy the node's action servers and clients (call it in destroy_node, before the
+    base class's).
+
+    rclpy's destroy_node destroys publishers, subscriptions, services, clients and timers but
+    leaves a node's waitables to the garbage collector: until that ran, an action server's
+    services and topics stayed on the graph, and in one process a later graph on the same
+    domain found the earlier graphs' PerformTask servers beside its own (its client then waited
+    on them, and a test of five device graphs in a row timed out at the fourth)."""
+    for waitable in list(node.waitables):
+        if isinstance(waitable, (ActionServer, ActionClient)):
+            waitable.destroy()
 
 
 def spin(executor: Executor) -> None:

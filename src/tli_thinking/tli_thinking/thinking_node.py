@@ -34,7 +34,7 @@ from tli_common.cache import FeatureCache
 from tli_common.conversions import (execution_from_msg, execution_to_msg, observation_from_msg,
                                     observation_to_msg, routine_to_msg, stamp_to_ns)
 from tli_common.features import FeatureSet
-from tli_common.node_main import run_node
+from tli_common.node_main import destroy_actions, run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_common.routines import (ACT, DECIDE, Execution, goal_key, kind_of, parse_routine,
                                  Routine, RoutineError)
@@ -517,7 +517,12 @@ class ThinkingNode(Node):
                f'({len(memory.sources.preferences())} preferences) from '
                f'{self._state_file}' if restored else ''))
 
+    def destroy_node(self) -> None:
+        destroy_actions(self)
+        super().destroy_node()
+
     # ------------------------------------------------------------------ parameters
+
     def _declare_parameters(self) -> None:
         def d(text: str, read_only: bool = False, low: int | None = None) -> ParameterDescriptor:
             desc = ParameterDescriptor(description=text, read_only=read_only)
