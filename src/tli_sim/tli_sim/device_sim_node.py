@@ -16,7 +16,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import ServerGoalHandle
 from tli_common import topics
 from tli_common.conversions import ns_to_stamp
-from tli_common.node_main import run_node
+from tli_common.node_main import destroy_actions, run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_common.ros_async import sleep
 from tli_msgs.action import ExecuteActions
@@ -184,9 +184,7 @@ class DeviceSimNode(SimulatorNode):
         return result
 
     def destroy_node(self) -> None:
-        if self._actions is not None:
-            self._actions.destroy()
-            self._actions = None
+        destroy_actions(self)
         self.world.close()
         super().destroy_node()
 

@@ -24,7 +24,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 from tli_common import topics
 from tli_common.conversions import ns_to_stamp
-from tli_common.node_main import run_node
+from tli_common.node_main import destroy_actions, run_node
 from tli_common.qos import EVENT_QOS, SENSOR_QOS
 from tli_common.readiness import Readiness
 from tli_common.ros_async import sleep
@@ -401,9 +401,7 @@ class SimNode(SimulatorNode):
         return result
 
     def destroy_node(self) -> None:
-        if self._actions is not None:
-            self._actions.destroy()
-            self._actions = None
+        destroy_actions(self)
         for world in self._worlds.values():
             world.close()
         super().destroy_node()
