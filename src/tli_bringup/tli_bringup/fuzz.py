@@ -274,6 +274,7 @@ def fuzz_graph(n: int, seed: int, workdir, domain: int,
     from tli_bringup.graph import GraphConfig, node_parameters, start_processes, \
         stop_processes
     from tli_common import topics
+    from tli_common.node_main import destroy_actions
     from tli_common.qos import EVENT_QOS
     from tli_msgs.msg import Feature, LabelFeedback, Observation
     from tli_msgs.srv import Recall
@@ -340,6 +341,7 @@ def fuzz_graph(n: int, seed: int, workdir, domain: int,
                     if p.poll() is not None and name not in crashed]
     finally:
         executor.remove_node(node)
+        destroy_actions(node)
         node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown(context=context)
