@@ -41,9 +41,18 @@ def load_old(revision: str):
     return module
 
 
-def read(module, rgb, depth, k):
+def reference(module):
+    """A colour reference as the perception node keeps one, where the module has them."""
+    kind = getattr(module, 'ColourReference', None)
+    return kind() if kind is not None else None
+
+
+def read(module, rgb, depth, k, colour_reference=None):
     try:
-        return module.extract_features(rgb, depth, module.Intrinsics(*k))
+        if colour_reference is None:
+            return module.extract_features(rgb, depth, module.Intrinsics(*k))
+        return module.extract_features(rgb, depth, module.Intrinsics(*k),
+                                       reference=colour_reference)
     except Exception as error:   # noqa: BLE001 - a frame one of them refuses differs too
         return f'{type(error).__name__}: {error}'
 
@@ -65,13 +74,15 @@ def main() -> None:
         scenario = load_scenario(name)
         with World(scenario, seed=1000) as world:
             _, _, fx, fy, cx, cy = world.camera_intrinsics()
+            references = reference(old), reference(current)
             for spec in scenario.objects:
                 changed = 0
                 for _ in range(args.episodes):
                     world.place_object(spec.name)
                     rgb, depth = world.render()
-                    changed += differ(read(old, rgb, depth, (fx, fy, cx, cy)),
-                                      read(current, rgb, depth, (fx, fy, cx, cy)))
+                    changed += differ(read(old, rgb, depth, (fx, fy, cx, cy), references[0]),
+                                      read(current, rgb, depth, (fx, fy, cx, cy),
+                                           references[1]))
                 print(f'{name:28s} {spec.name:10s} {changed:3d} of {args.episodes} episodes '
                       f'read differently', flush=True)
 

@@ -32,18 +32,23 @@ from tli_common.features import FeatureSet
 from tli_bringup.experiments.output_adaptation import open_set_quality
 from tli_learning.learner import construct_data, train_model
 from tli_learning.novelty import DEFAULT_MARGIN, DEFAULT_QUANTILE, DEFAULT_LOOK_MIN
-from tli_perception.features import extract_features, Intrinsics
+from tli_perception.features import ColourReference, extract_features, Intrinsics
 from tli_sim.scenario import load_scenario
 from tli_sim.world import World
 
 
+REFERENCES: dict[int, ColourReference] = {}   # World.session -> its camera's reference
+
+
 def episode(world: World, name: str | None = None,
             revisit: str | None = None) -> tuple[FeatureSet, str]:
+    """One episode as the perception node reads it (its colour reference kept per world)."""
     _, _, fx, fy, cx, cy = world.camera_intrinsics()
     truth = world.place_object(name, revisit)
     rgb, depth = world.render()
+    reference = REFERENCES.setdefault(world.session, ColourReference())
     feats = extract_features(rgb, depth, Intrinsics(fx=fx, fy=fy, cx=cx, cy=cy),
-                             force_n=world.scale_force())
+                             force_n=world.scale_force(), reference=reference)
     fs = FeatureSet(truth.episode_id, 0, {k: np.asarray(v.values) for k, v in feats.items()},
                     world.label(truth.episode_id))
     return fs, ('anomaly' if truth.anomaly else truth.object_name)

@@ -15,19 +15,20 @@ import time
 import numpy as np
 from tli_learning.learner import construct_data, make_estimator
 from tli_common.features import FeatureSet
-from tli_perception.features import extract_features, Intrinsics
+from tli_perception.features import ColourReference, extract_features, Intrinsics
 from tli_sim.scenario import load_scenario
 from tli_sim.world import World
 
 
 def episodes(world: World, count: int) -> list[FeatureSet]:
     _, _, fx, fy, cx, cy = world.camera_intrinsics()
+    reference = ColourReference()   # as the perception node keeps one for its camera
     out = []
     for _ in range(count):
         truth = world.place_object()
         rgb, depth = world.render()
         feats = extract_features(rgb, depth, Intrinsics(fx=fx, fy=fy, cx=cx, cy=cy),
-                                 force_n=world.scale_force())
+                                 force_n=world.scale_force(), reference=reference)
         out.append(FeatureSet(truth.episode_id, 0, {k: np.asarray(v.values)
                                                     for k, v in feats.items()}, truth.category))
     return out

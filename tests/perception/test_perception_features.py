@@ -7,7 +7,7 @@ from perception_scenes import Box, Cylinder, render, Sphere
 import pytest
 
 from tli_perception.features import (
-    COMPONENTS, extract_features, FEATURE_NAMES, Intrinsics, object_outline, PerceptionError,
+    ColourReference, COMPONENTS, extract_features, FEATURE_NAMES, Intrinsics, object_outline, PerceptionError,
     segment_object, STANDARD_GRAVITY, UNITS)
 
 RED = (0.8, 0.1, 0.1)
@@ -89,6 +89,58 @@ def test_colour_chromaticity_is_robust_to_lighting():
     dim = features_of([box], brightness=0.6)['colour'].values
     np.testing.assert_allclose(dim[:3], bright[:3], atol=0.02)  # hue and saturation
     assert dim[3] < bright[3]                                   # only the value follows the light
+
+
+def _cast(scene, gains):
+    rgb = np.clip(np.round(scene.rgb.astype(float) * np.asarray(gains)), 0, 255)
+    return rgb.astype(np.uint8)
+
+
+@pytest.mark.parametrize('gains', [(1.2, 0.8, 0.6), (0.6, 1.3, 1.4), (0.7, 0.7, 0.7)])
+def test_a_colour_cast_of_the_whole_frame_is_corrected_against_the_support(gains):
+    scene = render([Box(0.0, 0.0, 0.08, 0.06, 0.03, RED)], colour_noise=2.0)
+    plain = extract_features(scene.rgb, scene.depth, scene.intrinsics)
+    reference = ColourReference(window=5)
+    for _ in range(3):   # the usual frames: left as they are
+        usual = extract_features(scene.rgb, scene.depth, scene.intrinsics, reference=reference)
+        for name in plain:
+            np.testing.assert_array_equal(usual[name].values, plain[name].values)
+    cast = _cast(scene, gains)
+    raw = extract_features(cast, scene.depth, scene.intrinsics)['colour'].values
+    corrected = extract_features(cast, scene.depth, scene.intrinsics,
+                                 reference=reference)['colour'].values
+    assert np.max(np.abs(raw - plain['colour'].values)) > 0.05          # the cast shows
+    np.testing.assert_allclose(corrected, plain['colour'].values, atol=0.02)
+    assert reference.corrected == 1
+
+
+def test_a_lasting_change_of_light_becomes_the_reference():
+    scene = render([Box(0.0, 0.0, 0.08, 0.06, 0.03, BLUE)])
+    dim = _cast(scene, (0.6, 0.6, 0.6))
+    reference = ColourReference(window=5)
+    for _ in range(5):
+        extract_features(scene.rgb, scene.depth, scene.intrinsics, reference=reference)
+    read = [extract_features(dim, scene.depth, scene.intrinsics, reference=reference)
+            for _ in range(6)]
+    as_is = extract_features(dim, scene.depth, scene.intrinsics)['colour'].values
+    assert reference.corrected == 3           # until the dim frames are most of the window
+    np.testing.assert_array_equal(read[-1]['colour'].values, as_is)
+    assert read[0]['colour'].values[3] > as_is[3] + 0.2   # the first dim frame corrected
+
+
+def test_a_frame_with_too_little_support_is_left_as_it_is():
+    scene = render([Box(0.0, 0.0, 0.08, 0.06, 0.03, RED)])
+    reference = ColourReference(window=5, min_pixels=scene.rgb.shape[0] * scene.rgb.shape[1])
+    for _ in range(3):
+        extract_features(scene.rgb, scene.depth, scene.intrinsics, reference=reference)
+    cast = _cast(scene, (1.4, 0.8, 0.6))
+    np.testing.assert_array_equal(
+        extract_features(cast, scene.depth, scene.intrinsics, reference=reference)[
+            'colour'].values,
+        extract_features(cast, scene.depth, scene.intrinsics)['colour'].values)
+    assert reference.unmeasured == 4 and reference.corrected == 0
+    with pytest.raises(ValueError, match='window'):
+        ColourReference(window=0)
 
 
 def test_texture_higher_for_striped_than_plain():

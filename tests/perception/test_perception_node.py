@@ -227,6 +227,24 @@ def test_missing_scale_reading_times_out_without_weight(ros_graph):
     assert names == set(FEATURE_NAMES) - {'weight'}
 
 
+@pytest.mark.parametrize('window', [25, 0])
+def test_a_white_balance_glitch_of_one_frame_is_corrected_unless_switched_off(ros_graph, window):
+    """colour_reference_window: the support's usual colour from the earlier sets; 0: off."""
+    ros_graph.add(PerceptionNode, episode_source='every', use_scale=False,
+                  features=['colour'], colour_reference_window=window)
+    robot = Robot(ros_graph)
+    robot.wait_connected([robot.color, robot.depth, robot.info])
+    cast = np.clip(SCENE.rgb.astype(float) * [0.7, 1.2, 1.3], 0, 255).astype(np.uint8)
+    for k, rgb in enumerate([SCENE.rgb] * 3 + [cast]):
+        robot.publish(7_000 + k, rgb=rgb, force_n=None)
+        assert robot.wait_for(k + 1)
+    usual, glitched = (np.asarray(robot.observations[k].features[0].values) for k in (0, 3))
+    if window:
+        np.testing.assert_allclose(glitched, usual, atol=0.02)
+    else:
+        assert np.max(np.abs(glitched - usual)) > 0.05
+
+
 def test_unknown_feature_parameter_fails_at_start(ros_graph):
     with pytest.raises(ValueError, match='known features'):
         ros_graph.add(PerceptionNode, features=['size', 'smell'])

@@ -6,6 +6,11 @@
     # episode_source service: how long a capture call waits for a complete frame set [s] (read-
     # only: set at start)
     capture_timeout: 5.0
+    # colour constancy: frames over which the median colour of the support is its usual colour; a
+    # frame whose support differs (a white-balance glitch, other light) is corrected back to it
+    # before colour and texture are measured; 0: colours as the camera gives them (a camera that
+    # looks at another surface in every frame) (read-only: set at start)
+    colour_reference_window: 25
     # which frame sets become episodes, one of ['topic', 'service', 'steady', 'every']: the
     # stamps Episode messages announce, the next set after a capture call, a set once the scene
     # is still, every set (read-only: set at start)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 import functools
@@ -42,6 +43,10 @@ DEPTH_STEP = 0.03             # [m] neighbouring pixels further apart in depth: 
 EDGE_MARGIN_PX = 2            # erosion before colour and texture, away from mixed edge pixels
 MIN_INNER_PIXELS = 10         # below this the eroded mask is too small; use the whole mask
 MIN_MEAN_GREY = 0.02          # floor of the brightness used to normalise texture (dark objects)
+MIN_SUPPORT_PIXELS = 200      # support pixels needed to measure the support's colour
+MIN_SUPPORT_LEVEL = 0.02      # a channel of the support darker than this gives no gain
+GAIN_TOLERANCE = 0.02         # gains within this of 1 are sensor noise: the frame is left as it is
+MAX_GAIN = 4.0                # larger changes are no cast of the same scene: left as they are
 
 
 class PerceptionError(ValueError):
@@ -103,6 +108,58 @@ class Segmentation:
     points: np.ndarray    # (N, 3) the object's points in the camera frame [m]
     heights: np.ndarray   # (N,) their heights above the support plane [m]
     plane: Plane          # the plane the object rests on
+    # (H, W) bool, the support's own pixels: within the threshold of its plane, away from the
+    # object's outline (None where a caller built a Segmentation without it)
+    support: np.ndarray | None = None
+
+
+class ColourReference:
+    """Colour constancy against the support the objects rest on (stateful, one per camera).
+
+    A camera's white balance or the light can change from one frame to the next; the support
+    surface does not. The reference is the per-channel median colour of the support's pixels,
+    itself the median over the last `window` frames that showed enough of it; a frame whose
+    support differs from it is multiplied by reference / measured per channel (von Kries
+    adaptation, the support as the reference white), so that a cast of the whole frame does not
+    change the object's colour. A lasting change (another surface, other light) becomes the
+    reference within half a window. Frames that show too little of the support are left as they
+    are and do not enter the reference; so are gains within GAIN_TOLERANCE of 1 (noise) and
+    beyond MAX_GAIN (no cast of the same scene). Clipped channels are not restored.
+    """
+
+    def __init__(self, window: int = 25, min_pixels: int = MIN_SUPPORT_PIXELS) -> None:
+        if window < 1:
+            raise ValueError(f'window must be at least 1 frame, got {window}')
+        self._seen: deque[np.ndarray] = deque(maxlen=int(window))
+        self._min_pixels = max(int(min_pixels), 1)
+        self.corrected = 0     # frames whose colours were changed
+        self.unmeasured = 0    # frames that showed too little of the support
+
+    def gains(self, rgb: np.ndarray, support: np.ndarray | None) -> np.ndarray:
+        """The per-channel gains that bring this frame (float RGB in [0, 1]) back to the
+        reference (ones when it is left as it is); the frame's support enters the reference."""
+        ones = np.ones(3)
+        if support is None or int(support.sum()) < self._min_pixels:
+            self.unmeasured += 1
+            return ones
+        measured = np.median(rgb[support], axis=0)
+        history = list(self._seen)
+        self._seen.append(measured)
+        if not history:
+            return ones
+        reference = np.median(np.asarray(history), axis=0)
+        usable = (measured >= MIN_SUPPORT_LEVEL) & (reference >= MIN_SUPPORT_LEVEL)
+        gains = np.where(usable, reference / np.where(usable, measured, 1.0), 1.0)
+        if np.all(np.abs(gains - 1.0) <= GAIN_TOLERANCE) or np.any(
+                (gains > MAX_GAIN) | (gains < 1.0 / MAX_GAIN)):
+            return ones
+        self.corrected += 1
+        return gains
+
+    def correct(self, rgb: np.ndarray, support: np.ndarray | None) -> np.ndarray:
+        """The frame (float RGB in [0, 1]) as under the reference's light."""
+        gains = self.gains(rgb, support)
+        return rgb if np.all(gains == 1.0) else np.clip(rgb * gains, 0.0, 1.0)
 
 
 def check_feature_names(names: Iterable[str] | None) -> tuple[str, ...]:
@@ -141,14 +198,17 @@ def extract_features(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
                      force_n: float | None = None, offered: Iterable[str] | None = None, *,
                      plane_threshold: float = 0.01, min_object_pixels: int = 50,
                      segmented: Callable[[Segmentation], None] | None = None,
+                     reference: ColourReference | None = None,
                      ) -> dict[str, ExtractedFeature]:
     """Compute the offered features of the one object lying on the support plane.
 
     rgb is (H, W, 3), uint8 or float in [0, 1]; depth is (H, W) [m] registered to it, with NaN,
     inf or values <= 0 for missing pixels; force_n is the scale's load [N] ('weight' is only
     returned when it is given). `segmented` is given the object's segmentation (when an image
-    feature is offered). Raises PerceptionError when the data hold no usable object and
-    ValueError for an unknown feature name.
+    feature is offered). `reference` (one per camera, kept across frames) corrects the frame's
+    colours against the support's usual colour before colour and texture are measured; without
+    it they are measured as they are. Raises PerceptionError when the data hold no usable
+    object and ValueError for an unknown feature name.
     """
     names = check_feature_names(offered)
     out: dict[str, ExtractedFeature] = {}
@@ -158,6 +218,8 @@ def extract_features(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
                              min_object_pixels=min_object_pixels)
         if segmented is not None:
             segmented(seg)
+        if reference is not None:
+            colour = reference.correct(colour, seg.support)
         size = _size(seg, intrinsics)
         computed = {
             'shape': lambda: _shape(seg.mask, size),
@@ -216,7 +278,11 @@ def segment_object(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics, *
         raise PerceptionError(f'no object found: the largest region higher than '
                               f'{plane_threshold * 1000:.1f} mm above the support plane has '
                               f'{n_object} pixels, min_object_pixels is {min_object_pixels}')
-    return Segmentation(mask=mask, points=cloud[mask], heights=heights[mask], plane=plane)
+    with np.errstate(invalid='ignore'):
+        support = np.abs(heights) <= plane_threshold
+    support &= ~ndimage.binary_dilation(mask, iterations=EDGE_MARGIN_PX + 1)
+    return Segmentation(mask=mask, points=cloud[mask], heights=heights[mask], plane=plane,
+                        support=support)
 
 
 def _feature(name: str, values: Sequence[float] | np.ndarray) -> ExtractedFeature:

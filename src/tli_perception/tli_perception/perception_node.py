@@ -22,6 +22,13 @@ With ``publish_outline`` (default on) each observation's object outline, the con
 segmented pixels in image coordinates, goes out on ``tli/perception/outline``
 (geometry_msgs/PolygonStamped, x right and y down in pixels, the colour image's header): for
 display (the live view draws it on the camera image); nothing downstream learns from it.
+
+Colour constancy (``colour_reference_window``, default 25 sets): the support the objects rest on
+keeps its colour from one set to the next, the camera's white balance and the light may not. A
+set whose support's median colour differs from its median over the last sets is corrected back
+to it per channel before colour and texture are measured (a white-balance glitch of one frame
+does not change what the object looks like); a lasting change becomes the reference within half
+the window. Set it to 0 for a camera that looks at another surface in every set.
 """
 
 from __future__ import annotations
@@ -50,8 +57,8 @@ from tli_common.sequence import PublisherCounts, SequenceGaps
 from tli_msgs.msg import Episode, Observation
 
 from tli_perception.features import (
-    check_feature_names, extract_features, FEATURE_NAMES, Intrinsics, object_outline,
-    PerceptionError)
+    check_feature_names, ColourReference, extract_features, FEATURE_NAMES, Intrinsics,
+    object_outline, PerceptionError)
 from tli_perception.sync import StampSynchronizer, SyncedSet
 
 COLOR = 'color'
@@ -160,6 +167,14 @@ class PerceptionNode(Node):
         self._min_object_pixels = self._declare(
             'min_object_pixels', 50, 'smallest object region accepted [px]',
             integer_range=[IntegerRange(from_value=1, to_value=10_000_000, step=1)])
+        window = self._declare(
+            'colour_reference_window', 25,
+            'colour constancy: frames over which the median colour of the support is its '
+            'usual colour; a frame whose support differs (a white-balance glitch, other light) '
+            'is corrected back to it before colour and texture are measured; 0: colours as the '
+            'camera gives them (a camera that looks at another surface in every frame)',
+            integer_range=[IntegerRange(from_value=0, to_value=10_000, step=1)])
+        self._reference = ColourReference(window) if window > 0 else None
         self._plane_threshold = self._declare(
             'plane_threshold', 0.01, 'height above the support plane that is object [m]',
             floating_point_range=[FloatingPointRange(from_value=0.001, to_value=0.5)])
@@ -371,7 +386,8 @@ class PerceptionNode(Node):
                                      offered=self._features,
                                      plane_threshold=self._plane_threshold,
                                      min_object_pixels=self._min_object_pixels,
-                                     segmented=segmentations.append)
+                                     segmented=segmentations.append,
+                                     reference=self._reference)
         values = validate_features(episode_id, [(n, f.values) for n, f in extracted.items()])
         feature_set = FeatureSet(episode_id=episode_id, stamp_ns=synced.stamp_ns, features=values)
         observation = observation_to_msg(
