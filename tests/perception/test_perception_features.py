@@ -7,8 +7,8 @@ from perception_scenes import Box, Cylinder, render, Sphere
 import pytest
 
 from tli_perception.features import (
-    ColourReference, COMPONENTS, extract_features, FEATURE_NAMES, Intrinsics, object_outline, PerceptionError,
-    segment_object, STANDARD_GRAVITY, UNITS)
+    ColourReference, COMPONENTS, extract_features, FEATURE_NAMES, Intrinsics, object_outline,
+    PerceptionError, segment_object, STANDARD_GRAVITY, UNITS)
 
 RED = (0.8, 0.1, 0.1)
 YELLOW = (0.85, 0.8, 0.1)
@@ -112,6 +112,21 @@ def test_a_colour_cast_of_the_whole_frame_is_corrected_against_the_support(gains
     assert np.max(np.abs(raw - plain['colour'].values)) > 0.05          # the cast shows
     np.testing.assert_allclose(corrected, plain['colour'].values, atol=0.02)
     assert reference.corrected == 1
+
+
+def test_a_channel_the_cast_saturated_gets_the_middle_of_its_range():
+    """Red 0.8 x 1.4 is full scale: under the reference light it held 0.71 to 1."""
+    scene = render([Box(0.0, 0.0, 0.08, 0.06, 0.03, RED)])
+    plain = extract_features(scene.rgb, scene.depth, scene.intrinsics)['colour'].values
+    reference = ColourReference(window=5)
+    for _ in range(3):
+        extract_features(scene.rgb, scene.depth, scene.intrinsics, reference=reference)
+    cast = _cast(scene, (1.4, 0.9, 0.9))
+    corrected = extract_features(cast, scene.depth, scene.intrinsics,
+                                 reference=reference)['colour'].values
+    assert corrected[3] == pytest.approx((1.0 + 1.0 / 1.4) / 2.0, abs=0.01)   # value: red
+    assert abs(corrected[3] - plain[3]) < 0.06 and hue_deg(corrected) == pytest.approx(
+        hue_deg(plain), abs=3.0)
 
 
 def test_a_lasting_change_of_light_becomes_the_reference():

@@ -47,6 +47,7 @@ MIN_SUPPORT_PIXELS = 200      # support pixels needed to measure the support's c
 MIN_SUPPORT_LEVEL = 0.02      # a channel of the support darker than this gives no gain
 GAIN_TOLERANCE = 0.02         # gains within this of 1 are sensor noise: the frame is left as it is
 MAX_GAIN = 4.0                # larger changes are no cast of the same scene: left as they are
+SATURATED = 254.5 / 255.0     # a channel at least this bright is at full scale (8-bit sensor)
 
 
 class PerceptionError(ValueError):
@@ -124,7 +125,7 @@ class ColourReference:
     change the object's colour. A lasting change (another surface, other light) becomes the
     reference within half a window. Frames that show too little of the support are left as they
     are and do not enter the reference; so are gains within GAIN_TOLERANCE of 1 (noise) and
-    beyond MAX_GAIN (no cast of the same scene). Clipped channels are not restored.
+    beyond MAX_GAIN (no cast of the same scene).
     """
 
     def __init__(self, window: int = 25, min_pixels: int = MIN_SUPPORT_PIXELS) -> None:
@@ -157,9 +158,16 @@ class ColourReference:
         return gains
 
     def correct(self, rgb: np.ndarray, support: np.ndarray | None) -> np.ndarray:
-        """The frame (float RGB in [0, 1]) as under the reference's light."""
+        """The frame (float RGB in [0, 1]) as under the reference's light.
+
+        A channel the frame's light brightened to full scale (gain < 1 back) held anything from
+        its gain to 1 under the reference light; it gets the middle of that range.
+        """
         gains = self.gains(rgb, support)
-        return rgb if np.all(gains == 1.0) else np.clip(rgb * gains, 0.0, 1.0)
+        if np.all(gains == 1.0):
+            return rgb
+        saturated = (rgb >= SATURATED) & (gains < 1.0)
+        return np.clip(np.where(saturated, (1.0 + gains) / 2.0, rgb * gains), 0.0, 1.0)
 
 
 def check_feature_names(names: Iterable[str] | None) -> tuple[str, ...]:
