@@ -44,6 +44,7 @@ EDGE_MARGIN_PX = 2            # erosion before colour and texture, away from mix
 MIN_INNER_PIXELS = 10         # below this the eroded mask is too small; use the whole mask
 MIN_MEAN_GREY = 0.02          # floor of the brightness used to normalise texture (dark objects)
 MIN_SUPPORT_PIXELS = 200      # support pixels needed to measure the support's colour
+MAX_SUPPORT_SAMPLES = 20_000  # support pixels the median is taken over, at most
 MIN_SUPPORT_LEVEL = 0.02      # a channel of the support darker than this gives no gain
 GAIN_TOLERANCE = 0.02         # gains within this of 1 are sensor noise: the frame is left as it is
 MAX_GAIN = 4.0                # larger changes are no cast of the same scene: left as they are
@@ -143,7 +144,10 @@ class ColourReference:
         if support is None or int(support.sum()) < self._min_pixels:
             self.unmeasured += 1
             return ones
-        measured = np.median(rgb[support], axis=0)
+        pixels = np.flatnonzero(support)
+        if pixels.size > MAX_SUPPORT_SAMPLES:    # evenly spread, deterministic: a large image
+            pixels = pixels[np.linspace(0, pixels.size - 1, MAX_SUPPORT_SAMPLES).astype(int)]
+        measured = np.median(rgb.reshape(-1, 3)[pixels], axis=0)
         history = list(self._seen)
         self._seen.append(measured)
         if not history:
