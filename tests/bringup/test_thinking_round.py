@@ -6,6 +6,7 @@ nothing; every method meets the same problems."""
 
 import json
 
+import pytest
 from rosbags.rosbag2 import Reader
 from tli_bringup.experiments import thinking_adaptation as exp4
 from tli_common import topics
@@ -68,13 +69,15 @@ def _choice_changed(problems, kind):
     return False
 
 
-def test_phi_t_changes_its_choice_and_widens_through_memory():
-    result = exp4.run_round('proposed', 2, per_kind=4, adaptation=4)
+# A round (its seed) in which Phi_t's first choice for the kind fails: in round 2, where both
+# did, the category world's first choice no longer fails since perception corrects colour casts.
+@pytest.mark.parametrize('kind, index', [('outputs', 1), ('actions', 0)])
+def test_phi_t_changes_its_choice_and_widens_through_memory(kind, index):
+    result = exp4.run_round('proposed', index, per_kind=4, adaptation=4)
     problems = result['problems']
-    for kind in ('outputs', 'actions'):
-        assert _choice_changed(problems, kind), [
-            [(s['source'], s['scope'], s['useful']) for s in p['selections']]
-            for p in problems if p['kind'] == kind]
+    assert _choice_changed(problems, kind), [
+        [(s['source'], s['scope'], s['useful']) for s in p['selections']]
+        for p in problems if p['kind'] == kind]
     # widened selections brought records of earlier problems that only memory holds
     widened = [(p, s) for p in problems for s in p['selections'] if s['scope']]
     assert any(s['useful'] for _, s in widened)
