@@ -125,8 +125,8 @@ class ColourReference:
     adaptation, the support as the reference white), so that a cast of the whole frame does not
     change the object's colour. A lasting change (another surface, other light) becomes the
     reference within half a window. Frames that show too little of the support are left as they
-    are and do not enter the reference; so are gains within GAIN_TOLERANCE of 1 (noise) and
-    beyond MAX_GAIN (no cast of the same scene).
+    are and do not enter the reference; frames whose gains are within GAIN_TOLERANCE of 1
+    (noise) or beyond MAX_GAIN (no cast of the same scene) are left as they are and enter it.
     """
 
     def __init__(self, window: int = 25, min_pixels: int = MIN_SUPPORT_PIXELS) -> None:
