@@ -100,3 +100,31 @@ def test_a_new_category_is_formed_and_a_distractor_is_not(tmp_path):
             assert created[0] not in msg.outputs
     assert created[0] in [m for _, t, m in events if t == topics.LEARNING_OBJECTS][-1].outputs
 
+
+
+def test_a_known_object_that_stops_appearing_is_not_forgotten_by_the_update():
+    """`disappears_after`: the bananas leave in the middle of the deployment stream; the update
+    that forms the new category (after they left) still names them, from what memory holds."""
+    name = 'output_adaptation_seasonal'
+    world = load_scenario(name)
+    gone = next(o for o in world.objects if o.disappears_after >= 0)
+    with composed_graph(GraphConfig(scenario=name, seed=1000)) as driver:
+        driver.wait_for_graph()
+        train = driver.present(world.protocol.train_per_round, labelled=True)
+        driver.wait_in_memory(train, labelled=True)
+        driver.adapt()
+        initial = driver.objects[-1]
+        assert gone.category in initial.outputs
+        stream = driver.present(world.protocol.evidence_batch, labelled=False)
+        driver.wait_in_memory(stream, labelled=False)
+        shown = driver.truth(train + stream)
+        late = shown[gone.disappears_after:]
+        assert gone.category in shown[:gone.disappears_after] and gone.category not in late
+        driver.adapt()
+        final = driver.objects[-1]
+        created = [c for c in final.outputs if c not in initial.outputs]
+        assert created and gone.category in final.outputs
+        # put on the scale by name, the object is still presented, and still known
+        again = driver.present(10, False, object_name=gone.name)
+        labels = driver.recognize(again, final.model.model_id)
+        assert sum(label == gone.category for label in labels) >= 9, labels
