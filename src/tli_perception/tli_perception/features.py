@@ -111,7 +111,7 @@ class Segmentation:
     heights: np.ndarray   # (N,) their heights above the support plane [m]
     plane: Plane          # the plane the object rests on
     # (H, W) bool, the support's own pixels: within the threshold of its plane, away from the
-    # object's outline (None where a caller built a Segmentation without it)
+    # object's outline (None unless segment_object was asked for them: with_support)
     support: np.ndarray | None = None
 
 
@@ -227,7 +227,8 @@ def extract_features(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
     if IMAGE_FEATURES.intersection(names):
         colour = _check_rgb(rgb)
         seg = segment_object(colour, depth, intrinsics, plane_threshold=plane_threshold,
-                             min_object_pixels=min_object_pixels)
+                             min_object_pixels=min_object_pixels,
+                             with_support=reference is not None)
         if segmented is not None:
             segmented(seg)
         if reference is not None:
@@ -251,11 +252,12 @@ def extract_features(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
 
 
 def segment_object(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics, *,
-                   plane_threshold: float = 0.01,
-                   min_object_pixels: int = 50) -> Segmentation:
+                   plane_threshold: float = 0.01, min_object_pixels: int = 50,
+                   with_support: bool = False) -> Segmentation:
     """Find the support plane and the largest connected region higher than plane_threshold [m].
 
-    Raises PerceptionError when the images disagree in size, the depth has too few valid pixels,
+    `with_support` also marks the support's own pixels (for a ColourReference). Raises
+    PerceptionError when the images disagree in size, the depth has too few valid pixels,
     no plane is found, or no region of at least min_object_pixels lies above the plane.
     """
     if plane_threshold <= 0.0:
@@ -290,9 +292,11 @@ def segment_object(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics, *
         raise PerceptionError(f'no object found: the largest region higher than '
                               f'{plane_threshold * 1000:.1f} mm above the support plane has '
                               f'{n_object} pixels, min_object_pixels is {min_object_pixels}')
-    with np.errstate(invalid='ignore'):
-        support = np.abs(heights) <= plane_threshold
-    support &= ~ndimage.binary_dilation(mask, iterations=EDGE_MARGIN_PX + 1)
+    support = None
+    if with_support:
+        with np.errstate(invalid='ignore'):
+            support = np.abs(heights) <= plane_threshold
+        support &= ~ndimage.binary_dilation(mask, iterations=EDGE_MARGIN_PX + 1)
     return Segmentation(mask=mask, points=cloud[mask], heights=heights[mask], plane=plane,
                         support=support)
 
