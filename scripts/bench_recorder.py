@@ -62,9 +62,9 @@ def run(rate: int, seconds: float, compression: str, folder: pathlib.Path,
     import rclpy
     from rclpy.qos import QoSProfile
     from rclpy.serialization import serialize_message
-    from rosbags.rosbag2 import Reader
 
     from tli_bringup.graph import executable
+    from tli_common.bag_reader import BagReader
     from tli_common.qos import EVENT_QOS
     from tli_msgs.msg import Feature, Observation
 
@@ -112,8 +112,8 @@ def run(rate: int, seconds: float, compression: str, folder: pathlib.Path,
     recorder.communicate(timeout=30)
     node.destroy_node()
     rclpy.shutdown()
-    with Reader(bag) as reader:
-        in_bag = sum(c.msgcount for c in reader.connections if c.topic == topic)
+    with BagReader(bag) as reader:
+        in_bag = sum(c.count for c in reader.connections if c.topic == topic)
     return {'rate': rate, 'sent': sent, 'achieved': sent / elapsed, 'bare': received,
             'bag': in_bag, 'cpu': cpu / (elapsed + 2.0), 'rss_mb': rss}
 

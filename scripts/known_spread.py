@@ -19,10 +19,10 @@ import argparse
 import pathlib
 
 import numpy as np
-from rosbags.highlevel import AnyReader
 from sklearn.preprocessing import StandardScaler
 
 from tli_common.bag import build_typestore
+from tli_common.bag_reader import BagReader
 from tli_thinking.categories import GroupSpace, known_spread, reference_inliers, spread
 
 
@@ -30,11 +30,12 @@ def labelled(bag: pathlib.Path, features: list[str], count: int
              ) -> tuple[np.ndarray, np.ndarray]:
     """The first `count` teacher-labelled observations of a bag: (X, labels)."""
     rows, labels = {}, {}
-    with AnyReader([bag], default_typestore=build_typestore()) as reader:
+    store = build_typestore()
+    with BagReader(bag) as reader:
         topics = ('/tli/observations', '/tli/feedback/label')
         connections = [c for c in reader.connections if c.topic in topics]
         for connection, _, raw in reader.messages(connections=connections):
-            m = reader.deserialize(raw, connection.msgtype)
+            m = store.deserialize_cdr(raw, connection.msgtype)
             if connection.topic == '/tli/observations':
                 values = {f.name: np.asarray(f.values, dtype=float) for f in m.features}
                 if all(n in values for n in features):

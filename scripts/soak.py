@@ -42,9 +42,9 @@ def main() -> int:
 
     import rclpy
     from rclpy.serialization import serialize_message
-    from rosbags.rosbag2 import Reader
 
     from tli_bringup.graph import executable
+    from tli_common.bag_reader import BagReader
     from tli_common import topics
     from tli_common.qos import EVENT_QOS
     from tli_msgs.msg import Feature, LabelFeedback, Observation
@@ -106,8 +106,8 @@ def main() -> int:
             proc.wait(60)
         node.destroy_node()
         rclpy.shutdown()
-        with Reader(bag) as reader:
-            in_bag = {c.topic: c.msgcount for c in reader.connections}
+        with BagReader(bag) as reader:
+            in_bag = {c.topic: c.count for c in reader.connections}
     obs_topic = '/' + topics.OBSERVATIONS
     print(f'sent:      {total} observations and {total} labels in {elapsed:.1f} s '
           f'({total / elapsed:.0f}/s)')

@@ -15,9 +15,9 @@ import collections
 import pathlib
 
 import numpy as np
-from rosbags.highlevel import AnyReader
 
 from tli_common.bag import build_typestore
+from tli_common.bag_reader import BagReader
 
 TOPICS = ('/tli/observations', '/tli/thinking/evidence', '/tli/learning/candidate',
           '/tli/thinking/verification', '/tli/thinking/open_set')
@@ -26,10 +26,11 @@ OP_ADD_OUTPUTS = 2
 
 def read(bag: pathlib.Path):
     observations, evidence, candidates, verdicts, novelty = {}, [], {}, [], {}
-    with AnyReader([bag], default_typestore=build_typestore()) as reader:
+    store = build_typestore()
+    with BagReader(bag) as reader:
         connections = [c for c in reader.connections if c.topic in TOPICS]
         for connection, _, raw in reader.messages(connections=connections):
-            m = reader.deserialize(raw, connection.msgtype)
+            m = store.deserialize_cdr(raw, connection.msgtype)
             if connection.topic == '/tli/observations':
                 observations[m.episode_id] = {f.name: np.asarray(f.values) for f in m.features}
             elif connection.topic == '/tli/thinking/evidence':

@@ -1,8 +1,13 @@
-"""`tli_bag`: look into a rosbag2 MCAP bag and recover one whose writer died.
+"""`tli_bag`: look into any bag, and recover an MCAP bag whose writer died.
 
     tli_bag info BAG         # files, duration, messages per topic (as `ros2 bag info`)
-    tli_bag recover BAG      # rebuild index and metadata.yaml of a truncated bag
+    tli_bag recover BAG      # rebuild index and metadata.yaml of a truncated MCAP bag
     ros2 run tli_bringup bag info BAG
+
+`info` reads every bag `tli_common.bag_reader` reads: a rosbag2 directory (MCAP or sqlite3,
+split or not, with or without metadata.yaml), a single .mcap or .db3 file. Counts, start, end
+and the storage id come from the files themselves; where metadata.yaml disagrees, or a file is
+unindexed or torn, a ``Notes:`` section says so.
 
 Our recorder's bags need no recovery (they are valid at every moment, `tli_common.bag`);
 `recover` is for bags other writers left behind: a file without footer or with a torn last
@@ -19,47 +24,79 @@ import datetime
 import pathlib
 import sys
 
+INDENT = ' ' * 19          # as ros2 bag info: the longest field name and a space
+
 
 def _time(ns: int) -> str:
-    stamp = datetime.datetime.fromtimestamp(ns / 1e9, tz=datetime.timezone.utc)
-    return f'{stamp:%b %d %Y %H:%M:%S.%f} ({ns / 1e9:.9f})'
+    """A time as `ros2 bag info` prints it (local time, then seconds since the epoch)."""
+    seconds, fraction = divmod(int(ns), 1_000_000_000)
+    stamp = datetime.datetime.fromtimestamp(seconds).astimezone()
+    return (f'{stamp:%b} {stamp.day:2d} {stamp:%Y %H:%M:%S}.{fraction:09d} '
+            f'({seconds}.{fraction:09d})')
+
+
+def _size(size: int) -> str:
+    value, units = float(size), ('B', 'KiB', 'MiB', 'GiB', 'TiB')
+    index = 0
+    while value >= 1024 and index < len(units) - 1:
+        value /= 1024
+        index += 1
+    return f'{value:.0f} {units[index]}' if index == 0 else f'{value:.1f} {units[index]}'
+
+
+def _lines(first: str, lines: list[str]) -> list[str]:
+    """A field of several lines, continued under its first value."""
+    if not lines:
+        return [first]
+    return [first + lines[0]] + [' ' * max(len(first), len(INDENT)) + line
+                                 for line in lines[1:]]
 
 
 def info(bag: pathlib.Path) -> str:
-    import yaml
-    from rosbags.rosbag2 import Reader
+    """What `ros2 bag info` shows, read from the files, and the notes on what disagrees."""
+    from tli_common.bag_reader import BagReader
 
-    with Reader(bag) as reader:
-        meta = yaml.safe_load((bag / 'metadata.yaml').read_text())
-        paths = [bag / name for name in meta['rosbag2_bagfile_information'][
-            'relative_file_paths']]
-        lines = [f'Files:             {", ".join(p.name for p in paths)}',
-                 f'Bag size:          {sum(p.stat().st_size for p in paths)} B',
-                 'Storage id:        mcap',
-                 f'Duration:          {reader.duration / 1e9:.9f}s',
-                 f'Start:             {_time(reader.start_time)}',
-                 f'End:               {_time(reader.end_time)}',
-                 f'Messages:          {reader.message_count}',
-                 'Topic information:']
-        width = max((len(c.topic) for c in reader.connections), default=0)
-        for c in sorted(reader.connections, key=lambda c: c.topic):
-            lines.append(f'  Topic: {c.topic:<{width}} | Type: {c.msgtype} | Count: '
-                         f'{c.msgcount} | Serialization Format: '
-                         f'{c.ext.serialization_format}')
-    return '\n'.join(lines)
+    with BagReader(bag) as reader:
+        topics = sorted((c for c in reader.connections if not c.is_service_event),
+                        key=lambda c: (c.topic, c.msgtype))
+        services = sorted((c for c in reader.connections if c.is_service_event),
+                          key=lambda c: c.topic)
+        events = sum(c.count for c in services)
+        start, end = reader.start_ns, reader.end_ns
+        out = _lines('Files:             ', [str(f.path.relative_to(bag)) if bag.is_dir()
+                                             else f.path.name for f in reader.files])
+        out += [f'Bag size:          {_size(reader.size)}',
+                f'Storage id:        {reader.storage_id}',
+                f'ROS Distro:        {reader.ros_distro}',
+                f'Duration:          {reader.duration_ns // 1_000_000_000}.'
+                f'{reader.duration_ns % 1_000_000_000:09d}s',
+                f'Start:             {_time(start) if start is not None else "(no messages)"}',
+                f'End:               {_time(end) if end is not None else "(no messages)"}',
+                f'Messages:          {reader.message_count - events}']
+        out += _lines('Topic information: ', [
+            f'Topic: {c.topic} | Type: {c.msgtype or "(none)"} | Count: {c.count} | '
+            f'Serialization Format: {c.serialization_format}' for c in topics])
+        out.append(f'Service:           {len(services)}')
+        out += _lines('Service information: ', [
+            f'Service: {c.topic[:-len("/_service_event")]} | Type: {c.msgtype[:-len("_Event")]}'
+            f' | Event Count: {c.count} | Serialization Format: {c.serialization_format}'
+            for c in services])
+        if reader.notes:
+            out += _lines('Notes:             ', reader.notes)
+    return '\n'.join(line.rstrip() for line in out)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='tli_bag', description=__doc__.split('\n')[0])
     commands = parser.add_subparsers(dest='command', required=True)
     for name, text in (('info', 'files, duration and messages per topic'),
-                       ('recover', 'rebuild index and metadata of a truncated bag')):
+                       ('recover', 'rebuild index and metadata of a truncated MCAP bag')):
         commands.add_parser(name, help=text).add_argument('bag', type=pathlib.Path)
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
-    from rosbags.rosbag2 import ReaderError
     import yaml
 
     from tli_common.bag import recover
+    from tli_common.bag_reader import BagError
 
     try:
         if args.command == 'info':
@@ -75,7 +112,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'{args.bag / "metadata.yaml" if args.bag.is_dir() else "metadata.yaml"}: '
               'rebuilt')
         return 0
-    except (OSError, ReaderError, ValueError, KeyError, yaml.YAMLError) as err:
+    except (BagError, OSError, ValueError, KeyError, yaml.YAMLError) as err:
         print(f'tli_bag: {err}', file=sys.stderr)
         return 2
 

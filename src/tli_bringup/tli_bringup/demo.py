@@ -47,16 +47,13 @@ PHASES = {0: 'idle', 1: 'evaluate', 2: 'identify need', 3: 'plan evidence', 4: '
 
 
 def bag_summary(bag: pathlib.Path) -> dict[str, int]:
-    """Messages per topic, read back from the MCAP file with an independent reader."""
-    from mcap.reader import make_reader
+    """Messages per topic, read back from the bag's files (not from the recorder's counts)."""
+    from tli_common.bag_reader import BagReader
 
     counts: dict[str, int] = {}
-    for path in sorted(bag.glob('*.mcap')):
-        with path.open('rb') as f:
-            summary = make_reader(f).get_summary()
-            for channel_id, n in summary.statistics.channel_message_counts.items():
-                topic = summary.channels[channel_id].topic
-                counts[topic] = counts.get(topic, 0) + n
+    with BagReader(bag) as reader:
+        for connection in reader.connections:
+            counts[connection.topic] = counts.get(connection.topic, 0) + connection.count
     return counts
 
 

@@ -1,6 +1,9 @@
-"""Rebuild the memory journal (the durable K_t) from rosbag2 MCAP bags.
+"""Rebuild the memory journal (the durable K_t) from bags.
 
     python -m tli_memory.rebuild --store FILE BAG [BAG ...] [--append] [--namespace NS]
+
+A BAG is anything `tli_common.bag_reader` reads: a rosbag2 directory (MCAP or sqlite3, split or
+not, with or without metadata.yaml) or a single .mcap / .db3 file.
 
 Every message on a topic memory ingests (tli_common.topics.MEMORY_INPUTS, resolved in the
 namespace the graph ran in: ``/robot1/tli/observations`` with ``--namespace /robot1``) is
@@ -18,9 +21,8 @@ import pathlib
 import sys
 import time
 
-from rosbags.rosbag2 import Reader
-
 from tli_common import topics
+from tli_common.bag_reader import BagError, BagReader
 from tli_memory.journal import Journal
 
 
@@ -30,7 +32,7 @@ def bag_rows(bags: list[pathlib.Path], namespace: str = '/'):
     with contextlib.ExitStack() as stack:
         streams = []
         for index, path in enumerate(bags):
-            reader = stack.enter_context(Reader(path))
+            reader = stack.enter_context(BagReader(path))
             connections = [c for c in reader.connections
                            if topics.MEMORY_INPUTS.get(topics.relative(c.topic, namespace))
                            == c.msgtype]
@@ -71,12 +73,13 @@ def main(argv: list[str] | None = None) -> int:
                         help='add to an existing non-empty journal')
     parser.add_argument('--namespace', default='/',
                         help='namespace the recorded graph ran in (default: /)')
-    parser.add_argument('bags', nargs='+', help='rosbag2 MCAP bag directories')
+    parser.add_argument('bags', nargs='+',
+                        help='rosbag2 directories (MCAP or sqlite3) or .mcap / .db3 files')
     args = parser.parse_args(argv)
     started = time.perf_counter()
     try:
         count = rebuild(args.store, args.bags, args.append, args.namespace)
-    except (ValueError, FileNotFoundError) as err:
+    except (BagError, ValueError, FileNotFoundError) as err:
         print(f'rebuild: {err}', file=sys.stderr)
         return 2
     print(f'rebuild: {count} message(s) from {len(args.bags)} bag(s) appended to {args.store} '
