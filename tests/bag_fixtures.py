@@ -100,6 +100,31 @@ def write_mcap(path: pathlib.Path, written: list[Written], *, chunked: bool = Tr
     return written
 
 
+def write_mcap_ros2(path: pathlib.Path, written: list[Written], compression: str = 'zstd',
+                    chunk_size: int = 1 << 20) -> list[Written]:
+    """One MCAP file with mcap-ros2-support's writer, which encodes each message itself from
+    the schema text (its bytes are rclpy's for the same values)."""
+    from mcap_ros2.writer import Writer as Ros2Writer
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg(DEFINITIONS['foo_msgs/msg/Bar'], 'foo_msgs/msg/Bar'))
+    kinds = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD,
+             'lz4': CompressionType.LZ4}
+    with path.open('wb') as f:
+        writer = Ros2Writer(f, chunk_size=chunk_size, compression=kinds[compression])
+        schemas = {}
+        for w in written:
+            if w.msgtype not in schemas:
+                schemas[w.msgtype] = writer.register_msgdef(w.msgtype, DEFINITIONS[w.msgtype])
+            value = store.deserialize_cdr(w.data, w.msgtype)
+            fields = {name: getattr(value, name) for name in value.__dataclass_fields__
+                      if not name.startswith('__')}
+            writer.write_message(w.topic, schemas[w.msgtype], fields, log_time=w.stamp,
+                                 publish_time=w.stamp)
+        writer.finish()
+    return written
+
+
 def _rosbags_qos(reliable: bool = True, latched: bool = False) -> list[Qos]:
     never = QosTime(0, 0)
     return [Qos(QosHistory.KEEP_LAST, 10,

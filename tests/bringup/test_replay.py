@@ -30,8 +30,8 @@ from tli_common.bag import build_typestore
 from tli_common.bag_reader import BagReader
 from tli_common.conversions import stamp_to_ns
 
-from bag_fixtures import (messages, single_file, write_disagreeing, write_mcap, write_rosbags,
-                          write_split, Written)
+from bag_fixtures import (messages, single_file, write_disagreeing, write_mcap,
+                          write_mcap_ros2, write_rosbags, write_split, Written)
 
 LISTENER = pathlib.Path(__file__).resolve().parents[1] / 'bag_listener.py'
 INSTALLED = {'std_msgs/msg/String', 'std_msgs/msg/Int32'}
@@ -272,7 +272,7 @@ SPECS = ('/chatter:std_msgs/msg/String', '/count:std_msgs/msg/Int32')
 
 
 def _single_mcap(tmp, written):
-    write_mcap(tmp / 'x.mcap', written, compression='lz4', chunk_size=400)
+    write_mcap_ros2(tmp / 'x.mcap', written, compression='lz4', chunk_size=400)
     return tmp / 'x.mcap'
 
 
@@ -296,7 +296,7 @@ def _disagreeing(tmp, written):
     return tmp / 'disagree'
 
 
-PLAYED = {'single lz4 mcap file': _single_mcap, 'mcap without summary': _unindexed_mcap,
+PLAYED = {'mcap-ros2-support lz4 file': _single_mcap, 'mcap without summary': _unindexed_mcap,
           'split, no metadata.yaml': _split_without_metadata,
           'single sqlite3 file': _sqlite_single,
           'metadata.yaml disagreeing, starting late': _disagreeing}

@@ -8,7 +8,7 @@ import pytest
 from tli_common.bag_reader import BagError, BagReader
 
 from bag_fixtures import (messages, single_file, T0, write_disagreeing, write_mcap,
-                          write_rosbags, write_split, Written)
+                          write_mcap_ros2, write_rosbags, write_split, Written)
 from tli_bringup.graph import executable
 
 
@@ -17,6 +17,13 @@ def _mcap(**kwargs):
         path = tmp / 'x.mcap'
         write_mcap(path, written, **kwargs)
         return path
+    return make
+
+
+def _mcap_ros2(compression: str):
+    def make(tmp: pathlib.Path, written):
+        write_mcap_ros2(tmp / 'x.mcap', written, compression=compression, chunk_size=300)
+        return tmp / 'x.mcap'
     return make
 
 
@@ -49,6 +56,8 @@ LAYOUTS = {
     'mcap unchunked no summary': _mcap(chunked=False, summary=False),
     'mcap no message index': _mcap(message_index=False, chunk_size=300),
     'mcap no recorded qos': _mcap(qos=False),
+    'mcap-ros2-support zstd': _mcap_ros2('zstd'),
+    'mcap-ros2-support lz4': _mcap_ros2('lz4'),
     'rosbags mcap directory': _rosbags('mcap'),
     'rosbags sqlite3 directory': _rosbags('sqlite3'),
     'rosbags single mcap file': _rosbags('mcap', single=True),
