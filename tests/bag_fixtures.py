@@ -133,13 +133,20 @@ def _rosbags_qos(reliable: bool = True, latched: bool = False) -> list[Qos]:
                 never, never, QosLiveliness.AUTOMATIC, never, False)]
 
 
-def write_rosbags(path: pathlib.Path, written: list[Written], storage: str = 'mcap'
-                  ) -> list[Written]:
-    """A rosbag2 directory (metadata.yaml and one file) with rosbags' writer."""
+def write_rosbags(path: pathlib.Path, written: list[Written], storage: str = 'mcap',
+                  compression: str = 'none') -> list[Written]:
+    """A rosbag2 directory (metadata.yaml and one file) with rosbags' writer; `compression`
+    'file' or 'message' as rosbag2's older zstd compression modes."""
+    from rosbags.rosbag2 import enums
+
     store = get_typestore(Stores.ROS2_JAZZY)
     store.register(get_types_from_msg(DEFINITIONS['foo_msgs/msg/Bar'], 'foo_msgs/msg/Bar'))
     plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
-    with Rosbag2Writer(path, version=9, storage_plugin=plugin) as bag:
+    bag = Rosbag2Writer(path, version=9, storage_plugin=plugin)
+    if compression != 'none':
+        bag.set_compression(enums.CompressionMode[compression.upper()],
+                            enums.CompressionFormat.ZSTD)
+    with bag:
         connections = {}
         for w in written:
             if (w.topic, w.msgtype) not in connections:

@@ -27,10 +27,10 @@ def _mcap_ros2(compression: str):
     return make
 
 
-def _rosbags(storage: str, single: bool = False):
+def _rosbags(storage: str, single: bool = False, compression: str = 'none'):
     def make(tmp: pathlib.Path, written):
         path = tmp / f'rb_{storage}'
-        write_rosbags(path, written, storage)
+        write_rosbags(path, written, storage, compression)
         return single_file(path) if single else path
     return make
 
@@ -62,6 +62,8 @@ LAYOUTS = {
     'rosbags sqlite3 directory': _rosbags('sqlite3'),
     'rosbags single mcap file': _rosbags('mcap', single=True),
     'rosbags single db3 file': _rosbags('sqlite3', single=True),
+    'rosbags mcap, files compressed': _rosbags('mcap', compression='file'),
+    'rosbags sqlite3, messages compressed': _rosbags('sqlite3', compression='message'),
     'split directory': _split(metadata=True),
     'split directory without metadata.yaml': _split(metadata=False),
     'metadata.yaml disagreeing with the file': _disagreeing,
