@@ -4,7 +4,8 @@ Each seed runs the graph twice, once without a live view and once with one and a
 WebSocket client subscribed to every channel (reading all the while, in a process of its own,
 as the Foxglove app is): the training episodes, thinking's adaptation, the test episodes with
 live recognition. Prints the seconds of the adaptation and of the whole protocol, per run and
-as medians, and what the client received.
+as medians, what the client received, and (processes mode) the CPU seconds the live view's
+process used.
 ``--mode processes`` (default) runs every node in its own process as `tli_graph` and
 `tli_demo --live` do; ``composed`` puts the view into the graph's one executor with every node.
 
@@ -94,9 +95,16 @@ class Reader:
         self._process.join(timeout)
 
 
+def cpu_seconds(pid: int) -> float:
+    """User and system CPU time of a running process (Linux)."""
+    fields = pathlib.Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
 @contextlib.contextmanager
-def processes_graph(config: GraphConfig):
-    """Every node in its own process (as tli_graph starts them) and a driver here."""
+def processes_graph(config: GraphConfig, cpu: dict):
+    """Every node in its own process (as tli_graph starts them) and a driver here; `cpu` gets
+    the live view's CPU seconds before the processes stop."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -114,6 +122,8 @@ def processes_graph(config: GraphConfig):
     try:
         yield driver
     finally:
+        if 'live_view' in processes and processes['live_view'].poll() is None:
+            cpu['live_view'] = cpu_seconds(processes['live_view'].pid)
         executor.remove_node(driver)
         driver.destroy_node()
         executor.shutdown()
@@ -129,7 +139,9 @@ def run(seed: int, live: bool, scenario: str, mode: str) -> dict:
     config = GraphConfig(scenario=scenario, seed=seed, strategy='proposed', live_port=port)
     reader = Reader(port) if live else None
     started = time.monotonic()
-    graph = composed_graph(config, quiet=True) if mode == 'composed' else processes_graph(config)
+    cpu: dict[str, float] = {}
+    graph = (composed_graph(config, quiet=True) if mode == 'composed'
+             else processes_graph(config, cpu))
     with graph as driver:
         driver.wait_for_graph()
         if reader is not None:
@@ -151,7 +163,8 @@ def run(seed: int, live: bool, scenario: str, mode: str) -> dict:
     return {'seed': seed, 'live': live, 'adapt_s': adapt, 'protocol_s': protocol,
             'total_s': time.monotonic() - started,
             'received': dict(reader.counts) if reader else {},
-            'megabytes': reader.bytes / 1e6 if reader else 0.0}
+            'megabytes': reader.bytes / 1e6 if reader else 0.0,
+            'view_cpu_s': cpu.get('live_view')}
 
 
 def main() -> None:
@@ -168,12 +181,17 @@ def main() -> None:
             print(f'seed {seed} live {str(live):5}: adapt {row["adapt_s"]:6.2f} s, protocol '
                   f'{row["protocol_s"]:6.2f} s' + (
                       f'; client got {sum(row["received"].values())} messages, '
-                      f'{row["megabytes"]:.1f} MB' if live else ''), flush=True)
+                      f'{row["megabytes"]:.1f} MB' if live else '') + (
+                      f'; live_view used {row["view_cpu_s"]:.2f} s of CPU'
+                      if row['view_cpu_s'] is not None else ''), flush=True)
     for key in ('adapt_s', 'protocol_s'):
         off = statistics.median(r[key] for r in rows if not r['live'])
         on = statistics.median(r[key] for r in rows if r['live'])
         print(f'median {key[:-2]}: without {off:.2f} s, with the live view {on:.2f} s '
               f'({100.0 * (on - off) / off:+.1f} %)')
+    view_cpu = [r['view_cpu_s'] for r in rows if r['view_cpu_s'] is not None]
+    if view_cpu:
+        print(f'median CPU of the live view process: {statistics.median(view_cpu):.2f} s')
     last = next(r for r in reversed(rows) if r['live'])
     print('what the client of the last live run received:',
           json.dumps(last['received'], sort_keys=True))

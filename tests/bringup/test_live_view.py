@@ -1,6 +1,7 @@
 """The live view as Foxglove sees it: a real WebSocket client speaking the Foxglove WebSocket
 protocol (subprotocol, channel advertisements, subscribe, message data) against live_view fed
-over real topics."""
+over real topics, and each JSON channel's values checked against the JSON Schema it
+advertised."""
 
 import base64
 import contextlib
@@ -11,24 +12,33 @@ import time
 
 from geometry_msgs.msg import Point32, Polygon, PolygonStamped
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+import jsonschema
 import pytest
-from sensor_msgs.msg import Image
-from std_msgs.msg import Header
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rosidl_parser import definition as idl
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import ByteMultiArray, Header
 from tli_common import qos, topics
 from tli_common.conversions import ns_to_stamp
-from tli_common.plain import to_plain
-from tli_msgs.msg import (ActionStep, DisplayReading, LearningObjects, Recognition,
-                          RoutineExecution, VerificationResult)
+from tli_common.plain import field_schema, json_schema, to_plain
+from tli_msgs.msg import (ActionRoutine, ActionStep, CandidateUpdate, DisplayReading, Evidence,
+                          LearningNeed, LearningObjects, LearningPlan, ModelInfo, Recognition,
+                          RoutineExecution, RoutineStep, ThinkingState, VerificationResult)
+from unique_identifier_msgs.msg import UUID
 from websockets.sync.client import connect
 
-from tli_bringup.live_view import LiveView, SeriesState, verdict_view
+from tli_bringup.live_view import (channel_schemas, LiveView, objects_schema, objects_view,
+                                   panel_schema, series_schema, SeriesState, verdict_schema,
+                                   verdict_view)
 
-# what the Foxglove app offers (the SDK's server takes the first and refuses the classic alone)
+# what the Foxglove app offers (a client offering either name alone is served too)
 SUBPROTOCOLS = ['foxglove.sdk.v1', 'foxglove.websocket.v1']
 WIDTH, HEIGHT = 64, 48
 CHANNELS = ('/tli/camera/image', '/tli/camera/annotations', '/tli/objects', '/tli/thinking',
             '/tli/plans', '/tli/evidence', '/tli/candidates', '/tli/verdicts', '/tli/series',
             '/tli/device/panel')
+EVERY_CHANNEL = CHANNELS + ('/tli/recognitions',)
+FOXGLOVE_TYPES = {'boolean', 'string', 'number', 'integer', 'object', 'array'}
 
 
 # --- the conversions (no ROS graph) -------------------------------------------------------------
@@ -51,11 +61,136 @@ def test_a_verdict_shows_each_criterion_with_its_value_and_threshold():
     json.dumps(view, allow_nan=False)
 
 
-def test_plain_values_of_a_message_are_json_and_stamps_are_seconds():
+def test_plain_values_of_a_message_are_json_and_stamps_are_sec_and_nsec():
     plain = to_plain(Header(stamp=ns_to_stamp(1_500_000_000), frame_id='cam'))
-    assert plain == {'stamp': 1.5, 'frame_id': 'cam'}
+    assert plain == {'stamp': {'sec': 1, 'nsec': 500_000_000}, 'frame_id': 'cam'}
+    assert to_plain(ByteMultiArray(data=[b'a', b'b']))['data'] == [97, 98]
     with pytest.raises(TypeError):
         to_plain(object())
+
+
+def validate(value, schema: dict) -> None:
+    """Validate as any JSON Schema validator would (the one the document's $schema names)."""
+    validator = jsonschema.validators.validator_for(schema)
+    validator.check_schema(schema)
+    validator(schema).validate(value)
+
+
+def _filled() -> list:
+    """Messages with nested messages, sequences of them, fixed arrays, bytes and NaNs."""
+    stamp = ns_to_stamp(1_700_000_000_123_456_789)
+    return [
+        Recognition(header=Header(stamp=stamp, frame_id='cam'), label='a', confidence=0.5,
+                    novelty_score=float('nan'), revision=3),
+        LearningObjects(header=Header(stamp=stamp), revision=2, input_features=['f'],
+                        model=ModelInfo(model_id='m', validation_score=float('inf')),
+                        routines=[ActionRoutine(name='r', steps=[RoutineStep(action='x',
+                                                                             loop=-1)])]),
+        ThinkingState(need=LearningNeed(kind='k', score=float('nan')), rejected_at_evidence=[4],
+                      preference_keys=['a'], preference_values=[float('-inf')]),
+        LearningPlan(plan_id='p', candidate_scores=[0.5, float('nan')]),
+        Evidence(evidence_id='e', cost=2.0), CandidateUpdate(candidate_id='c'),
+        DisplayReading(labels=['q'], lit=[True], brightness=[float('nan')]),
+        ActionStep(index=2**32 - 1), RoutineExecution(duration=1.5),
+        CameraInfo(k=[float(v) for v in range(9)], d=[0.1]),     # double[9], sequence<double>
+        UUID(uuid=list(range(16))),                              # uint8[16]
+        ByteMultiArray(data=[b'\x00', b'\xff']),                 # sequence<octet>
+        ParameterDescriptor(floating_point_range=[FloatingPointRange(from_value=0.5)]),
+    ]
+
+
+@pytest.mark.parametrize('msg', _filled(), ids=lambda m: type(m).__name__)
+def test_the_schema_of_a_message_type_describes_its_plain_values(msg):
+    schema = json_schema(type(msg))
+    plain = to_plain(msg)
+    validate(plain, schema)
+    assert schema['title'].endswith('/msg/' + type(msg).__name__)
+    assert set(schema['properties']) == set(plain) == set(msg.get_fields_and_field_types())
+
+
+def test_the_schema_refuses_what_the_message_could_not_hold():
+    schema = json_schema(LearningObjects)
+    good = to_plain(LearningObjects(revision=1))
+    for field, bad in (('revision', -1), ('revision', 2**32), ('revision', 1.5),
+                       ('input_features', 'f'), ('last_candidate_id', None), ('extra', 1)):
+        with pytest.raises(jsonschema.ValidationError):
+            validate({**good, field: bad}, schema)
+    with pytest.raises(jsonschema.ValidationError):     # a stamp is sec and nsec, nsec < 1e9
+        validate({**good, 'header': {'stamp': {'sec': 1, 'nsec': 10**9}, 'frame_id': ''}},
+                 schema)
+    uuid = json_schema(UUID)
+    with pytest.raises(jsonschema.ValidationError):     # a fixed array has its length
+        validate({'uuid': list(range(15))}, uuid)
+    bounded = json_schema(ParameterDescriptor)
+    ranges = bounded['properties']['floating_point_range']
+    assert ranges['maxItems'] == 1 and 'minItems' not in ranges
+
+
+@pytest.mark.parametrize('slot, schema', [
+    (idl.BoundedString(8), {'type': 'string', 'maxLength': 8}),
+    (idl.UnboundedWString(), {'type': 'string'}),
+    (idl.BoundedSequence(idl.BasicType('int16'), 3), {
+        'type': 'array', 'items': {'type': 'integer', 'minimum': -2**15, 'maximum': 2**15 - 1},
+        'maxItems': 3}),
+    (idl.Array(idl.BasicType('boolean'), 2), {
+        'type': 'array', 'items': {'type': 'boolean'}, 'minItems': 2, 'maxItems': 2}),
+    (idl.UnboundedSequence(idl.BasicType('float')), {
+        'type': 'array', 'items': {'$ref': '#/definitions/number_or_null', 'type': 'number'}}),
+    (idl.BasicType('char'), {'type': 'string', 'maxLength': 1}),
+    (idl.NamespacedType(['builtin_interfaces', 'msg'], 'Duration'), {
+        'type': 'object', 'title': 'duration', 'properties': {
+            'sec': {'type': 'integer', 'minimum': -2**31, 'maximum': 2**31 - 1},
+            'nsec': {'type': 'integer', 'minimum': 0, 'maximum': 999_999_999}},
+        'required': ['sec', 'nsec'], 'additionalProperties': False}),
+], ids=['bounded string', 'wstring', 'bounded sequence', 'array', 'float sequence', 'char',
+        'duration'])
+def test_each_kind_of_field_has_its_schema(slot, schema):
+    assert field_schema(slot) == schema
+
+
+def foxglove_reads(schema: dict, path: str = '') -> None:
+    """What Foxglove's and Lichtblick's JSON Schema reader (parseJsonSchema) needs of each
+    field, or it refuses the channel: one `type` string, `properties` in every object,
+    `items` with a type in every array."""
+    assert schema.get('type') == 'object' and isinstance(schema.get('properties'), dict), path
+    for name, field in schema['properties'].items():
+        where = f'{path}.{name}'
+        assert isinstance(field.get('type'), str) and field['type'] in FOXGLOVE_TYPES, where
+        if field['type'] == 'object':
+            foxglove_reads(field, where)
+        elif field['type'] == 'array':
+            items = field['items']
+            assert isinstance(items.get('type'), str) and items['type'] in FOXGLOVE_TYPES, where
+            if items['type'] == 'object':
+                foxglove_reads(items, where + '[]')
+
+
+@pytest.mark.parametrize('name', ['objects', 'thinking', 'plans', 'evidence', 'candidates',
+                                  'verdicts', 'series', 'recognitions', 'device/panel'])
+def test_every_json_channel_has_a_schema_foxglove_reads_and_a_validator_checks(name):
+    schema = channel_schemas()[name]
+    jsonschema.validators.validator_for(schema).check_schema(schema)
+    foxglove_reads(schema)
+
+
+def test_the_views_that_reshape_a_message_have_the_schema_of_the_view():
+    validate(verdict_view(_verdict()), verdict_schema())
+    objects = LearningObjects(revision=4, routines=[ActionRoutine(
+        name='wash', steps=[RoutineStep(action='press:start')], reactive=True)])
+    validate(objects_view(objects), objects_schema())
+    series = SeriesState()
+    series.objects(objects)
+    series.thinking(ThinkingState(cycles=2, evidence_cost=float('nan'), preference_keys=['a'],
+                                  preference_values=[0.5]))
+    series.recognition(Recognition(confidence=0.7))
+    series.execution(RoutineExecution(duration=3.0, success=True, steps=[]))
+    validate(series.sample(), series_schema())
+    assert set(series.sample()) == set(series_schema()['properties'])
+    with pytest.raises(jsonschema.ValidationError):
+        validate({**verdict_view(_verdict()), 'verdict': 'maybe'}, verdict_schema())
+    validate({'valid': True, 'lit': ['q'], 'lamps': [
+        {'label': 'q', 'lit': True, 'brightness': None}], 'routine': 'r', 'step': 1,
+        'action': 'a', 'success': True, 'outcome': ''}, panel_schema())
 
 
 def test_the_unexplained_share_is_over_the_recent_recognitions():
@@ -70,10 +205,10 @@ def test_the_unexplained_share_is_over_the_recent_recognitions():
 class FoxgloveClient:
     """The parts of the Foxglove WebSocket protocol a panel uses."""
 
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, subprotocols=tuple(SUBPROTOCOLS)) -> None:
         self._stack = contextlib.ExitStack()
         self.ws = self._stack.enter_context(connect(
-            f'ws://127.0.0.1:{port}', subprotocols=SUBPROTOCOLS, open_timeout=10,
+            f'ws://127.0.0.1:{port}', subprotocols=list(subprotocols), open_timeout=10,
             ping_interval=None))
         self.channels: dict[str, dict] = {}
         self.by_subscription: dict[int, str] = {}
@@ -204,6 +339,107 @@ def test_the_channels_appear_and_a_verdict_and_an_image_arrive(ros_graph, live):
     client.close()
 
 
+class EveryTopic:
+    """A publisher on every topic the view shows, and a message for each that leaves no channel
+    empty (NaNs where a float may be one, to be null)."""
+
+    def __init__(self, ros_graph) -> None:
+        node = ros_graph.node('live_view_test_every_topic')
+        events, latched, sensors = qos.EVENT_QOS, qos.LATCHED_QOS, qos.SENSOR_QOS
+        self.publishers = [node.create_publisher(t, topic, q) for t, topic, q in (
+            (Image, topics.COLOR_IMAGE, sensors), (PolygonStamped, topics.OUTLINES, events),
+            (Recognition, topics.RECOGNITIONS, events),
+            (LearningObjects, topics.LEARNING_OBJECTS, latched),
+            (ThinkingState, topics.THINKING_STATE, latched),
+            (LearningPlan, topics.PLANS, events), (Evidence, topics.EVIDENCE, events),
+            (CandidateUpdate, topics.CANDIDATES, events),
+            (VerificationResult, topics.VERIFICATIONS, events),
+            (DisplayReading, topics.DISPLAY_READINGS, sensors),
+            (ActionStep, topics.ACTION_STEPS, events),
+            (RoutineExecution, topics.EXECUTIONS, events))]
+
+    def connected(self) -> bool:
+        return all(p.get_subscription_count() for p in self.publishers)
+
+    def publish(self, stamp_ns: int) -> None:
+        header = Header(stamp=ns_to_stamp(stamp_ns), frame_id='camera')
+        verdict = _verdict()
+        verdict.header = header
+        messages = [
+            _image(stamp_ns),
+            PolygonStamped(header=header, polygon=Polygon(points=[
+                Point32(x=10.0, y=10.0), Point32(x=30.0, y=10.0), Point32(x=30.0, y=25.0)])),
+            Recognition(header=header, episode_id='e1', label='apple', confidence=0.93,
+                        explained=True, novelty_score=float('nan'), revision=3),
+            LearningObjects(header=header, revision=3, input_features=['f1'], outputs=['a'],
+                            model=ModelInfo(model_id='m3', validation_score=0.8),
+                            routines=[ActionRoutine(name='wash', steps=[
+                                RoutineStep(action='press:start')])]),
+            ThinkingState(header=header, cycles=2, evidence_cost=float('nan'),
+                          need=LearningNeed(kind='inputs', score=0.4),
+                          preference_keys=['inputs/memory'], preference_values=[0.6]),
+            LearningPlan(header=header, plan_id='p1', candidate_features=['f2'],
+                         candidate_scores=[float('inf')]),
+            Evidence(header=header, evidence_id='ev1', plan_id='p1', records=4, cost=1.5),
+            CandidateUpdate(header=header, candidate_id='c1', plan_id='p1', features=['f2']),
+            verdict,
+            DisplayReading(header=header, valid=True, labels=['quick'], lit=[True],
+                           brightness=[float('nan')], lit_labels=['quick']),
+            ActionStep(header=header, routine='wash', index=1, action='press:start',
+                       success=True),
+            RoutineExecution(header=header, routine='wash', duration=2.5, success=True)]
+        for publisher, msg in zip(self.publishers, messages):
+            publisher.publish(msg)
+
+
+@pytest.mark.parametrize('subprotocol', ['foxglove.websocket.v1', 'foxglove.sdk.v1'])
+def test_a_client_of_either_name_gets_every_channel_and_decodes_each_by_its_schema(
+        ros_graph, subprotocol):
+    view = ros_graph.add(LiveView, port=0)
+    graph = EveryTopic(ros_graph)
+    assert ros_graph.spin_until(graph.connected, 20.0)
+    client = FoxgloveClient(view.port, subprotocols=[subprotocol])
+    _receive(ros_graph, client, lambda got: set(client.channels) >= set(EVERY_CHANNEL))
+    assert client.ws.subprotocol == subprotocol and client.info['name'] == 'tli'
+    assert set(client.channels) == set(EVERY_CHANNEL)
+    client.subscribe(EVERY_CHANNEL)
+    sinks = [view._image, view._annotations, *view._json.values()]
+    assert ros_graph.spin_until(lambda: all(c.has_sinks() for c in sinks), 10.0)
+    stamp = 1_700_000_000_250_000_000
+    graph.publish(stamp)
+    got = _receive(ros_graph, client, lambda got: {g[1] for g in got if g[0] == 'data'} >= set(
+        EVERY_CHANNEL))
+    first = {}
+    for _, topic, _, payload in (g for g in got if g[0] == 'data'):
+        first.setdefault(topic, payload)
+    assert set(first) == set(EVERY_CHANNEL), sorted(set(EVERY_CHANNEL) - set(first))
+    values = {}
+    for topic, payload in first.items():
+        channel = client.channels[topic]
+        if channel['encoding'] == 'protobuf':
+            values[topic] = decode_protobuf(channel, payload)
+            continue
+        assert (channel['encoding'], channel['schemaEncoding']) == ('json', 'jsonschema')
+        schema = json.loads(channel['schema'])
+        value = json.loads(payload)
+        validate(value, schema)
+        assert set(value) <= set(schema['properties']) and channel['schemaName'] == schema[
+            'title'], topic
+        values[topic] = value
+    assert values['/tli/camera/image'].width == WIDTH
+    assert values['/tli/camera/annotations'].points[0].points[1].x == 30.0
+    stamp_json = {'sec': 1_700_000_000, 'nsec': 250_000_000}
+    for topic in ('/tli/recognitions', '/tli/verdicts', '/tli/objects', '/tli/thinking',
+                  '/tli/plans', '/tli/evidence', '/tli/candidates'):
+        assert values[topic]['header']['stamp'] == stamp_json, topic
+    assert values['/tli/recognitions']['novelty_score'] is None        # NaN
+    assert values['/tli/verdicts']['lower_bound'] is None
+    assert values['/tli/objects']['routines'][0]['length'] == 1
+    assert view._front.counts['classic' if subprotocol.startswith('foxglove.websocket')
+                              else 'sdk'] == 1
+    client.close()
+
+
 def test_a_client_that_comes_later_gets_the_latest_o_t(ros_graph, live):
     view, robot = live
     robot.objects.publish(LearningObjects(revision=7, input_features=['f1', 'f2'],
@@ -278,6 +514,31 @@ def test_a_taken_port_is_refused_by_name(ros_graph, live):
     view, _ = live
     with pytest.raises(RuntimeError, match=f'cannot serve on 127.0.0.1:{view.port}'):
         ros_graph.add(LiveView, port=view.port)
+
+
+def test_destroying_the_view_closes_its_clients_and_its_port_and_ends_the_front(ros_graph):
+    import socket
+    import threading
+
+    from websockets.exceptions import ConnectionClosed
+
+    view = ros_graph.add(LiveView, port=0)
+    port = view.port
+    client = _connected(ros_graph, port)
+    silent = socket.create_connection(('127.0.0.1', port), timeout=5.0)
+    ros_graph.executor.remove_node(view)
+    ros_graph.nodes.remove(view)
+    view.destroy_node()
+    assert not any(t.name == 'ws_front' for t in threading.enumerate())
+    with pytest.raises(ConnectionClosed):
+        while True:
+            client.ws.recv(timeout=5)
+    with contextlib.suppress(ConnectionResetError):    # closed, or reset
+        assert silent.recv(16) == b''
+    with pytest.raises(ConnectionRefusedError):
+        socket.create_connection(('127.0.0.1', port), timeout=5.0)
+    client.close()
+    silent.close()
 
 
 def test_camera_images_are_thinned_to_the_rate_by_their_stamps(ros_graph):

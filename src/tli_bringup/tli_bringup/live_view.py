@@ -1,9 +1,18 @@
 """live_view: watch TLI think in Foxglove, live or from a replayed bag.
 
 ``ros2 run tli_bringup live_view`` (also ``tli_graph --live``) subscribes to the graph's topics
-and serves them over the Foxglove WebSocket protocol (foxglove-sdk; ``host`` and ``port``
-parameters, default 127.0.0.1:8765). Open the URL it logs, or connect Foxglove to
-``ws://<host>:<port>``, and load ``share/tli_bringup/foxglove/tli.json`` as the layout.
+and serves them over the Foxglove WebSocket protocol (``host`` and ``port`` parameters, default
+127.0.0.1:8765). Open the URL it logs, or connect Foxglove to ``ws://<host>:<port>``, and load
+``share/tli_bringup/foxglove/tli.json`` as the layout.
+
+One foxglove-sdk server holds the channels, on 127.0.0.1 at a port of its own; on the user's
+address a front (``ws_front.WsFront``) passes every connection to it. The sdk takes only the
+subprotocol ``foxglove.sdk.v1``, the protocol's new name; the front serves a client that offers
+only its first name ``foxglove.websocket.v1`` (the ws-protocol client, Lichtblick, older
+Foxglove builds) by renaming the subprotocol in the two handshake heads, and copies everything
+else unchanged, with back-pressure (a client that does not read is the sdk's to drop for, in its
+per-client backlog, not the front's to hold). What it refuses (a malformed, overlong or missing
+request head) it counts and logs; the node goes on.
 
 Channels (prefixed with the node's namespace):
 
@@ -18,7 +27,15 @@ Channels (prefixed with the node's namespace):
 * ``/tli/series``: one sample per event of the figures that plot well (validation accuracy,
   evidence cost, evaluated score, unexplained share, Phi_t per kind of need and source, routine
   lengths, task time);
+* ``/tli/recognitions``: every recognition;
 * ``/tli/device/panel``: the device's lamps, the last step and the routine it belongs to.
+
+Each JSON channel advertises a JSON Schema of its fields (``channel_schemas``), so that a plot or
+table panel offers them: generated from the message definitions where the value is a message
+(``tli_common.plain.json_schema``), adjusted where a view reshapes one (``verdict_view``,
+``objects_view``), written out for the values built here (the series sample, the device panel).
+Stamps are ``{"sec", "nsec"}`` (what Foxglove reads as a time); a float that is not finite is
+null.
 
 The view only reads: it never calls a service of the graph, and what a slow or vanished client
 cannot take is dropped by the server for that client (its per-client backlog,
@@ -28,6 +45,7 @@ cannot take is dropped by the server for that client (its per-client backlog,
 from __future__ import annotations
 
 from collections import Counter, deque
+import json
 import math
 import queue
 from typing import Any
@@ -39,17 +57,20 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 from tli_common import qos, topics
 from tli_common.node_main import run_node
-from tli_common.plain import to_plain
-from tli_msgs.msg import (ActionStep, CandidateUpdate, DisplayReading, Evidence, LearningObjects,
-                          LearningPlan, Recognition, RoutineExecution, ThinkingState,
-                          VerificationResult)
+from tli_common.plain import (array_schema, json_schema, message_schema, number_schema,
+                              object_schema, to_plain)
+from tli_msgs.msg import (ActionRoutine, ActionStep, CandidateUpdate, DisplayReading, Evidence,
+                          LearningObjects, LearningPlan, ModelInfo, Recognition, RoutineExecution,
+                          ThinkingState, VerificationResult)
+
+from tli_bringup.ws_front import WsFront
 
 IMAGE_ENCODINGS = {'rgb8', 'bgr8', 'rgba8', 'bgra8', 'mono8', 'mono16', '16UC1', '32FC1', 'uyvy',
                    'yuyv'}
 OUTLINES_KEPT = 64          # outlines waiting for their recognition (by stamp)
 UNEXPLAINED_WINDOW = 50     # recognitions the unexplained share is taken over
 STATES = ('objects', 'thinking', 'series', 'device/panel')   # a new subscriber gets the latest
-OBJECT_SCHEMA = {'type': 'object'}
+SERVER_HOST = '127.0.0.1'   # the sdk's server: only the front connects to it
 # the channels, relative: resolved in the node's namespace (`channel`), as its ROS names are
 IMAGE_CHANNEL = 'tli/camera/image'
 ANNOTATIONS_CHANNEL = 'tli/camera/annotations'
@@ -94,6 +115,70 @@ def objects_view(msg: LearningObjects) -> dict[str, Any]:
                          'reactive': bool(r.reactive), 'length': len(r.steps),
                          'steps': to_plain(r.steps)} for r in msg.routines]
     return view
+
+
+def verdict_schema() -> dict[str, Any]:
+    """The schema of `verdict_view`'s values."""
+    schema = message_schema(VerificationResult)
+    fields = schema['properties']
+    check = object_schema({'criterion': fields.pop('criteria')['items'],
+                           'value': fields.pop('criterion_values')['items'],
+                           'threshold': fields.pop('criterion_thresholds')['items'],
+                           'passed': fields.pop('criterion_passed')['items']})
+    fields.update(checks=array_schema(check),
+                  verdict={'type': 'string', 'enum': ['accepted', 'inconclusive', 'rejected']})
+    return json_schema(object_schema(fields), 'tli_bringup/live_view/Verdict')
+
+
+def objects_schema() -> dict[str, Any]:
+    """The schema of `objects_view`'s values."""
+    schema = message_schema(LearningObjects)
+    routine = message_schema(ActionRoutine)
+    routine['properties']['length'] = {'type': 'integer', 'minimum': 0}
+    schema['properties']['routines'] = array_schema(object_schema(routine['properties']))
+    return json_schema(object_schema(schema['properties']), 'tli_bringup/live_view/Objects')
+
+
+def series_schema() -> dict[str, Any]:
+    """The schema of `SeriesState.sample`: each figure as the message field it comes from, or
+    a count; every one is there once an event has given it."""
+    objects, model, thinking, recognition, execution = (message_schema(t)['properties'] for t in (
+        LearningObjects, ModelInfo, ThinkingState, Recognition, RoutineExecution))
+    count = {'type': 'integer', 'minimum': 0}
+    string = {'type': 'string'}
+    fields = {
+        'revision': objects['revision'], 'validation_score': model['validation_score'],
+        'inputs': count, 'outputs': count,
+        'routine_length': array_schema(object_schema({'routine': string, 'steps': count})),
+        **{name: thinking[name] for name in ('cycles', 'evidence_cost', 'evaluated_score',
+                                              'accepted_updates', 'rejected_updates')},
+        'phi': array_schema(object_schema({'key': string, 'mean': number_schema()})),
+        'unexplained_share': {'type': 'number', 'minimum': 0.0, 'maximum': 1.0},
+        'confidence': recognition['confidence'],
+        'task_time': execution['duration'], 'task_success': execution['success'],
+        'executed_steps': count}
+    return json_schema(object_schema(fields, required=()), 'tli_bringup/live_view/Series')
+
+
+def panel_schema() -> dict[str, Any]:
+    """The schema of the device panel: the last reading's lamps and the last step, each there
+    once a reading or a step has given it."""
+    reading, step = (message_schema(t)['properties'] for t in (DisplayReading, ActionStep))
+    lamp = object_schema({'label': reading['labels']['items'], 'lit': reading['lit']['items'],
+                          'brightness': reading['brightness']['items']})
+    fields = {'valid': reading['valid'], 'lit': reading['lit_labels'],
+              'lamps': array_schema(lamp), 'routine': step['routine'], 'step': step['index'],
+              'action': step['action'], 'success': step['success'], 'outcome': step['outcome']}
+    return json_schema(object_schema(fields, required=()), 'tli_bringup/live_view/DevicePanel')
+
+
+def channel_schemas() -> dict[str, dict[str, Any]]:
+    """The JSON Schema document of each JSON channel (by its name in JSON_CHANNELS)."""
+    return {'objects': objects_schema(), 'thinking': json_schema(ThinkingState),
+            'plans': json_schema(LearningPlan), 'evidence': json_schema(Evidence),
+            'candidates': json_schema(CandidateUpdate), 'verdicts': verdict_schema(),
+            'series': series_schema(), 'recognitions': json_schema(Recognition),
+            'device/panel': panel_schema()}
 
 
 class SeriesState:
@@ -164,9 +249,12 @@ class LiveView(Node):
         self._image = RawImageChannel(channel(IMAGE_CHANNEL, namespace), context=self._fox)
         self._annotations = ImageAnnotationsChannel(channel(ANNOTATIONS_CHANNEL, namespace),
                                                     context=self._fox)
-        self._json = {name: foxglove.Channel(channel(f'tli/{name}', namespace),
-                                             schema=OBJECT_SCHEMA, context=self._fox)
-                      for name in JSON_CHANNELS}
+        schemas = channel_schemas()
+        self._json = {name: foxglove.Channel(
+            channel(f'tli/{name}', namespace), message_encoding='json', context=self._fox,
+            schema=foxglove.Schema(name=schemas[name]['title'], encoding='jsonschema',
+                                   data=json.dumps(schemas[name]).encode()))
+            for name in JSON_CHANNELS}
         self._outlines: dict[int, PolygonStamped] = {}
         self._series = SeriesState()
         self._panel: dict[str, Any] = {}
@@ -205,22 +293,26 @@ class LiveView(Node):
         self.create_subscription(ActionStep, topics.ACTION_STEPS, self._on_step, events)
         self.create_subscription(RoutineExecution, topics.EXECUTIONS, self._on_execution,
                                  events)
+        self._server = foxglove.start_server(
+            name='tli', host=SERVER_HOST, port=0, context=self._fox,
+            server_listener=_subscriptions(self._subscribed), message_backlog_size=int(backlog))
         try:
-            self._server = foxglove.start_server(
-                name='tli', host=host, port=int(port), context=self._fox,
-                server_listener=_subscriptions(self._subscribed),
-                message_backlog_size=int(backlog))
-        except RuntimeError as err:   # the port is taken, the host is not this machine's
+            self._front = WsFront(self._server.port, host, int(port),
+                                  logger=self.get_logger()).start()
+        except OSError as err:   # the port is taken, the host is not this machine's
+            self._server.stop()
+            self._server = None
             raise RuntimeError(f'live_view cannot serve on {host}:{port}: {err} (another '
                                'port: -p port:=N; any free one: -p port:=0)') from None
         self.create_timer(0.2, self._send_latest)
-        self.url = f'ws://{host}:{self._server.port}'
+        self.url = f'ws://{host}:{self.port}'
         self.get_logger().info(f'live view on {self.url}; open {foxglove_app_url(self.url)} '
                                '(layout: share/tli_bringup/foxglove/tli.json)')
 
     @property
     def port(self) -> int:
-        return int(self._server.port)
+        """The port clients connect to (the front's)."""
+        return int(self._front.port)
 
     # --- callbacks -------------------------------------------------------------------------------
 
@@ -342,6 +434,10 @@ class LiveView(Node):
                                   throttle_duration_sec=5.0)
 
     def destroy_node(self) -> None:
+        front = getattr(self, '_front', None)
+        if front is not None:       # first: its connections end before the server's
+            front.stop()
+            self._front = None
         server = getattr(self, '_server', None)
         if server is not None:
             server.stop()
