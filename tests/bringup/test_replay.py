@@ -123,6 +123,11 @@ def test_the_plan_counts_the_selection_and_refuses_by_name(tmp_path):
         1 for w in written if w.topic == '/foo' and t1 <= w.stamp < t1 + int(0.3e9))}
     assert any('/nowhere' in w and 'does not hold' in w for w in p.warnings)
     assert any('/foo' in w and 'not installed' in w for w in p.warnings)
+    with BagReader(tmp_path / 'bag') as reader:
+        late = plan(reader, Options(bag=tmp_path / 'bag', start_offset=60.0),
+                    INSTALLED.__contains__)
+    assert all(t.expected == 0 for t in late.topics)
+    assert any('past the last message' in w for w in late.warnings)
 
 
 def foreign_bag(path: pathlib.Path) -> None:
@@ -167,9 +172,16 @@ class Listener(RosGraph):
             LearningObjects, '/tli/learning_objects', self.objects.append,
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
 
-    def trigger(self, name: str) -> Trigger.Response:
-        return self.call(self.listener.create_client(Trigger, name), Trigger.Request(),
-                         timeout=30.0)
+    def trigger(self, name: str, attempts: int = 1) -> Trigger.Response:
+        """Call a Trigger service; `attempts` > 1 for a query that may be asked again: the
+        first answer of a service whose reply path has not matched yet can be lost (DDS)."""
+        client = self.listener.create_client(Trigger, name)
+        for attempt in range(attempts):
+            try:
+                return self.call(client, Trigger.Request(), timeout=30.0 / attempts)
+            except AssertionError:
+                if attempt == attempts - 1:
+                    raise
 
 
 def _replay(bag, *args) -> subprocess.Popen:
@@ -183,7 +195,7 @@ def test_replay_plays_a_foreign_bag_with_its_timing_qos_and_services(tmp_path):
     listener = Listener()
     proc = _replay(bag, '--rate', '2', '--clock', '20', '--start-paused')
     try:
-        assert listener.trigger('/replay/is_paused').success
+        assert listener.trigger('/replay/is_paused', attempts=3).success
         assert listener.trigger('/replay/play_next').success      # one message, still paused
         assert listener.spin_until(lambda: listener.objects, 10.0)
         assert listener.objects[0].revision == 7
@@ -352,6 +364,9 @@ def test_unknown_topics_and_types_are_warnings_and_nothing_to_play_is_an_error(t
     n = sum(1 for w in written if w.topic == '/count')
     assert out.returncode == 0 and f'{n} message(s) published of {n}' in out.stdout
     assert '/nowhere, which the bag does not hold' in out.stderr
+    out = _played(tmp_path / 'x.mcap', '--start-offset', '100', '--loop',
+                  '--no-wait-for-matching', timeout=30)    # a loop over nothing ends
+    assert out.returncode == 0 and 'past the last message' in out.stderr, out.stderr
     wrong = [Written(w.topic, w.msgtype, w.stamp, w.data) for w in written[:5]]
     write_mcap(tmp_path / 'wrong.mcap', wrong)
     data = (tmp_path / 'wrong.mcap').read_bytes().replace(b'\x03\x00\x00\x00cdr',
@@ -361,6 +376,34 @@ def test_unknown_topics_and_types_are_warnings_and_nothing_to_play_is_an_error(t
     assert out.returncode == 2 and "serialization format 'xyz' is not CDR" in out.stderr
     for result in (out,):
         assert 'Traceback' not in result.stderr
+
+
+def test_messages_a_reliable_subscriber_never_acknowledged_are_a_shortfall(tmp_path):
+    """A subscriber that stops (SIGSTOP) once the replay has matched it takes nothing and
+    acknowledges nothing: the replay says so and exits 1 instead of claiming the bag reached
+    it."""
+    import signal
+
+    write_mcap(tmp_path / 'x.mcap', messages(100))          # 2 s of bag
+    subscriber = Subscriber(*SPECS)
+    proc = subprocess.Popen([str(executable('tli_bringup', 'replay')), str(tmp_path / 'x.mcap'),
+                             '--wait-for-acks', '2'], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        lines = []
+        while not any('matched after' in line for line in lines):
+            lines.append(proc.stderr.readline())
+            assert lines[-1], ''.join(lines)
+        subscriber.proc.send_signal(signal.SIGSTOP)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        subscriber.proc.send_signal(signal.SIGCONT)
+        subscriber.kill()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, out + err
+    assert 'not all acknowledged by its reliable subscribers' in err
+    assert '100 message(s) published of 100' in out
 
 
 def test_a_bag_that_cannot_be_read_to_its_end_is_a_shortfall_with_the_reason(tmp_path):

@@ -3,7 +3,7 @@
     ros2 run tli_bringup replay BAG [--rate R] [--loop] [--start-offset S]
         [--playback-duration S] [--topics T ...] [--exclude-topics T ...] [--remap OLD:=NEW ...]
         [--clock [HZ]] [--start-paused] [--delay S] [--wait-for-subscribers S]
-        [--wait-for-matching S | --no-wait-for-matching] [--ros-args ...]
+        [--wait-for-matching S | --no-wait-for-matching] [--wait-for-acks S] [--ros-args ...]
     tli_replay BAG ...                    # the same, as a console command
 
 Every bag `tli_common.bag_reader` reads plays: a rosbag2 directory (MCAP or sqlite3, split or
@@ -18,10 +18,11 @@ Before the first message the player waits (at most ``--wait-for-matching`` secon
 default; said in one line) until its publishers have matched every subscriber already on the
 graph, as discovery finds them: messages published before a subscriber matched are lost to it.
 ``--wait-for-subscribers S`` waits longer, until every played topic has a subscriber. At the end
-it waits up to 5 s for reliable subscribers to acknowledge what it sent, then prints per topic
-how many messages it published against how many the bag holds in the selection; a shortfall
-that is not the selection's or an uninstalled type's is an error (exit status 1, with the
-reason). Exit status 2: not a bag, bad options, or nothing to play.
+it waits (up to ``--wait-for-acks``, 30 s) for reliable subscribers to acknowledge what it sent,
+then prints per topic how many messages it published against how many the bag holds in the
+selection; a shortfall that is not the selection's or an uninstalled type's, and messages a
+reliable subscriber had not acknowledged when the wait ended, are an error (exit status 1, with
+the reason). Exit status 2: not a bag, bad options, or nothing to play.
 
 As rosbag2's player, the node (``replay``) offers services: ``~/pause``, ``~/resume``,
 ``~/toggle_paused``, ``~/is_paused`` and ``~/play_next`` (while paused: publish the next message
@@ -52,7 +53,6 @@ HISTORY_WINDOW_S = 5.0
 MIN_DEPTH = 10                # rosbag2's and rclpy's default depth
 MAX_DEPTH = 10_000            # memory bound: a deeper burst is said, not silently lost
 DISCOVERY_QUIET_S = 1.0       # the graph unchanged this long: discovery has found what is there
-ACK_WAIT_S = 5.0
 
 # --- the plan and the schedule (no ROS) ---------------------------------------------------------
 
@@ -72,16 +72,17 @@ class Options:
     delay: float = 0.0                  # [s] before playing
     wait_for_matching: float = 5.0      # [s] at most, for the subscribers already there (0: no)
     wait_for_subscribers: float = 0.0   # [s] at most, until every played topic has one
+    wait_for_acks: float = 30.0         # [s] at most, at the end, for reliable subscribers
 
     def __post_init__(self) -> None:
         if not (self.rate > 0 and self.rate < float('inf')):
             raise ValueError(f'--rate must be > 0, got {self.rate}')
         if not all(0 <= v < float('inf') for v in (
                 self.start_offset, self.delay, self.clock_hz, self.wait_for_subscribers,
-                self.wait_for_matching, self.duration)):
+                self.wait_for_matching, self.duration, self.wait_for_acks)):
             raise ValueError('--start-offset, --playback-duration, --delay, --clock, '
-                             '--wait-for-matching and --wait-for-subscribers take finite '
-                             'values >= 0')
+                             '--wait-for-matching, --wait-for-subscribers and --wait-for-acks '
+                             'take finite values >= 0')
         for old, new in self.remap.items():
             if not old or not new:
                 raise ValueError(f'--remap takes OLD:=NEW topic names: {old}:={new}')
@@ -274,6 +275,9 @@ def plan(reader, options: Options, installed: Callable[[str], bool]) -> Plan:
     if reader.start_ns is not None:
         start = reader.start_ns + int(round(options.start_offset * 1e9))
         stop = start + int(round(options.duration * 1e9)) if options.duration > 0 else None
+        if start > reader.end_ns:
+            warnings.append(f'--start-offset {options.start_offset:g} s is past the last message '
+                            f'of the bag ({(reader.end_ns - reader.start_ns) / 1e9:.3f} s in)')
     playing = set(selected(in_bag, options))
     plans: dict[str, TopicPlan] = {}
     refused = []                        # (topic, reason, connection)
@@ -334,6 +338,8 @@ class Tally:
     passes: int = 0                     # whole passes over the selection
     read_error: str = ''
     stopped: bool = False               # by the user (Ctrl-C, shutdown)
+    unacked: list[str] = field(default_factory=list)   # topics a reliable subscriber left
+                                                       # unacknowledged at the end
 
     def expected(self, topic: TopicPlan) -> int:
         """Messages of this topic a finished replay publishes (every pass for --loop)."""
@@ -350,6 +356,9 @@ class Tally:
             if sent < self.expected(topic):
                 why = self.errors.get(topic.topic) or self.read_error or 'not read from the bag'
                 out.append(f'{topic.topic}: published {sent} of {self.expected(topic)} ({why})')
+            elif topic.topic in self.unacked:
+                out.append(f'{topic.topic}: published {sent}, not all acknowledged by its '
+                           'reliable subscribers in time (--wait-for-acks)')
         return out
 
     def lines(self) -> list[str]:
@@ -473,8 +482,8 @@ class ReplayNode:
             self._wait_for_matching()
             self._wait_for_subscribers()
             start, stop = self.plan.start_ns, self.plan.stop_ns
-            if start is None or not self.connections:
-                return
+            if start is None or not any(t.expected for t in self.plan.playing):
+                return                  # nothing in the selection: no pass (nor a loop of them)
             passes = 0
             while not self.schedule.stopped:
                 if passes or not self.options.start_paused:
@@ -486,13 +495,28 @@ class ReplayNode:
                 self.tally.passes = passes
                 if not self.options.loop:
                     break
-            for publisher in self._by_topic.values():
-                publisher.wait_for_all_acked(_duration(ACK_WAIT_S))
+            self._wait_for_acks()
         except Exception as err:  # noqa: BLE001 - said in the summary, never a traceback
             self.tally.read_error = self.tally.read_error or _describe(err)
             log.error(f'replay stopped: {_describe(err)}')
         finally:
             self.finished.set()
+
+    def _wait_for_acks(self) -> None:
+        """Until every reliable subscriber has acknowledged what was sent (bounded): a message
+        a subscriber has not acknowledged when the publisher goes is lost to it."""
+        limit = self.options.wait_for_acks
+        if limit <= 0:
+            return
+        deadline = time.monotonic() + limit
+        for topic, publisher in self._by_topic.items():
+            left = max(deadline - time.monotonic(), 0.0)
+            if not publisher.wait_for_all_acked(_duration(left)):
+                self.tally.unacked.append(topic)
+        if self.tally.unacked:
+            self.node.get_logger().error(
+                f'not acknowledged by every reliable subscriber within {limit:g} s: '
+                f'{", ".join(self.tally.unacked)}; they may not have received all of it')
 
     def _one_pass(self, start: int, stop: int | None) -> bool:
         """Publish the selection once; False when stopped or the bag could not be read on."""
@@ -665,6 +689,9 @@ def parse(argv: Sequence[str]) -> tuple[Options, list[str]]:
                        help='play at once, without waiting for matching')
     parser.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
                         help='wait up to S seconds until every played topic has a subscriber')
+    parser.add_argument('--wait-for-acks', type=float, default=30.0, metavar='S',
+                        help='at the end, wait up to S seconds for reliable subscribers to '
+                             'acknowledge every message (default 30; 0: no wait, not checked)')
     args = parser.parse_args(ours)
     remap = {}
     for rule in args.remap:
@@ -680,7 +707,8 @@ def parse(argv: Sequence[str]) -> tuple[Options, list[str]]:
                           delay=args.delay,
                           wait_for_matching=0.0 if args.no_wait_for_matching
                           else args.wait_for_matching,
-                          wait_for_subscribers=args.wait_for_subscribers)
+                          wait_for_subscribers=args.wait_for_subscribers,
+                          wait_for_acks=args.wait_for_acks)
     except ValueError as err:
         parser.error(str(err))
     return options, ros
@@ -690,6 +718,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     options, ros = parse(sys.argv[1:] if argv is None else argv)
     try:
         return _run(options, ros)
+    except KeyboardInterrupt:     # before the play began (while the bag was being read)
+        print('replay: stopped by the user before playing', file=sys.stderr, flush=True)
+        return 0
     except Exception as err:  # noqa: BLE001 - one line for the user, never a traceback
         print(f'replay: {_describe(err)}', file=sys.stderr, flush=True)
         return 1
