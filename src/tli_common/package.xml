@@ -3,7 +3,7 @@
 <package format="3">
   <name>tli_common</name>
   <version>0.1.0</version>
-  <description>Shared plain-Python helpers of TLI: QoS profiles, message <-> core conversion, rosbag2 recording.</description>
+  <description>Shared plain-Python helpers of TLI: QoS profiles, message-to-core conversion, rosbag2 recording.</description>
   <maintainer email="dev@tli-robotics.org">TLI developers</maintainer>
   <license>Apache-2.0</license>
 

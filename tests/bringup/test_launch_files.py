@@ -138,3 +138,24 @@ def test_each_nodes_parameters_file_is_read_by_rcl_in_a_namespace(package, name,
 
 def test_the_parameters_files_are_what_the_nodes_declare():
     assert node_params.main(['--check']) == 0
+
+
+SOURCES = pathlib.Path(__file__).resolve().parents[2] / 'src'
+
+
+@pytest.mark.parametrize('manifest', sorted(SOURCES.glob('*/package.xml')),
+                         ids=lambda p: p.parent.name)
+def test_every_package_is_a_ros_package(manifest):
+    """colcon builds a package whose package.xml does not parse as a plain Python package: it
+    installs no ament index hook and `ros2 pkg list` / `ros2 run` do not see it."""
+    from catkin_pkg.package import parse_package
+    package = parse_package(str(manifest))
+    assert package.name == manifest.parent.name
+    assert package.get_build_type() in ('ament_python', 'ament_cmake')
+
+
+def test_ros2_pkg_list_shows_every_package():
+    """What `ros2 pkg list` reads: the packages of the ament index on AMENT_PREFIX_PATH."""
+    from ament_index_python.packages import get_packages_with_prefixes
+    installed = get_packages_with_prefixes()
+    assert {p.parent.name for p in SOURCES.glob('*/package.xml')} <= set(installed)

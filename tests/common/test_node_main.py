@@ -67,3 +67,78 @@ def test_spin_runs_callbacks_until_shutdown():
         executor.remove_node(node)
         node.destroy_node()
         executor.shutdown()
+
+
+_SLOW_STOP_NODE = '''
+import pathlib, sys, time
+from rclpy.node import Node
+from tli_common.node_main import run_node
+
+class SlowStop(Node):
+    """Its destroy_node takes a while, as memory_node's writing a snapshot does."""
+    def __init__(self):
+        super().__init__('slow_stop')
+        self.ticks = 0
+        self.create_timer(0.05, self.tick)
+
+    def tick(self):
+        self.ticks += 1
+        if self.ticks == 1:
+            print('spinning', flush=True)
+
+    def destroy_node(self):
+        print('stopping', flush=True)
+        out = pathlib.Path(sys.argv[1])
+        with open(str(out) + '.tmp', 'w') as f:
+            for i in range(15):
+                f.write(f'{i}\\n')
+                f.flush()
+                time.sleep(0.1)
+        out.with_name(out.name + '.tmp').replace(out)
+        print('stopped', flush=True)
+        super().destroy_node()
+
+run_node(SlowStop)
+'''
+
+
+def _wait_for_line(process, line: str, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        got = process.stdout.readline()
+        if got.strip() == line:
+            return
+        if not got and process.poll() is not None:
+            break
+    raise AssertionError(f'no {line!r} from the node (exit {process.poll()})')
+
+
+def test_signals_during_the_stop_do_not_interrupt_it(tmp_path):
+    """Ctrl-C in a terminal under ros2 launch: the node gets SIGINT from the terminal and again
+    from launch (then SIGTERM after launch's timeout) while it is still stopping."""
+    import signal
+    import subprocess
+    import sys
+    script = tmp_path / 'slow_stop.py'
+    script.write_text(_SLOW_STOP_NODE)
+    out = tmp_path / 'written'
+    process = subprocess.Popen([sys.executable, str(script), str(out)], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for_line(process, 'spinning')
+        process.send_signal(signal.SIGINT)
+        _wait_for_line(process, 'stopping')
+        for sig in (signal.SIGINT, signal.SIGINT, signal.SIGTERM):
+            time.sleep(0.2)
+            process.send_signal(sig)
+        _wait_for_line(process, 'stopped')
+        assert process.wait(30) == 0
+        stderr = process.stderr.read()
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert 'Traceback' not in stderr and 'KeyboardInterrupt' not in stderr, stderr
+    assert stderr.count('while stopping: finishing the stop first') == 3, stderr
+    assert out.read_text().split() == [str(i) for i in range(15)]
+    assert not (tmp_path / 'written.tmp').exists()

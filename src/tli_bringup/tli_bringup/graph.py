@@ -483,7 +483,7 @@ def main(argv: list[str] | None = None) -> None:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    from tli_common.node_main import spin
+    from tli_common.node_main import signals_held, spin
 
     log_dir = pathlib.Path(args.log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -502,8 +502,9 @@ def main(argv: list[str] | None = None) -> None:
         if rclpy.ok():   # not a callback cut short by a signal's shutdown: a real error
             raise
     finally:
-        destroy(executor, nodes)
-        rclpy.try_shutdown()
+        with signals_held('tli_graph'):
+            destroy(executor, nodes)
+            rclpy.try_shutdown()
 
 
 if __name__ == '__main__':

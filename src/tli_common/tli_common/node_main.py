@@ -3,12 +3,17 @@ servers and clients a node destroys with itself."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import signal
+import sys
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import rclpy
 from rclpy.action import ActionClient, ActionServer
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import uninstall_signal_handlers
 
 from tli_common.threads import limit_blas_threads
 
@@ -46,6 +51,32 @@ def spin(executor: Executor) -> None:
     raise ExternalShutdownException()
 
 
+@contextmanager
+def signals_held(name: str) -> Iterator[None]:
+    """While a node stops: SIGINT and SIGTERM are said on stderr and otherwise ignored.
+
+    A terminal's Ctrl-C reaches every process of its group, and `ros2 launch` sends its
+    children SIGINT again (then SIGTERM after its timeout): rclpy's handler passes a second
+    SIGINT on as KeyboardInterrupt, which broke off destroy_node in the middle of writing
+    memory_node's snapshot. SIGKILL and SIGQUIT still end a node whose stop hangs. Outside the
+    main thread (a node run from a test's thread) signals are not this code's to change."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    uninstall_signal_handlers()     # rclpy's, which shut the context down on the first signal
+
+    def say(signum, _frame) -> None:
+        sys.stderr.write(f'[{name}] {signal.Signals(signum).name} while stopping: finishing the '
+                         'stop first (SIGKILL ends it at once)\n')
+        sys.stderr.flush()
+    previous = {sig: signal.signal(sig, say) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
     limit_blas_threads()
     rclpy.init(args=args)
@@ -63,6 +94,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None
         if rclpy.ok():
             raise
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with signals_held(node.get_name() if node is not None else 'tli'):
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
