@@ -20,6 +20,9 @@ SHELL ["/bin/bash", "-c"]
 # scripts/setup_env.sh sees the sourced Jazzy and makes a venv on top of it.
 RUN source /opt/ros/jazzy/setup.bash && bash scripts/setup_env.sh
 ENV ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# ros2 launch stops its nodes on SIGINT only (no SIGTERM handler: they would be orphaned);
+# tli_graph and every node stop on either. `docker stop -t 30` leaves time for a snapshot.
+STOPSIGNAL SIGINT
 # Healthy when the graph's episode path has matched (sim, perception and memory answer their
 # ~/ready handshake); a container running `make test` has no graph and reports unhealthy.
 HEALTHCHECK --interval=30s --timeout=20s --start-period=60s --retries=3 \

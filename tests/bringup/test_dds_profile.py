@@ -1,4 +1,5 @@
-"""The shipped Fast DDS profile: it loads, and large frames pass between two processes with it."""
+"""The shipped Fast DDS profiles: they load, and large frames pass between two processes with
+them (the multi-host one over shared memory cut into pieces under the MTU)."""
 
 import os
 import pathlib
@@ -38,14 +39,14 @@ SUBSCRIBER = textwrap.dedent("""
 """)
 
 
-def _profile() -> pathlib.Path:
+def _profile(name: str) -> pathlib.Path:
     from ament_index_python.packages import get_package_share_directory
-    return (pathlib.Path(get_package_share_directory('tli_bringup'))
-            / 'dds' / 'fastdds_local_large_frames.xml')
+    return pathlib.Path(get_package_share_directory('tli_bringup')) / 'dds' / f'{name}.xml'
 
 
-def test_the_large_frames_profile_is_installed_and_carries_a_vga_image():
-    profile = _profile()
+@pytest.mark.parametrize('name', ['fastdds_local_large_frames', 'fastdds_multi_host'])
+def test_the_profile_is_installed_and_carries_a_vga_image(name):
+    profile = _profile(name)
     assert profile.is_file(), profile
     if os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
         pytest.skip('the profile is for Fast DDS')

@@ -144,3 +144,47 @@ def test_memory_survives_kill_9(ros_graph, tmp_path):
         stop_processes(restarted)
     restored = f'({OBSERVATIONS + labelled + 60} journal row(s) replayed'
     assert restored in (tmp_path / 'logs2' / 'memory_node.log').read_text()
+
+
+def test_memory_gets_what_was_published_while_it_was_down(ros_graph, tmp_path):
+    """memory_node killed with -9 mid-run and restarted with its store: the events published
+    while it was down reach it from the publishers' durable history, and what it held before
+    is not ingested twice (no duplicate, no label conflict counted)."""
+    store = tmp_path / 'state' / 'k.sqlite'
+    params = {'memory_node': {'store': str(store)}}
+    env = dict(os.environ)
+    processes = start_processes(params, tmp_path / 'logs1', env=env)
+    restarted = {}
+    try:
+        client = Client(ros_graph)
+        client.wait_for_memory()
+        before = [_observation(i) for i in range(40)]
+        for msg in before:
+            client.publish('observations', msg)
+            client.publish('labels', LabelFeedback(episode_id=msg.episode_id, label='a'))
+        client.publish('labels', LabelFeedback(episode_id='e0', label='b'))   # a conflict
+        assert client.until(lambda c: c['totals'] == (40, 40))
+        memory = processes['memory_node']
+        os.kill(memory.pid, signal.SIGKILL)
+        memory.wait(10)
+
+        during = [_observation(i) for i in range(40, 100)]   # nobody keeps these but DDS
+        for msg in during:
+            client.publish('observations', msg)
+            client.publish('labels', LabelFeedback(episode_id=msg.episode_id, label='c'))
+        plan = LearningPlan(plan_id='while-down', strategy='s')
+        client.publish('plans', plan)
+
+        restarted = start_processes(params, tmp_path / 'logs2', env=env)
+        client.wait_for_memory()
+        assert client.until(lambda c: c['totals'] == (100, 100) and c['plans'] == [plan],
+                            60.0), client.content()['totals']
+        content = client.content()
+        assert content['observations'] == before + during
+        assert content['labels'] == ['b'] + ['a'] * 39 + ['c'] * 60
+        log = (tmp_path / 'logs2' / 'memory_node.log').read_text()
+        assert 'delivered again' in log, log
+        assert 'duplicate observation' not in log and 'conflicting label' not in log, log
+    finally:
+        stop_processes(processes)
+        stop_processes(restarted)

@@ -26,6 +26,7 @@ import argparse
 import contextlib
 import datetime
 import json
+import os
 import pathlib
 import shutil
 import signal
@@ -91,34 +92,61 @@ def _verification_lines(plans, verifications, evidence) -> list[str]:
 @contextlib.contextmanager
 def _graph(name: str, args, out: pathlib.Path, driver_class):
     """A fresh graph of the scenario (node processes, or composed with --composed) recording to
-    a new bag, with a driver of driver_class ready; yields (driver, bag), stops all on exit."""
-    stamp = datetime.datetime.now().strftime('%Y_%m_%d-%H_%M_%S')
-    bag = (out / f'bag_{name}_{stamp}').resolve()
-    state = str(args.state_path / pathlib.Path(name).stem) if args.state_path else ''
-    params = node_parameters(GraphConfig(scenario=name, seed=args.seed, bag=str(bag),
-                                         record_sensors=args.record_sensors, state_dir=state))
+    a new bag, with a driver of driver_class ready; yields (driver, bag), stops all on exit.
+    With --attach: the graph is already running (on this host or others); no node is started,
+    the bag is --bag's (None: recorded where this host cannot read it)."""
     rclpy.init()
     executor = SingleThreadedExecutor()
     processes = {}
     nodes = []
     try:
-        if args.composed:
-            nodes = compose(rclpy.get_default_context(), executor, params)
-            print(f'{name}: composed {len(nodes)} nodes in one process')
+        if args.attach:
+            bag = pathlib.Path(args.bag).resolve() if args.bag else None
+            print(f'{name}: attaching to a running graph (starting no node); waiting for '
+                  f'{", ".join(driver_class.GRAPH_NODES)} on ROS_DOMAIN_ID '
+                  f'{os.environ.get("ROS_DOMAIN_ID", "0")}, discovery range '
+                  f'{os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")}', flush=True)
         else:
-            processes = start_processes(params, out / 'logs' / name)
-            print(f'{name}: started {len(processes)} node processes: {", ".join(processes)} '
-                  f'(logs in {out / "logs" / name})')
+            stamp = datetime.datetime.now().strftime('%Y_%m_%d-%H_%M_%S')
+            bag = (out / f'bag_{name}_{stamp}').resolve()
+            state = str(args.state_path / pathlib.Path(name).stem) if args.state_path else ''
+            params = node_parameters(GraphConfig(scenario=name, seed=args.seed, bag=str(bag),
+                                                 record_sensors=args.record_sensors,
+                                                 state_dir=state))
+            if args.composed:
+                nodes = compose(rclpy.get_default_context(), executor, params)
+                print(f'{name}: composed {len(nodes)} nodes in one process')
+            else:
+                processes = start_processes(params, out / 'logs' / name)
+                print(f'{name}: started {len(processes)} node processes: '
+                      f'{", ".join(processes)} (logs in {out / "logs" / name})')
         driver = driver_class(spin_once=lambda t: executor.spin_once(timeout_sec=t))
         executor.add_node(driver)
         nodes.append(driver)
-        driver.wait_for_graph(timeout=60.0)
+        driver.wait_for_graph(timeout=args.graph_timeout)
         yield driver, bag
     finally:
         destroy(executor, nodes)
         executor.shutdown()
         rclpy.try_shutdown()
         stop_processes(processes)
+
+
+def _bag_lines(bag: pathlib.Path | None, recording: bool = False) -> tuple[list[str], str]:
+    """The report's lines on the bag and the console's line (a bag elsewhere: said so;
+    `recording`: its recorder is still writing it, the counts are those so far)."""
+    if bag is None:
+        return (["## Bag: recorded by the graph's recorder_node (not on this host)"],
+                "\nbag:    recorded by the graph's recorder_node; pass --bag to summarise it\n")
+    if not bag.exists():
+        return ([f'## Bag: {bag} (not found)'],
+                f'\nbag:    {bag} not found (has the graph a recorder_node writing it?)\n')
+    counts = bag_summary(bag)
+    so_far = ' so far (its recorder is still writing it)' if recording else ''
+    return ([f'## Bag: {bag}{so_far}'] + [f'- {topic}: {n} messages'
+                                           for topic, n in sorted(counts.items())],
+            f'\nbag:    {bag}  ({sum(counts.values())} messages{so_far}; open it in Foxglove '
+            'or with `ros2 bag info`)\n')
 
 
 def run_scenario(name: str, args, out: pathlib.Path) -> list[str]:
@@ -198,15 +226,13 @@ def run_scenario(name: str, args, out: pathlib.Path) -> list[str]:
             lines.append(f'| {spec.name} | {flagged}/{len(ids)} | {text} |')
         lines.append('')
     lines += _verification_lines(plans, verifications, evidence)
-    counts = bag_summary(bag)
-    lines.append(f'## Bag: {bag}')
-    lines += [f'- {topic}: {n} messages' for topic, n in sorted(counts.items())]
+    bag_lines, bag_line = _bag_lines(bag, recording=args.attach)
+    lines += bag_lines
     print('\n'.join(lines[:9]))
     for line in lines[9:]:
         if line.startswith(('- ACCEPTED', '## plan', '|')):
             print(line)
-    print(f'\nbag:    {bag}  ({sum(counts.values())} messages; open it in Foxglove or with '
-          f'`ros2 bag info`)\n')
+    print(bag_line)
     return lines + ['']
 
 
@@ -266,11 +292,10 @@ def run_device_scenario(name: str, args, out: pathlib.Path) -> list[str]:
             lines.append(f'- R_t: {relation.routine} {steps} -> {relation.goal} '
                          f'(reliability {relation.reliability:.2f})')
     lines.append('')
-    counts = bag_summary(bag)
-    lines.append(f'## Bag: {bag}')
-    lines += [f'- {topic}: {n} messages' for topic, n in sorted(counts.items())]
+    bag_lines, bag_line = _bag_lines(bag, recording=args.attach)
+    lines += bag_lines
     print('\n'.join(line for line in lines if not line.startswith('- /')))
-    print(f'\nbag:    {bag}  ({sum(counts.values())} messages)\n')
+    print(bag_line)
     return lines + ['']
 
 
@@ -412,7 +437,28 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--live', nargs='?', type=int, const=8765, default=-1, metavar='PORT',
                         help='serve the run to Foxglove on PORT (8765) and keep serving after '
                              'the report until Ctrl-C')
+    parser.add_argument('--attach', action='store_true',
+                        help='drive a graph that is already running (tli_graph, ros2 launch; '
+                             'on this host or others) instead of starting one; one scenario, '
+                             "the graph's; no learning-enhanced thinking problems")
+    parser.add_argument('--bag', default='',
+                        help='--attach: the bag the running graph records (to summarise it)')
+    parser.add_argument('--graph-timeout', type=float, default=60.0, metavar='S',
+                        help='how long to wait for the graph to come up')
     args = parser.parse_args(argv)
+    if args.attach:
+        if not args.scenario or len(args.scenario) != 1:
+            parser.error('--attach drives one running graph: name its scenario once '
+                         '(--scenario S)')
+        if args.composed:
+            parser.error('--attach starts no node: --composed does not apply')
+        if not args.no_thinking:
+            print('--attach: the learning-enhanced thinking problems need graphs of their own; '
+                  'skipped (as with --no-thinking)')
+            args.no_thinking = True
+        args.state = ''   # what the graph learns is kept by its own nodes (tli_graph --state)
+    elif args.bag:
+        parser.error('--bag goes with --attach (a graph the demo starts records its own bag)')
     out = pathlib.Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     _start_state(args)

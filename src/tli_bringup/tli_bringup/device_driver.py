@@ -13,7 +13,7 @@ import math
 
 from rclpy.action import ActionClient
 from tli_common import topics
-from tli_common.qos import EVENT_QOS
+from tli_common.qos import EVENT_LIVE_QOS
 from tli_msgs.action import PerformTask
 from tli_msgs.msg import ActionStep, RoutineExecution
 from tli_msgs.srv import DeviceTruth, Recall, ResetWorld, SelectWorld
@@ -29,8 +29,9 @@ class DeviceTasks:
         self.executions: list[RoutineExecution] = []
         self.steps: list[ActionStep] = []
         self.create_subscription(RoutineExecution, topics.EXECUTIONS, self.executions.append,
-                                 EVENT_QOS)
-        self.create_subscription(ActionStep, topics.ACTION_STEPS, self.steps.append, EVENT_QOS)
+                                 EVENT_LIVE_QOS)
+        self.create_subscription(ActionStep, topics.ACTION_STEPS, self.steps.append,
+                                 EVENT_LIVE_QOS)
         self._reset = self.create_client(ResetWorld, reset_service)
         self._device_truth = self.create_client(DeviceTruth, topics.DEVICE_TRUTH)
         self._perform = ActionClient(self, PerformTask, topics.PERFORM_TASK)
@@ -85,6 +86,10 @@ class DeviceTasks:
 
 class DeviceDriver(GraphDriver, DeviceTasks):
     """Drives device tasks against a running TLI graph, with bounded waits."""
+
+    # the nodes wait_for_graph waits for
+    GRAPH_NODES = ('device_sim_node', 'display_node', 'thinking_node', 'learning_node',
+                   'memory_node')
 
     def __init__(self, spin_once: Callable[[float], None] | None = None, **kwargs) -> None:
         super().__init__('tli_device_driver', spin_once, **kwargs)

@@ -7,6 +7,7 @@ recognitions and compares them with the world's ground truth. It owns no learnin
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+import os
 import time
 from typing import Any
 
@@ -15,7 +16,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 from tli_common import topics
 from tli_common.node_main import destroy_actions
-from tli_common.qos import EVENT_QOS, LATCHED_QOS
+from tli_common.qos import EVENT_LIVE_QOS, LATCHED_QOS
 from tli_common.readiness import endpoint_state, unmatched
 from tli_msgs.action import Adapt
 from tli_msgs.msg import (CandidateUpdate, Evidence, LearningObjects, LearningPlan, Observation,
@@ -25,6 +26,11 @@ from tli_msgs.srv import EpisodeTruth, PlaceObject, Recall, Recognize
 
 ACTION_SERVICES = ('send_goal', 'cancel_goal', 'get_result')   # an action's parts (ROS 2)
 ACTION_TOPICS = ('feedback', 'status')
+# A wait on a peer longer than this [s] is said on the console, and again every SAY_EVERY s.
+SAY_AFTER = 5.0
+SAY_EVERY = 15.0
+# A read (Recall, Recognize) unanswered this long [s] is sent again.
+REPEAT_AFTER = 10.0
 
 
 class DriverError(RuntimeError):
@@ -50,11 +56,11 @@ class GraphDriver(Node):
                                  LATCHED_QOS)
         self.create_subscription(ThinkingState, topics.THINKING_STATE, self._on_state,
                                  LATCHED_QOS)
-        self.create_subscription(LearningPlan, topics.PLANS, self.plans.append, EVENT_QOS)
+        self.create_subscription(LearningPlan, topics.PLANS, self.plans.append, EVENT_LIVE_QOS)
         self.create_subscription(CandidateUpdate, topics.CANDIDATES, self.candidates.append,
-                                 EVENT_QOS)
+                                 EVENT_LIVE_QOS)
         self.create_subscription(VerificationResult, topics.VERIFICATIONS,
-                                 self.verifications.append, EVENT_QOS)
+                                 self.verifications.append, EVENT_LIVE_QOS)
 
     def destroy_node(self) -> None:
         destroy_actions(self)
@@ -63,18 +69,72 @@ class GraphDriver(Node):
     def _on_state(self, msg: ThinkingState) -> None:
         self.state = msg
 
-    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
-        deadline = time.monotonic() + timeout
+    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str,
+                   cause: Callable[[], str] | None = None, say: bool = True) -> None:
+        """Spin until predicate() holds; DriverError after `timeout` s. With `say`, a wait
+        longer than SAY_AFTER s is said on the console, with `cause()` when given."""
+        started = time.monotonic()
+        deadline = started + timeout
+        say_at = started + SAY_AFTER if say else None
         while not predicate():
-            if time.monotonic() > deadline:
-                raise DriverError(f'timed out after {timeout:.0f} s waiting for {what}')
+            now = time.monotonic()
+            if now > deadline:
+                raise DriverError(f'timed out after {timeout:.0f} s waiting for {what}'
+                                  + (f' ({cause()})' if cause else ''))
+            if say_at is not None and now >= say_at:
+                self.get_logger().warning(f'waiting {now - started:.0f} s for {what}'
+                                          + (f': {cause()}' if cause else ''))
+                say_at = now + SAY_EVERY
             self._spin_once(0.05)
 
-    def call(self, client, request, timeout: float = 60.0):
-        self.spin_until(client.service_is_ready, timeout, f'service {client.srv_name}')
-        future = client.call_async(request)
-        self.spin_until(future.done, timeout, f'an answer from {client.srv_name}')
-        return self._checked(client, future.result())
+    def servers_of(self, service: str) -> list[str]:
+        """The nodes on the graph that serve `service` (a fully qualified name)."""
+        found = []
+        for name, namespace in self.get_node_names_and_namespaces():
+            try:
+                served = self.get_service_names_and_types_by_node(name, namespace)
+            except Exception:   # noqa: BLE001 - the node left the graph meanwhile
+                continue
+            if any(s == service for s, _ in served):
+                found.append(f'{namespace.rstrip("/")}/{name}')
+        return found
+
+    def service_cause(self, client) -> str:
+        """Why a call may still be unanswered: no server discovered, or a matched one silent."""
+        servers = self.servers_of(self.resolve_service_name(client.srv_name))
+        if not client.service_is_ready():
+            return ((f'served by {", ".join(servers)} on the graph, but not matched yet'
+                     if servers else 'no node on the graph serves it')
+                    + f': is its node running, on ROS_DOMAIN_ID '
+                    f'{os.environ.get("ROS_DOMAIN_ID", "0")} with a discovery range that '
+                    f'reaches this host (ROS_AUTOMATIC_DISCOVERY_RANGE='
+                    f'{os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "")}, ROS_STATIC_PEERS)?')
+        return (f'{", ".join(servers) or "its server"} is matched but has not answered: busy, '
+                'or the network between the hosts loses the request or the answer (a lossy '
+                'link, a link that is down)')
+
+    def call(self, client, request, timeout: float = 60.0, repeat_after: float = 0.0):
+        """The checked answer to one request. `repeat_after` > 0 (requests that are safe to
+        repeat: a read): sent again after that many seconds without an answer, so that a
+        request lost on the way, or while the link was down, does not end the run."""
+        cause = lambda: self.service_cause(client)   # noqa: E731
+        self.spin_until(client.service_is_ready, timeout, f'service {client.srv_name}', cause)
+        deadline = time.monotonic() + timeout
+        while True:
+            future = client.call_async(request)
+            patience = deadline - time.monotonic()
+            if repeat_after > 0:
+                patience = min(patience, repeat_after)
+            try:
+                self.spin_until(future.done, max(0.05, patience),
+                                f'an answer from {client.srv_name}', cause)
+            except DriverError:
+                client.remove_pending_request(future)
+                if repeat_after <= 0 or time.monotonic() >= deadline:
+                    raise DriverError(f'timed out after {timeout:.0f} s waiting for an answer '
+                                      f'from {client.srv_name} ({cause()})') from None
+                continue
+            return self._checked(client, future.result())
 
     def call_many(self, client, requests: Sequence[Any], timeout: float = 60.0,
                   window: int = 8) -> list:
@@ -90,7 +150,8 @@ class GraphDriver(Node):
                 pending[sent] = client.call_async(requests[sent])
                 sent += 1
             self.spin_until(lambda: any(f.done() for f in pending.values()), timeout,
-                            f'an answer from {client.srv_name}')
+                            f'an answer from {client.srv_name}',
+                            lambda: self.service_cause(client))
             for index in [i for i, f in pending.items() if f.done()]:
                 answers[index] = self._checked(client, pending.pop(index).result())
         return answers
@@ -195,16 +256,20 @@ class GraphDriver(Node):
 class WorldDriver(GraphDriver):
     """Drives an episode protocol against a running TLI graph, with bounded waits."""
 
+    # the nodes wait_for_graph waits for
+    GRAPH_NODES = ('sim_node', 'perception_node', 'memory_node', 'learning_node',
+                   'thinking_node')
+
     def __init__(self, spin_once: Callable[[float], None] | None = None, **kwargs) -> None:
         super().__init__('tli_driver', spin_once, **kwargs)
         self.observations: dict[str, Observation] = {}
         self.evidence: list[Evidence] = []
         self.open_set_checks: list[OpenSetCheck] = []
         self._observations = self.create_subscription(Observation, topics.OBSERVATIONS,
-                                                      self._on_observation, EVENT_QOS)
-        self.create_subscription(Evidence, topics.EVIDENCE, self.evidence.append, EVENT_QOS)
+                                                      self._on_observation, EVENT_LIVE_QOS)
+        self.create_subscription(Evidence, topics.EVIDENCE, self.evidence.append, EVENT_LIVE_QOS)
         self.create_subscription(OpenSetCheck, topics.OPEN_SET_CHECKS,
-                                 self.open_set_checks.append, EVENT_QOS)
+                                 self.open_set_checks.append, EVENT_LIVE_QOS)
         self._place = self.create_client(PlaceObject, topics.PLACE_OBJECT)
         self._truth = self.create_client(EpisodeTruth, topics.EPISODE_TRUTH)
         self._recognize = self.create_client(Recognize, topics.RECOGNIZE)
@@ -257,7 +322,7 @@ class WorldDriver(GraphDriver):
         def stored() -> bool:
             response = self.call(self._recall, Recall.Request(
                 kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=list(ids),
-                labelled_only=labelled))
+                labelled_only=labelled), repeat_after=REPEAT_AFTER)
             return len(response.observations) == len(ids)
         self.spin_until(stored, timeout, f'{len(ids)} episodes in memory')
 
@@ -275,7 +340,7 @@ class WorldDriver(GraphDriver):
         if not handle.accepted:
             raise DriverError('thinking rejected the Adapt goal')
         result_future = handle.get_result_async()
-        self.spin_until(result_future.done, timeout, 'the Adapt result')
+        self.spin_until(result_future.done, timeout, 'the Adapt result', say=False)
         result = result_future.result().result
         if not result.success:
             raise DriverError(f'adaptation failed: {result.message}')
@@ -292,14 +357,15 @@ class WorldDriver(GraphDriver):
         """Labels and, with open_set, whether the model's outputs explain each episode."""
         request = Recognize.Request(observations=[self.observations[i] for i in ids],
                                     model_id=model_id, open_set=open_set)
-        response = self.call(self._recognize, request)
+        response = self.call(self._recognize, request, repeat_after=REPEAT_AFTER)
         return list(response.labels), [bool(v) for v in response.explained]
 
     def novelty_scores(self, ids: Sequence[str], model_id: str = '') -> list[float]:
         """The open-set novelty score of each episode under a model (higher: less explained)."""
         request = Recognize.Request(observations=[self.observations[i] for i in ids],
                                     model_id=model_id, open_set=True)
-        return [float(v) for v in self.call(self._recognize, request).novelty_scores]
+        return [float(v) for v in self.call(self._recognize, request,
+                                            repeat_after=REPEAT_AFTER).novelty_scores]
 
     def truths(self, ids: Sequence[str]) -> list[EpisodeTruth.Response]:
         """The world's whole truth of each episode (category, object, anomaly, ...): one

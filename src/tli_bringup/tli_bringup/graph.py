@@ -206,6 +206,24 @@ def node_parameters(config: GraphConfig) -> dict[str, dict[str, Any]]:
     return _with_params(_with_state(_with_recorder(params, config), config), config)
 
 
+def only_nodes(params: Mapping[str, Mapping[str, Any]], only: str) -> dict[str, dict[str, Any]]:
+    """The parameters of the nodes named in `only` (comma-separated), as the whole graph gives
+    them: one host's share of a graph split across hosts. A name the graph does not run is an
+    error that lists the ones it does (the recorder runs with --bag, the live view with --live).
+    """
+    names = [n.strip() for n in only.split(',') if n.strip()]
+    if not names:
+        raise ValueError('--only names no node')
+    unknown = [n for n in names if n not in params]
+    if unknown:
+        hints = {'recorder_node': ' (it records with --bag)',
+                 'live_view': ' (it serves with --live)'}
+        raise ValueError(f'this graph runs no {", ".join(unknown)}'
+                         + ''.join(hints.get(n, '') for n in unknown)
+                         + f'; it runs {", ".join(sorted(params))}')
+    return {n: dict(params[n]) for n in params if n in names}
+
+
 def node_classes() -> dict[str, type]:
     from tli_bringup.live_view import LiveView
     from tli_bringup.recorder_node import RecorderNode
@@ -450,6 +468,12 @@ def main(argv: list[str] | None = None) -> None:
                         help='let thinking start cycles by itself as labelled evidence arrives')
     parser.add_argument('--log-dir', default=str(pathlib.Path('output') / 'logs' / 'graph'),
                         help='processes mode: where each node logs')
+    parser.add_argument('--state', default='', metavar='DIR',
+                        help="keep K_t (memory's journal) and thinking's O_t and Phi_t in DIR "
+                             "('' : in memory only)")
+    parser.add_argument('--only', default='', metavar='NODE[,NODE...]',
+                        help='start only these nodes of the graph, with the parameters the '
+                             'whole graph gives them (the rest runs on other hosts)')
     argv = sys.argv[1:] if argv is None else argv
     ours, ros = (argv[:argv.index('--ros-args')], argv[argv.index('--ros-args'):]) \
         if '--ros-args' in argv else (argv, [])
@@ -458,8 +482,13 @@ def main(argv: list[str] | None = None) -> None:
     config = GraphConfig(scenario=args.scenario, seed=args.seed, strategy=args.strategy,
                          bag=args.bag, record_sensors=args.record_sensors,
                          thinking_overrides={'autonomous': args.autonomous},
-                         live_port=args.live)
+                         live_port=args.live, state_dir=args.state)
     params = node_parameters(config)
+    if args.only:
+        try:
+            params = only_nodes(params, args.only)
+        except ValueError as err:
+            parser.error(str(err))
     if args.mode == 'processes':
         log_dir = pathlib.Path(args.log_dir)
         previous = {s: signal.signal(s, raise_stopped) for s in (signal.SIGINT, signal.SIGTERM)}

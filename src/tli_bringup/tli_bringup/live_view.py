@@ -267,7 +267,7 @@ class LiveView(Node):
         self._topics = {channel.topic(): name for name, channel in self._json.items()}
         self.logged: Counter[str] = Counter()   # messages handed to the server, per channel
 
-        events = qos.EVENT_QOS
+        events = qos.EVENT_LIVE_QOS
         # every state change (not only the latest); sensor streams best effort, which matches
         # any camera driver's publisher
         latched = qos.LATCHED_READER_QOS

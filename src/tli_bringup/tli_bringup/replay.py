@@ -213,7 +213,12 @@ def history_depth(offered: Sequence[Any], peak: int) -> int:
 
 
 def qos_from_offered(offered: Sequence[Any], depth: int | None = None):
-    """A publisher QoS that every recorded subscriber could have matched (rosbag2's choice)."""
+    """A publisher QoS that every recorded subscriber could have matched (rosbag2's choice),
+    and durable (TRANSIENT_LOCAL) wherever it is reliable: a durable publisher matches
+    volatile subscribers as well, and the readers that keep TLI's events (memory, the
+    recorder) ask for durability, which a bag recorded from volatile publishers does not
+    offer. A subscription that asks for durability gets up to `depth` messages already played
+    when it joins late."""
     from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
     if depth is None:
@@ -223,8 +228,8 @@ def qos_from_offered(offered: Sequence[Any], depth: int | None = None):
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth),
                       reliability=ReliabilityPolicy.RELIABLE if reliable or not offered
                       else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
-                      else DurabilityPolicy.VOLATILE)
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched or reliable
+                      or not offered else DurabilityPolicy.VOLATILE)
 
 
 @dataclass

@@ -30,7 +30,7 @@ from tli_common import topics
 from tli_common.conversions import observation_from_msg
 from tli_common.counted_log import CountedLog
 from tli_common.node_main import run_node
-from tli_common.qos import EVENT_QOS, LATCHED_QOS
+from tli_common.qos import EVENT_LIVE_QOS, EVENT_QOS, LATCHED_QOS
 
 
 class RecognitionNode(Node):
@@ -59,7 +59,7 @@ class RecognitionNode(Node):
         self._client = self.create_client(Recognize, topics.RECOGNIZE)
         self._pub = self.create_publisher(Recognition, topics.RECOGNITIONS, EVENT_QOS)
         self.create_subscription(Observation, topics.OBSERVATIONS, self._on_observation,
-                                 EVENT_QOS)
+                                 EVENT_LIVE_QOS)
         self.create_subscription(LearningObjects, topics.LEARNING_OBJECTS, self._on_objects,
                                  LATCHED_QOS)
         # steady clock: a paused simulation clock must not stall the stream

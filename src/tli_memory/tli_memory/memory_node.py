@@ -12,6 +12,7 @@ holds are compacted away: a restart loads the snapshot and replays only the rows
 from __future__ import annotations
 
 from collections.abc import Iterable
+import hashlib
 import os
 import sqlite3
 import time
@@ -71,6 +72,16 @@ def event_from_msg(msg: Any) -> tuple[EventKind, str, str, int]:
     raise TypeError(f'no event kind for message type {type(msg).__name__}')
 
 
+def message_digest(topic: str, data: bytes) -> bytes:
+    """What identifies one message memory ingests: its topic and its CDR bytes (a message
+    delivered again is the same bytes; two messages that differ in any field are not)."""
+    digest = hashlib.blake2b(digest_size=16)
+    digest.update(topic.encode())
+    digest.update(b'\0')
+    digest.update(data)
+    return digest.digest()
+
+
 def ingest(store: KnowledgeStore, msg: Any, data: bytes | None = None,
            msgtype: str = '') -> tuple[str, str]:
     """Feed one received message into the store: the one dispatch of live and replayed messages.
@@ -124,6 +135,7 @@ def replay(store: KnowledgeStore, rows: Iterable[JournalRow]) -> tuple[int, list
                 classes[row.msgtype] = message_class(row.msgtype)
             msg = deserialize_message(row.data, classes[row.msgtype])
             ingest(store, msg, row.data, row.msgtype)
+            store.delivered(message_digest(row.topic, row.data))
         except Exception as err:  # noqa: BLE001 - one bad row must not lose the rest
             skipped.append(f'row {row.seq} ({row.topic}, {row.msgtype}): {err!r}')
             continue
@@ -229,6 +241,9 @@ class MemoryNode(Node):
         self.journal: Journal | None = None
         self.skipped_rows: list[str] = []
         self._warn = CountedLog(self.get_logger().warning)
+        self._live: set[bytes] = set()   # digests of the messages this node ingested itself
+        # its own call site: rclpy refuses a second severity from one logging line
+        self._note = CountedLog(lambda text: self.get_logger().info(text))
         # messages lost before memory: gaps in a topic's one publisher's sequence numbers
         # (publisher counts asked at most once a second per topic)
         self.gaps = SequenceGaps()
@@ -315,7 +330,24 @@ class MemoryNode(Node):
 
     def on_batch(self, topic: str, msgtype: str, cls: Any, batch: list[bytes]) -> None:
         """Serialized messages of one topic: journaled first, in one transaction (a message is
-        acknowledged once committed, even if ingestion then rejects it), then ingested."""
+        acknowledged once committed, even if ingestion then rejects it), then ingested. A
+        message K_t held before this node started (a durable publisher's history, delivered
+        again to a restarted memory) is counted, not journaled or ingested again; what this
+        node received itself is ingested however often it comes (a repeated bad message is
+        rejected each time)."""
+        digests = [message_digest(topic, data) for data in batch]
+        fresh = [i for i, d in enumerate(digests)
+                 if d in self._live or not self.store.was_delivered(d)]
+        if len(fresh) < len(batch):
+            repeated = len(batch) - len(fresh)
+            self.store.repeated(repeated)
+            self._note('repeated deliveries', f'{repeated} message(s) on {topic} delivered '
+                       "again (a durable publisher's history): already in K_t, not ingested "
+                       'twice')
+            batch = [batch[i] for i in fresh]
+            digests = [digests[i] for i in fresh]
+            if not batch:
+                return
         if self.journal is not None:
             now = time.time_ns()
             try:
@@ -326,7 +358,7 @@ class MemoryNode(Node):
                            f'journal {self.journal.path}: cannot append {len(batch)} '
                            f'message(s) of {topic} ({err}); dropped')
                 return
-        for data in batch:
+        for data, digest in zip(batch, digests):
             try:
                 msg = deserialize_message(data, cls)
             except Exception as err:  # noqa: BLE001 - bytes that are no message of the type
@@ -334,6 +366,8 @@ class MemoryNode(Node):
                                                      f'({err!r}); journaled, not ingested')
                 continue
             kind, warning = ingest(self.store, msg, data if self.journal else None, msgtype)
+            self.store.delivered(digest)
+            self._live.add(digest)
             if warning:
                 self._warn(kind, warning)
         if self.journal is not None and self.snapshot_every:

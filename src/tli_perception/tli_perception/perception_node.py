@@ -238,7 +238,7 @@ class PerceptionNode(Node):
         self._topics = dict(zip((COLOR, DEPTH, INFO, WEIGHT), (s.topic_name for s in inputs)))
         if self._source == 'topic':
             inputs.append(self.create_subscription(Episode, topics.EPISODES, self._on_episode,
-                                                   qos.EVENT_QOS))
+                                                   qos.EVENT_LIVE_QOS))
         # ready once the sensors reach it and its observations reach their subscribers
         self.readiness = Readiness(self, inputs + [self._pub])
         if self._source == 'service':

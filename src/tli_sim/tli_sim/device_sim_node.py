@@ -17,7 +17,7 @@ from rclpy.action.server import ServerGoalHandle
 from tli_common import topics
 from tli_common.conversions import ns_to_stamp
 from tli_common.node_main import destroy_actions, run_node
-from tli_common.qos import EVENT_QOS, LATCHED_QOS
+from tli_common.qos import EVENT_QOS, LATCHED_WRITER_QOS
 from tli_common.ros_async import sleep
 from tli_msgs.action import ExecuteActions
 from tli_msgs.msg import ActionStep, DeviceDescription
@@ -50,7 +50,8 @@ class DeviceSimNode(SimulatorNode):
         self._busy = False
         self._pub_steps = self.create_publisher(ActionStep, topics.ACTION_STEPS, EVENT_QOS)
         self._pub_description = self.create_publisher(DeviceDescription,
-                                                      topics.DEVICE_DESCRIPTION, LATCHED_QOS)
+                                                      topics.DEVICE_DESCRIPTION,
+                                                      LATCHED_WRITER_QOS)
         self.create_service(ResetWorld, topics.RESET_WORLD, self._on_reset)
         self.create_service(DeviceTruth, topics.DEVICE_TRUTH, self._on_truth)
         self._actions = ActionServer(

@@ -35,7 +35,7 @@ from tli_common.conversions import (execution_from_msg, execution_to_msg, observ
                                     observation_to_msg, routine_to_msg, stamp_to_ns)
 from tli_common.features import FeatureSet
 from tli_common.node_main import destroy_actions, run_node
-from tli_common.qos import EVENT_QOS, LATCHED_QOS
+from tli_common.qos import EVENT_LIVE_QOS, EVENT_QOS, LATCHED_QOS, LATCHED_WRITER_QOS
 from tli_common.routines import (ACT, DECIDE, Execution, goal_key, kind_of, parse_routine,
                                  Routine, RoutineError)
 from tli_msgs.action import Adapt, ExecuteActions, PerformTask
@@ -102,7 +102,7 @@ class RosPort:
         }
         self._pub_label = node.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)
         node.create_subscription(Observation, topics.OBSERVATIONS,
-                                 lambda m: self._observed.add(m.episode_id), EVENT_QOS)
+                                 lambda m: self._observed.add(m.episode_id), EVENT_LIVE_QOS)
 
     def _timeout(self) -> float:
         return float(self.node.get_parameter('service_timeout').value)
@@ -354,7 +354,7 @@ class TaskRunner:
         self._readings: dict[int, DisplayReading] = {}
         self._execute = ActionClient(node, ExecuteActions, topics.EXECUTE_ACTIONS)
         node.create_subscription(DisplayReading, topics.DISPLAY_READINGS, self._on_reading,
-                                 EVENT_QOS)
+                                 EVENT_LIVE_QOS)
 
     def _timeout(self) -> float:
         return float(self.node.get_parameter('action_timeout').value)
@@ -480,8 +480,9 @@ class ThinkingNode(Node):
         self._watch = AccuracyWatch()
 
         self._pub_objects = self.create_publisher(
-            LearningObjects, topics.LEARNING_OBJECTS, LATCHED_QOS)
-        self._pub_state = self.create_publisher(ThinkingState, topics.THINKING_STATE, LATCHED_QOS)
+            LearningObjects, topics.LEARNING_OBJECTS, LATCHED_WRITER_QOS)
+        self._pub_state = self.create_publisher(ThinkingState, topics.THINKING_STATE,
+                                                LATCHED_WRITER_QOS)
         self._goal_handle = None
         self.core.on_objects = self._publish_objects
         self.core.on_phase = self._on_phase
