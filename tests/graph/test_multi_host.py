@@ -7,10 +7,14 @@ bag, also over a lossy link with the multi-host Fast DDS profile.
 
 from __future__ import annotations
 
+import fcntl
+import json
 import os
 import pathlib
 import re
 import subprocess
+import threading
+import time
 
 import pytest
 
@@ -55,27 +59,38 @@ def _demo_args(scenario: str, out: pathlib.Path) -> list[str]:
     return ['--scenario', scenario, '--seed', str(SEED), '--output', str(out)]
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture(scope='session')
 def one_host(tmp_path_factory):
-    """The demo of each scenario on one host (every node started by the demo), run once."""
-    results = {}
+    """The demo of each scenario on one host (every node started by the demo), run once per
+    test session: the pytest-xdist workers share it through a locked file."""
+    base = tmp_path_factory.getbasetemp()
+    # pytest-xdist: each worker's base is in the session's own folder
+    shared = (base.parent if 'PYTEST_XDIST_WORKER' in os.environ else base) / 'tli_one_host'
+    shared.mkdir(exist_ok=True)
 
     def run(scenario: str) -> tuple[list[str], dict[str, int]]:
-        if scenario not in results:
-            out = tmp_path_factory.mktemp(f'one_host_{scenario}')
-            done = subprocess.run(
-                [str(executable('tli_bringup', 'tli_demo')), *_demo_args(scenario, out),
-                 '--state', '', '--no-thinking'],
-                capture_output=True, text=True, timeout=240)
-            assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
-            bag = next(out.glob(f'bag_{scenario}_*'))
-            results[scenario] = (_result(out / 'report.md'), _counts(bag))
-        return results[scenario]
+        result = shared / f'{scenario}.json'
+        with open(shared / f'{scenario}.lock', 'w') as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)     # one worker runs it, the others wait
+            if not result.exists():
+                out = shared / scenario
+                done = subprocess.run(
+                    [str(executable('tli_bringup', 'tli_demo')), *_demo_args(scenario, out),
+                     '--state', '', '--no-thinking'],
+                    capture_output=True, text=True, timeout=240)
+                assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+                bag = next(out.glob(f'bag_{scenario}_*'))
+                result.write_text(json.dumps([_result(out / 'report.md'), _counts(bag)]))
+        lines, counts = json.loads(result.read_text())
+        return lines, counts
     return run
 
 
 def _split(tmp_path: pathlib.Path, scenario: str, loss: float = 0.0, delay: float = 0.0,
-           profile: bool = False) -> tuple[list[str], dict[str, int], str]:
+           profile: bool = False,
+           cut: tuple[float, float] | None = None) -> tuple[list[str], dict[str, int], str]:
+    """The split demo; `cut` (after, length): the link is cut `after` s into the training
+    episodes, for `length` s."""
     skip_unless_netns()
     env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}
     if profile:
@@ -94,23 +109,30 @@ def _split(tmp_path: pathlib.Path, scenario: str, loss: float = 0.0, delay: floa
                   *_demo_args(scenario, tmp_path / 'demo'), '--graph-timeout', '120'],
             env={**env, 'ROS_STATIC_PEERS': hosts.address['a']},
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        lines: list[str] = []
+        reader = threading.Thread(target=lambda: lines.extend(demo.stdout), daemon=True)
+        reader.start()
+        if cut is not None:
+            deadline = time.monotonic() + 120.0
+            while not any('training episodes' in line for line in lines) and \
+                    demo.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.1)
+            time.sleep(cut[0])
+            hosts.cut()
+            time.sleep(cut[1])
+            hosts.restore()
         try:
-            output, _ = demo.communicate(timeout=300)
+            demo.wait(timeout=300)
         except subprocess.TimeoutExpired:
             demo.kill()
-            output = demo.communicate()[0]
+            demo.wait()
+        reader.join(10)
+        output = ''.join(lines)
         assert demo.returncode == 0, output[-4000:]
         assert 'attaching to a running graph (starting no node); waiting for' in output
     # the graphs stopped (the recorder closed the bag) when the hosts were closed
     recorder = (tmp_path / 'logs_a' / 'recorder_node.log').read_text()
     return _result(tmp_path / 'demo' / 'report.md'), _counts(bag), recorder
-
-
-def test_split_across_two_hosts_learns_and_records_what_one_host_does(tmp_path, one_host):
-    expected, counts = one_host('feature_adaptation')
-    result, split_counts, _ = _split(tmp_path, 'feature_adaptation')
-    assert result == expected
-    assert split_counts == counts
 
 
 def test_split_graph_at_30_percent_packet_loss(tmp_path, one_host):
@@ -130,3 +152,16 @@ def test_open_world_split_at_5_percent_loss_and_20_ms_delay(tmp_path, one_host):
                                             delay=0.02, profile=True)
     assert result == expected
     assert split_counts == counts, recorder[-2000:]
+
+
+def test_split_across_two_hosts_as_one_host_also_through_a_60_s_cut(tmp_path, one_host):
+    """Fast DDS's defaults, no loss, but the link cut for 60 s while thinking adapts (longer
+    than Fast DDS's 20 s lease, and than the 30 s a call used to wait): the split graph learns
+    and records what one host does; thinking asks again until its peers are back, and the
+    events published meanwhile reach memory and the bag afterwards."""
+    expected, counts = one_host('feature_adaptation')
+    result, split_counts, recorder = _split(tmp_path, 'feature_adaptation', cut=(3.0, 60.0))
+    assert result == expected
+    assert split_counts == counts, recorder[-2000:]
+    thinking = (tmp_path / 'logs_b' / 'thinking_node.log').read_text()
+    assert 'has not answered for' in thinking and 'the link to its host is down' in thinking

@@ -418,6 +418,16 @@ def _start_state(args) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The demo; a graph that does not answer ends it with one line saying why (exit 1)."""
+    from tli_bringup.driver import DriverError
+    try:
+        return _main(argv)
+    except DriverError as err:
+        print(f'tli_demo: {err}', file=sys.stderr)
+        return 1
+
+
+def _main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--scenario', action='append', default=None,
                         help='scenario name or file; repeat for several (default: '

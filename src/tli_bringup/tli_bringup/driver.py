@@ -343,7 +343,9 @@ class WorldDriver(GraphDriver):
         self.spin_until(result_future.done, timeout, 'the Adapt result', say=False)
         result = result_future.result().result
         if not result.success:
-            raise DriverError(f'adaptation failed: {result.message}')
+            raise DriverError(f'adaptation failed after {result.cycles} cycle(s), '
+                              f'{result.accepted_updates} accepted update(s) (O_t revision '
+                              f'{result.revision}, kept): {result.message}')
         # The final O_t is published before the result; make sure it arrived here too.
         self.spin_until(lambda: self.objects and self.objects[-1].revision >= result.revision,
                         30.0, f'learning objects revision {result.revision}')

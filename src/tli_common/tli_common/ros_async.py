@@ -61,13 +61,15 @@ async def _await(node: Node, future: Future, timeout: float) -> bool:
 
 
 async def call(node: Node, client: Client, request: Any, timeout: float,
-               retry_after: float = 0.0) -> Any:
+               retry_after: float = 0.0,
+               unanswered: Callable[[float], None] | None = None) -> Any:
     """Call a service from a coroutine; raises TimeoutError naming the service.
 
     ``retry_after`` > 0 (idempotent services only): a request not answered within that time is
     sent again until `timeout` has passed. Right after discovery a server can receive a request
     before its response writer has matched the client (rmw: "failed to send response"); the
-    answer is then lost, not late."""
+    answer is then lost, not late. A link that is down loses every request until it is back.
+    ``unanswered(seconds)`` is told each time an attempt went unanswered."""
     started = time.monotonic()
     if not client.service_is_ready():
         ready = await wait_until(node, client.service_is_ready, timeout)
@@ -80,6 +82,8 @@ async def call(node: Node, client: Client, request: Any, timeout: float,
         if await _await(node, future, attempt):
             return future.result()
         client.remove_pending_request(future)
+        if unanswered is not None:
+            unanswered(time.monotonic() - started)
         if time.monotonic() - started >= timeout - 1e-3:
             raise TimeoutError(f'service {client.srv_name} did not answer within '
                                f'{timeout:.1f} s')

@@ -30,7 +30,7 @@ from tli_common import topics
 from tli_common.conversions import observation_from_msg
 from tli_common.counted_log import CountedLog
 from tli_common.node_main import run_node
-from tli_common.qos import EVENT_LIVE_QOS, EVENT_QOS, LATCHED_QOS
+from tli_common.qos import EVENT_QOS, LATCHED_QOS
 
 
 class RecognitionNode(Node):
@@ -58,8 +58,10 @@ class RecognitionNode(Node):
         self._counted = CountedLog(self.get_logger().warning)
         self._client = self.create_client(Recognize, topics.RECOGNIZE)
         self._pub = self.create_publisher(Recognition, topics.RECOGNITIONS, EVENT_QOS)
+        # durable, as memory's: observations published while the link to their publisher was
+        # down are recognised once it is back
         self.create_subscription(Observation, topics.OBSERVATIONS, self._on_observation,
-                                 EVENT_LIVE_QOS)
+                                 EVENT_QOS)
         self.create_subscription(LearningObjects, topics.LEARNING_OBJECTS, self._on_objects,
                                  LATCHED_QOS)
         # steady clock: a paused simulation clock must not stall the stream

@@ -135,8 +135,9 @@
     screening: true
     # seed of every random choice (read-only: set at start)
     seed: 0
-    # [s] timeout of each service call
-    service_timeout: 30.0
+    # [s] how long a service call waits for its answer (an idempotent one is sent again
+    # meanwhile): a link to another host may be down this long
+    service_timeout: 120.0
     # the most recent observations that make the situation when a goal names none (read-only: set
     # at start)
     situation_window: 500

@@ -64,6 +64,8 @@ _READINGS_KEPT = 64
 _POLL = 0.02                    # [s] between checks that collected episodes reached memory
 _RETRY_AFTER = 5.0              # [s] an idempotent service's request unanswered this long is
                                 # sent again (an answer lost right after discovery)
+SAY_AFTER = 5.0                 # [s] an unanswered call is logged after this long,
+SAY_EVERY = 15.0                # and again every this long
 
 
 def parse_routine_parameter(text: str, name: str = 'initial') -> Routine:
@@ -108,10 +110,24 @@ class RosPort:
         return float(self.node.get_parameter('service_timeout').value)
 
     async def _call(self, client, request, retry_after: float = _RETRY_AFTER):
-        """A call of an idempotent service (memory, learning), sent again when unanswered."""
+        """A call of an idempotent service (memory, learning), sent again when unanswered; a
+        wait of more than SAY_AFTER s is logged (and every SAY_EVERY s), with the likely
+        cause."""
+        said = [0.0]
+
+        def unanswered(waited: float) -> None:
+            if waited < SAY_AFTER or waited - said[0] < SAY_EVERY:
+                return
+            said[0] = waited
+            cause = ('its server is matched: busy, or the link to its host loses or has lost '
+                     'the request or the answer' if client.service_is_ready() else
+                     'no server matched: its node stopped, or the link to its host is down')
+            self.node.get_logger().warning(
+                f'service {client.srv_name} has not answered for {waited:.0f} s ({cause}); '
+                f'asking again until {self._timeout():.0f} s (service_timeout)')
         try:
             response = await ros_async.call(self.node, client, request, self._timeout(),
-                                            retry_after=retry_after)
+                                            retry_after=retry_after, unanswered=unanswered)
         except TimeoutError as exc:
             raise PortError(str(exc)) from exc
         if hasattr(response, 'success') and not response.success:
@@ -596,7 +612,9 @@ class ThinkingNode(Node):
             'the most recent observations that make the situation when a goal names none',
             ro, low=1))
         self.declare_parameter('max_cycles', 6, d('default cycle limit of one Adapt goal'))
-        self.declare_parameter('service_timeout', 30.0, d('[s] timeout of each service call'))
+        self.declare_parameter('service_timeout', 120.0, d(
+            '[s] how long a service call waits for its answer (an idempotent one is sent again '
+            'meanwhile): a link to another host may be down this long'))
         self.declare_parameter('collect_timeout', 10.0, d(
             '[s] how long to wait for collected episodes to reach memory'))
         self.declare_parameter('collect_retries', 2, d(
