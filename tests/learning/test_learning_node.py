@@ -335,3 +335,24 @@ def test_a_predictions_only_learn_predicts_the_same_and_keeps_nothing(graph):
     assert not unknown.success
     refused = probe.ask_learn(**good_request(train, check, predictions_only=True))
     assert not refused.success and 'exclude each other' in refused.message
+
+
+def test_a_repeated_learn_request_gets_the_same_answer_and_one_candidate(graph):
+    """A caller whose answer was lost (or whose link was down) sends the same request again:
+    the same answer, no second model, no second published candidate."""
+    ros_graph, learning, probe = graph
+    published = []
+    ros_graph.node('candidate_listener').create_subscription(
+        CandidateUpdate, topics.CANDIDATES, published.append, EVENT_QOS)
+    train = make_sets('r', 30, 4)
+    probe.publish(train)
+    first = probe.ask_learn(**good_request(train))
+    assert first.success, first.message
+    again = probe.ask_learn(**good_request(train))
+    assert again.success and again.candidate.model.model_id == first.candidate.model.model_id
+    ros_graph.spin_until(lambda: len(published) >= 1)
+    ros_graph.spin_for(0.5)
+    assert len(published) == 1
+    changed = probe.ask_learn(**good_request(train, seed=2))      # another request: learned
+    assert changed.success and changed.candidate.model.model_id != first.candidate.model.model_id
+    assert ros_graph.spin_until(lambda: len(published) == 2)

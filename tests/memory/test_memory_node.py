@@ -256,3 +256,27 @@ def test_messages_lost_before_memory_are_counted_from_sequence_gaps(ros_graph, c
     assert memory.gaps.lost == {'/tli/observations': 4}
     assert memory.store.totals().observations == 5
     assert 'lost before memory' in capfd.readouterr().err
+
+
+def test_a_volatile_publisher_of_labels_is_said_to_be_unheard(ros_graph, capfd):
+    """Memory asks for durable events: a publisher offering VOLATILE (ros2 topic pub's
+    default, create_publisher(..., 10)) does not match, and the log says so by topic and
+    policy instead of labels vanishing without a word."""
+    memory = ros_graph.add(MemoryNode)
+    node = ros_graph.node('volatile_teacher')
+    volatile = node.create_publisher(LabelFeedback, topics.LABELS, 10)
+    durable = node.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)
+
+    def said() -> str:
+        said.text += capfd.readouterr().err
+        return said.text
+    said.text = ''
+    assert ros_graph.spin_until(lambda: 'incompatible QoS' in said(), 20.0), said.text
+    assert 'DURABILITY' in said.text and 'tli/feedback/label' in said.text, said.text
+    assert ros_graph.spin_until(lambda: durable.get_subscription_count() == 1)
+    assert volatile.get_subscription_count() == 0
+    volatile.publish(LabelFeedback(episode_id='e1', label='never'))
+    durable.publish(LabelFeedback(episode_id='e1', label='heard'))
+    assert ros_graph.spin_until(lambda: memory.store.label('e1') == 'heard')
+    ros_graph.spin_for(0.3)
+    assert memory.store.label('e1') == 'heard'

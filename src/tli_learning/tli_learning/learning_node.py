@@ -4,6 +4,7 @@ the execution history thinking sends)."""
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Sequence
 import dataclasses
 import math
@@ -15,6 +16,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from tli_msgs.msg import CandidateUpdate, LearningObjects, ModelInfo
 from tli_msgs.srv import Learn, ProposeRoutine, Recall, Recognize
 
@@ -69,6 +71,9 @@ def _key_error_text(err: KeyError) -> str:
     return str(err.args[0]) if err.args else str(err)
 
 
+# Learn answers kept for requests sent again (by their bytes); a request repeats within seconds
+ANSWERS_KEPT = 16
+
 class LearningNode(Node):
     """Trains candidate models on evidence recalled from memory and recognises observations."""
 
@@ -122,6 +127,8 @@ class LearningNode(Node):
         # Learning awaits memory: its callbacks get their own group so that the Recall client
         # and the waiting timers (default group) keep running while a Learn request is pending.
         self._learn_group = MutuallyExclusiveCallbackGroup()
+        # the last answers to Learn, by the request's bytes (`_on_learn`)
+        self._answers: OrderedDict[bytes, Learn.Response] = OrderedDict()
         self._recall = self.create_client(Recall, topics.RECALL)
         self._candidates = self.create_publisher(CandidateUpdate, topics.CANDIDATES, EVENT_QOS)
         self.create_subscription(LearningObjects, topics.LEARNING_OBJECTS, self._on_objects,
@@ -217,6 +224,27 @@ class LearningNode(Node):
     # --- Learn -----------------------------------------------------------------------------------
 
     async def _on_learn(self, request: Learn.Request, response: Learn.Response) -> Learn.Response:
+        # A caller that got no answer sends the same request again (a lost answer, a link that
+        # was down): it gets the answer it missed, and the candidate is not published twice.
+        key = serialize_message(request)
+        cached = self._answers.get(key)
+        if cached is not None and not request.predictions_only and \
+                cached.candidate.model.model_id not in self.models:
+            del self._answers[key]     # its model was evicted since: learned again
+        if key in self._answers:
+            self._answers.move_to_end(key)
+            self.get_logger().info(f'Learn request for candidate {request.candidate_id!r} '
+                                   'repeated (its answer was lost?): the same answer again')
+            return self._answers[key]
+        response = await self._answer_learn(request, response)
+        if response.success:
+            self._answers[key] = response
+            while len(self._answers) > ANSWERS_KEPT:
+                self._answers.popitem(last=False)
+        return response
+
+    async def _answer_learn(self, request: Learn.Request,
+                            response: Learn.Response) -> Learn.Response:
         response.cv_accuracy = math.nan
         started = time.monotonic()
         try:
