@@ -44,8 +44,8 @@ def test_a_wait_on_a_missing_service_is_said_with_its_likely_cause(ros_graph, ca
                                                                      monkeypatch):
     from std_srvs.srv import Trigger
 
-    import tli_bringup.driver as driver_module
-    monkeypatch.setattr(driver_module, 'SAY_AFTER', 0.3)
+    from tli_common import ros_async
+    monkeypatch.setattr(ros_async, 'SAY_AFTER', 0.3)
     driver, _ = _client(ros_graph)
     client = driver.create_client(Trigger, 'tli_test/nobody_serves')
     with pytest.raises(DriverError, match='no node on the graph serves it'):
@@ -61,8 +61,8 @@ def test_a_silent_server_is_named_and_a_read_is_sent_again(ros_graph, capfd, mon
     again and answered; the wait is said naming the node that serves it."""
     from std_srvs.srv import Trigger
 
-    import tli_bringup.driver as driver_module
-    monkeypatch.setattr(driver_module, 'SAY_AFTER', 0.3)
+    from tli_common import ros_async
+    monkeypatch.setattr(ros_async, 'SAY_AFTER', 0.3)
     from rclpy.task import Future
 
     host = ros_graph.node('silent_host')

@@ -7,14 +7,13 @@ recognitions and compares them with the world's ground truth. It owns no learnin
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-import os
 import time
 from typing import Any
 
 from rclpy.action import ActionClient
 from rclpy.node import Node
 from std_srvs.srv import Trigger
-from tli_common import topics
+from tli_common import ros_async, topics
 from tli_common.node_main import destroy_actions
 from tli_common.qos import EVENT_LIVE_QOS, LATCHED_QOS
 from tli_common.readiness import endpoint_state, unmatched
@@ -26,9 +25,6 @@ from tli_msgs.srv import EpisodeTruth, PlaceObject, Recall, Recognize
 
 ACTION_SERVICES = ('send_goal', 'cancel_goal', 'get_result')   # an action's parts (ROS 2)
 ACTION_TOPICS = ('feedback', 'status')
-# A wait on a peer longer than this [s] is said on the console, and again every SAY_EVERY s.
-SAY_AFTER = 5.0
-SAY_EVERY = 15.0
 # A read (Recall, Recognize) unanswered this long [s] is sent again.
 REPEAT_AFTER = 10.0
 
@@ -72,10 +68,11 @@ class GraphDriver(Node):
     def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str,
                    cause: Callable[[], str] | None = None, say: bool = True) -> None:
         """Spin until predicate() holds; DriverError after `timeout` s. With `say`, a wait
-        longer than SAY_AFTER s is said on the console, with `cause()` when given."""
+        longer than ros_async.SAY_AFTER s is said on the console, with `cause()` when
+        given."""
         started = time.monotonic()
         deadline = started + timeout
-        say_at = started + SAY_AFTER if say else None
+        say_at = started + ros_async.SAY_AFTER if say else None
         while not predicate():
             now = time.monotonic()
             if now > deadline:
@@ -84,34 +81,12 @@ class GraphDriver(Node):
             if say_at is not None and now >= say_at:
                 self.get_logger().warning(f'waiting {now - started:.0f} s for {what}'
                                           + (f': {cause()}' if cause else ''))
-                say_at = now + SAY_EVERY
+                say_at = now + ros_async.SAY_EVERY
             self._spin_once(0.05)
 
-    def servers_of(self, service: str) -> list[str]:
-        """The nodes on the graph that serve `service` (a fully qualified name)."""
-        found = []
-        for name, namespace in self.get_node_names_and_namespaces():
-            try:
-                served = self.get_service_names_and_types_by_node(name, namespace)
-            except Exception:   # noqa: BLE001 - the node left the graph meanwhile
-                continue
-            if any(s == service for s, _ in served):
-                found.append(f'{namespace.rstrip("/")}/{name}')
-        return found
-
     def service_cause(self, client) -> str:
-        """Why a call may still be unanswered: no server discovered, or a matched one silent."""
-        servers = self.servers_of(self.resolve_service_name(client.srv_name))
-        if not client.service_is_ready():
-            return ((f'served by {", ".join(servers)} on the graph, but not matched yet'
-                     if servers else 'no node on the graph serves it')
-                    + f': is its node running, on ROS_DOMAIN_ID '
-                    f'{os.environ.get("ROS_DOMAIN_ID", "0")} with a discovery range that '
-                    f'reaches this host (ROS_AUTOMATIC_DISCOVERY_RANGE='
-                    f'{os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "")}, ROS_STATIC_PEERS)?')
-        return (f'{", ".join(servers) or "its server"} is matched but has not answered: busy, '
-                'or the network between the hosts loses the request or the answer (a lossy '
-                'link, a link that is down)')
+        """Why a call may still be unanswered (`tli_common.ros_async.service_cause`)."""
+        return ros_async.service_cause(self, client)
 
     def call(self, client, request, timeout: float = 60.0, repeat_after: float = 0.0):
         """The checked answer to one request. `repeat_after` > 0 (requests that are safe to

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+import os
 import time
 from typing import Any
 
@@ -10,6 +11,39 @@ from rclpy.client import Client
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
+
+# A wait on a peer longer than this [s] is said (drivers on the console, nodes in their log),
+# and again every SAY_EVERY s.
+SAY_AFTER = 5.0
+SAY_EVERY = 15.0
+
+
+def servers_of(node: Node, service: str) -> list[str]:
+    """The nodes on the graph that serve `service` (a fully qualified name)."""
+    found = []
+    for name, namespace in node.get_node_names_and_namespaces():
+        try:
+            served = node.get_service_names_and_types_by_node(name, namespace)
+        except Exception:   # noqa: BLE001 - the node left the graph meanwhile
+            continue
+        if any(s == service for s, _ in served):
+            found.append(f'{namespace.rstrip("/")}/{name}')
+    return found
+
+
+def service_cause(node: Node, client: Client) -> str:
+    """Why a call may still be unanswered: no server discovered, or a matched one silent."""
+    servers = servers_of(node, node.resolve_service_name(client.srv_name))
+    if not client.service_is_ready():
+        return ((f'served by {", ".join(servers)} on the graph, but not matched yet'
+                 if servers else 'no node on the graph serves it')
+                + ': its node stopped, or the link to its host is down, or it runs on '
+                f'another ROS_DOMAIN_ID (this one: {os.environ.get("ROS_DOMAIN_ID", "0")}) or '
+                'out of the discovery range (ROS_AUTOMATIC_DISCOVERY_RANGE='
+                f'{os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "")}, ROS_STATIC_PEERS)')
+    return (f'{", ".join(servers) or "its server"} is matched but has not answered: busy, '
+            'or the network between the hosts loses the request or the answer (a lossy '
+            'link, a link that is down)')
 
 
 async def sleep(node: Node, seconds: float) -> None:

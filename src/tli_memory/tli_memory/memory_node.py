@@ -340,7 +340,6 @@ class MemoryNode(Node):
                  if d in self._live or not self.store.was_delivered(d)]
         if len(fresh) < len(batch):
             repeated = len(batch) - len(fresh)
-            self.store.repeated(repeated)
             self._note('repeated deliveries', f'{repeated} message(s) on {topic} delivered '
                        "again (a durable publisher's history): already in K_t, not ingested "
                        'twice')

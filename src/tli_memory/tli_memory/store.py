@@ -174,7 +174,6 @@ class KnowledgeStore:
         # a digest of every message ingested (`delivered`): the same message delivered again
         # (a durable writer's history, to a restarted memory or after an outage) is known
         self._delivered: set[bytes] = set()
-        self._repeated = 0
         self._labelled = 0   # observations that have a label
         self._schema = FeatureSchema()
         self._duplicates = 0
@@ -189,18 +188,9 @@ class KnowledgeStore:
         # a store from a snapshot of an earlier format has no digests yet
         self.__dict__.setdefault('_delivered', set()).add(digest)
 
-    def repeated(self, count: int = 1) -> None:
-        """Count messages delivered again and not ingested a second time."""
-        self._repeated = self.repeated_deliveries + count
-
     def was_delivered(self, digest: bytes) -> bool:
         """Whether the message with this digest was ingested before (nothing noted)."""
         return digest in self.__dict__.get('_delivered', ())
-
-    @property
-    def repeated_deliveries(self) -> int:
-        """Messages delivered again and not ingested a second time (`delivered`)."""
-        return self.__dict__.get('_repeated', 0)
 
     def add_observation(self, features: FeatureSet, payload: Any = None) -> bool:
         """Store an observation; False when its episode is already held (counted as duplicate).

@@ -64,8 +64,6 @@ _READINGS_KEPT = 64
 _POLL = 0.02                    # [s] between checks that collected episodes reached memory
 _RETRY_AFTER = 5.0              # [s] an idempotent service's request unanswered this long is
                                 # sent again (an answer lost right after discovery)
-SAY_AFTER = 5.0                 # [s] an unanswered call is logged after this long,
-SAY_EVERY = 15.0                # and again every this long
 
 
 def parse_routine_parameter(text: str, name: str = 'initial') -> Routine:
@@ -111,20 +109,18 @@ class RosPort:
 
     async def _call(self, client, request, retry_after: float = _RETRY_AFTER):
         """A call of an idempotent service (memory, learning), sent again when unanswered; a
-        wait of more than SAY_AFTER s is logged (and every SAY_EVERY s), with the likely
-        cause."""
+        wait of more than ros_async.SAY_AFTER s is logged (and every SAY_EVERY s), with the
+        likely cause."""
         said = [0.0]
 
         def unanswered(waited: float) -> None:
-            if waited < SAY_AFTER or waited - said[0] < SAY_EVERY:
+            if waited < ros_async.SAY_AFTER or waited - said[0] < ros_async.SAY_EVERY:
                 return
             said[0] = waited
-            cause = ('its server is matched: busy, or the link to its host loses or has lost '
-                     'the request or the answer' if client.service_is_ready() else
-                     'no server matched: its node stopped, or the link to its host is down')
             self.node.get_logger().warning(
-                f'service {client.srv_name} has not answered for {waited:.0f} s ({cause}); '
-                f'asking again until {self._timeout():.0f} s (service_timeout)')
+                f'service {client.srv_name} has not answered for {waited:.0f} s '
+                f'({ros_async.service_cause(self.node, client)}); asking again until '
+                f'{self._timeout():.0f} s (service_timeout)')
         try:
             response = await ros_async.call(self.node, client, request, self._timeout(),
                                             retry_after=retry_after, unanswered=unanswered)
