@@ -41,6 +41,7 @@ PARALLEL_TOLERANCE_DEG = 10.0  # a stacked support must be this parallel to the 
 EIGHT_NEIGHBOURS = np.ones((3, 3), dtype=bool)
 DEPTH_STEP = 0.03             # [m] neighbouring pixels further apart in depth: other surfaces
 EDGE_MARGIN_PX = 2            # erosion before colour and texture, away from mixed edge pixels
+TEXTURE_MARGIN_PX = EDGE_MARGIN_PX + 2   # texture's filters see this far around the object
 MIN_INNER_PIXELS = 10         # below this the eroded mask is too small; use the whole mask
 MIN_MEAN_GREY = 0.02          # floor of the brightness used to normalise texture (dark objects)
 MIN_SUPPORT_PIXELS = 200      # support pixels needed to measure the support's colour
@@ -113,6 +114,9 @@ class Segmentation:
     # (H, W) bool, the support's own pixels: within the threshold of its plane, away from the
     # object's outline (None unless segment_object was asked for them: with_support)
     support: np.ndarray | None = None
+    # (row start, row stop, column start, column stop) of the mask's bounding box: the work
+    # after segmentation stays inside it (and a margin), whatever the image size
+    box: tuple[int, int, int, int] | None = None
 
 
 class ColourReference:
@@ -140,6 +144,12 @@ class ColourReference:
     def gains(self, rgb: np.ndarray, support: np.ndarray | None) -> np.ndarray:
         """The per-channel gains that bring this frame (float RGB in [0, 1]) back to the
         reference (ones when it is left as it is); the frame's support enters the reference."""
+        return self.gains_of(support, lambda pixels: rgb.reshape(-1, 3)[pixels])
+
+    def gains_of(self, support: np.ndarray | None,
+                 pick: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """`gains` for a frame whose float RGB values of given flat pixel indices `pick`
+        returns ((n, 3) in [0, 1]): only the support's sampled pixels are converted."""
         ones = np.ones(3)
         if support is None or int(support.sum()) < self._min_pixels:
             self.unmeasured += 1
@@ -147,7 +157,7 @@ class ColourReference:
         pixels = np.flatnonzero(support)
         if pixels.size > MAX_SUPPORT_SAMPLES:    # evenly spread, deterministic: a large image
             pixels = pixels[np.linspace(0, pixels.size - 1, MAX_SUPPORT_SAMPLES).astype(int)]
-        measured = np.median(rgb.reshape(-1, 3)[pixels], axis=0)
+        measured = np.median(pick(pixels), axis=0)
         history = list(self._seen)
         self._seen.append(measured)
         if not history:
@@ -167,7 +177,12 @@ class ColourReference:
         A channel the frame's light brightened to full scale (gain < 1 back) held anything from
         its gain to 1 under the reference light; it gets the middle of that range.
         """
-        gains = self.gains(rgb, support)
+        return self.apply(rgb, self.gains(rgb, support))
+
+    @staticmethod
+    def apply(rgb: np.ndarray, gains: np.ndarray) -> np.ndarray:
+        """Pixels (float RGB in [0, 1], any part of a frame) under the reference's light, given
+        the frame's gains (per pixel: the same values whatever part is passed)."""
         if np.all(gains == 1.0):
             return rgb
         saturated = (rgb >= SATURATED) & (gains < 1.0)
@@ -203,7 +218,11 @@ def back_project(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     h, w = depth.shape
     u = (np.arange(w, dtype=float) - intrinsics.cx) / intrinsics.fx
     v = (np.arange(h, dtype=float) - intrinsics.cy) / intrinsics.fy
-    return np.stack([u[None, :] * depth, v[:, None] * depth, depth], axis=-1)
+    cloud = np.empty((h, w, 3))
+    np.multiply(u[None, :], depth, out=cloud[:, :, 0])
+    np.multiply(v[:, None], depth, out=cloud[:, :, 1])
+    cloud[:, :, 2] = depth
+    return cloud
 
 
 def extract_features(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
@@ -225,20 +244,28 @@ def extract_features(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
     names = check_feature_names(offered)
     out: dict[str, ExtractedFeature] = {}
     if IMAGE_FEATURES.intersection(names):
-        colour = _check_rgb(rgb)
-        seg = segment_object(colour, depth, intrinsics, plane_threshold=plane_threshold,
+        rgb = _check_rgb_layout(rgb)
+        seg = segment_object(rgb, depth, intrinsics, plane_threshold=plane_threshold,
                              min_object_pixels=min_object_pixels,
                              with_support=reference is not None)
         if segmented is not None:
             segmented(seg)
+        # Colour and texture look at the object and a margin around it only: convert (and
+        # correct) that window, not the frame; every step is per pixel, so the values are the
+        # ones the whole frame would give.
+        window = _padded(seg.box, TEXTURE_MARGIN_PX, seg.mask.shape)
+        colour = _unit_rgb(rgb[window])
         if reference is not None:
-            colour = reference.correct(colour, seg.support)
+            gains = reference.gains_of(seg.support,
+                                       lambda pixels: _unit_rgb(_flat_pixels(rgb, pixels)))
+            colour = reference.apply(colour, gains)
+        mask = seg.mask[window]
         size = _size(seg, intrinsics)
         computed = {
-            'shape': lambda: _shape(seg.mask, size),
+            'shape': lambda: _shape(seg.mask, size, seg.box),
             'size': lambda: size,
-            'colour': lambda: _colour(colour, seg.mask),
-            'texture': lambda: _texture(colour, seg.mask),
+            'colour': lambda: _colour(colour, mask),
+            'texture': lambda: _texture(colour, mask),
             'position': lambda: _position(seg),
         }
         for name in names:
@@ -275,30 +302,38 @@ def segment_object(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics, *
     # The border assumption breaks when the object reaches the image edge or the view shows
     # the table around the scale; RANSAC only needs the support to be the dominant plane, and
     # the stacked-support step below handles a scale that is smaller than the visible table.
-    plane = _fit_plane(cloud[valid], plane_threshold / 2.0)
+    flat = cloud.reshape(-1, 3)
+    plane = _fit_plane(_plane_points(flat, valid), plane_threshold / 2.0)
     if plane is None:
         raise PerceptionError('no support plane found in the depth image')
     heights = plane.height(cloud)  # NaN where the depth is missing
+    # From here on every step works inside the region's bounding box: what lies outside it
+    # is no part of the region (and a margin where a step looks at neighbours).
     mask = _largest_component(heights > plane_threshold)
     for _ in range(MAX_STACKED_SUPPORTS):
         stacked = _stacked_support(cloud, mask, plane, plane_threshold, min_object_pixels)
         if stacked is None:
             break
         plane, heights = stacked
-        mask = _largest_component(mask & (heights > plane_threshold))
-    mask = _resting_part(mask, depth, heights, min_object_pixels)
+        mask = _within_box(mask, lambda box: _largest_component(
+            mask[box] & (heights[box] > plane_threshold)))
+    mask = _within_box(mask, lambda box: _resting_part(mask[box], depth[box], heights[box],
+                                                       min_object_pixels))
     n_object = int(mask.sum())
     if n_object < max(min_object_pixels, 1):
         raise PerceptionError(f'no object found: the largest region higher than '
                               f'{plane_threshold * 1000:.1f} mm above the support plane has '
                               f'{n_object} pixels, min_object_pixels is {min_object_pixels}')
+    box = _bounding_box(mask)
     support = None
     if with_support:
         with np.errstate(invalid='ignore'):
             support = np.abs(heights) <= plane_threshold
-        support &= ~ndimage.binary_dilation(mask, iterations=EDGE_MARGIN_PX + 1)
-    return Segmentation(mask=mask, points=cloud[mask], heights=heights[mask], plane=plane,
-                        support=support)
+        near = _padded(box, EDGE_MARGIN_PX + 1, mask.shape)
+        support[near] &= ~ndimage.binary_dilation(mask[near], iterations=EDGE_MARGIN_PX + 1)
+    pixels = np.flatnonzero(mask)
+    return Segmentation(mask=mask, points=flat[pixels], heights=heights.ravel()[pixels],
+                        plane=plane, support=support, box=box)
 
 
 def _feature(name: str, values: Sequence[float] | np.ndarray) -> ExtractedFeature:
@@ -306,16 +341,66 @@ def _feature(name: str, values: Sequence[float] | np.ndarray) -> ExtractedFeatur
                             components=COMPONENTS[name], unit=UNITS[name])
 
 
-def _check_rgb(rgb: np.ndarray) -> np.ndarray:
-    """Return the colour image as float in [0, 1]."""
+def _check_rgb_layout(rgb: np.ndarray) -> np.ndarray:
+    """The colour image as an array, checked: (H, W, 3), uint8 or float."""
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3:
         raise PerceptionError(f'colour image must have shape (H, W, 3), got {rgb.shape}')
+    if rgb.dtype != np.uint8 and not np.issubdtype(rgb.dtype, np.floating):
+        raise PerceptionError(f'colour image must be uint8 or float in [0, 1], got {rgb.dtype}')
+    return rgb
+
+
+def _unit_rgb(rgb: np.ndarray) -> np.ndarray:
+    """Colour values (a checked image or any part of one) as float in [0, 1], per pixel."""
     if rgb.dtype == np.uint8:
         return rgb.astype(float) / 255.0
-    if not np.issubdtype(rgb.dtype, np.floating):
-        raise PerceptionError(f'colour image must be uint8 or float in [0, 1], got {rgb.dtype}')
     return np.clip(np.nan_to_num(rgb.astype(float)), 0.0, 1.0)
+
+
+def _flat_pixels(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """(n, C) values of an (H, W, C) image at flat pixel indices."""
+    rows, cols = np.divmod(pixels, image.shape[1])
+    return image[rows, cols]
+
+
+def _bounding_box(mask: np.ndarray) -> tuple[int, int, int, int]:
+    """(row start, row stop, column start, column stop) of a mask's True pixels; all zeros for
+    an empty mask."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return (0, 0, 0, 0)
+    cols = np.flatnonzero(mask.any(axis=0))
+    return (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
+
+
+def _padded(box: tuple[int, int, int, int], margin: int,
+            shape: tuple[int, ...]) -> tuple[slice, slice]:
+    """The slices of a box grown by `margin` pixels on every side, within the image."""
+    r0, r1, c0, c1 = box
+    return (slice(max(r0 - margin, 0), min(r1 + margin, shape[0])),
+            slice(max(c0 - margin, 0), min(c1 + margin, shape[1])))
+
+
+def _within_box(mask: np.ndarray, step: Callable[[tuple[slice, slice]], np.ndarray]
+                ) -> np.ndarray:
+    """A full-size mask from `step`, which makes the part inside `mask`'s bounding box (a
+    subset of `mask`: nothing outside the box can become True)."""
+    r0, r1, c0, c1 = _bounding_box(mask)
+    out = np.zeros_like(mask, dtype=bool)
+    if r1 > r0:
+        box = (slice(r0, r1), slice(c0, c1))
+        out[box] = step(box)
+    return out
+
+
+def _plane_points(flat_cloud: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """The valid points the plane is fitted to: all of them up to PLANE_SAMPLES, else
+    PLANE_SAMPLES evenly spread over them in image order (only those are gathered)."""
+    pixels = np.flatnonzero(valid)
+    if pixels.size > PLANE_SAMPLES:
+        pixels = pixels[np.linspace(0, pixels.size - 1, PLANE_SAMPLES).astype(int)]
+    return flat_cloud[pixels]
 
 
 def _check_depth(depth: np.ndarray, rgb_shape: tuple[int, ...]) -> np.ndarray:
@@ -439,7 +524,7 @@ def _stacked_support(cloud: np.ndarray, mask: np.ndarray, plane: Plane, threshol
     n_region = int(mask.sum())
     if n_region < 2 * max(min_pixels, 1):
         return None
-    region = cloud[mask]
+    region = cloud.reshape(-1, 3)[np.flatnonzero(mask)]
     region_heights = plane.height(region)
     order = np.argsort(region_heights)
     ordered = region_heights[order]
@@ -452,17 +537,18 @@ def _stacked_support(cloud: np.ndarray, mask: np.ndarray, plane: Plane, threshol
             math.radians(PARALLEL_TOLERANCE_DEG)):
         return None
     heights = upper.height(cloud)
-    rising = _largest_component(mask & (heights > threshold))
+    box = _padded(_bounding_box(mask), 0, mask.shape)     # the region and all that follows
+    inside, up = mask[box], heights[box]
+    rising = _largest_component(inside & (up > threshold))
     above = int(rising.sum())
     if above < max(min_pixels, 1) or above > 0.5 * n_region:
         return None
     # What rests on a support meets it in a step: its outline stands above the support next
     # to it. The top of a round object rises smoothly out of its own upper layer (the dome of
     # an upright capsule seen from above passes the two tests above) and holds nothing.
-    ring = ndimage.binary_dilation(rising, structure=EIGHT_NEIGHBOURS) & mask & ~rising
+    ring = ndimage.binary_dilation(rising, structure=EIGHT_NEIGHBOURS) & inside & ~rising
     outline = rising & ndimage.binary_dilation(ring, structure=EIGHT_NEIGHBOURS)
-    if ring.any() and not (np.nanmedian(heights[outline]) - np.nanmedian(heights[ring])
-                           >= threshold):
+    if ring.any() and not (np.nanmedian(up[outline]) - np.nanmedian(up[ring]) >= threshold):
         return None
     return upper, heights
 
@@ -497,14 +583,17 @@ def _size(seg: Segmentation, intrinsics: Intrinsics) -> np.ndarray:
     # Point extents run between pixel centres; add one pixel's footprint at the object's depth.
     pitch = float(np.median(seg.points[:, 2])) * 2.0 / (intrinsics.fx + intrinsics.fy)
     length, width = extents + pitch
-    rows, cols = np.nonzero(seg.mask)
+    r0, r1, c0, c1 = seg.box if seg.box is not None else _bounding_box(seg.mask)
+    rows, cols = np.nonzero(seg.mask[r0:r1, c0:c1])
+    rows, cols = rows + r0, cols + c0
     heights = np.zeros((rows.max() - rows.min() + 1, cols.max() - cols.min() + 1))
     heights[rows - rows.min(), cols - cols.min()] = seg.heights
     top = float(np.max(ndimage.median_filter(heights, size=3)))
     return np.array([length, width, top if top > 0.0 else float(np.max(seg.heights))])
 
 
-def _shape(mask: np.ndarray, size: np.ndarray) -> np.ndarray:
+def _shape(mask: np.ndarray, size: np.ndarray,
+           box: tuple[int, int, int, int] | None = None) -> np.ndarray:
     """[elongation, solidity, rectangularity, height_ratio], all scale invariant.
 
     Elongation is width / length and height_ratio is height / length of the metric size.
@@ -513,9 +602,8 @@ def _shape(mask: np.ndarray, size: np.ndarray) -> np.ndarray:
     """
     length, width, height = size
     elongation = width / length if length > 0.0 else 1.0
+    rows, cols = _boundary(mask, box)
     area = float(mask.sum())
-    boundary = mask & ~ndimage.binary_erosion(mask)
-    rows, cols = np.nonzero(boundary)
     offsets = np.array([[-0.5, -0.5], [-0.5, 0.5], [0.5, -0.5], [0.5, 0.5]])
     corners = (np.column_stack([cols, rows])[:, None, :] + offsets[None, :, :]).reshape(-1, 2)
     hull = ConvexHull(corners)  # the corners of even one pixel span an area
@@ -532,14 +620,22 @@ def object_outline(mask: np.ndarray) -> np.ndarray:
     mask = np.asarray(mask, dtype=bool)
     if mask.ndim != 2:
         raise ValueError(f'a mask is (H, W), got shape {mask.shape}')
-    boundary = mask & ~ndimage.binary_erosion(mask)
-    rows, cols = np.nonzero(boundary)
+    rows, cols = _boundary(mask)
     if rows.size == 0:
         return np.zeros((0, 2))
     corners = np.concatenate([np.column_stack([cols + dx, rows + dy])
                               for dx in (0.0, 1.0) for dy in (0.0, 1.0)]).astype(float)
     hull = _hull_vertices(corners)
     return corners if hull is None else hull
+
+
+def _boundary(mask: np.ndarray, box: tuple[int, int, int, int] | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, columns) of a mask's pixels with a 4-neighbour outside it, in image order."""
+    r0, r1, c0, c1 = box if box is not None else _bounding_box(mask)
+    inside = mask[r0:r1, c0:c1]
+    rows, cols = np.nonzero(inside & ~ndimage.binary_erosion(inside))
+    return rows + r0, cols + c0
 
 
 def _hull_vertices(points: np.ndarray) -> np.ndarray | None:
@@ -609,7 +705,7 @@ def _texture(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
     a 3x3 local mean (fine texture near 1, broad patterns near 0, 0 for a plain surface).
     """
     rows, cols = np.nonzero(mask)
-    pad = EDGE_MARGIN_PX + 2
+    pad = TEXTURE_MARGIN_PX
     r0, r1 = max(rows.min() - pad, 0), rows.max() + pad + 1
     c0, c1 = max(cols.min() - pad, 0), cols.max() + pad + 1
     grey = rgb[r0:r1, c0:c1].mean(axis=2)  # only the object's neighbourhood, for speed
