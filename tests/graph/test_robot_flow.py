@@ -9,6 +9,8 @@ adopts the world's useful feature from the episodes memory holds, and `tli/recog
 what it makes of a new episode with the new model.
 """
 
+import re
+
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -44,7 +46,7 @@ def _robot_nodes(context):
     return nodes
 
 
-def test_capture_label_adapt_and_recognise_as_the_readme_says():
+def test_capture_label_adapt_and_recognise_as_the_readme_says(capfd):
     world = load_scenario('feature_adaptation')
     context = Context()
     rclpy.init(context=context, args=['--ros-args', '-r', '__ns:=/robot1'])
@@ -97,6 +99,11 @@ def test_capture_label_adapt_and_recognise_as_the_readme_says():
                           'its recognition')
         seen = next(r for r in recognitions if r.episode_id == ours)
         assert seen.revision == final.revision and seen.model_id == final.model.model_id
+        # a robot's log speaks of what it has: no figure of a check it did not make
+        log = capfd.readouterr().err
+        assert 'repeated splits' in log, log
+        assert not re.findall(r'\bnan\b', log), [line for line in log.splitlines()
+                                                  if re.search(r'\bnan\b', line)][:5]
     finally:
         destroy(executor, nodes)
         executor.shutdown()

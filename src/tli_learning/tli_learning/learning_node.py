@@ -453,9 +453,11 @@ def _assigned_labels(request: Learn.Request) -> dict[str, str]:
 
 def _learn_summary(model: TrainedModel, rejected: dict[str, str], n_check: int,
                    check_dropped: dict[str, str], evicted: list[str]) -> str:
+    # a model learnt for a split of a verification is not cross-validated itself
+    cv = (f', cv accuracy {model.cv_accuracy_:.3f}' if math.isfinite(model.cv_accuracy_)
+          else '')
     parts = [f'learned {model.model_id} ({model.model_type}, {len(model.features)} feature(s), '
-             f'{model.training_samples_} sample(s), classes {model.classes_}, cv accuracy '
-             f'{model.cv_accuracy_:.3f})',
+             f'{model.training_samples_} sample(s), classes {model.classes_}{cv})',
              f'{len(rejected)} training sample(s) dropped'
              + (f' ({_summarise(rejected)})' if rejected else ''),
              f'{n_check - len(check_dropped)} of {n_check} check episode(s) predicted'

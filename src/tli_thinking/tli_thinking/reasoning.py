@@ -326,5 +326,9 @@ def verify(baseline_scores: Sequence[float], candidate_scores: Sequence[float],
                                f'({won} episodes won, {lost} lost: p {p:.3f} > '
                                f'{protocol.holdout_alpha:.3f})',
                                holdout_undecided=True, **base)
+    checked = (f'fresh held-out {holdout_baseline:.3f} -> {holdout_candidate:.3f}'
+               if protocol.use_fresh_holdout else
+               f'on {d.size} repeated splits of the episodes memory holds (no fresh held-out '
+               'episodes)')
     return Verdict(True, reason=f'gain {mean:+.3f} (lower bound {lower:+.3f}, won {wins:.0%}), '
-                   f'held-out {holdout_baseline:.3f} -> {holdout_candidate:.3f}', **base)
+                   + checked, **base)
