@@ -1,181 +1,158 @@
-"""Does perception keep up with a camera? (issue 14: 30 Hz 320x240 colour + depth, one core)
+"""Does perception keep up with a camera? Frame sets published, observations made, sets lost.
 
-A publisher process streams `--rate` Hz frame sets (rgb8 colour, 32FC1 depth, camera info, one
-stamp each; a downward view of a table with one box-shaped object that moves to a new place
-every second, depth noise 2 mm) for `--seconds`, as a camera driver does (best-effort sensor
-QoS, depth 10). perception_node runs in its own process, so on its own core, with
-``episode_source`` `every` (each set becomes an observation: the heaviest case) or `steady`
-(one observation per still scene, the robot setting). The client counts what comes out.
+Three processes, as on a robot: the camera (scripts/camera_stream.py: a plain rclpy driver,
+no TLI import or setting, sensor-data QoS, rgb8 colour + 32FC1 or 16UC1 depth + camera info),
+perception_node started as `ros2 run tli_perception perception_node` starts it (its own
+defaults, the transport TLI's nodes give themselves), and this script, which counts the
+observations. Perception is not pinned to a core.
 
-    python scripts/bench_perception.py --rate 30 --seconds 20 --size 320x240
+    python scripts/bench_perception.py --size 640x480 --rate 30 --seconds 20
+    python scripts/bench_perception.py --size 1280x720 --depth-encoding 16UC1
+    python scripts/bench_perception.py --camera-transport tli   # the driver with the docs' line
     python scripts/bench_perception.py --episode-source steady
-    python scripts/bench_perception.py --core 1     # perception on one core, the camera apart
 
-It prints frame sets published, observations received, the rate in and out, perception's own
-counts of sensor messages lost before it (sequence gaps) and of sets lost in synchronisation
-(its `dropped`/`late`), both logged by the node, and the CPU time perception used per second
-of wall time.
+`--camera-transport default` runs the camera with Fast DDS's defaults (a driver as it comes);
+`tli` gives it the one setting docs/cameras.md adds to a driver's launch
+(FASTRTPS_DEFAULT_PROFILES_FILE=.../fastdds_large_frames.xml).
+
+It prints the sets the camera published, the observations received (in `every` mode one per
+set), the sets lost (published, never observed), perception's own counts from its log (sets
+lost before it, sets it dropped because it was behind) and the CPU time perception used per
+second of the stream (from /proc, all its threads).
 """
 
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import os
+import pathlib
+import re
+import signal
+import subprocess
+import sys
+import tempfile
 import time
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
 
-
-def _frame(width: int, height: int, k: int, rng):
-    """A table 0.8 m below the camera, a 9 x 6 x 5 cm box at a place that changes every k."""
-    import numpy as np
-    fx = 0.5 * height / np.tan(np.radians(30.0))
-    cx, cy = width / 2.0, height / 2.0
-    place = np.random.default_rng(k)
-    x0, y0 = place.uniform(-0.1, 0.1, 2)
-    u, v = np.meshgrid(np.arange(width), np.arange(height))
-    x, y = (u - cx) / fx * 0.8, (v - cy) / fx * 0.8
-    on_box = (np.abs(x - x0) < 0.045) & (np.abs(y - y0) < 0.03)
-    depth = np.where(on_box, 0.75, 0.8) + rng.normal(0.0, 0.002, (height, width))
-    rgb = np.empty((height, width, 3), dtype=np.uint8)
-    rgb[:] = (120, 110, 100)
-    rgb[on_box] = (200, 40, 30)
-    rgb = np.clip(rgb + rng.normal(0, 3, rgb.shape), 0, 255).astype(np.uint8)
-    return rgb, depth.astype(np.float32), (fx, fx, cx, cy)
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+CAMERA = ROOT / 'scripts' / 'camera_stream.py'
+TLI_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE',
+                 'FASTDDS_BUILTIN_TRANSPORTS')
 
 
-def perceive(source: str, ready, stop, counts, core: int | None = None) -> None:
-    """The perception process: perception_node alone on a single-threaded executor (with
-    `core`, the process and every thread of it, the middleware's too, on that core only)."""
-    if core is not None:
-        os.sched_setaffinity(0, {core})
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-    from tli_common.threads import limit_blas_threads
-    from tli_perception.perception_node import PerceptionNode
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process, all its threads [s]."""
+    fields = pathlib.Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
-    limit_blas_threads()      # as perception_node's executable (run_node) does
-    rclpy.init()
-    node = PerceptionNode(parameter_overrides=[
-        Parameter('episode_source', value=source), Parameter('use_scale', value=False)])
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    ready.set()
-    started, thread_started = time.process_time(), time.thread_time()
-    while not stop.is_set():
-        executor.spin_once(timeout_sec=0.05)
-    counts['cpu_s'] = time.process_time() - started
-    counts['thread_cpu_s'] = time.thread_time() - thread_started
-    counts['dropped'] = node._sync.dropped
-    counts['late'] = node._sync.late
-    counts['lost'] = node.lost
-    counts['emitted'] = node._sync.emitted
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.try_shutdown()
+
+def perception_command() -> list[str]:
+    from ament_index_python.packages import get_package_prefix
+    return [str(pathlib.Path(get_package_prefix('tli_perception')) / 'lib' / 'tli_perception'
+                / 'perception_node')]
+
+
+def camera_environment(transport: str) -> dict[str, str]:
+    """The camera's environment: the user's shell without any Fast DDS setting of TLI's, and
+    with `tli` the one line the docs give."""
+    env = {k: v for k, v in os.environ.items() if k not in TLI_VARIABLES}
+    if transport == 'tli':
+        from tli_common.dds import profile_path
+        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile_path())
+    return env
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--size', default='640x480', help='WIDTHxHEIGHT (640x480, 1280x720)')
     parser.add_argument('--rate', type=float, default=30.0, help='frame sets per second')
     parser.add_argument('--seconds', type=float, default=20.0)
-    parser.add_argument('--size', default='320x240', help='WIDTHxHEIGHT')
+    parser.add_argument('--depth-encoding', default='32FC1', choices=['32FC1', '16UC1'])
     parser.add_argument('--episode-source', default='every', choices=['every', 'steady'])
-    parser.add_argument('--core', type=int, default=None,
-                        help="pin perception's process (all its threads) to this CPU; the "
-                             'camera then runs on the others')
+    parser.add_argument('--camera-transport', default='default', choices=['default', 'tli'])
     args = parser.parse_args()
-    width, height = (int(v) for v in args.size.split('x'))
 
-    import numpy as np
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from sensor_msgs.msg import CameraInfo, Image
     from tli_common import qos, topics
     from tli_msgs.msg import Observation
 
-    ctx = multiprocessing.get_context('spawn')
-    ready, stop = ctx.Event(), ctx.Event()
-    counts = ctx.Manager().dict()
-    worker = ctx.Process(target=perceive,
-                         args=(args.episode_source, ready, stop, counts, args.core))
-    worker.start()
-    if args.core is not None:
-        others = os.sched_getaffinity(0) - {args.core}
-        if others:
-            os.sched_setaffinity(0, others)
-
+    logs = pathlib.Path(tempfile.mkdtemp(prefix='bench_perception_'))
+    perception_log = open(logs / 'perception.log', 'w')   # noqa: SIM115 - closed below
+    perception = subprocess.Popen(
+        perception_command() + ['--ros-args', '-p', f'episode_source:={args.episode_source}',
+                                '-p', 'use_scale:=false'],
+        stdout=perception_log, stderr=subprocess.STDOUT)
     rclpy.init()
-    node = rclpy.create_node('bench_camera')
+    node = rclpy.create_node('bench_perception')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    color = node.create_publisher(Image, topics.COLOR_IMAGE, qos.SENSOR_QOS)
-    depth = node.create_publisher(Image, topics.DEPTH_IMAGE, qos.SENSOR_QOS)
-    info = node.create_publisher(CameraInfo, topics.CAMERA_INFO, qos.SENSOR_QOS)
-    received: list[float] = []
-    node.create_subscription(Observation, topics.OBSERVATIONS,
-                             lambda msg: received.append(time.monotonic()), qos.EVENT_QOS)
-    rng = np.random.default_rng(0)
-    per_place = max(1, int(round(args.rate)))          # the object moves every second
-    frames = [_frame(width, height, k // per_place, rng) for k in range(2 * per_place)]
+    observed: dict[str, float] = {}
+    node.create_subscription(
+        Observation, topics.OBSERVATIONS,
+        lambda msg: observed.setdefault(msg.episode_id, time.monotonic()), qos.EVENT_QOS)
+    stamps_file = logs / 'stamps.txt'
+    camera = None
+    summary = ''
     try:
-        if not ready.wait(60.0):
-            raise SystemExit('perception did not start')
-        deadline = time.monotonic() + 30.0
-        while (color.get_subscription_count() == 0 or depth.get_subscription_count() == 0
-               or info.get_subscription_count() == 0
-               or node.count_publishers(topics.OBSERVATIONS) == 0):
-            if time.monotonic() > deadline:
-                raise SystemExit('perception did not match the camera topics')
-            executor.spin_once(timeout_sec=0.05)
-        period = 1.0 / args.rate
-        total = int(args.seconds * args.rate)
-        start = time.monotonic()
-        for k in range(total):
-            rgb, d, (fx, fy, cx, cy) = frames[k % len(frames)]
-            stamp = node.get_clock().now().to_msg()
-            for pub, msg in ((color, Image(height=height, width=width, encoding='rgb8',
-                                           step=3 * width, data=rgb.tobytes())),
-                             (depth, Image(height=height, width=width, encoding='32FC1',
-                                           step=4 * width, data=d.tobytes()))):
-                msg.header.stamp = stamp
-                msg.header.frame_id = 'camera'
-                pub.publish(msg)
-            cam = CameraInfo(width=width, height=height, k=[fx, 0.0, cx, 0.0, fy, cy, 0.0,
-                                                             0.0, 1.0])
-            cam.header.stamp = stamp
-            info.publish(cam)
-            while True:                                   # hold the rate, spin meanwhile
-                left = start + (k + 1) * period - time.monotonic()
-                if left <= 0:
-                    break
-                executor.spin_once(timeout_sec=min(left, 0.005))
-        wall = time.monotonic() - start
+        deadline = time.monotonic() + 60.0
+        while node.count_publishers(topics.OBSERVATIONS) == 0:
+            if time.monotonic() > deadline or perception.poll() is not None:
+                raise SystemExit(f'perception did not start; its log: {logs / "perception.log"}')
+            executor.spin_once(timeout_sec=0.1)
+        executor.spin_once(timeout_sec=1.0)     # let its subscriptions and ours match
+        camera = subprocess.Popen(
+            [sys.executable, str(CAMERA), '--size', args.size, '--rate', str(args.rate),
+             '--seconds', str(args.seconds), '--depth-encoding', args.depth_encoding,
+             '--stamps', str(stamps_file), '--wait-for-subscribers', '1'],
+            env=camera_environment(args.camera_transport), stdout=subprocess.PIPE, text=True)
+        os.set_blocking(camera.stdout.fileno(), False)
+        started = cpu_start = None
+        while camera.poll() is None or started is None:
+            executor.spin_once(timeout_sec=0.01)
+            line = camera.stdout.readline()
+            if 'published' in line:
+                summary = line.strip()
+            if 'streaming' in line:
+                started, cpu_start = time.monotonic(), cpu_seconds(perception.pid)
+            if camera.poll() is not None and started is None:
+                raise SystemExit(f'the camera stopped before streaming: {line}')
+        wall = time.monotonic() - started
+        cpu = cpu_seconds(perception.pid) - cpu_start
+        summary = (summary + camera.stdout.read()).strip()
         settle = time.monotonic() + 3.0
         while time.monotonic() < settle:
             executor.spin_once(timeout_sec=0.05)
-        in_time = sum(1 for t in received if t <= start + wall + 0.5)
     finally:
-        stop.set()
-        worker.join(20.0)
+        if camera is not None and camera.poll() is None:
+            camera.kill()
+        perception.send_signal(signal.SIGINT)
+        try:
+            perception.wait(20.0)
+        except subprocess.TimeoutExpired:
+            perception.kill()
+        perception_log.close()
         node.destroy_node()
         rclpy.try_shutdown()
-    print(f'{width}x{height} colour + depth at {args.rate:g} Hz for {wall:.1f} s, '
-          f'episode_source {args.episode_source}')
-    print(f'frame sets published        {total} ({total / wall:.1f}/s)')
-    print(f'sets perception completed   {counts.get("emitted", "?")}')
-    print(f'observations received       {len(received)} ({in_time / wall:.1f}/s during the '
-          f'stream)')
-    print(f'lost before perception      {counts.get("lost", "?")} sensor messages (the '
-          f"publisher's sequence gaps: transport, or a full reader queue)")
-    print(f'lost in synchronisation     dropped {counts.get("dropped", "?")}, '
-          f'late {counts.get("late", "?")}')
-    print(f'perception CPU              {counts.get("cpu_s", float("nan")) / wall:.2f} s per s '
-          f'(its executor thread {counts.get("thread_cpu_s", float("nan")) / wall:.2f}), '
-          + (f'pinned to core {args.core}' if args.core is not None else 'not pinned'))
+    published = [int(v) for v in stamps_file.read_text().split()]
+    seen = sum(1 for s in published if f'stamp-{s}' in observed)
+    log = (logs / 'perception.log').read_text()
+    reports = re.findall(r'so far: (\d+) lost, (\d+) dropped', log)
+    lost_before, dropped = (int(v) for v in reports[-1]) if reports else (0, 0)
+    hinted = 'FASTRTPS_DEFAULT_PROFILES_FILE' in log
+    print(f'{args.size} rgb8 + {args.depth_encoding} at {args.rate:g} Hz for {wall:.1f} s, '
+          f'episode_source {args.episode_source}, camera transport {args.camera_transport}')
+    print(f'  {summary}')
+    print(f'sets published              {len(published)} ({len(published) / wall:.1f}/s)')
+    print(f'observations received       {len(observed)} ({len(observed) / wall:.1f}/s)')
+    if args.episode_source == 'every':
+        print(f'sets lost                   {len(published) - seen} (published, never observed)')
+    print(f"perception's own count      {lost_before} sets lost before it, {dropped} dropped "
+          f'while behind{"; it named the camera-side setting" if hinted else ""}')
+    print(f'perception CPU              {cpu / wall:.2f} s per s (all its threads, not pinned)')
+    print(f'logs                        {logs}')
 
 
 if __name__ == '__main__':

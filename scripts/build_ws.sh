@@ -16,6 +16,9 @@ echo "setup: building the colcon workspace in ros2_ws/"
 cd "$ws"
 python_exe="$(command -v python)"
 mkdir -p "$ws/log"
+# --symlink-install links each source file into build/: a file removed from src/ leaves a
+# dangling link there that setup.py's data_files globs still find (and the build fails on).
+[ -d "$ws/build" ] && find "$ws/build" -xtype l -delete
 status=0
 colcon --log-base log build --symlink-install \
   --cmake-args -DPython3_EXECUTABLE="$python_exe" -DBUILD_TESTING=OFF \

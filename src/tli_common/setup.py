@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'tli_common'
@@ -9,6 +11,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/tli_common']),
         ('share/tli_common', ['package.xml']),
+        ('share/tli_common/dds', glob('dds/*.xml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

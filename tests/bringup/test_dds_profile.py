@@ -1,5 +1,6 @@
 """The shipped Fast DDS profiles: they load, and large frames pass between two processes with
-them (the multi-host one over shared memory cut into pieces under the MTU)."""
+them (the multi-host one over shared memory cut into pieces under the MTU); and which transport
+a TLI process gives itself."""
 
 import os
 import pathlib
@@ -39,14 +40,15 @@ SUBSCRIBER = textwrap.dedent("""
 """)
 
 
-def _profile(name: str) -> pathlib.Path:
+def _profile(package: str, name: str) -> pathlib.Path:
     from ament_index_python.packages import get_package_share_directory
-    return pathlib.Path(get_package_share_directory('tli_bringup')) / 'dds' / f'{name}.xml'
+    return pathlib.Path(get_package_share_directory(package)) / 'dds' / f'{name}.xml'
 
 
-@pytest.mark.parametrize('name', ['fastdds_local_large_frames', 'fastdds_multi_host'])
-def test_the_profile_is_installed_and_carries_a_vga_image(name):
-    profile = _profile(name)
+@pytest.mark.parametrize('package, name', [('tli_common', 'fastdds_large_frames'),
+                                           ('tli_bringup', 'fastdds_multi_host')])
+def test_the_profile_is_installed_and_carries_a_vga_image(package, name):
+    profile = _profile(package, name)
     assert profile.is_file(), profile
     if os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
         pytest.skip('the profile is for Fast DDS')
@@ -64,3 +66,25 @@ def test_the_profile_is_installed_and_carries_a_vga_image(name):
         assert 'XMLPARSER' not in err and 'Error' not in err, err
     count, size = (int(v) for v in done.stdout.split())
     assert count >= 5 and size == 640 * 480 * 3, done.stdout
+
+
+def test_a_tli_process_takes_the_large_frames_profile_unless_the_user_chose_one(tmp_path):
+    from tli_common import dds
+    ours = str(_profile('tli_common', 'fastdds_large_frames'))
+    env = {'ROS_DOMAIN_ID': '7'}
+    line = dds.use_large_frames(env, cwd=tmp_path)
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == ours
+    assert line == f'transport: Fast DDS, 32 MB shared-memory segment ({ours})'
+    # a child of a TLI process inherits it: still ours, said as ours
+    assert dds.use_large_frames(dict(env), cwd=tmp_path) == line
+    for own in ({'FASTRTPS_DEFAULT_PROFILES_FILE': '/etc/my.xml'},
+                {'FASTDDS_DEFAULT_PROFILES_FILE': '/etc/my.xml'},
+                {'FASTDDS_BUILTIN_TRANSPORTS': 'LARGE_DATA'},
+                {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}):
+        env = dict(own)
+        assert dds.use_large_frames(env, cwd=tmp_path).startswith('transport: yours (')
+        assert env == own                                  # left as the user set it
+    (tmp_path / 'DEFAULT_FASTRTPS_PROFILES.xml').write_text('<profiles/>')
+    env = {}
+    assert 'DEFAULT_FASTRTPS_PROFILES.xml' in dds.use_large_frames(env, cwd=tmp_path)
+    assert env == {}

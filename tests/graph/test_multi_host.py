@@ -89,8 +89,9 @@ def one_host(tmp_path_factory):
 def _split(tmp_path: pathlib.Path, scenario: str, loss: float = 0.0, delay: float = 0.0,
            profile: bool = False,
            cut: tuple[float, float] | None = None) -> tuple[list[str], dict[str, int], str]:
-    """The split demo; `cut` (after, length): the link is cut `after` s into the training
-    episodes, for `length` s."""
+    """The split demo; `cut` (after, length): the link is cut `after` s into thinking's
+    adaptation (its first feedback), for `length` s. (The driver's own calls wait 60 s: a cut
+    of 60 s during the training episodes tests the driver, not thinking.)"""
     skip_unless_netns()
     env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}
     if profile:
@@ -114,7 +115,7 @@ def _split(tmp_path: pathlib.Path, scenario: str, loss: float = 0.0, delay: floa
         reader.start()
         if cut is not None:
             deadline = time.monotonic() + 120.0
-            while not any('training episodes' in line for line in lines) and \
+            while not any('thinking:' in line for line in lines) and \
                     demo.poll() is None and time.monotonic() < deadline:
                 time.sleep(0.1)
             time.sleep(cut[0])
@@ -160,7 +161,7 @@ def test_split_across_two_hosts_as_one_host_also_through_a_60_s_cut(tmp_path, on
     and records what one host does; thinking asks again until its peers are back, and the
     events published meanwhile reach memory and the bag afterwards."""
     expected, counts = one_host('feature_adaptation')
-    result, split_counts, recorder = _split(tmp_path, 'feature_adaptation', cut=(3.0, 60.0))
+    result, split_counts, recorder = _split(tmp_path, 'feature_adaptation', cut=(1.0, 60.0))
     assert result == expected
     assert split_counts == counts, recorder[-2000:]
     thinking = (tmp_path / 'logs_b' / 'thinking_node.log').read_text()

@@ -1,5 +1,7 @@
 """perception_node over real rclpy, and its message -> core conversion."""
 
+import time
+
 from geometry_msgs.msg import PolygonStamped, WrenchStamped
 import numpy as np
 from perception_scenes import Box, render
@@ -136,7 +138,7 @@ class Robot:
 
 @pytest.fixture
 def robot(ros_graph):
-    ros_graph.add(PerceptionNode)
+    ros_graph.add(PerceptionNode, episode_source='topic')
     robot = Robot(ros_graph)
     robot.wait_connected([robot.color, robot.depth, robot.info, robot.wrench, robot.episode])
     return robot
@@ -218,7 +220,7 @@ def test_stamp_id_without_episodes_and_no_scale(ros_graph):
 
 
 def test_missing_scale_reading_times_out_without_weight(ros_graph):
-    ros_graph.add(PerceptionNode, optional_timeout=0.2)
+    ros_graph.add(PerceptionNode, episode_source='topic', optional_timeout=0.2)
     robot = Robot(ros_graph)
     robot.wait_connected([robot.color, robot.depth, robot.info, robot.episode])
     robot.publish(6_000, episode_id='no-scale', force_n=None)
@@ -346,7 +348,8 @@ def test_frames_a_full_reader_queue_overwrote_are_counted_as_lost(ros_graph, cap
     """Frames published faster than perception takes them: the reader queue keeps the newest
     (KEEP_LAST); the publisher's sequence numbers tell how many never arrived, and the node
     counts and logs them, once per gap."""
-    node = ros_graph.add(PerceptionNode, episode_source='every', use_scale=False)
+    node = ros_graph.add(PerceptionNode, episode_source='every', use_scale=False, max_lag=0.0,
+                         report_period=0.2)
     camera = Camera(ros_graph)
     camera.wait_connected([camera.color, camera.depth, camera.info])
     camera.frame(1_000)
@@ -361,4 +364,58 @@ def test_frames_a_full_reader_queue_overwrote_are_counted_as_lost(ros_graph, cap
     # each stream lost what its queue could not hold
     assert node.gaps.lost == {'color': 40, 'depth': 40, 'camera_info': 40}, node.gaps.lost
     assert len(camera.observations) == 1 + depth
-    assert 'message(s) lost before perception' in capfd.readouterr().err
+    ros_graph.spin_for(0.5)                # a report period: one line for all of them
+    err = capfd.readouterr().err
+    assert err.count('frame set(s) lost before perception') == 1, err
+    assert '40 frame set(s) lost before perception' in err, err
+    assert node.report.sets_lost == 40
+
+
+def test_sets_perception_is_too_late_for_are_dropped_on_purpose_and_said_once(ros_graph, capfd):
+    """every / steady: a complete set that waited longer than max_lag after its last message
+    arrived (perception was busy) is dropped and counted; the next fresh one is processed."""
+    node = ros_graph.add(PerceptionNode, episode_source='every', use_scale=False, max_lag=0.2,
+                         report_period=0.3)
+    camera = Camera(ros_graph)
+    camera.wait_connected([camera.color, camera.depth, camera.info])
+    for k in range(5):                     # nobody spins: the sets wait in the reader queue
+        camera.frame(10_000 + k)
+    time.sleep(0.5)
+    ros_graph.spin_for(0.3)
+    assert camera.observations == [] and node.report.behind == 5
+    camera.frame(20_000)                   # fresh: taken at once
+    assert camera.wait_for(1)
+    assert [o.episode_id for o in camera.observations] == ['stamp-20000']
+    ros_graph.spin_for(0.5)
+    err = capfd.readouterr().err
+    assert err.count('perception is behind the camera') == 1, err
+    assert '5 set(s) dropped on purpose' in err, err
+
+
+def test_topic_and_service_sources_never_drop_a_late_set(ros_graph):
+    ros_graph.add(PerceptionNode, episode_source='topic', use_scale=False, max_lag=0.05)
+    robot = Robot(ros_graph)
+    robot.wait_connected([robot.color, robot.depth, robot.info, robot.episode])
+    for k in range(3):
+        robot.publish(30_000 + k, episode_id=f'late-{k}', force_n=None)
+    time.sleep(0.4)
+    assert robot.wait_for(3)
+    assert [o.episode_id for o in robot.observations] == ['late-0', 'late-1', 'late-2']
+
+
+def test_the_log_says_which_streams_it_waits_for_and_when_it_has_them(ros_graph, capfd):
+    node = ros_graph.add(PerceptionNode, use_scale=False, report_period=0.2)
+    assert node.get_parameter('episode_source').value == 'steady'   # works with a camera
+    ros_graph.spin_for(0.5)
+    err = capfd.readouterr().err
+    assert 'waiting for colour /camera/color/image_raw (no publisher), depth ' in err, err
+    camera = Camera(ros_graph)
+    camera.wait_connected([camera.color, camera.depth, camera.info])
+    for k in range(3):
+        camera.frame(40_000 + k)
+        ros_graph.spin_for(0.1)
+    ros_graph.spin_for(0.5)
+    err = capfd.readouterr().err
+    assert 'receiving colour /camera/color/image_raw, depth /camera/depth/image_raw, ' \
+           'camera_info /camera/color/camera_info' in err, err
+    assert 'waiting for' not in err, err

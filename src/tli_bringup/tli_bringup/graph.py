@@ -512,13 +512,16 @@ def main(argv: list[str] | None = None) -> None:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
+    from tli_common.dds import use_large_frames
     from tli_common.node_main import signals_held, spin
 
     log_dir = pathlib.Path(args.log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
     param_file = log_dir / 'graph.params.yaml'
     param_file.write_text(yaml.safe_dump(params_yaml(params)))
+    transport = use_large_frames()
     rclpy.init(args=['--ros-args', '--params-file', str(param_file), *ros_args])
+    print(transport, flush=True)
     executor = SingleThreadedExecutor()
     nodes = compose(rclpy.get_default_context(), executor, params, node_remaps(config),
                     overrides=False)

@@ -736,8 +736,11 @@ def _run(options: Options, ros: list[str]) -> int:
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     from tli_common.bag_reader import BagError
+    from tli_common.dds import use_large_frames
 
+    transport = use_large_frames()   # a bag's camera frames are large samples too
     rclpy.init(args=['replay', *ros] if ros else None)
+    print(f'replay: {transport}', flush=True)
     replay = None
     try:
         try:

@@ -15,6 +15,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.signals import uninstall_signal_handlers
 
+from tli_common.dds import use_large_frames
 from tli_common.threads import limit_blas_threads
 
 # Longest an executor waits before it looks at its context again (seconds).
@@ -79,10 +80,12 @@ def signals_held(name: str) -> Iterator[None]:
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
     limit_blas_threads()
+    transport = use_large_frames()   # before rclpy.init: Fast DDS reads it then
     rclpy.init(args=args)
     node = None
     try:
         node = factory()
+        node.get_logger().info(transport)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         spin(executor)

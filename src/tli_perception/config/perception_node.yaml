@@ -11,13 +11,17 @@
     # before colour and texture are measured; 0: colours as the camera gives them (a camera that
     # looks at another surface in every frame) (read-only: set at start)
     colour_reference_window: 25
-    # which frame sets become episodes, one of ['topic', 'service', 'steady', 'every']: the
-    # stamps Episode messages announce, the next set after a capture call, a set once the scene
-    # is still, every set (read-only: set at start)
-    episode_source: topic
+    # which frame sets become episodes, one of ['steady', 'service', 'topic', 'every']: a set
+    # once the scene is still, the next set after a capture call, the stamps Episode messages
+    # announce, every set (read-only: set at start)
+    episode_source: steady
     # candidate features to compute, any of ['shape', 'size', 'colour', 'texture', 'position',
     # 'weight'] (read-only: set at start)
     features: [shape, size, colour, texture, position, weight]
+    # episode_source steady or every: a complete frame set that waited longer than this after its
+    # last message arrived is dropped (perception is behind the camera) [s]; 0: never drop (read-
+    # only: set at start)
+    max_lag: 0.25
     # stamps buffered while waiting for all streams (read-only: set at start)
     max_pending: 32
     # smallest object region accepted [px] (read-only: set at start)
@@ -32,6 +36,9 @@
     plane_threshold: 0.01
     # publish the object outline of each observation (for display) (read-only: set at start)
     publish_outline: true
+    # how often the node logs what it lost and which streams it still waits for [s] (read-only:
+    # set at start)
+    report_period: 5.0
     # reliability of the sensor subscriptions: best_effort (matches best-effort and reliable
     # publishers) or reliable (only reliable ones; none of their sets lost) (read-only: set at
     # start)

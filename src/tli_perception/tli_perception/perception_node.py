@@ -3,14 +3,21 @@
 An *episode* is one synchronised frame set (colour, depth, camera info; the scale when there is
 one). Which frame sets become episodes (``episode_source``):
 
-* ``topic``: the sets whose stamp an Episode message on ``tli/world/episode`` carries (the
-  simulator's, or any stack that announces its episodes); the episode id is the message's;
+* ``steady`` (the default: a camera on a robot): a set once the scene has changed and then
+  stayed still for ``steady_frames`` sets (at most ``steady_share`` of the pixels moved by
+  more than ``steady_change`` in depth from one set to the next), one per still scene;
 * ``service``: the next complete set after each call of ``tli/perception/capture``
   (std_srvs/Trigger; its answer names the episode id or says why there is none);
-* ``steady``: a set once the scene has changed and then stayed still for ``steady_frames``
-  sets (at most ``steady_share`` of the pixels moved by more than ``steady_change`` in depth
-  from one set to the next), one per still scene;
-* ``every``: every set (a bag of a few frames, tests).
+* ``topic``: the sets whose stamp an Episode message on ``tli/world/episode`` carries (the
+  simulator's, or any stack that announces its episodes); the episode id is the message's;
+* ``every``: every set.
+
+In ``every`` and ``steady``, a complete set that waited longer than ``max_lag`` after its last
+message arrived is dropped on purpose (perception is behind the camera: the newest sets are
+the ones worth its time); ``topic`` and ``service`` never drop one. Every few seconds the node
+logs what it lost: frame sets that never completed (a message missing by the publisher's
+sequence numbers: the transport) and sets dropped while behind; and, until every stream it
+needs arrives, which streams it waits for.
 
 Outside ``topic`` the id is ``stamp-<ns>``. Subscriptions are best effort by default
 (``sensor_qos``), which matches both camera drivers' sensor-data QoS and reliable publishers; the
@@ -47,9 +54,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from sensor_msgs.msg import CameraInfo, Image
 from std_srvs.srv import Trigger
-from tli_common import qos, topics
+from tli_common import dds, qos, topics
 from tli_common.conversions import observation_to_msg, stamp_to_ns
-from tli_common.counted_log import CountedLog
 from tli_common.features import FeatureSet, validate_features
 from tli_common.node_main import run_node
 from tli_common.readiness import Readiness
@@ -59,6 +65,7 @@ from tli_msgs.msg import Episode, Observation
 from tli_perception.features import (
     check_feature_names, ColourReference, extract_features, FEATURE_NAMES, Intrinsics,
     object_outline, PerceptionError)
+from tli_perception.stream_report import StreamReport
 from tli_perception.sync import StampSynchronizer, SyncedSet
 
 COLOR = 'color'
@@ -66,7 +73,10 @@ DEPTH = 'depth'
 INFO = 'camera_info'
 WEIGHT = 'weight'
 EPISODE = 'episode'
-EPISODE_SOURCES = ('topic', 'service', 'steady', 'every')
+EPISODE_SOURCES = ('steady', 'service', 'topic', 'every')
+DROPPING_SOURCES = ('steady', 'every')    # the sources that may drop a set perception is late for
+FAST_DDS_VENDOR = (0x01, 0x0F)            # the first bytes of an endpoint GID made by Fast DDS
+STREAM_NAMES = {'color': 'colour'}        # how the log names a stream
 SENSOR_RELIABILITY = {'best_effort': ReliabilityPolicy.BEST_EFFORT,
                       'reliable': ReliabilityPolicy.RELIABLE}
 
@@ -136,10 +146,20 @@ class PerceptionNode(Node):
                                  f'candidate features to compute, any of {list(FEATURE_NAMES)}')
         use_scale = self._declare('use_scale', True, 'read the scale for the weight feature')
         self._source = self._declare(
-            'episode_source', 'topic',
-            f'which frame sets become episodes, one of {list(EPISODE_SOURCES)}: the stamps '
-            'Episode messages announce, the next set after a capture call, a set once the '
-            'scene is still, every set')
+            'episode_source', 'steady',
+            f'which frame sets become episodes, one of {list(EPISODE_SOURCES)}: a set once the '
+            'scene is still, the next set after a capture call, the stamps Episode messages '
+            'announce, every set')
+        self._report_period = self._declare(
+            'report_period', 5.0,
+            'how often the node logs what it lost and which streams it still waits for [s]',
+            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=3600.0)])
+        self._max_lag = self._declare(
+            'max_lag', 0.25,
+            'episode_source steady or every: a complete frame set that waited longer than this '
+            'after its last message arrived is dropped (perception is behind the camera) [s]; '
+            '0: never drop',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)])
         reliability = self._declare(
             'sensor_qos', 'best_effort',
             'reliability of the sensor subscriptions: best_effort (matches best-effort and '
@@ -221,7 +241,8 @@ class PerceptionNode(Node):
         # overwritten while the node fell behind), per stream; and sets the buffer dropped
         self.gaps = SequenceGaps()
         self._publisher_count = PublisherCounts(self.count_publishers)
-        self._counted = CountedLog(self.get_logger().warning)
+        self._warned_behind = False
+        self._hinted_transport = False
 
         self._pub = self.create_publisher(Observation, topics.OBSERVATIONS, qos.EVENT_QOS)
         self._outline = (self.create_publisher(PolygonStamped, topics.OUTLINES, qos.EVENT_QOS)
@@ -239,18 +260,33 @@ class PerceptionNode(Node):
         if self._source == 'topic':
             inputs.append(self.create_subscription(Episode, topics.EPISODES, self._on_episode,
                                                    qos.EVENT_LIVE_QOS))
+            self._topics[EPISODE] = inputs[-1].topic_name
+        streams = {stream: self._topics[stream] for stream in required + tuple(optional)}
+        self.report = StreamReport(streams, required, said=STREAM_NAMES)
         # ready once the sensors reach it and its observations reach their subscribers
         self.readiness = Readiness(self, inputs + [self._pub])
         if self._source == 'service':
             # its own group: a waiting call must not hold back the sensor callbacks
             self.create_service(Trigger, topics.CAPTURE, self._on_capture,
                                 callback_group=MutuallyExclusiveCallbackGroup())
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
         if timeout > 0.0:
             # Steady clock: a paused simulation clock must not stall the safety net.
-            self.create_timer(timeout, self._on_timeout,
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f'computing {list(self._features)}; episodes: {self._source}; '
-                               f'sensors {reliability}; optional streams {optional}')
+            self.create_timer(timeout, self._on_timeout, clock=steady)
+        self.create_timer(self._report_period, self._on_report, clock=steady)
+        needs = ', '.join(f'{_said(s)} {self._topics[s]}' for s in required)
+        self.get_logger().info(
+            f'computing {list(self._features)}; episodes: {self._source}; sensors '
+            f'{reliability}; needs {needs}'
+            + (f'; optional {", ".join(f"{_said(s)} {self._topics[s]}" for s in optional)}'
+               if optional else ''))
+        self._on_report()
+
+    def destroy_node(self) -> None:
+        # what the last period lost is said too (the graph may be gone: a signal shut the
+        # context down, so no question to it)
+        self._report_losses()
+        super().destroy_node()
 
     def _declare(self, name: str, default: Any, description: str, **ranges: Any) -> Any:
         descriptor = ParameterDescriptor(description=description, read_only=True, **ranges)
@@ -270,19 +306,21 @@ class PerceptionNode(Node):
 
     def _sensor(self, stream: str, msg: Any, info: dict | None) -> None:
         publishers = self._publisher_count(self._topics[stream]) if info else 0
-        lost = self.gaps.see(stream, info, publishers)
-        if lost:
-            self._counted('lost', f'{lost} {stream} message(s) lost before perception '
-                                  f'({self.gaps.lost[stream]} of that stream; transport or '
-                                  f'a full reader queue while perception fell behind)')
-        self._feed(stream, msg.header.stamp, msg)
+        self.report.received(stream, self.gaps.see(stream, info, publishers))
+        self._feed(stream, msg.header.stamp, msg, (info or {}).get('received_timestamp'))
 
     @property
     def lost(self) -> int:
         """Sensor messages lost before they reached perception, all streams."""
         return self.gaps.total
 
+    @property
+    def sets_lost(self) -> int:
+        """Frame sets that never completed (a stream's message missing), so far."""
+        return self._sync.dropped
+
     def _on_episode(self, msg: Episode) -> None:
+        self.report.received(EPISODE)
         self._feed(EPISODE, msg.header.stamp, msg)
 
     def _on_timeout(self) -> None:
@@ -290,12 +328,75 @@ class PerceptionNode(Node):
         for synced in self._sync.quiet_tick():
             self._process(synced)
 
-    def _feed(self, stream: str, stamp: Time, msg: Any) -> None:
-        dropped = self._sync.dropped
+    def _feed(self, stream: str, stamp: Time, msg: Any, received_ns: int | None = None) -> None:
         for synced in self._sync.add(stream, stamp_to_ns(stamp), msg):
+            if self._late(received_ns):
+                continue
             self._process(synced)
-        if self._sync.dropped > dropped:
-            self._counted('dropped', 'buffer full: dropped an incomplete frame set')
+
+    def _late(self, received_ns: int | None) -> bool:
+        """Whether a set completed by a message received at `received_ns` (system time) waited
+        so long that perception drops it (it is behind the camera)."""
+        if (self._max_lag <= 0.0 or self._source not in DROPPING_SOURCES
+                or not received_ns):
+            return False
+        waited = (time.time_ns() - int(received_ns)) * 1e-9
+        if waited <= self._max_lag:
+            return False
+        self.report.fell_behind()
+        if not self._warned_behind:
+            self._warned_behind = True
+            self.get_logger().warning(
+                f'perception is behind the camera: a complete frame set waited {waited:.2f} s '
+                f'(max_lag {self._max_lag:g} s); the oldest sets are dropped until it catches '
+                f'up (counted in the report every {self._report_period:g} s)')
+        return True
+
+    def _on_report(self) -> None:
+        """Every report_period: which streams are still awaited, and what was lost."""
+        publishers = {s: self.count_publishers(t) for s, t in self._topics.items()}
+        status = self.report.status(publishers)
+        if status is not None:
+            self.get_logger().info(status)
+        lossy = self._report_losses() + self.report.starved(publishers)
+        images = [s for s in lossy if s in (COLOR, DEPTH)]
+        if images and not self._hinted_transport:
+            self._hinted_transport = True
+            self.get_logger().warning(self._transport_hint(images[0]))
+
+    def _report_losses(self) -> list[str]:
+        """Log the period's losses, if any; the streams that lost messages in it."""
+        self.report.incomplete_sets(self._sync.dropped)
+        line, lossy = self.report.summary(self._report_period)
+        if line is not None:
+            self.get_logger().warning(line)
+        return lossy
+
+    def _transport_hint(self, stream: str) -> str:
+        """What to do about frames lost in transport, from who publishes them."""
+        topic = self._topics[stream]
+        publishers = self.get_publishers_info_by_topic(topic)
+        ours = [i for i in self.get_publishers_info_by_topic(self._pub.topic_name)
+                if i.node_name == self.get_name() and i.node_namespace == self.get_namespace()]
+        fast_dds = [i for i in publishers if tuple(i.endpoint_gid[:2]) == FAST_DDS_VENDOR]
+        here = bool(ours) and any(tuple(i.endpoint_gid[2:4]) == tuple(ours[0].endpoint_gid[2:4])
+                                  for i in fast_dds)
+        lead = f'{_said(stream)} messages on {topic} are lost on the way to perception'
+        if fast_dds and here:
+            profile = dds.profile_path()
+            where = (str(profile) if profile is not None else
+                     f'$(ros2 pkg prefix tli_common)/share/tli_common/dds/{dds.PROFILE_NAME}')
+            return (f'{lead}: its publisher ({fast_dds[0].node_name}) runs on Fast DDS on this '
+                    'host, whose shared-memory segment (512 kB unless configured) holds less '
+                    'than one large frame set, and overwrites what it needs. Start the camera '
+                    f'driver with FASTRTPS_DEFAULT_PROFILES_FILE={where} (a 32 MB segment; '
+                    'or raise segment_size in its own profile): docs/cameras.md')
+        if fast_dds:
+            return (f'{lead}: its publisher ({fast_dds[0].node_name}) is on another host; '
+                    'large frames over a network need the transport settings of '
+                    "docs/multi-host.md, or perception on the camera's host")
+        return (f'{lead} (transport; the publisher is not on Fast DDS): give its middleware '
+                'buffers for several frame sets, docs/cameras.md')
 
     async def _on_capture(self, request: Trigger.Request,
                           response: Trigger.Response) -> Trigger.Response:
@@ -360,6 +461,7 @@ class PerceptionNode(Node):
             self._answer_capture(False, f'frame set rejected: {error}')
             return
         self._pub.publish(msg)
+        self.report.observed()
         if outline is not None:
             self._outline.publish(outline)
         self._answer_capture(True, msg.episode_id)
@@ -415,6 +517,10 @@ class PerceptionNode(Node):
         if not episode.episode_id:
             raise PerceptionError('the Episode message with this stamp has an empty episode_id')
         return episode.episode_id
+
+
+def _said(stream: str) -> str:
+    return STREAM_NAMES.get(stream, stream)
 
 
 def main(args: list[str] | None = None) -> None:
