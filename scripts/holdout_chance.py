@@ -14,12 +14,12 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from tli_thinking.reasoning import Protocol, verify
+from tli_thinking.reasoning import VerificationProtocol, verify
 
 SPLITS = ([0.4, 0.4, 0.6, 0.4, 0.4], [0.6, 0.6, 0.8, 0.6, 0.6])   # the repeated splits pass
 
 
-def chance_acceptance(protocol: Protocol, batch: int, disagree: float, draws: int,
+def chance_acceptance(protocol: VerificationProtocol, batch: int, disagree: float, draws: int,
                       seed: int) -> float:
     rng = np.random.default_rng(seed)
     accepted = 0
@@ -47,10 +47,12 @@ def main() -> None:
     parser.add_argument('--draws', type=int, default=4000)
     parser.add_argument('--seed', type=int, default=3)
     args = parser.parse_args()
-    shared = Protocol(holdout_confidence=args.confidence, holdout_extensions=args.extensions)
+    shared = VerificationProtocol(holdout_confidence=args.confidence,
+                                  holdout_extensions=args.extensions)
     # the same level at every look: what a shared level of (1 - c) * looks gives each look
-    every = Protocol(holdout_confidence=1.0 - (1.0 - args.confidence) * (1 + args.extensions),
-                     holdout_extensions=args.extensions)
+    every = VerificationProtocol(
+        holdout_confidence=1.0 - (1.0 - args.confidence) * (1 + args.extensions),
+        holdout_extensions=args.extensions)
     for name, protocol in (('level shared among the looks', shared),
                            ('the level at every look', every)):
         rate = chance_acceptance(protocol, args.batch, args.disagree, args.draws, args.seed)

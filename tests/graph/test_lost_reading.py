@@ -11,7 +11,7 @@ from tli_msgs.msg import DisplayReading
 from tli_common import topics
 from tli_common.qos import EVENT_QOS
 from tli_common.routines import parse_routine
-from tli_thinking.thinking_node import TaskRunner
+from tli_thinking.task_runner import TaskRunner
 
 
 class Handle:

@@ -15,7 +15,7 @@ from tli_common import topics
 from tli_common.qos import EVENT_QOS
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / 'memory'))
-from test_memory_node import _execution, observation  # noqa: E402
+from memory_helpers import observation, routine_execution  # noqa: E402
 
 OBSERVATIONS = 300
 BATCH = 50
@@ -103,7 +103,7 @@ def test_memory_survives_kill_9(ros_graph, tmp_path):
             sent['evidence'].append(Evidence(evidence_id=f'ev{i}', plan_id=f'p{i}',
                                              episode_ids=[f'e{i}']))
             client.publish('evidence', sent['evidence'][-1])
-            sent['executions'].append(_execution(f'x{i}', 'r', f'g{i % 3}'))
+            sent['executions'].append(routine_execution(f'x{i}', 'r', f'g{i % 3}'))
             client.publish('executions', sent['executions'][-1])
         labelled = len(sent['labels'])
         # the acknowledgement: Recall reports every record

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 from rclpy.serialization import serialize_message
-from test_memory_node import _execution, observation, Probe
+from memory_helpers import observation, Probe, routine_execution
 from tli_msgs.msg import (ActionStep, Episode, Evidence, LabelFeedback, LearningObjects,
                           LearningPlan, RoutineExecution)
 from tli_msgs.srv import Recall
@@ -185,8 +185,8 @@ def test_memory_restarts_with_the_same_knowledge(ros_graph, tmp_path, snapshot_e
     probe.plans.publish(LearningPlan(plan_id='p1', strategy='s'))
     probe.evidence.publish(Evidence(evidence_id='ev1', plan_id='p1', episode_ids=['e1']))
     probe.objects.publish(LearningObjects(revision=3))
-    executions.publish(_execution('x1', 'reactive', 'g1'))
-    executions.publish(_execution('', 'reactive', 'g1'))                  # rejected
+    executions.publish(routine_execution('x1', 'reactive', 'g1'))
+    executions.publish(routine_execution('', 'reactive', 'g1'))                  # rejected
     assert ros_graph.spin_until(lambda: memory.journal.last_seq() == 17)
     totals = memory.store.totals()
     assert (totals.observations, totals.rejected_observations, totals.duplicate_observations,
@@ -253,7 +253,7 @@ def _bag(path, namespace: str = '/') -> list[tuple[str, bytes]]:
         (40, topics.LABELS, LabelFeedback(episode_id='e1', label='x')),
         (50, topics.PLANS, LearningPlan(plan_id='p1')),
         (60, topics.LEARNING_OBJECTS, LearningObjects(revision=1)),
-        (70, topics.EXECUTIONS, _execution('x1', 'r', 'g')),
+        (70, topics.EXECUTIONS, routine_execution('x1', 'r', 'g')),
         (80, topics.ACTION_STEPS, ActionStep(execution_id='x1', index=0, action='press:a')),
     ]
     # serialized once: CDR padding bytes are not deterministic between serializations

@@ -8,40 +8,14 @@ from tli_msgs.msg import (CandidateUpdate, Evidence, Feature, LabelFeedback, Lea
 from tli_msgs.srv import Recall
 
 from tli_common import topics
-from tli_common.qos import EVENT_QOS, LATCHED_QOS
+from tli_common.qos import EVENT_QOS
 from tli_memory.memory_node import event_from_msg, fill_recall_response, MemoryNode
 from tli_memory.store import KnowledgeStore
+from memory_helpers import observation, Probe, routine_execution
 
 
-def observation(episode_id: str, features: list[tuple[str, list[float]]] | None = None,
-                stamp_sec: int = 1) -> Observation:
-    msg = Observation(episode_id=episode_id)
-    msg.header.stamp.sec = stamp_sec
-    for name, values in features if features is not None else [('f0', [1.0, 2.0]), ('f1', [3.0])]:
-        msg.features.append(Feature(name=name, values=values))
-    return msg
 
 
-class Probe:
-    """Publishers and the Recall client of a test node, matched with the memory node."""
-
-    def __init__(self, graph):
-        self.graph = graph
-        node = graph.node('memory_probe')
-        self.observations = node.create_publisher(Observation, topics.OBSERVATIONS, EVENT_QOS)
-        self.labels = node.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)
-        self.plans = node.create_publisher(LearningPlan, topics.PLANS, EVENT_QOS)
-        self.evidence = node.create_publisher(Evidence, topics.EVIDENCE, EVENT_QOS)
-        self.objects = node.create_publisher(LearningObjects, topics.LEARNING_OBJECTS, LATCHED_QOS)
-        self.recall = node.create_client(Recall, topics.RECALL)
-        publishers = [self.observations, self.labels, self.plans, self.evidence, self.objects]
-        assert graph.spin_until(lambda: all(p.get_subscription_count() > 0 for p in publishers))
-
-    def label(self, episode_id: str, label: str) -> None:
-        self.labels.publish(LabelFeedback(episode_id=episode_id, label=label))
-
-    def ask(self, **fields) -> Recall.Response:
-        return self.graph.call(self.recall, Recall.Request(**fields))
 
 
 def test_memory_ingests_and_recalls(ros_graph):
@@ -151,12 +125,6 @@ def test_event_from_msg_refuses_other_types():
         event_from_msg(Observation())
 
 
-def _execution(execution_id: str, routine: str, goal: str, kind: int = 0):
-    from tli_msgs.msg import ExecutedStep, RoutineExecution
-
-    return RoutineExecution(execution_id=execution_id, routine=routine, goal=goal,
-                            steps=[ExecutedStep(action='press:a', kind=kind, outcome='done')],
-                            goal_reached=True, in_time=True, success=True, duration=1.0)
 
 
 def test_routine_executions_and_action_steps_are_kept_and_recalled(ros_graph, capfd):
@@ -169,11 +137,11 @@ def test_routine_executions_and_action_steps_are_kept_and_recalled(ros_graph, ca
     recall = node.create_client(Recall, topics.RECALL)
     assert ros_graph.spin_until(lambda: executions.get_subscription_count() > 0
                                 and steps.get_subscription_count() > 0)
-    executions.publish(_execution('x1', 'reactive', 'g1'))
-    executions.publish(_execution('x2', 'reactive', 'g2'))
-    executions.publish(_execution('', 'reactive', 'g1'))            # no id: rejected
-    executions.publish(_execution('x3', 'reactive', 'g1', kind=9))  # unknown step kind
-    executions.publish(_execution('x4', 'short', 'g1'))
+    executions.publish(routine_execution('x1', 'reactive', 'g1'))
+    executions.publish(routine_execution('x2', 'reactive', 'g2'))
+    executions.publish(routine_execution('', 'reactive', 'g1'))            # no id: rejected
+    executions.publish(routine_execution('x3', 'reactive', 'g1', kind=9))  # unknown step kind
+    executions.publish(routine_execution('x4', 'short', 'g1'))
     steps.publish(ActionStep(execution_id='x1', index=0, action='press:a', success=True))
     assert ros_graph.spin_until(
         lambda: memory.store.totals().events.get('execution', 0) == 3

@@ -208,3 +208,11 @@ def test_the_wall_clock_net_waits_while_messages_still_come():
     (released,) = sync.quiet_tick()               # a whole period without any message
     assert released.stamp_ns == 2 and released.missing == ('weight',)
     assert sync.quiet_tick() == [] and sync.waiting() == []
+
+
+def test_a_dropped_set_counts_the_streams_it_lacked():
+    sync = StampSynchronizer(required=('color', 'depth', 'info'), max_pending=2)
+    for stamp in (1, 2, 3, 4):
+        sync.add('color', stamp, 'c')
+        sync.add('info', stamp, 'i')
+    assert sync.dropped == 2 and sync.missing == {'depth': 2}

@@ -57,3 +57,14 @@ def test_a_stream_that_delivers_nothing_while_the_others_flow_is_starved():
     report.received('depth')
     assert report.starved(publishers) == ['color']
     assert report.starved({'depth': 1, 'camera_info': 1}) == []   # no publisher: not lost
+
+
+def test_sets_that_never_completed_name_the_stream_they_lacked():
+    report = make()
+    report.incomplete_sets(3, {'depth': 3})
+    line, lossy = report.summary(1.0)
+    assert line.startswith('last 1 s: 3 frame set(s) lost before perception (sets that never '
+                           'completed, without: depth 3)'), line
+    assert lossy == ['depth']
+    report.incomplete_sets(3, {'depth': 3})       # nothing new
+    assert report.summary(1.0) == (None, [])

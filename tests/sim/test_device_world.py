@@ -2,6 +2,8 @@
 
 import dataclasses
 import math
+import pathlib
+import sys
 import time
 
 import numpy as np
@@ -191,7 +193,8 @@ def test_the_benchmark_presses_a_button_the_device_file_names(tmp_path):
     """A device whose buttons are named otherwise is timed too: the benchmark reads its buttons
     from the file (it once pressed 'power' whatever the device had)."""
     from tli_sim.device import resolve_device
-    from tli_sim.device_world import benchmark
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2] / 'scripts'))
+    from bench_sim import device_benchmark as benchmark
     text = resolve_device('washing_machine').read_text()
     path = tmp_path / 'renamed.yaml'
     for old, new in (('name: power', 'name: mains'), ('power: power', 'power: mains'),

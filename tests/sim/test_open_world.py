@@ -14,13 +14,14 @@ from tli_perception.features import Intrinsics, segment_object
 from tli_sim.world import (COLOUR_CAST, draw_object, MOTION_BLUR, NO_ANOMALY, OCCLUSION,
                            PARTIAL_VIEW, World)
 
-from test_sim_node import Probe, SENSORS, start_sim
-from test_sim_scenario import _base as scenario_data, _set, _write, assert_refused
+from sim_helpers import Probe, SENSORS, start_sim
+from scenario_helpers import (assert_refused, base_scenario as scenario_data, set_field,
+                              write_scenario)
 
 LATE = ('orange', 'clutter')
 
 
-def _base() -> dict:
+def base_scenario() -> dict:
     return scenario_data('output_adaptation')
 
 
@@ -133,24 +134,24 @@ BAD = [
 
 @pytest.mark.parametrize('problem, path, value, expected', BAD, ids=[b[0] for b in BAD])
 def test_bad_open_world_keys_name_file_and_key(tmp_path, problem, path, value, expected):
-    assert_refused(tmp_path, _set(_base(), path, value), expected)
+    assert_refused(tmp_path, set_field(base_scenario(), path, value), expected)
 
 
 def test_a_world_with_nothing_to_draw_at_the_start_is_refused(tmp_path):
-    data = _base()
+    data = base_scenario()
     for item in data['objects']:
         item['appears_after'] = 3
     with pytest.raises(ScenarioError, match='objects: no object has appears_after 0'):
-        load_scenario(_write(tmp_path, data))
+        load_scenario(write_scenario(tmp_path, data))
 
 
 def test_a_world_where_everything_has_disappeared_is_refused(tmp_path):
-    data = _base()
+    data = base_scenario()
     for item in data['objects']:
         if not item.get('appears_after'):
             item['disappears_after'] = 10
     with pytest.raises(ScenarioError, match='no object is offered once 10 episodes'):
-        load_scenario(_write(tmp_path, data))
+        load_scenario(write_scenario(tmp_path, data))
 
 
 def test_an_object_that_stops_appearing_is_no_longer_drawn(scenario):
@@ -170,10 +171,10 @@ def test_an_object_that_stops_appearing_is_no_longer_drawn(scenario):
 
 
 def test_anomalies_and_evaluation_lists_are_optional(tmp_path):
-    data = _base()
+    data = base_scenario()
     del data['world']['anomalies'], data['evaluation']['new_categories']
     del data['evaluation']['distractors']
-    loaded = load_scenario(_write(tmp_path, data))
+    loaded = load_scenario(write_scenario(tmp_path, data))
     assert loaded.world.anomalies.probability == 0.0
     assert loaded.evaluation.new_categories == loaded.evaluation.distractors == ()
 
@@ -407,7 +408,7 @@ def test_bad_anomaly_keys_are_refused(tmp_path):
              'world.anomalies.motion_blur[0]'),
             ({'probability': 0.1, 'motion_blur': [0.05, 0.02]}, 'min 0.05 > max 0.02'),
             ({'probability': 0.1, 'smudge': [0.1, 0.2]}, 'world.anomalies.smudge: unknown key')):
-        data = _base()
+        data = base_scenario()
         data['world']['anomalies'] = value
         assert_refused(tmp_path, data, expected)
 

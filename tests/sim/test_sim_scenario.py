@@ -1,25 +1,18 @@
 """Scenario loader: the shipped files load; every kind of bad file names the file and the key."""
 
-import pathlib
 
 import pytest
-import yaml
 
 from tli_sim.scenario import (available_scenarios, load_scenario, parse_scenario, Scenario,
                               ScenarioError)
+from scenario_helpers import (assert_refused, base_scenario, DELETE, SCENARIO_DIR,  # noqa: E402
+                              set_field, write_scenario)
 
-SCENARIO_DIR = pathlib.Path(__file__).resolve().parents[2] / 'src' / 'tli_sim' / 'scenarios'
 SHIPPED = sorted(p.stem for p in SCENARIO_DIR.glob('*.yaml'))
 
 
-def _base(name: str = 'feature_adaptation') -> dict:
-    return yaml.safe_load((SCENARIO_DIR / f'{name}.yaml').read_text())
 
 
-def _write(tmp_path: pathlib.Path, data: dict | str) -> pathlib.Path:
-    path = tmp_path / 'broken.yaml'
-    path.write_text(data if isinstance(data, str) else yaml.safe_dump(data))
-    return path
 
 
 def test_the_experiment_scenarios_are_shipped():
@@ -70,23 +63,13 @@ def test_scenario_is_frozen():
         scenario.seed = 3
 
 
-def _set(data: dict, path: tuple, value) -> dict:
-    node = data
-    for key in path[:-1]:
-        node = node[key]
-    if value is _DELETE:
-        del node[path[-1]]
-    else:
-        node[path[-1]] = value
-    return data
 
 
-_DELETE = object()
 
 BAD = [
     # (what is wrong, key path to change, new value, expected text in the message)
-    ('missing key', ('world', 'camera', 'fov'), _DELETE, 'world.camera.fov: missing'),
-    ('missing section', ('protocol',), _DELETE, 'protocol: missing'),
+    ('missing key', ('world', 'camera', 'fov'), DELETE, 'world.camera.fov: missing'),
+    ('missing section', ('protocol',), DELETE, 'protocol: missing'),
     ('wrong type', ('world', 'camera', 'width'), 'wide', 'world.camera.width: expected an int'),
     ('bool as number', ('world', 'physics', 'time_step'), True, 'world.physics.time_step'),
     ('negative size', ('world', 'scale', 'half_extents'), [0.1, -0.1, 0.01],
@@ -118,17 +101,9 @@ BAD = [
 
 @pytest.mark.parametrize('problem, path, value, expected', BAD, ids=[b[0] for b in BAD])
 def test_bad_file_names_file_and_key(tmp_path, problem, path, value, expected):
-    assert_refused(tmp_path, _set(_base(), path, value), expected)
+    assert_refused(tmp_path, set_field(base_scenario(), path, value), expected)
 
 
-def assert_refused(tmp_path: pathlib.Path, data: dict | str, expected: str) -> None:
-    """The loader refuses the data with a message naming the file and `expected`."""
-    broken = _write(tmp_path, data)
-    with pytest.raises(ScenarioError) as error:
-        load_scenario(broken)
-    message = str(error.value)
-    assert str(broken) in message, message
-    assert expected in message, message
 
 
 @pytest.mark.parametrize('text, expected', [
@@ -137,7 +112,7 @@ def assert_refused(tmp_path: pathlib.Path, data: dict | str, expected: str) -> N
     ('- just\n- a list\n', 'expected a mapping'),
 ])
 def test_malformed_yaml_is_a_scenario_error(tmp_path, text, expected):
-    broken = _write(tmp_path, text)
+    broken = write_scenario(tmp_path, text)
     with pytest.raises(ScenarioError, match=expected) as error:
         load_scenario(broken)
     assert str(broken) in str(error.value)

@@ -7,9 +7,9 @@ import pytest
 
 from tli_common.routines import ACT, ExecutedStep, Execution, open_loop, parse_routine, SENSE
 from tli_thinking import loop
-from tli_thinking.evidence_policy import ThinkingMemory
+from tli_thinking.evidence_preferences import ThinkingMemory
 
-from test_loop import FakePort
+from fake_port import FakePort
 
 GOAL = 'target=quick'
 REACTIVE = parse_routine('a0', ['press:x', {'loop': ['press:y', 'observe', 'judge'], 'max': 5},

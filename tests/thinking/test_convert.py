@@ -5,7 +5,7 @@ import math
 from tli_common.routines import open_loop
 from tli_msgs.msg import (CandidateUpdate, EvidenceRequest, LearningNeed, LearningPlan,
                           ThinkingState, VerificationResult)
-from tli_thinking import convert, loop, port
+from tli_thinking import convert, loop, port, vocabulary
 from tli_thinking.reasoning import Need
 
 
@@ -28,10 +28,10 @@ def test_core_constants_mirror_the_interfaces():
         LearningPlan.SCOPE_SHARED_INPUTS,
         LearningPlan.SCOPE_SHARED_OUTPUTS, LearningPlan.SCOPE_SHARED_GOAL,
         LearningPlan.SCOPE_SHARED_ACTIONS)
-    assert (loop.IDLE, loop.EVALUATE, loop.UPDATE) == (
+    assert (vocabulary.IDLE, vocabulary.EVALUATE, vocabulary.UPDATE) == (
         ThinkingState.PHASE_IDLE, ThinkingState.PHASE_EVALUATE, ThinkingState.PHASE_UPDATE)
     assert loop.COMPONENT_MODEL == LearningNeed.COMPONENT_MODEL
-    assert loop.COMPONENT_NAMES == {
+    assert vocabulary.COMPONENT_NAMES == {
         LearningNeed.COMPONENT_INPUTS: 'inputs', LearningNeed.COMPONENT_OUTPUTS: 'outputs',
         LearningNeed.COMPONENT_MODEL: 'model', LearningNeed.COMPONENT_ACTIONS: 'actions'}
 

@@ -6,107 +6,21 @@ import asyncio
 import dataclasses
 import inspect
 
-import numpy as np
 import pytest
 
-from tli_common.features import FeatureSet
-from tli_learning.learner import construct_data, train_model
-from tli_thinking import loop
-from tli_thinking.evidence_policy import ThinkingMemory
-from tli_thinking.port import (Collected, EvidenceRecord, HOLDOUT, LearnAnswer, OpenSetAnswer,
-                               PlanRecord, VerdictRecord)
-from tli_thinking.reasoning import Protocol
-from tli_thinking.objects import ModelRecord
-
-CLASSES = ['a', 'b', 'c', 'd']
+from tli_thinking import loop, vocabulary
+from tli_thinking.evidence_preferences import ThinkingMemory
+from tli_thinking.port import (EvidenceRecord, HOLDOUT, PlanRecord, VerdictRecord)
+from tli_thinking.reasoning import VerificationProtocol
+from fake_port import FakePort
 
 
-class FakePort:
-    """Memory as a dict, a world whose `tell` feature separates the classes, learning's core."""
 
-    def __init__(self, seed: int = 0, useful: bool = True) -> None:
-        self.rng = np.random.default_rng(seed)
-        self.useful = useful
-        self.memory: dict[str, FeatureSet] = {}
-        self.published: list = []
-        self.count = 0
-
-    def _episode(self, labelled: bool) -> FeatureSet:
-        self.count += 1
-        k = int(self.rng.integers(len(CLASSES)))
-        feats = {'weak': self.rng.normal(k % 2, 2.0, 2), 'noise': self.rng.normal(0, 1, 2),
-                 'tell': np.array([3.0 * k * self.useful + self.rng.normal(0, 0.3)])}
-        return FeatureSet(f'e{self.count:04d}', self.count, feats,
-                          CLASSES[k] if labelled else '')
-
-    async def observations(self, episode_ids=(), labelled_only=False, max_results=0):
-        sets = [self.memory[e] for e in episode_ids if e in self.memory] if episode_ids \
-            else list(self.memory.values())
-        sets = [s for s in sets if s.label or not labelled_only]
-        return sets[-max_results:] if max_results else sets
-
-    async def labels(self, episode_ids=(), labelled_only=False, max_results=0):
-        return {s.episode_id: s.label
-                for s in await self.observations(episode_ids, labelled_only, max_results)}
-
-    async def related_observations(self, features=(), rows=None, labels=(), max_results=0):
-        return [s for s in self.memory.values() if s.label in set(labels)] if labels else []
-
-    async def related_executions(self, goal='', actions=(), max_results=0):
-        return []
-
-    async def executions(self, routine='', goal=''):
-        return []
-
-    async def past_updates(self):
-        return []
-
-    async def past_plans(self):
-        return []
-
-    async def count_observations(self):
-        return len(self.memory)
-
-    async def wait_labelled(self, episode_ids):
-        return None
-
-    async def collect_episodes(self, count, labelled, revisit_ids=()):
-        made = [self._episode(labelled) for _ in range(count)]
-        self.memory.update({s.episode_id: s for s in made})
-        return Collected(tuple(s.episode_id for s in made), {}, count)
-
-    async def learn(self, spec):
-        train = construct_data([self.memory[e] for e in spec.train_ids], spec.features)
-        model = train_model(train, 'logistic', spec.seed, prefix=spec.candidate_id,
-                            cv_folds=spec.cv_folds)
-        check = construct_data([self.memory[e] for e in spec.check_ids], spec.features,
-                               require_label=False)
-        predictions = model.predict_matrix(check.X)[0] if len(check) else []
-        cv = model.cv_
-        record = ModelRecord(model.model_id, 'logistic', tuple(spec.features),
-                             tuple(model.classes_), float(model.cv_accuracy_), len(train))
-        return LearnAnswer(record, tuple(check.episode_ids), tuple(predictions),
-                           float(cv.accuracy) if cv else float('nan'),
-                           tuple(cv.classes) if cv else (),
-                           np.asarray(cv.confusion, dtype=float) if cv else np.zeros((0, 0)))
-
-    async def recognize_open(self, samples, model_id):
-        return OpenSetAnswer(model_id, tuple(s.episode_id for s in samples),
-                             tuple(True for _ in samples), tuple(0.0 for _ in samples), 1.0)
-
-    async def propose_routine(self, current, executions, min_support):
-        raise AssertionError('no routine here')
-
-    def publish(self, record):
-        self.published.append(record)
-
-    def log(self, level, text):
-        pass
 
 
 def _core(port, **config):
     settings = dict(initial_features=('weak',), min_samples=12, evidence_batch=30,
-                    holdout_batch=20, protocol=Protocol(repeats=4), open_set=False)
+                    holdout_batch=20, protocol=VerificationProtocol(repeats=4), open_set=False)
     settings.update(config)
     return loop.ThinkingCore(loop.Config(**settings), port, ThinkingMemory())
 
@@ -118,7 +32,7 @@ def _run(core, situation, cycles=6):
         for _ in range(cycles):
             outcome = await core.cycle(situation)
             outcomes.append(outcome)
-            if outcome not in (loop.ACCEPTED, loop.REJECTED, loop.COLLECTED):
+            if outcome not in (vocabulary.ACCEPTED, vocabulary.REJECTED, vocabulary.COLLECTED):
                 break
     asyncio.run(go())
     return outcomes
@@ -137,8 +51,8 @@ def test_the_ten_steps_are_named_functions_of_the_core():
 def test_no_evidence_is_a_need_the_plan_collects_then_the_useful_input_is_adopted():
     port = FakePort(seed=1)
     core = _core(port)
-    outcomes = _run(core, loop.Situation())
-    assert outcomes[:3] == [loop.COLLECTED, loop.ACCEPTED, loop.SUFFICIENT]
+    outcomes = _run(core, vocabulary.Situation())
+    assert outcomes[:3] == [vocabulary.COLLECTED, vocabulary.ACCEPTED, vocabulary.SUFFICIENT]
     plans = [r for r in port.published if isinstance(r, PlanRecord)]
     assert plans[0].need.kind == 'no_evidence' and plans[1].evidence_source == 'tell'
     assert core.objects.input_features == ('weak', 'tell') and core.objects.revision >= 2
@@ -152,9 +66,9 @@ def test_no_evidence_is_a_need_the_plan_collects_then_the_useful_input_is_adopte
 def test_a_problem_ends_when_its_budget_is_spent(budget):
     port = FakePort(seed=2, useful=False)         # no feature separates the classes
     core = _core(port, budget=budget, screening=False)
-    outcomes = _run(core, loop.Situation(), cycles=10)
+    outcomes = _run(core, vocabulary.Situation(), cycles=10)
     selections = [r for r in port.published if isinstance(r, PlanRecord) and r.evidence_source]
-    assert len(selections) == budget and outcomes[-1] == loop.OPEN
+    assert len(selections) == budget and outcomes[-1] == vocabulary.OPEN
     assert core.need is not None and core.closed_problems
     cost = sum(r.cost for r in port.published if isinstance(r, EvidenceRecord))
     assert cost == core.cost
@@ -164,8 +78,8 @@ def test_a_rejected_feature_is_no_source_until_the_evidence_grew():
     port = FakePort(seed=3)
     core = _core(port)
     core.book.reject('tell', 10_000)
-    asyncio.run(core.cycle(loop.Situation()))           # collects (no evidence yet)
-    quality = asyncio.run(loop.evaluate(core, loop.Situation()))
+    asyncio.run(core.cycle(vocabulary.Situation()))           # collects (no evidence yet)
+    quality = asyncio.run(loop.evaluate(core, vocabulary.Situation()))
     branch, need, evaluation = loop.identify_need(core, quality)
     assert 'tell' not in branch.sources(need, evaluation)
 
@@ -202,10 +116,10 @@ HOLDOUT_BATCH = 8
 
 
 def _first_verdict(port, extensions):
-    core = _core(port, holdout_batch=HOLDOUT_BATCH, protocol=Protocol(
+    core = _core(port, holdout_batch=HOLDOUT_BATCH, protocol=VerificationProtocol(
         repeats=4, holdout_confidence=1.0 - 0.0667 * (1 + extensions),
         holdout_extensions=extensions))
-    _run(core, loop.Situation(), cycles=2)
+    _run(core, vocabulary.Situation(), cycles=2)
     verdict = next(r for r in port.published if isinstance(r, VerdictRecord))
     fresh = [r for r in port.published if isinstance(r, EvidenceRecord)
              and r.purpose == HOLDOUT and r.plan_id == verdict.plan_id]

@@ -7,7 +7,7 @@ import numpy as np
 from tli_common.features import FeatureSet
 from tli_thinking import loop
 from tli_thinking.categories import find_groups, Group
-from tli_thinking.evidence_policy import ThinkingMemory
+from tli_thinking.evidence_preferences import ThinkingMemory
 from tli_thinking.objects import LearningObjectSet, ModelRecord
 from tli_thinking.outputs import OutputsEvaluation
 

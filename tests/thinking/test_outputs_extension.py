@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from tli_common.features import FeatureSet
-from tli_thinking import loop
+from tli_thinking import loop, vocabulary
 from tli_thinking.categories import CategoryCriteria
-from tli_thinking.evidence_policy import ThinkingMemory
+from tli_thinking.evidence_preferences import ThinkingMemory
 from tli_thinking.objects import LearningObjectSet, ModelRecord
 from tli_thinking.outputs import OutputsEvaluation, OutputsRetrieval
 from tli_thinking.port import (Collected, EvidenceRecord, LearnAnswer, OpenSetAnswer, Request,
@@ -122,10 +122,10 @@ def _verify(world: World, instances: int, extensions: int, batch: int = 4, other
         branch.views[f'o{i}v1'] = f'o{i}v0'
     ev = OutputsEvaluation(known, dict(pool), set(pool), set(pool))
     need = Need(COMPONENT_OUTPUTS, 'unexplained_observations', '', 2.0 * instances, 6.0)
-    retrieval = loop.Retrieval(records=len(pool), payload=OutputsRetrieval(space=('f',)))
-    plan = loop.Plan('plan-1', None, need, source='f', retrieval=retrieval,
+    retrieval = vocabulary.Retrieval(records=len(pool), payload=OutputsRetrieval(space=('f',)))
+    plan = vocabulary.Plan('plan-1', None, need, source='f', retrieval=retrieval,
                      requests=(Request(WORLD, batch, TRAIN, 'more unlabelled episodes'),))
-    evidence = loop.Evidence(['plan-1-train'], len(pool),
+    evidence = vocabulary.Evidence(['plan-1-train'], len(pool),
                              payload={'pool': dict(pool), 'unexplained': set(pool)})
 
     async def go(update=None):

@@ -5,9 +5,9 @@ import asyncio
 import numpy as np
 
 from tli_common.features import FeatureSet
-from tli_thinking import loop
+from tli_thinking import loop, vocabulary
 from tli_thinking.categories import CategoryCriteria, screen_group
-from tli_thinking.evidence_policy import ThinkingMemory
+from tli_thinking.evidence_preferences import ThinkingMemory
 from tli_thinking.objects import LearningObjectSet, ModelRecord
 from tli_thinking.outputs import OutputsEvaluation, OutputsRetrieval
 from tli_thinking.reasoning import COMPONENT_OUTPUTS, Need
@@ -47,11 +47,11 @@ def _material(stray_novelty: float, related: tuple[str, ...] = (), regions=(),
         branch.views[f'n{i}v1'] = f'n{i}v0'
     ev = OutputsEvaluation(known, dict(pool), set(pool), set(pool))
     need = Need(COMPONENT_OUTPUTS, 'unexplained_observations', '', 18.0, 6.0)
-    retrieval = loop.Retrieval(records=len(pool), related=related,
+    retrieval = vocabulary.Retrieval(records=len(pool), related=related,
                                payload=OutputsRetrieval(space=('f',),
                                                         regions=list(regions)))
-    plan = loop.Plan('plan-1', None, need, source='f', retrieval=retrieval)
-    evidence = loop.Evidence(list(pool), len(pool), payload={'pool': pool,
+    plan = vocabulary.Plan('plan-1', None, need, source='f', retrieval=retrieval)
+    evidence = vocabulary.Evidence(list(pool), len(pool), payload={'pool': pool,
                                                              'unexplained': set(pool)})
     return asyncio.run(branch.construct_data(plan, evidence, ev))
 

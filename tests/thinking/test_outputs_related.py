@@ -6,7 +6,7 @@ import numpy as np
 
 from tli_common.features import FeatureSet
 from tli_thinking import loop
-from tli_thinking.evidence_policy import ThinkingMemory
+from tli_thinking.evidence_preferences import ThinkingMemory
 from tli_thinking.objects import LearningObjectSet, ModelRecord
 from tli_thinking.outputs import OutputsEvaluation
 from tli_thinking.port import OpenSetAnswer, SHARED_INPUTS

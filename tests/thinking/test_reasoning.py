@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from tli_common.features import FeatureSet
 from tli_thinking.objects import LearningObjectSet, ModelRecord
-from tli_thinking.policy import CandidateBook, random_expansion
+from tli_thinking.candidate_book import CandidateBook, random_expansion
 from tli_thinking.reasoning import (COMPONENT_INPUTS, Evaluation, identify_need, make_splits,
-                                    Protocol, screen_candidates, verify)
+                                    VerificationProtocol, screen_candidates, verify)
 
 
 def _samples(n=80, seed=0):
@@ -86,7 +86,8 @@ def test_splits_are_stratified_disjoint_and_deterministic():
 
 
 def test_verify_accepts_a_consistent_gain_and_rejects_noise():
-    p = Protocol(repeats=5, min_improvement=0.03, min_win_fraction=0.8, confidence=0.95)
+    p = VerificationProtocol(repeats=5, min_improvement=0.03, min_win_fraction=0.8,
+                             confidence=0.95)
     good = verify([0.45, 0.5, 0.42, 0.48, 0.5], [0.95, 0.97, 0.9, 1.0, 0.96], p, 0.47, 0.95)
     assert good.accepted and good.lower_bound > 0.4
     noise = verify([0.45, 0.5, 0.42, 0.48, 0.5], [0.47, 0.48, 0.45, 0.47, 0.52], p, 0.47, 0.48)
@@ -104,7 +105,7 @@ def test_verify_accepts_a_consistent_gain_and_rejects_noise():
 def test_a_fresh_held_out_gain_must_be_no_chance():
     """Splits that share a small pool may all agree by luck; the fresh episodes decide: a gain
     of 2 episodes in 16 (both the candidate's) is no evidence, 5 of 5 is."""
-    p = Protocol(repeats=5, holdout_confidence=0.9)
+    p = VerificationProtocol(repeats=5, holdout_confidence=0.9)
     splits = ([0.4, 0.4, 0.6, 0.4, 0.4], [0.6, 0.6, 0.8, 0.6, 0.6])
     chance = verify(*splits, p, 0.375, 0.5, holdout_disagreements=(2, 0))
     assert not chance.accepted and 'chance' in chance.reason and 'p 0.250' in chance.reason
@@ -113,7 +114,7 @@ def test_a_fresh_held_out_gain_must_be_no_chance():
     clear = verify(*splits, p, 0.375, 0.688, holdout_disagreements=(5, 0))
     assert clear.accepted, clear.reason
     # the sign test can be switched off, and is not asked without the disagreements
-    assert verify(*splits, Protocol(repeats=5, holdout_confidence=0.0), 0.375, 0.5,
+    assert verify(*splits, VerificationProtocol(repeats=5, holdout_confidence=0.0), 0.375, 0.5,
                   holdout_disagreements=(2, 0)).accepted
     assert verify(*splits, p, 0.375, 0.5).accepted
     with pytest.raises(ValueError):
@@ -125,8 +126,8 @@ def test_the_sign_tests_level_is_shared_among_the_looks():
     the level: 5 of 5 won (p 0.031) is enough for one look at 0.05, not for one of three, where
     6 of 6 (p 0.016) is; the undecided verdict lets the caller look again."""
     splits = ([0.4, 0.4, 0.6, 0.4, 0.4], [0.6, 0.6, 0.8, 0.6, 0.6])
-    one = Protocol(repeats=5, holdout_confidence=0.95, holdout_extensions=0)
-    three = Protocol(repeats=5, holdout_confidence=0.95, holdout_extensions=2)
+    one = VerificationProtocol(repeats=5, holdout_confidence=0.95, holdout_extensions=0)
+    three = VerificationProtocol(repeats=5, holdout_confidence=0.95, holdout_extensions=2)
     assert one.holdout_alpha == pytest.approx(0.05)
     assert three.holdout_alpha == pytest.approx(0.05 / 3)
     assert verify(*splits, one, 0.375, 0.688, holdout_disagreements=(5, 0)).accepted

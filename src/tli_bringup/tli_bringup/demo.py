@@ -312,7 +312,7 @@ def run_thinking(args, out: pathlib.Path) -> list[str]:
     their simulated worlds) with Phi_t kept in the state folder; plots the useful-evidence rate
     of this and every earlier run."""
     from tli_bringup.experiments import thinking_adaptation as exp4
-    from tli_thinking.evidence_policy import ThinkingMemory
+    from tli_thinking.evidence_preferences import ThinkingMemory
 
     state_dir = args.state_path / 'thinking_problems' if args.state_path else None
     phi_file = state_dir / 'thinking.json' if state_dir else None

@@ -107,8 +107,7 @@ class WorldDeviceDriver(WorldDriver, DeviceTasks):
 
     def __init__(self, spin_once: Callable[[float], None] | None = None, **kwargs) -> None:
         super().__init__(spin_once, **kwargs)
-        from tli_bringup.graph import DEVICE_RESET_BESIDE_TABLETOP
-        self._setup_device(DEVICE_RESET_BESIDE_TABLETOP)
+        self._setup_device(topics.DEVICE_RESET)
         self._select = self.create_client(SelectWorld, topics.SELECT_WORLD)
         self._reseed = self.create_client(ResetWorld, topics.RESET_WORLD)
 

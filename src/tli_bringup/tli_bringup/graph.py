@@ -24,6 +24,7 @@ from typing import Any
 
 import yaml
 from ament_index_python.packages import get_package_prefix
+from tli_common import topics
 
 # (package, executable, node name) of every node of the graph, in start order.
 NODES = (
@@ -73,7 +74,7 @@ BESIDE_TABLETOP = {
     'device_sim_node': {'camera/color/image_raw': f'{DEVICE_CAMERA}/color/image_raw',
                         'camera/depth/image_raw': f'{DEVICE_CAMERA}/depth/image_raw',
                         'camera/color/camera_info': f'{DEVICE_CAMERA}/color/camera_info',
-                        '/clock': 'device/clock', 'tli/world/reset': 'tli/device/reset'},
+                        '/clock': 'device/clock', topics.RESET_WORLD: topics.DEVICE_RESET},
     'display_node': {'camera/color/image_raw': f'{DEVICE_CAMERA}/color/image_raw',
                      '/clock': 'device/clock'},
     # an action's name is remapped through its services and topics (rcl does not apply a
@@ -82,7 +83,6 @@ BESIDE_TABLETOP = {
                  f'tli/tabletop/execute_actions/_action/{part}'
                  for part in ('send_goal', 'cancel_goal', 'get_result', 'feedback', 'status')},
 }
-DEVICE_RESET_BESIDE_TABLETOP = 'tli/device/reset'
 
 
 def node_remaps(config: GraphConfig) -> dict[str, dict[str, str]]:

@@ -223,8 +223,8 @@ def bag_metadata(topics: Iterable[_Topic], files: Iterable[_File],
     }}
 
 
-# libyaml's emitter writes the same text as PyYAML's safe dumper, 6x faster (18 -> 2.8 ms for
-# 15 topics, rewritten at every flush)
+# libyaml's emitter writes the same text as PyYAML's safe dumper, several times faster
+# (metadata.yaml is rewritten at every flush)
 _DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
 
 

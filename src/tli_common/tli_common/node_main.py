@@ -28,9 +28,8 @@ def destroy_actions(node: Node) -> None:
 
     rclpy's destroy_node destroys publishers, subscriptions, services, clients and timers but
     leaves a node's waitables to the garbage collector: until that ran, an action server's
-    services and topics stayed on the graph, and in one process a later graph on the same
-    domain found the earlier graphs' PerformTask servers beside its own (its client then waited
-    on them, and a test of five device graphs in a row timed out at the fourth)."""
+    services and topics stayed on the graph, and a later graph in the same process and domain
+    found the earlier graphs' action servers beside its own (and its client waited on them)."""
     for waitable in list(node.waitables):
         if isinstance(waitable, (ActionServer, ActionClient)):
             waitable.destroy()
@@ -43,8 +42,8 @@ def spin(executor: Executor) -> None:
     rclpy's signal thread wakes the executors (a guard condition) and shuts the context down in
     C, where the context's on_shutdown callbacks (the executor's own wake-up) do not run. An
     executor woken before the shutdown lands sees its context still ok, goes back to an
-    unbounded wait, and a stopped node then waits for a second signal (seen here: memory_node
-    after a burst, 1 stop in 5). A bounded wait sees the shut-down context within a period.
+    unbounded wait, and a stopped node then waits for a second signal. A bounded wait sees the
+    shut-down context within a period.
     """
     context = executor.context
     while context.ok():

@@ -2,11 +2,10 @@
 
 TLI's linear algebra is small (plane fits on a few hundred points, covariances of tens of
 features), where OpenBLAS's worker threads buy nothing: after each call they spin, waiting for
-the next one, and on this 2-core machine that spinning took most of a core per process
-(experiment 4's round alone: 196 s of CPU for 132 s of wall time, 120 s for 122 s with one
-thread; the same round file). numpy and scipy each bring an OpenBLAS of their own; both are
-limited. A user who sets ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS`` or ``MKL_NUM_THREADS``
-keeps what they set.
+the next one, and that spinning takes CPU from every other process of the graph
+(docs/measurements.md has the figures). numpy and scipy each bring an OpenBLAS of their own;
+both are limited. A user who sets ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS`` or
+``MKL_NUM_THREADS`` keeps what they set.
 """
 
 from __future__ import annotations

@@ -35,6 +35,8 @@ EXECUTIONS = 'tli/thinking/executions'
 PLACE_OBJECT = 'tli/world/place_object'
 CAPTURE = 'tli/perception/capture'
 RESET_WORLD = 'tli/world/reset'
+# a device world's RESET_WORLD when it runs beside a tabletop world (remapped out of its way)
+DEVICE_RESET = 'tli/device/reset'
 SELECT_WORLD = 'tli/world/select'
 EPISODE_TRUTH = 'tli/world/episode_truth'
 LEARN = 'tli/learning/learn'

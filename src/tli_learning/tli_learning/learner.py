@@ -130,7 +130,7 @@ class CVResult:
     message: str = ''
 
 
-def check_feature_names(feature_names: Sequence[str]) -> tuple[str, ...]:
+def distinct_feature_names(feature_names: Sequence[str]) -> tuple[str, ...]:
     """The names as a tuple; ValueError for none, an empty one or a repeated one."""
     names = tuple(feature_names)
     if not names:
@@ -182,7 +182,7 @@ def construct_data(feature_sets: Sequence[FeatureSet], feature_names: Sequence[s
     among the samples), when it has no label (if ``require_label``), or when its episode already
     appeared earlier in ``feature_sets``. Raises ValueError for an empty or repeated feature name.
     """
-    names = check_feature_names(feature_names)
+    names = distinct_feature_names(feature_names)
     expected = dict(sizes) if sizes is not None else _expected_sizes(feature_sets, names)
     rows: list[np.ndarray] = []
     labels: list[str] = []

@@ -28,7 +28,7 @@ from tli_common.features import FeatureSet
 from tli_common.node_main import run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_common.routines import RoutineError
-from tli_learning.learner import (check_feature_names, construct_data, DEFAULT_MODEL_TYPE,
+from tli_learning.learner import (distinct_feature_names, construct_data, DEFAULT_MODEL_TYPE,
                                   make_estimator, MODEL_TYPES, ModelStore, select_model_type,
                                   train_model, TrainedModel)
 from tli_learning.novelty import ClassNovelty, DEFAULT_LOOK_MIN, DEFAULT_MARGIN, DEFAULT_QUANTILE
@@ -267,7 +267,7 @@ class LearningNode(Node):
     async def _learn(self, request: Learn.Request, response: Learn.Response) -> None:
         model_type = request.model_type or self.get_parameter('default_model_type').value
         make_estimator(model_type, request.seed, **self._hyper())  # reject a bad type early
-        check_feature_names(request.features)
+        distinct_feature_names(request.features)
         if request.predictions_only and request.publish_candidate:
             raise ValueError('a predictions-only model is not kept: it cannot be a published '
                              'candidate (predictions_only and publish_candidate exclude each '

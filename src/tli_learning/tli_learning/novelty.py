@@ -28,10 +28,9 @@ Gaussian detectors of open-set recognition (Mahalanobis distance with a shared c
   samples, sets the scale; the chi distribution with as many degrees of freedom as features
   sets the shape: threshold = margin * median * sqrt(chi2(quantile) / chi2(0.5)).
 
-Experiment 2, 30 rounds (README): with the class scales the first model calls 0.5 % of the
-known test episodes with a normal first frame unknown (1.1 % with one pooled scale), the final
-model, after the new category joined, 0.7 % (2.1 %), every new-kind episode still unknown.
-`scripts/open_set_check.py SCENARIO --with-new 15 [--pooled]` compares the two offline.
+Per-class scales call fewer known views unknown than one pooled scale, and keep every new kind
+unknown (docs/measurements.md; `scripts/open_set_check.py SCENARIO --with-new 15 [--pooled]`
+compares the two offline).
 """
 
 from __future__ import annotations
@@ -49,10 +48,9 @@ from sklearn.preprocessing import StandardScaler
 
 DEFAULT_QUANTILE = 0.9999
 # The out-of-fold calibration puts the known categories' own unusual views (a pose whose
-# silhouette is rare) just beyond margin 1: 2 % of the shipped worlds' known test episodes at
-# 1.0, 0.6 % at 1.4, every new object kind still beyond it; at 1.7 a new kind shaped like a
-# known one starts to pass as known (`scripts/open_set_check.py`; measured with one pooled
-# scale for all classes, before the class scales).
+# silhouette is rare) just beyond margin 1; the margin lets them in while every new object kind
+# stays beyond it, short of where a new kind shaped like a known one would pass as known
+# (docs/measurements.md, `scripts/open_set_check.py`).
 DEFAULT_MARGIN = 1.4
 DEFAULT_LOOK_MIN = 0
 

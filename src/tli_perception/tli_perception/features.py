@@ -189,7 +189,7 @@ class ColourReference:
         return np.clip(np.where(saturated, (1.0 + gains) / 2.0, rgb * gains), 0.0, 1.0)
 
 
-def check_feature_names(names: Iterable[str] | None) -> tuple[str, ...]:
+def canonical_features(names: Iterable[str] | None) -> tuple[str, ...]:
     """Return the requested feature names in canonical order; None means all of them.
 
     Raises ValueError listing the known names when a name is unknown.
@@ -241,7 +241,7 @@ def extract_features(rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
     it they are measured as they are. Raises PerceptionError when the data hold no usable
     object and ValueError for an unknown feature name.
     """
-    names = check_feature_names(offered)
+    names = canonical_features(offered)
     out: dict[str, ExtractedFeature] = {}
     if IMAGE_FEATURES.intersection(names):
         rgb = _check_rgb_layout(rgb)

@@ -63,7 +63,7 @@ from tli_common.sequence import PublisherCounts, SequenceGaps
 from tli_msgs.msg import Episode, Observation
 
 from tli_perception.features import (
-    check_feature_names, ColourReference, extract_features, FEATURE_NAMES, Intrinsics,
+    canonical_features, ColourReference, extract_features, FEATURE_NAMES, Intrinsics,
     object_outline, PerceptionError)
 from tli_perception.stream_report import StreamReport
 from tli_perception.sync import StampSynchronizer, SyncedSet
@@ -223,7 +223,7 @@ class PerceptionNode(Node):
         sensor_qos = QoSProfile(depth=qos.SENSOR_QOS.depth, history=qos.SENSOR_QOS.history,
                                 durability=qos.SENSOR_QOS.durability,
                                 reliability=SENSOR_RELIABILITY[reliability])
-        self._features = check_feature_names(features)
+        self._features = canonical_features(features)
         self._use_scale = bool(use_scale) and 'weight' in self._features
         # The episode id is not optional when it is required: a set waits for its Episode
         # (bounded by max_pending), whatever order the executor takes the topics in.
@@ -366,7 +366,7 @@ class PerceptionNode(Node):
 
     def _report_losses(self) -> list[str]:
         """Log the period's losses, if any; the streams that lost messages in it."""
-        self.report.incomplete_sets(self._sync.dropped)
+        self.report.incomplete_sets(self._sync.dropped, self._sync.missing)
         line, lossy = self.report.summary(self._report_period)
         if line is not None:
             self.get_logger().warning(line)

@@ -26,6 +26,7 @@ class _Period:
     observations: int = 0
     behind: int = 0
     incomplete: int = 0
+    missing: dict[str, int] = field(default_factory=dict)   # stream -> incomplete sets without it
 
 
 class StreamReport:
@@ -46,6 +47,7 @@ class StreamReport:
         self.behind = 0          # complete sets dropped on purpose: perception was behind
         self.incomplete = 0      # sets that never completed (a stream's message missing)
         self.sets_lost = 0       # sets lost before perception, as far as the counts show
+        self._missing: dict[str, int] = {}   # the synchroniser's per-stream totals, last seen
 
     def received(self, stream: str, lost_before: int = 0) -> None:
         """One message of `stream` arrived, `lost_before` of its publisher's were missing."""
@@ -64,10 +66,16 @@ class StreamReport:
         self.behind += 1
         self._period.behind += 1
 
-    def incomplete_sets(self, total: int) -> None:
-        """The synchroniser's count of sets dropped incomplete, so far."""
+    def incomplete_sets(self, total: int, missing: Mapping[str, int] | None = None) -> None:
+        """The synchroniser's count of sets dropped incomplete so far, and per stream how many
+        of them lacked it."""
         self._period.incomplete += max(total - self.incomplete, 0)
         self.incomplete = max(total, self.incomplete)
+        for stream, count in (missing or {}).items():
+            new = count - self._missing.get(stream, 0)
+            if new > 0:
+                self._period.missing[stream] = self._period.missing.get(stream, 0) + new
+                self._missing[stream] = count
 
     def _name(self, stream: str) -> str:
         return self._said.get(stream, stream)
@@ -109,7 +117,8 @@ class StreamReport:
 
     def summary(self, seconds: float) -> tuple[str | None, list[str]]:
         """(the line for the period that ends now, or None when nothing was lost or dropped;
-        the streams that lost messages in it), and a new period begins."""
+        the streams that lost messages in it: by sequence gaps, or missing from sets that never
+        completed), and a new period begins."""
         period, self._period = self._period, _Period()
         if not (period.lost or period.behind or period.incomplete):
             return None, []
@@ -119,10 +128,14 @@ class StreamReport:
         lost_sets = max([period.incomplete] + [period.lost.get(s, 0) for s in self.required])
         self.sets_lost += lost_sets
         if period.incomplete or period.lost:
-            missing = ', '.join(f'{self._name(n)} {k}' for n, k in sorted(period.lost.items()))
+            gaps = ', '.join(f'{self._name(n)} {k}' for n, k in sorted(period.lost.items()))
+            lacking = ', '.join(f'{self._name(n)} {k}'
+                                for n, k in sorted(period.missing.items()))
+            why = ([f"messages missing by the publishers' sequence numbers: {gaps}"]
+                   if gaps else []) + ([f'sets that never completed, without: {lacking}']
+                                      if lacking else [])
             parts.append(f'{lost_sets} frame set(s) lost before perception'
-                         + (f" (messages missing by the publishers' sequence numbers: "
-                            f'{missing})' if missing else ''))
+                         + (f' ({"; ".join(why)})' if why else ''))
         if period.behind:
             parts.append(f'{period.behind} set(s) dropped on purpose, perception was behind')
         received = ', '.join(f'{self._name(n)} {k}' for n, k in period.received.items())
@@ -130,4 +143,4 @@ class StreamReport:
                 + f'; {period.observations} observation(s) made, received {received or "none"}'
                 + f' (so far: {self.sets_lost} lost, {self.behind} dropped, '
                   f'{self.observations} observations)')
-        return line, sorted(period.lost)
+        return line, sorted(set(period.lost) | set(period.missing))

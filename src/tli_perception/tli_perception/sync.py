@@ -53,6 +53,7 @@ class StampSynchronizer:
         self.grace_messages = int(grace_messages)
         self.slop_ns = int(slop_ns)
         self.dropped = 0
+        self.missing: dict[str, int] = {}   # per required stream: dropped sets it was missing in
         self.late = 0
         self.emitted = 0
         self._pending: dict[int, dict[str, Any]] = {}
@@ -140,7 +141,10 @@ class StampSynchronizer:
             if oldest in self._deadline:
                 out.append(self._emit(oldest))
             else:
-                del self._pending[oldest]
+                entry = self._pending.pop(oldest)
+                for stream in self.required:
+                    if stream not in entry:
+                        self.missing[stream] = self.missing.get(stream, 0) + 1
                 self._finish(oldest)
                 self.dropped += 1
         return out

@@ -20,7 +20,6 @@ from dataclasses import dataclass
 import math
 import re
 import tempfile
-import time
 
 import numpy as np
 import pybullet as p
@@ -627,34 +626,3 @@ def _aligned(orientation) -> bool:
     """The tool axis points along +x within about 1 degree."""
     axis = p.getMatrixFromQuaternion(orientation)[2::3]
     return axis[0] > math.cos(math.radians(1.0))
-
-
-def benchmark(name: str = 'washing_machine', seed: int = 0,
-              button: str = '') -> dict[str, float | str]:
-    """Sim and wall time of a press (of `button`, default: the device file's first button), an
-    observe, a wait and a render."""
-    from tli_sim.device import load_device_scenario
-    out: dict[str, float | str] = {}
-    scenario = load_device_scenario(name)
-    press = PRESS_PREFIX + scenario.device.button(button or
-                                                  scenario.device.button_names[0]).name
-    out['button'] = press
-    with DeviceWorld(scenario, seed) as world:
-        for key, action in (('press', press), ('observe', OBSERVE), ('wait', WAIT),
-                            ('press_from_clear', press)):
-            wall = time.perf_counter()
-            result = world.run(action)
-            out[f'{key}_sim_s'] = result.duration
-            out[f'{key}_wall_ms'] = (time.perf_counter() - wall) * 1e3
-        world.render()
-        wall = time.perf_counter()
-        for _ in range(20):
-            world.render()
-        out['render_wall_ms'] = (time.perf_counter() - wall) / 20 * 1e3
-    return out
-
-
-if __name__ == '__main__':
-    import sys
-    print(benchmark(sys.argv[1] if len(sys.argv) > 1 else 'washing_machine', 0,
-                    sys.argv[2] if len(sys.argv) > 2 else ''))

@@ -7,7 +7,6 @@ from dataclasses import dataclass, replace
 import math
 import shutil
 import tempfile
-import time
 from typing import Any
 
 import numpy as np
@@ -780,43 +779,3 @@ class World(PhysicsWorld):
             self._textures[key] = (p.loadTexture(path, physicsClientId=self._client),
                                    float(image[:, :, 0].mean()) / 255.0)
         return self._textures[key]
-
-
-def benchmark(scenario_name: str = 'feature_adaptation', frames: int = 50,
-              seed: int = 0) -> dict[str, float]:
-    """Mean wall and CPU time of render() and place_object() for a scenario [ms].
-
-    CPU time (this process only) is the figure to compare across machines: wall time also
-    counts whatever else shares the cores.
-    """
-    from tli_sim.scenario import load_scenario
-
-    def timed(action, count: int) -> tuple[float, float]:
-        wall, cpu = time.perf_counter(), time.process_time()
-        for _ in range(count):
-            action()
-        return ((time.perf_counter() - wall) / count * 1e3,
-                (time.process_time() - cpu) / count * 1e3)
-
-    with World(load_scenario(scenario_name), seed) as world:
-        place_wall, place_cpu = timed(world.place_object, 10)
-        world.render()
-        render_wall, render_cpu = timed(world.render, frames)
-        cam = world.scenario.world.camera
-    return {'width': cam.width, 'height': cam.height, 'render_ms': render_wall,
-            'render_cpu_ms': render_cpu, 'place_ms': place_wall, 'place_cpu_ms': place_cpu}
-
-
-def main() -> None:
-    """Print the render time per frame: python -m tli_sim.world [scenario] [frames]."""
-    import sys
-    name = sys.argv[1] if len(sys.argv) > 1 else 'feature_adaptation'
-    frames = int(sys.argv[2]) if len(sys.argv) > 2 else 50
-    r = benchmark(name, frames)
-    print(f'{name}: {r["width"]}x{r["height"]} render {r["render_ms"]:.1f} ms/frame '
-          f'(cpu {r["render_cpu_ms"]:.1f} ms), place_object {r["place_ms"]:.1f} ms '
-          f'(cpu {r["place_cpu_ms"]:.1f} ms)')
-
-
-if __name__ == '__main__':
-    main()

@@ -40,8 +40,8 @@ import numpy as np
 from tli_common.routines import (ACT, Execution, kind_of, open_loop, ORIGIN_INITIAL,
                                  ORIGIN_SEARCHED, Routine)
 
-from tli_thinking.loop import (Candidate, candidate_record, Evidence, evidence_record, Plan,
-                               Retrieval, REJECTED, Situation)
+from tli_thinking.vocabulary import (Candidate, candidate_record, Evidence, evidence_record,
+                                     IDENTIFY_NEED, Plan, Retrieval, REJECTED, Situation)
 from tli_thinking.port import (Criterion, DIRECT, EXECUTION, FAILED, HOLDOUT, MEMORY,
                                OP_REPLACE_ROUTINE, PAST_TASKS, RANDOM_NOISE, Request,
                                SHARED_ACTIONS, SHARED_GOAL, SUCCESSFUL, TRAIN, Verdict)
@@ -230,7 +230,7 @@ class ActionsBranch:
         ev = await self.evaluate(Situation(goal=goal, routine=routine))
         need = self.identify_need(ev)
         core.need = need
-        core.set_phase(2)
+        core.set_phase(IDENTIFY_NEED)
         if need is None:
             return
         if mode in ('random', 'rl'):

@@ -42,6 +42,7 @@ import numpy as np
 from sklearn.cluster import AgglomerativeClustering
 from sklearn.preprocessing import StandardScaler
 
+from tli_thinking.port import Criterion
 from tli_thinking.reasoning import make_splits
 
 
@@ -81,14 +82,6 @@ class Group:
                                               # (one pose each; empty: not linked)
     disputed: tuple[str, ...] = ()     # instances with as many views elsewhere as here: another
                                        # view would decide where they belong
-
-
-@dataclass(frozen=True)
-class Criterion:
-    name: str
-    value: float
-    threshold: float
-    passed: bool
 
 
 @dataclass(frozen=True)
@@ -146,10 +139,8 @@ def known_spread(Z: np.ndarray, labels: Sequence[str]) -> float:
 
 # A labelled view farther from its class's median than this many times the class's median
 # distance is an odd view of it (a colour cast, an occlusion), not the class's width: far beyond
-# a compact class's own tail (none of 20 draws of 10-dimensional normal classes loses a view).
-# Of experiment 2's 45 labelled views per round it sets aside 0.4 without anomalies and 3.2 in
-# the anomalies world, whose known spread falls from 1.91 to 1.61 (1.57 -> 1.56 without
-# anomalies): `python scripts/known_spread.py BAG...` over 30 rounds of each.
+# a compact class's own tail, so that the known spread a new group is compared with is the
+# classes' width, not their odd views (docs/measurements.md).
 OUTLIER_RATIO = 3.5
 
 

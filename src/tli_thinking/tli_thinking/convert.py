@@ -8,7 +8,8 @@ from tli_msgs.msg import (LearningNeed, LearningObjects, ModelInfo, Relation,
 from tli_common.conversions import routine_from_msg, routine_to_msg
 from tli_thinking.objects import (ActionRelation, LearningObjectSet, ModelRecord,
                                   RecognitionRelation)
-from tli_thinking.reasoning import Need, Protocol, Verdict
+from tli_thinking import reasoning
+from tli_thinking.reasoning import Need, Verdict
 
 
 def model_from_msg(msg: ModelInfo) -> ModelRecord:
@@ -67,7 +68,7 @@ def need_to_msg(need: Need | None) -> LearningNeed:
                         score=float(need.score), threshold=float(need.threshold))
 
 
-def protocol_to_msg(p: Protocol) -> VerificationProtocol:
+def protocol_to_msg(p: reasoning.VerificationProtocol) -> VerificationProtocol:
     return VerificationProtocol(repeats=p.repeats, holdout_fraction=p.holdout_fraction,
                                 min_improvement=p.min_improvement,
                                 min_win_fraction=p.min_win_fraction, confidence=p.confidence,

@@ -31,16 +31,16 @@ import numpy as np
 
 from tli_common.features import FeatureSet
 
-from tli_thinking.loop import (Candidate, COMPONENT_MODEL, CycleError, Evidence, evidence_record,
-                               Plan, Retrieval, Situation, ADAPTED, OPEN)
+from tli_thinking.vocabulary import (Candidate, CycleError, Evidence, evidence_record, Plan,
+                                     Retrieval, Situation, ADAPTED, OPEN)
 from tli_thinking.objects import ModelRecord
-from tli_thinking.policy import random_expansion
+from tli_thinking.candidate_book import random_expansion
 from tli_thinking.port import (DIRECT, FAILED, HOLDOUT, LearnAnswer, LearnSpec, MEMORY,
                                OP_ADD_INPUT_FEATURES, PARTIAL_MATCHES, PAST_TASKS, RANDOM_NOISE,
                                Request, SHARED_INPUTS, SHARED_OUTPUTS, SUCCESSFUL, TRAIN,
                                UNKNOWN_CLUSTERS, Verdict, WORLD)
-from tli_thinking.reasoning import (accuracy, COMPONENT_INPUTS, Evaluation, make_splits, Need,
-                                    screen_candidates, verify)
+from tli_thinking.reasoning import (accuracy, COMPONENT_INPUTS, COMPONENT_MODEL, Evaluation,
+                                    make_splits, Need, screen_candidates, verify)
 
 NEIGHBOURS = 4      # related observations per situation sample (shared inputs)
 RELATED_LIMIT = 200  # most related observations one widening adds

@@ -4,7 +4,9 @@
 problems); the ten steps of the loop are the module-level functions below, each named as in the
 paper and each delegating what differs between the learning objects to a *branch*: inputs X_t
 (`tli_thinking.inputs`), outputs and model Y_t / M_t (`tli_thinking.outputs`) and action
-routines A_t / R_t^act (`tli_thinking.actions`). The graph is reached only through a `Port`
+routines A_t / R_t^act (`tli_thinking.actions`); what they talk about (situation, plan,
+evidence, candidate, phases, outcomes) is `tli_thinking.vocabulary`, which imports neither
+the loop nor a branch. The graph is reached only through a `Port`
 (`tli_thinking.port`): the thinking node implements it with rclpy, tests with fakes.
 
 One pass (`ThinkingCore.cycle`):
@@ -18,15 +20,17 @@ One pass (`ThinkingCore.cycle`):
 5. `construct_data`  D_t: the branch's learning material;
 6. `learn`           L_t: learning's Learn / ProposeRoutine (or thinking's grouping) on D_t;
 7. `verify`          v_t: the branch's one verification (pending until enough runs, routines);
-8. `update_knowledge` K_{t+1}: the verdict to memory (before O_t changes, so that nothing is
-                     ever in use unverified); rejected candidates kept;
-9. `update_object`   O_{t+1}: only after a positive verdict;
+8. `update_object`   O_{t+1}: only after a positive verdict;
+9. `update_knowledge` K_{t+1}: the verdict to memory; rejected candidates kept;
 10. `improve_thinking` Phi_{t+1}: the verdict updates the evidence-selection strategy.
+
+Steps 8 and 9 run in the order 9, 8 (`ThinkingCore.conclude`): memory and every observer hold
+the verdict before O_t changes, so that nothing is ever in use unverified.
 
 Strategies are chosen once: ``fixed`` never changes O_t (it still evaluates and reports the
 need), ``random`` expands without evidence or verification (the paper's random baselines), and
 the verified loop selects evidence as ``proposed`` (learns), ``no_improvement`` or
-``memory_only`` (see `tli_thinking.selection`).
+``memory_only`` (see `tli_thinking.evidence_selection`).
 """
 
 from __future__ import annotations
@@ -34,42 +38,28 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 import math
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from tli_common.features import FeatureSet
 
+from tli_thinking.actions import ActionsBranch
+from tli_thinking.inputs import InputsBranch
+from tli_thinking.outputs import OutputsBranch
 from tli_thinking.categories import CategoryCriteria
-from tli_thinking.evidence_policy import context_key, ThinkingMemory
+from tli_thinking.evidence_preferences import context_key, ThinkingMemory
 from tli_thinking.objects import LearningObjectSet
-from tli_thinking.policy import CandidateBook
-from tli_thinking.port import (CandidateRecord, DIRECT, EvidenceRecord, PlanRecord, Port,
-                               HISTORY_SOURCES, RELATIONS, Request, Verdict,
+from tli_thinking.candidate_book import CandidateBook
+from tli_thinking.port import (EvidenceRecord, Port,
+                               HISTORY_SOURCES, RELATIONS, Verdict,
                                VerdictRecord)
-from tli_thinking.reasoning import COMPONENT_MODEL, Need, Protocol as VerificationProtocol
-from tli_thinking.selection import Choice, make_selection, Problem, SelectionStrategy
-
-# ThinkingState.PHASE_*
-IDLE, EVALUATE, IDENTIFY_NEED, PLAN_EVIDENCE, COLLECT, LEARN, VERIFY, UPDATE = range(8)
-
-COMPONENT_NAMES = {1: 'inputs', 2: 'outputs', 3: 'model', 4: 'actions'}
-
-# Cycle outcomes
-SUFFICIENT = 'sufficient'       # no need: O_t serves the situation
-ACCEPTED = 'accepted'           # a verified update changed O_t: evaluate again
-REJECTED = 'rejected'           # the selection's candidate was rejected (problem still open)
-COLLECTED = 'collected'         # evidence was collected for a need without candidates
-OPEN = 'open'                   # a need remains, nothing more to do for it now
-PENDING = 'pending'             # a candidate awaits more verification runs
-ADAPTED = 'adapted'             # O_t changed without verification (the random baselines)
-
-STRATEGIES = ('proposed', 'no_improvement', 'memory_only', 'fixed', 'random')
-ROUTINE_STRATEGIES = STRATEGIES + ('rl',)
-
-
-class CycleError(RuntimeError):
-    """A step of the loop could not be carried out (a service failed, bad objects)."""
+from tli_thinking.reasoning import COMPONENT_MODEL, Need, VerificationProtocol
+from tli_thinking.evidence_selection import Choice, make_selection, Problem, SelectionStrategy
+from tli_thinking.vocabulary import (
+    ACCEPTED, Branch, Candidate, COLLECTED, COLLECT, CycleError, EVALUATE, Evidence, IDENTIFY_NEED,
+    IDLE, LEARN, OPEN, PENDING, Phase, Plan, PLAN_EVIDENCE, REJECTED, ROUTINE_STRATEGIES,
+    Situation, STRATEGIES, SUFFICIENT, UPDATE, VERIFY)
 
 
 @dataclass(frozen=True)
@@ -129,110 +119,10 @@ class Config:
         return name if name in ('fixed', 'random', 'rl') else 'verified'
 
     def selection_name(self, component: str) -> str:
-        """How the verified loop of a component selects evidence (`tli_thinking.selection`)."""
+        """How the verified loop of a component selects evidence
+        (`tli_thinking.evidence_selection`)."""
         name = self._strategy(component)
         return name if name in ('proposed', 'no_improvement', 'memory_only') else 'proposed'
-
-
-@dataclass
-class Situation:
-    """s_t: what a goal concerns. Observations by id (None: the most recent ones), or a task."""
-
-    episode_ids: list[str] | None = None
-    goal: str = ''                      # actions: the task's goal key
-    routine: Any = None                 # actions: the routine that served the task
-
-    def add(self, ids: Sequence[str]) -> None:
-        """Episodes the goal's plans collected join an explicit situation."""
-        if self.episode_ids is not None:
-            held = set(self.episode_ids)
-            self.episode_ids.extend(i for i in dict.fromkeys(ids) if i not in held)
-
-
-@dataclass
-class Retrieval:
-    """What memory holds for a (source, scope) before anything is collected (PlanEvidence)."""
-
-    records: int                        # records the evidence will hold (0: nothing)
-    related: tuple[str, ...] = ()       # ids the widened scope adds
-    payload: Any = None                 # branch-specific
-    candidates: tuple[str, ...] = ()    # candidate inputs the evidence bears (inputs)
-
-
-@dataclass
-class Plan:
-    """P_t inside the core (published as a PlanRecord)."""
-
-    plan_id: str
-    problem: Problem | None
-    need: Need
-    source: str = ''
-    scope: str = DIRECT
-    selection: str = ''
-    retrieval: Retrieval | None = None
-    requests: tuple[Request, ...] = ()
-    candidate_features: tuple[str, ...] = ()
-    candidate_scores: tuple[float, ...] = ()
-    collect_only: bool = False          # a need without candidates (no evidence yet)
-
-    def record(self, strategy: str, target: int, protocol: Any) -> PlanRecord:
-        return PlanRecord(plan_id=self.plan_id,
-                          problem_id=self.problem.problem_id if self.problem else '',
-                          strategy=strategy, need=self.need, target=target,
-                          evidence_source=self.source, scope=self.scope,
-                          selection=self.selection,
-                          candidate_features=self.candidate_features,
-                          candidate_scores=self.candidate_scores, requests=self.requests,
-                          protocol=protocol)
-
-
-@dataclass
-class Evidence:
-    """E_t inside the core: what was collected, per purpose."""
-
-    evidence_ids: list[str] = field(default_factory=list)
-    records: int = 0
-    related: tuple[str, ...] = ()
-    payload: Any = None                 # branch-specific
-
-
-@dataclass
-class Candidate:
-    """L_t: a candidate update (None payload: learning made nothing of the evidence)."""
-
-    candidate_id: str
-    payload: Any = None
-    reason: str = ''
-    inconclusive: bool = False   # nothing made for want of evidence (more may help)
-
-
-class Branch(Protocol):
-    """What differs between the learning objects; see the module docstring."""
-
-    component: str
-    target: int
-    waits: bool     # an unresolved problem waits for more direct evidence (else it closes)
-
-    async def evaluate(self, situation: Situation) -> Any: ...
-    def identify_need(self, evaluation: Any) -> Need | None: ...
-    def direct_records(self, evaluation: Any) -> int: ...
-    def sources(self, need: Need, evaluation: Any) -> list[str]: ...
-    async def screen(self, need: Need, evaluation: Any,
-                     sources: Sequence[str]) -> dict[str, float]: ...
-    async def retrieve(self, need: Need, evaluation: Any, source: str,
-                       scope: str) -> Retrieval: ...
-    def requests(self, plan: Plan, evaluation: Any) -> tuple[Request, ...]: ...
-    async def collect(self, plan: Plan, evaluation: Any) -> Evidence: ...
-    async def construct_data(self, plan: Plan, evidence: Evidence,
-                             evaluation: Any) -> Any: ...
-    async def learn(self, plan: Plan, material: Any) -> Candidate: ...
-    async def verify(self, plan: Plan, candidate: Candidate, material: Any) -> Verdict: ...
-    async def update_object(self, plan: Plan, candidate: Candidate, material: Any,
-                            verdict: Verdict) -> None: ...
-    def rejected(self, plan: Plan, candidate: Candidate, material: Any,
-                 verdict: Verdict) -> None: ...
-    def closed(self, problem: Problem) -> None: ...
-    async def expand_unverified(self, need: Need, evaluation: Any) -> str: ...
 
 
 class ThinkingCore:
@@ -240,10 +130,6 @@ class ThinkingCore:
 
     def __init__(self, config: Config, port: Port, memory: ThinkingMemory | None = None,
                  objects: LearningObjectSet | None = None) -> None:
-        from tli_thinking.actions import ActionsBranch
-        from tli_thinking.inputs import InputsBranch
-        from tli_thinking.outputs import OutputsBranch
-
         self.config = config
         self.port = port
         self.memory = memory if memory is not None else ThinkingMemory()
@@ -290,9 +176,14 @@ class ThinkingCore:
         self.objects = objects
         self.on_objects()
 
-    def set_phase(self, phase: int, detail: str = '') -> None:
-        self.phase = phase
-        self.on_phase(phase, detail)
+    def set_phase(self, phase: Phase, detail: str = '') -> None:
+        self.phase = Phase(phase)
+        self.on_phase(self.phase, detail)
+
+    def spend(self, record: EvidenceRecord) -> None:
+        """An evidence batch of a plan: published, and its cost counted."""
+        self.port.publish(record)
+        self.cost += float(record.cost)
 
     def next_plan_id(self) -> str:
         self._plans += 1
@@ -593,24 +484,3 @@ def improve_thinking(core: ThinkingCore, branch: Branch, plan: Plan, evidence: E
     if problem.solved or (problem.spent and not problem.widen):
         core.close_problem(problem, branch.component)
     core.on_state()
-
-
-def candidate_record(plan: Plan, candidate: Candidate, operation: int,
-                     **content: Any) -> CandidateRecord:
-    return CandidateRecord(candidate_id=candidate.candidate_id, plan_id=plan.plan_id,
-                           operation=operation, **content)
-
-
-def evidence_record(core: ThinkingCore, plan: Plan, kind: str, source: str, purpose: int,
-                    ids: Sequence[str], cost: float, records: int = 0,
-                    related: Sequence[str] = (), revisit_of: Sequence[str] = ()
-                    ) -> EvidenceRecord:
-    """Publish one evidence batch of a plan and account for its cost."""
-    record = EvidenceRecord(evidence_id=f'{plan.plan_id}-{kind}', plan_id=plan.plan_id,
-                            source=source, purpose=purpose, episode_ids=tuple(ids),
-                            cost=float(cost), evidence_source=plan.source, scope=plan.scope,
-                            records=int(records), related_ids=tuple(related),
-                            revisit_of=tuple(revisit_of))
-    core.port.publish(record)
-    core.cost += float(cost)
-    return record

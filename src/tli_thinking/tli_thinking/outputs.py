@@ -41,8 +41,8 @@ from tli_common.features import FeatureSet
 from tli_thinking.categories import (assess_group, category_name, category_verdict, Group,
                                      GroupSpace, find_groups, instance_keys, instance_splits,
                                      random_groups, screen_group, split_persistent)
-from tli_thinking.loop import (ADAPTED, Candidate, candidate_record, Evidence, evidence_record,
-                               OPEN, Plan, Retrieval, Situation)
+from tli_thinking.vocabulary import (ADAPTED, Candidate, candidate_record, Evidence,
+                                     evidence_record, OPEN, Plan, Retrieval, Situation)
 from tli_thinking.port import (Criterion, DIRECT, FAILED, LabelRecord, LearnSpec, MEMORY,
                                OP_ADD_OUTPUTS, OpenSetRecord, PARTIAL_MATCHES, PAST_TASKS,
                                RANDOM_NOISE, Request, SHARED_INPUTS, SHARED_OUTPUTS, SUCCESSFUL,

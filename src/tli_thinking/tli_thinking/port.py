@@ -1,9 +1,10 @@
 """The port between the thinking core and the graph (no ROS): what thinking asks of memory,
 learning and the world, and what it tells them, as plain values.
 
-The thinking node implements `Port` with rclpy clients and publishers (`thinking_node.RosPort`);
-unit tests implement it with in-process fakes. Every method that reaches another node is a
-coroutine; the core awaits them, so one implementation of the loop serves both.
+The thinking node implements `Port` with rclpy clients and publishers
+(`tli_thinking.ros_port.RosPort`); unit tests implement it with in-process fakes. Every method
+that reaches another node is a coroutine; the core awaits them, so one implementation of the
+loop serves both.
 
 Constants mirror the interface package (`tli_msgs`) so that the core needs none of it; a test
 checks that they agree.
@@ -177,7 +178,7 @@ class PlanRecord:
     candidate_features: tuple[str, ...] = ()
     candidate_scores: tuple[float, ...] = ()
     requests: tuple[Request, ...] = ()
-    protocol: Any = None         # reasoning.Protocol
+    protocol: Any = None         # reasoning.VerificationProtocol
 
 
 @dataclass(frozen=True)
@@ -214,6 +215,8 @@ class CandidateRecord:
 
 @dataclass(frozen=True)
 class Criterion:
+    """One test of a verification: its measured value against its threshold."""
+
     name: str
     value: float
     threshold: float

@@ -224,7 +224,7 @@ def make_splits(episode_ids: Sequence[str], labels: Sequence[str], repeats: int,
 
 
 @dataclass(frozen=True)
-class Protocol:
+class VerificationProtocol:
     """How a candidate update is verified (mirrors tli_msgs/VerificationProtocol)."""
 
     repeats: int = 5
@@ -268,7 +268,7 @@ def accuracy(predicted: Sequence[str], truth: Sequence[str]) -> float:
 
 
 def verify(baseline_scores: Sequence[float], candidate_scores: Sequence[float],
-           protocol: Protocol, holdout_baseline: float = float('nan'),
+           protocol: VerificationProtocol, holdout_baseline: float = float('nan'),
            holdout_candidate: float = float('nan'),
            holdout_disagreements: tuple[int, int] | None = None) -> Verdict:
     """Verify: accept only a gain that is large, consistent, significant and holds on fresh data.
@@ -278,11 +278,12 @@ def verify(baseline_scores: Sequence[float], candidate_scores: Sequence[float],
     > 0; and, when a fresh held-out set was used, the gain there is >= min_improvement and, given
     `holdout_disagreements` (held-out episodes only the candidate got right, only the current
     objects got right), no chance: a one-sided exact sign test on the episodes where the two
-    disagree, at `Protocol.holdout_alpha` (the level `1 - holdout_confidence` shared among the
-    looks the sequential check may take). The repeated splits share their records, so their t
-    bound is optimistic on a small pool; the fresh episodes are the independent check. A verdict
-    that fails the sign test alone is `holdout_undecided`: the caller may collect more fresh
-    episodes (up to `holdout_extensions` times) and verify again on all of them.
+    disagree, at `VerificationProtocol.holdout_alpha` (the level `1 - holdout_confidence`
+    shared among the looks the sequential check may take). The repeated splits share their
+    records, so their t bound is optimistic on a small pool; the fresh episodes are the
+    independent check. A verdict that fails the sign test alone is `holdout_undecided`: the
+    caller may collect more fresh episodes (up to `holdout_extensions` times) and verify again
+    on all of them.
     """
     b = np.asarray(baseline_scores, dtype=float)
     c = np.asarray(candidate_scores, dtype=float)

@@ -2,9 +2,10 @@
 
 The core runs Algorithm 1 for every learning object (inputs X_t, outputs and model Y_t / M_t,
 action routines A_t / R_t^act) and owns O_t and Phi_t; this node declares the parameters,
-implements the core's port with rclpy clients and publishers (`RosPort`), serves the Adapt and
-PerformTask actions, publishes O_t (latched) and the thinking state, and keeps Phi_t, O_t and
-the kept rejections in its state file. Every plan, evidence batch, candidate, open-set check and
+wires the core's port over ROS (`tli_thinking.ros_port`) and the device tasks
+(`tli_thinking.task_runner`), serves the Adapt and PerformTask actions, publishes O_t
+(latched) and the thinking state, and keeps Phi_t, O_t and the kept rejections in its state
+file. Every plan, evidence batch, candidate, open-set check and
 verification is published, so that memory and the recorder keep it.
 
 With an ``initial_routine`` parameter the node also runs device tasks (PerformTask): each task
@@ -16,54 +17,37 @@ to the core, which may adapt A_t.
 from __future__ import annotations
 
 import base64
-from collections.abc import Sequence
 import json
 import math
 import time
-from typing import Any
 
-import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
 from tli_common import ros_async, topics
-from tli_common.cache import FeatureCache
-from tli_common.conversions import (execution_from_msg, execution_to_msg, observation_from_msg,
-                                    observation_to_msg, routine_to_msg, stamp_to_ns)
-from tli_common.features import FeatureSet
+from tli_common.conversions import (execution_to_msg)
 from tli_common.node_main import destroy_actions, run_node
-from tli_common.qos import EVENT_LIVE_QOS, EVENT_QOS, LATCHED_QOS, LATCHED_WRITER_QOS
-from tli_common.routines import (ACT, DECIDE, Execution, goal_key, kind_of, parse_routine,
+from tli_common.qos import EVENT_QOS, LATCHED_QOS, LATCHED_WRITER_QOS
+from tli_common.routines import (ACT, goal_key, kind_of, parse_routine,
                                  Routine, RoutineError)
-from tli_msgs.action import Adapt, ExecuteActions, PerformTask
-from tli_msgs.msg import (CandidateUpdate, DeviceDescription, DisplayReading, Evidence,
-                          LabelFeedback, LearningObjects, LearningPlan, Observation,
-                          OpenSetCheck, RoutineExecution, ThinkingState, VerificationResult)
-from tli_msgs.srv import Learn, PlaceObject, ProposeRoutine, Recall, Recognize
+from tli_msgs.action import Adapt, PerformTask
+from tli_msgs.msg import (DeviceDescription, LearningObjects, RoutineExecution, ThinkingState)
 
 from tli_thinking import convert
 from tli_thinking.categories import CategoryCriteria
-from tli_thinking.evidence_policy import ThinkingMemory
-from tli_thinking.loop import (ACCEPTED, COLLECTED, Config, CycleError, IDLE, REJECTED,
-                               ROUTINE_STRATEGIES, Situation, STRATEGIES, ThinkingCore)
-from tli_thinking.port import (CandidateRecord, Collected, EvidenceRecord, LabelRecord,
-                               LearnAnswer, LearnSpec, OpenSetAnswer, OpenSetRecord, PastPlan,
-                               PastUpdate, PlanRecord, PortError, Proposal, VerdictRecord)
-from tli_thinking.reasoning import AccuracyWatch, Need, Protocol
-from tli_thinking.routine_run import RoutineRun
+from tli_thinking.evidence_preferences import ThinkingMemory
+from tli_thinking.loop import Config, ThinkingCore
+from tli_thinking.port import PortError
+from tli_thinking.reasoning import AccuracyWatch, Need, VerificationProtocol
+from tli_thinking.ros_port import POLL, RosPort
+from tli_thinking.task_runner import TaskRunner
+from tli_thinking.vocabulary import (ACCEPTED, COLLECT, COLLECTED, CycleError, EVALUATE, IDLE,
+                                     REJECTED, ROUTINE_STRATEGIES, Situation, STRATEGIES)
 
 __all__ = ['STRATEGIES', 'ROUTINE_STRATEGIES', 'ThinkingNode', 'main']
-
-MONITOR = ('wait', 'observe')   # the outcome check after an open-loop routine (not part of it)
-OBSERVE_RETRIES = 2             # looks again when a reading is invalid (lamps hidden)
-NO_READING = 'no reading of this image arrived'
-_READINGS_KEPT = 64
-_POLL = 0.02                    # [s] between checks that collected episodes reached memory
-_RETRY_AFTER = 5.0              # [s] an idempotent service's request unanswered this long is
-                                # sent again (an answer lost right after discovery)
 
 
 def parse_routine_parameter(text: str, name: str = 'initial') -> Routine:
@@ -73,403 +57,6 @@ def parse_routine_parameter(text: str, name: str = 'initial') -> Routine:
     except json.JSONDecodeError as exc:
         raise RoutineError(f'initial_routine is not valid JSON: {exc}') from exc
     return parse_routine(name, spec)
-
-
-class RosPort:
-    """The core's port (`tli_thinking.port.Port`) over the node's clients and publishers."""
-
-    def __init__(self, node: ThinkingNode) -> None:
-        self.node = node
-        self._cache = FeatureCache()
-        self._observed: set[str] = set()      # episode ids perception has published
-        self.collected: list[str] = []        # episodes collected since the last take
-        self._recall = node.create_client(Recall, topics.RECALL)
-        self._learn = node.create_client(Learn, topics.LEARN)
-        self._recognize = node.create_client(Recognize, topics.RECOGNIZE)
-        self._place = node.create_client(PlaceObject, topics.PLACE_OBJECT)
-        self._propose = node.create_client(ProposeRoutine, topics.PROPOSE_ROUTINE)
-        self._publishers = {
-            PlanRecord: (node.create_publisher(LearningPlan, topics.PLANS, EVENT_QOS),
-                         convert.plan_to_msg),
-            EvidenceRecord: (node.create_publisher(Evidence, topics.EVIDENCE, EVENT_QOS),
-                             convert.evidence_to_msg),
-            CandidateRecord: (node.create_publisher(CandidateUpdate, topics.CANDIDATES,
-                                                    EVENT_QOS), convert.candidate_to_msg),
-            VerdictRecord: (node.create_publisher(VerificationResult, topics.VERIFICATIONS,
-                                                  EVENT_QOS), convert.verification_to_msg),
-            OpenSetRecord: (node.create_publisher(OpenSetCheck, topics.OPEN_SET_CHECKS,
-                                                  EVENT_QOS), convert.open_set_to_msg),
-        }
-        self._pub_label = node.create_publisher(LabelFeedback, topics.LABELS, EVENT_QOS)
-        node.create_subscription(Observation, topics.OBSERVATIONS,
-                                 lambda m: self._observed.add(m.episode_id), EVENT_LIVE_QOS)
-
-    def _timeout(self) -> float:
-        return float(self.node.get_parameter('service_timeout').value)
-
-    async def _call(self, client, request, retry_after: float = _RETRY_AFTER):
-        """A call of an idempotent service (memory, learning), sent again when unanswered; a
-        wait of more than ros_async.SAY_AFTER s is logged (and every SAY_EVERY s), with the
-        likely cause."""
-        said = [0.0]
-
-        def unanswered(waited: float) -> None:
-            if waited < ros_async.SAY_AFTER or waited - said[0] < ros_async.SAY_EVERY:
-                return
-            said[0] = waited
-            self.node.get_logger().warning(
-                f'service {client.srv_name} has not answered for {waited:.0f} s '
-                f'({ros_async.service_cause(self.node, client)}); asking again until '
-                f'{self._timeout():.0f} s (service_timeout)')
-        try:
-            response = await ros_async.call(self.node, client, request, self._timeout(),
-                                            retry_after=retry_after, unanswered=unanswered)
-        except TimeoutError as exc:
-            raise PortError(str(exc)) from exc
-        if hasattr(response, 'success') and not response.success:
-            raise PortError(f'{client.srv_name}: {response.message}')
-        return response
-
-    def take_collected(self) -> list[str]:
-        out, self.collected = self.collected, []
-        return out
-
-    # --- memory ----------------------------------------------------------------------------
-
-    async def labels(self, episode_ids: Sequence[str] = (), labelled_only: bool = False,
-                     max_results: int = 0) -> dict[str, str]:
-        answer = await self._call(self._recall, Recall.Request(
-            kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=list(episode_ids),
-            labelled_only=labelled_only, max_results=int(max_results), without_features=True))
-        return dict(zip(answer.episode_ids, answer.labels))
-
-    async def observations(self, episode_ids: Sequence[str] = (), labelled_only: bool = False,
-                           max_results: int = 0) -> list[FeatureSet]:
-        """Observations with memory's labels: ids and labels are asked for every time, the
-        features only of episodes the cache does not hold."""
-        labels = await self.labels(episode_ids, labelled_only, max_results)
-        fetch = self._cache.missing(labels)
-        if fetch:
-            response = await self._call(self._recall, Recall.Request(
-                kind=Recall.Request.KIND_OBSERVATIONS, episode_ids=fetch))
-            sets = []
-            for msg in response.observations:
-                try:
-                    sets.append(observation_from_msg(msg))
-                except ValueError as exc:
-                    self.log('warning', f'ignoring a recalled observation: {exc}')
-            self._cache.add(sets)
-        return self._cache.get(list(labels), labels)
-
-    async def related_observations(self, features: Sequence[str] = (),
-                                   rows: np.ndarray | None = None, labels: Sequence[str] = (),
-                                   max_results: int = 0) -> list[FeatureSet]:
-        values = [] if rows is None else [float(v) for v in np.asarray(rows).ravel()]
-        if not (labels or (features and values)):
-            return []   # nothing to relate to
-        answer = await self._call(self._recall, Recall.Request(
-            kind=Recall.Request.KIND_RELATED, query_features=list(features),
-            query_values=values, query_labels=list(labels), max_results=int(max_results)))
-        out = []
-        for msg, label in zip(answer.observations, answer.labels):
-            try:
-                out.append(observation_from_msg(msg, label))
-            except ValueError as exc:
-                self.log('warning', f'ignoring a related observation: {exc}')
-        return out
-
-    async def related_executions(self, goal: str = '', actions: Sequence[str] = (),
-                                 max_results: int = 0) -> list[Execution]:
-        if not (goal or actions):
-            return []
-        answer = await self._call(self._recall, Recall.Request(
-            kind=Recall.Request.KIND_RELATED, goal=goal, query_actions=list(actions),
-            max_results=int(max_results)))
-        return [execution_from_msg(m) for m in answer.executions]
-
-    async def executions(self, routine: str = '', goal: str = '') -> list[Execution]:
-        answer = await self._call(self._recall, Recall.Request(
-            kind=Recall.Request.KIND_EXECUTIONS, routine=routine, goal=goal))
-        return [execution_from_msg(m) for m in answer.executions]
-
-    async def _events(self, kind: int, field: str) -> list:
-        return list(getattr(await self._call(self._recall, Recall.Request(kind=kind)), field))
-
-    async def past_updates(self) -> list[PastUpdate]:
-        r = Recall.Request
-        return convert.past_updates_from(await self._events(r.KIND_PLANS, 'plans'),
-                                         await self._events(r.KIND_CANDIDATES, 'candidates'),
-                                         await self._events(r.KIND_VERIFICATIONS,
-                                                            'verifications'))
-
-    async def past_plans(self) -> list[PastPlan]:
-        return [PastPlan(p.plan_id, p.problem_id, convert.plan_context(p), p.evidence_source,
-                         p.scope) for p in await self._events(Recall.Request.KIND_PLANS, 'plans')
-                if p.evidence_source]
-
-    async def count_observations(self) -> int:
-        answer = await self._call(self._recall, Recall.Request(
-            kind=Recall.Request.KIND_OBSERVATIONS, max_results=1, without_features=True))
-        return int(answer.total_observations)
-
-    async def count_labelled(self) -> int:
-        answer = await self._call(self._recall, Recall.Request(
-            kind=Recall.Request.KIND_OBSERVATIONS, max_results=1, without_features=True))
-        return int(answer.total_labelled)
-
-    async def wait_labelled(self, episode_ids: Sequence[str]) -> None:
-        wanted = set(episode_ids)
-        deadline = time.monotonic() + float(self.node.get_parameter('collect_timeout').value)
-        while time.monotonic() < deadline:
-            labels = await self.labels(sorted(wanted), labelled_only=True)
-            if set(labels) >= wanted:
-                return
-            await ros_async.sleep(self.node, _POLL)
-        self.log('warning', f'labels of {len(wanted)} episodes not all in memory yet')
-
-    # --- world -----------------------------------------------------------------------------
-
-    async def collect_episodes(self, count: int, labelled: bool,
-                               revisit_ids: Sequence[str] = ()) -> Collected:
-        """Episodes from the world (new ones, or other views of earlier ones), confirmed to be
-        in memory (with their label when the world said one follows): memory's Recall of the
-        collected ids is the acknowledgement. What has not reached memory in `collect_timeout`
-        is asked of the world again (a new episode for a new one, the same revisit), up to
-        `collect_retries` times, each time logged; what is still missing then is logged and
-        left out (the evidence is smaller, the cost counts every request). Flow control: at
-        most `max_outstanding` episodes wait for perception at any time."""
-        node = self.node
-        gp = node.get_parameter
-        ids: list[str] = []
-        with_label: set[str] = set()
-        revisit_of: dict[str, str] = {}
-        limit = int(gp('max_outstanding').value)
-        timeout = float(gp('collect_timeout').value)
-        retries = int(gp('collect_retries').value)
-        targets = list(revisit_ids) or [''] * int(count)
-        requested = 0
-        present: set[str] = set()
-        for attempt in range(retries + 1):
-            asked: list[str] = []
-            for target in targets:
-                await ros_async.wait_until(
-                    node, lambda: sum(i not in self._observed for i in asked) < limit, timeout)
-                try:
-                    response = await ros_async.call(node, self._place, PlaceObject.Request(
-                        provide_label=labelled, revisit_episode_id=target), self._timeout())
-                except TimeoutError as exc:
-                    raise PortError(f'no evidence from the world: {exc}') from exc
-                requested += 1
-                if not response.success:
-                    self.log('warning', f'world could not present an object: '
-                                        f'{response.message}')
-                    continue
-                asked.append(response.episode_id)
-                if response.labelled:
-                    with_label.add(response.episode_id)
-                if target:
-                    revisit_of[response.episode_id] = target
-            ids.extend(asked)
-            deadline = time.monotonic() + timeout
-            while True:
-                labels = await self.labels(sorted(set(ids) - present))   # late ones too
-                present.update(e for e, label in labels.items()
-                               if label or e not in with_label)
-                if present >= set(asked) or time.monotonic() > deadline:
-                    break
-                await ros_async.sleep(node, _POLL)
-            lost = [e for e in asked if e not in present]
-            if not lost:
-                break
-            if attempt < retries:
-                self.log('warning', f'{len(lost)} collected episode(s) did not reach memory in '
-                                    f'{timeout:.0f} s: asking the world again ({attempt + 1} of '
-                                    f'{retries}): {lost[:5]}')
-                targets = [revisit_of.get(e, '') for e in lost]
-            else:
-                self.log('warning', f'{len(lost)} collected episode(s) never reached memory '
-                                    f'(rejected by perception?), left out: {lost[:5]}')
-        kept = tuple(i for i in ids if i in present)
-        self.collected.extend(kept)
-        return Collected(kept, {i: revisit_of[i] for i in kept if i in revisit_of},
-                         requested=requested)
-
-    # --- learning --------------------------------------------------------------------------
-
-    async def learn(self, spec: LearnSpec) -> LearnAnswer:
-        default = self.node.core.objects.model.model_type
-        response = await self._call(self._learn, convert.learn_request(spec, default),
-                                    retry_after=4 * _RETRY_AFTER)
-        return convert.learn_answer(response)
-
-    async def recognize_open(self, samples: Sequence[FeatureSet],
-                             model_id: str) -> OpenSetAnswer:
-        response = await self._call(self._recognize, Recognize.Request(
-            observations=[observation_to_msg(s) for s in samples], model_id=model_id,
-            open_set=True))
-        return OpenSetAnswer(response.model_id, tuple(s.episode_id for s in samples),
-                             tuple(bool(v) for v in response.explained),
-                             tuple(float(v) for v in response.novelty_scores),
-                             float(response.novelty_threshold), tuple(response.labels))
-
-    async def propose_routine(self, current: Routine, executions: Sequence[Execution],
-                              min_support: int) -> Proposal:
-        request = ProposeRoutine.Request(current=routine_to_msg(current),
-                                         min_support=int(min_support))
-        request.executions = [execution_to_msg(e) for e in executions]
-        try:
-            response = await ros_async.call(self.node, self._propose, request, self._timeout(),
-                                            retry_after=_RETRY_AFTER)
-        except TimeoutError as exc:
-            raise PortError(str(exc)) from exc
-        candidate = convert.routine_from_msg(response.candidate) if response.success else None
-        return Proposal(candidate, int(response.support), int(response.contradicting),
-                        tuple(response.findings), response.message)
-
-    # --- out -------------------------------------------------------------------------------
-
-    def publish(self, record: Any) -> None:
-        if isinstance(record, LabelRecord):
-            for e in record.episode_ids:
-                label = LabelFeedback(episode_id=e, label=record.label,
-                                      source=LabelFeedback.SOURCE_THINKING)
-                label.header.stamp = self.node.stamp()
-                self._pub_label.publish(label)
-            return
-        publisher, to_msg = self._publishers[type(record)]
-        msg = to_msg(record)
-        msg.header.stamp = self.node.stamp()
-        publisher.publish(msg)
-
-    def log(self, level: str, text: str) -> None:
-        # one call site per severity: rclpy refuses a call site that logs with two ('Logger
-        # severity cannot be changed between calls'), which failed a whole adaptation cycle
-        logger = self.node.get_logger()
-        if level == 'debug':
-            logger.debug(text)
-        elif level == 'info':
-            logger.info(text)
-        elif level in ('warning', 'warn'):
-            logger.warning(text)
-        else:
-            logger.error(text)
-
-
-class TaskRunner:
-    """Runs one routine on the device: acting and sensing steps on the ExecuteActions server,
-    judge steps here on the display readings of the images the observe steps took."""
-
-    def __init__(self, node: Node) -> None:
-        self.node = node
-        self.count = 0
-        self.missing_readings = 0     # observe steps whose image never got a reading in time
-        self._readings: dict[int, DisplayReading] = {}
-        self._execute = ActionClient(node, ExecuteActions, topics.EXECUTE_ACTIONS)
-        node.create_subscription(DisplayReading, topics.DISPLAY_READINGS, self._on_reading,
-                                 EVENT_LIVE_QOS)
-
-    def _timeout(self) -> float:
-        return float(self.node.get_parameter('action_timeout').value)
-
-    def _on_reading(self, msg: DisplayReading) -> None:
-        self._readings[stamp_to_ns(msg.header.stamp)] = msg
-        while len(self._readings) > _READINGS_KEPT:
-            self._readings.pop(next(iter(self._readings)))
-
-    async def run(self, routine: Routine, target: str, done: tuple[str, ...], time_limit: float,
-                  purpose: str, goal: str, goal_handle) -> Execution:
-        """Execute a routine (open-loop: one goal, then an outcome check)."""
-        self.count += 1
-        execution_id = f'{self.node.get_name()}_x{self.count:04d}'
-        run = RoutineRun(routine, target, done)
-        began = last_act = None
-        if not routine.reactive:
-            actions = [s.action for s in routine.steps]
-            result = await self._actions(execution_id, routine.name, actions)
-            began = stamp_to_ns(result.start_stamp)
-            for index, action in enumerate(actions):
-                run.next_step()
-                if index < len(result.outcomes):
-                    run.record(result.outcomes[index], bool(result.step_success[index]),
-                               int(result.attempts[index]), stamp_to_ns(result.end_stamp) / 1e9)
-                else:
-                    run.record(f'not executed: {result.message}', False)
-                    break
-                last_act = stamp_to_ns(result.effect_stamps[index])
-            if not run.failed:
-                run.set_final_reading(await self._check_outcome(execution_id, routine.name))
-        else:
-            while (step := run.next_step()) is not None:
-                if goal_handle.is_cancel_requested:
-                    run.abort('cancelled')
-                    break
-                if step.kind == DECIDE:
-                    run.decide()
-                    continue
-                result = await self._actions(execution_id, routine.name, [step.action])
-                began = stamp_to_ns(result.start_stamp) if began is None else began
-                end = stamp_to_ns(result.end_stamp)
-                if not result.outcomes:
-                    run.record(f'not executed: {result.message}', False)
-                    continue
-                success, outcome = bool(result.step_success[0]), result.outcomes[0]
-                if step.action == 'observe' and success:
-                    reading = await self._reading(end)
-                    for _ in range(OBSERVE_RETRIES):   # hidden lamps: look once more
-                        if reading.valid:
-                            break
-                        again = await self._actions(execution_id, routine.name, ['observe'])
-                        end = stamp_to_ns(again.end_stamp)
-                        reading = (await self._reading(end) if all(again.step_success)
-                                   else reading)
-                    success = reading.valid
-                    outcome = (','.join(sorted(reading.lit_labels)) if reading.valid
-                               else f'invalid: {reading.message}')
-                run.record(outcome, success, int(result.attempts[0]), end / 1e9)
-                if step.kind == ACT:
-                    last_act = stamp_to_ns(result.effect_stamps[0])
-                goal_handle.publish_feedback(PerformTask.Feedback(
-                    execution_id=execution_id, step=len(run.executed) - 1,
-                    action=step.action, outcome=outcome))
-        # until the last acting step took effect (a press: when the finger felt it go in)
-        duration = ((last_act - began) / 1e9) if began is not None and last_act else 0.0
-        in_time = time_limit <= 0 or duration <= time_limit
-        return run.to_execution(execution_id, duration, time_limit, in_time, purpose,
-                                routine.origin, goal)
-
-    async def _actions(self, execution_id: str, routine: str, actions: list[str]):
-        goal = ExecuteActions.Goal(execution_id=execution_id, routine_name=routine,
-                                   actions=list(actions))
-        response = await ros_async.run_action(self.node, self._execute, goal, self._timeout())
-        return response.result
-
-    async def _reading(self, stamp_ns: int) -> DisplayReading:
-        """The display reading of the image taken at stamp_ns; an invalid one when none came
-        within `reading_timeout` (the image travels best effort, a reader may start late):
-        counted and logged, and the observe step looks again as for hidden lamps."""
-        timeout = float(self.node.get_parameter('reading_timeout').value)
-        arrived = await ros_async.wait_until(self.node, lambda: stamp_ns in self._readings,
-                                             timeout)
-        if not arrived:
-            self.missing_readings += 1
-            self.node.get_logger().warning(
-                f'no display reading for the image of {stamp_ns} ns within {timeout:.1f} s '
-                f'(the image or its reading was lost; {self.missing_readings} so far): '
-                'looking again')
-            return DisplayReading(valid=False, message=NO_READING)
-        return self._readings.pop(stamp_ns)
-
-    async def _check_outcome(self, execution_id: str, routine: str) -> list[str]:
-        """Look at the display after an open-loop routine: the lit labels ([] if unreadable)."""
-        result = await self._actions(execution_id, f'{routine}/outcome_check', list(MONITOR))
-        if len(result.outcomes) < len(MONITOR) or not all(result.step_success):
-            return []
-        reading = await self._reading(stamp_to_ns(result.end_stamp))
-        if reading.message == NO_READING:     # lost on the way, not unreadable: look again
-            again = await self._actions(execution_id, f'{routine}/outcome_check', ['observe'])
-            if all(again.step_success):
-                reading = await self._reading(stamp_to_ns(again.end_stamp))
-        return list(reading.lit_labels) if reading.valid else []
 
 
 class ThinkingNode(Node):
@@ -483,7 +70,7 @@ class ThinkingNode(Node):
         memory = ThinkingMemory.load(self._state_file) if self._state_file else ThinkingMemory()
         if not memory.sources.counts_:   # a fresh Phi_0: its satisficing level from the parameter
             memory.sources.aspiration = float(self.get_parameter('evidence_aspiration').value)
-        self.port = RosPort(self)
+        self.port = RosPort(self, lambda: self.core.objects.model.model_type)
         self.core = ThinkingCore(config, self.port, memory)
         restored = self._restore()
         self._busy = False
@@ -701,7 +288,7 @@ class ThinkingNode(Node):
             except ParameterUninitializedException:
                 return ()
 
-        protocol = Protocol(
+        protocol = VerificationProtocol(
             repeats=int(gp('verify_repeats').value),
             holdout_fraction=float(gp('verify_holdout_fraction').value),
             min_improvement=float(gp('min_improvement').value),
@@ -965,7 +552,7 @@ class ThinkingNode(Node):
                 core.actions.reset(goal)
             routine, purpose = core.actions.choose(goal)
             revision = core.objects.revision
-            core.set_phase(4 if purpose != 'task' else 1)
+            core.set_phase(COLLECT if purpose != 'task' else EVALUATE)
             execution = await self.runner.run(routine, request.target, done,
                                               request.time_limit, purpose, goal, goal_handle)
             self._pub_execution.publish(execution_to_msg(
@@ -1016,7 +603,7 @@ class ThinkingNode(Node):
             if any(e.execution_id == execution_id
                    for e in await self.port.executions(routine=routine, goal=goal)):
                 return
-            await ros_async.sleep(self, _POLL)
+            await ros_async.sleep(self, POLL)
         self.get_logger().warning(f'execution {execution_id} not in memory yet')
 
 

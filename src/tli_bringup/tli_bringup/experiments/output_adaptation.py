@@ -40,7 +40,7 @@ for the final model the distractors and any new category no created one matches)
   an occlusion: called unexplained, the criterion does its job; thinking's second view then
   tells it from a new kind).
 
-Forgetting measured harder (issue 15), last of all: as many episodes of every known object as
+Forgetting measured harder, last of all: as many episodes of every known object as
 the test has, shared among the world's anomaly kinds, each with its first frame set carrying
 one (the evaluator forces it through PlaceObject's `anomaly`):
 * accuracy_hard_initial / _final: the two models' accuracy on them;

@@ -5,7 +5,7 @@ A *problem* is one instance of a learning need (a context: the need's component 
 of evidence selections is spent. A *selection* is one evidence source with a scope: direct
 evidence, or the source widened to related history in memory by one relation. Which source
 helps which kind of need, and when widening helps, is learned from the verification outcomes
-(Phi_t, `evidence_policy.ThinkingMemory`); nothing here knows what a source name means.
+(Phi_t, `evidence_preferences.ThinkingMemory`); nothing here knows what a source name means.
 
 The strategies of the paper's experiment 4, chosen once per node:
 
@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tli_thinking.evidence_policy import source_scope_context, ThinkingMemory
+from tli_thinking.evidence_preferences import source_scope_context, ThinkingMemory
 from tli_thinking.port import DIRECT, PastPlan
 
 DIRECT_ARM = 'direct'   # the scope policy's arm for staying with the direct evidence

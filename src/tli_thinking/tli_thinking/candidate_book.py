@@ -1,4 +1,4 @@
-"""Candidate bookkeeping of the thinking strategy (Phi_t itself: evidence_policy)."""
+"""Candidate bookkeeping of the thinking strategy (Phi_t itself: evidence_preferences)."""
 
 from __future__ import annotations
 

@@ -3,9 +3,9 @@ helps which kind of need and when to widen the scope; the baselines learn nothin
 
 import pytest
 
-from tli_thinking.evidence_policy import ThinkingMemory
+from tli_thinking.evidence_preferences import ThinkingMemory
 from tli_thinking.port import DIRECT, PastPlan, RELATIONS
-from tli_thinking.selection import (Choice, make_selection, MemoryOnlySelection, Problem,
+from tli_thinking.evidence_selection import (Choice, make_selection, MemoryOnlySelection, Problem,
                                     ProposedSelection, UniformSelection)
 
 SOURCES = [f's{i:02d}' for i in range(12)]

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from tli_thinking.evidence_policy import (context_key, EvidencePolicy, FORMAT, ScopeKnowledge,
+from tli_thinking.evidence_preferences import (context_key, EvidencePolicy, FORMAT, ScopeKnowledge,
                                           source_scope_context,
                                           ThinkingMemory)
 
