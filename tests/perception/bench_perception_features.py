@@ -11,17 +11,10 @@ import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
-from perception_scenes import Box, Cylinder, render, Sphere  # noqa: E402
+from perception_scenes import render, SHAPES  # noqa: E402
 
 from tli_perception.features import ColourReference, extract_features  # noqa: E402
 
-SHAPES = {
-    'box': [Box(0.02, 0.01, 0.12, 0.05, 0.04, (0.8, 0.1, 0.1), yaw=0.5, stripe_period=0.02)],
-    'cylinder': [Cylinder(0.0, 0.0, 0.04, 0.03, (0.1, 0.7, 0.2))],
-    'sphere': [Sphere(0.03, -0.02, 0.035, (0.85, 0.8, 0.1))],
-    'box on scale': [Box(0.0, 0.0, 0.22, 0.18, 0.03, (0.3, 0.3, 0.3)),
-                     Box(0.01, 0.0, 0.10, 0.05, 0.04, (0.1, 0.7, 0.2), base=0.03)],
-}
 
 
 def main(repeats: int = 30) -> None:

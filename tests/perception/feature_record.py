@@ -24,21 +24,16 @@ import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
-from perception_scenes import Box, Cylinder, render, Sphere  # noqa: E402
+from perception_scenes import render, SHAPES  # noqa: E402
 
 from tli_perception import features  # noqa: E402
 
 RECORD = pathlib.Path(__file__).parent / 'data' / 'feature_record.json'
 EPISODES = 2        # per object of every shipped world
 SEED = 1000
-# Full-size frames (a camera's 640x480 and 1280x720): the shipped worlds render smaller.
-SCENES = {
-    'box': [Box(0.02, 0.01, 0.12, 0.05, 0.04, (0.8, 0.1, 0.1), yaw=0.5, stripe_period=0.02)],
-    'cylinder': [Cylinder(0.0, 0.0, 0.04, 0.03, (0.1, 0.7, 0.2))],
-    'sphere': [Sphere(0.03, -0.02, 0.035, (0.85, 0.8, 0.1))],
-    'box on scale': [Box(0.0, 0.0, 0.22, 0.18, 0.03, (0.3, 0.3, 0.3)),
-                     Box(0.01, 0.0, 0.10, 0.05, 0.04, (0.1, 0.7, 0.2), base=0.03)],
-}
+# Full-size frames (a camera's 640x480 and 1280x720) of the benchmark's scenes: the shipped
+# worlds render smaller.
+SCENES = SHAPES
 SIZES = ((640, 480), (1280, 720))
 
 

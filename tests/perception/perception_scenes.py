@@ -155,3 +155,14 @@ def _sphere(sph: Sphere, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.n
     t = (-qb - np.sqrt(np.maximum(disc, 0.0))) / (2.0 * qa)
     return (np.where((disc >= 0) & (t > 0), t, np.inf),
             np.tile(np.asarray(sph.colour, dtype=float), (len(d), 1)))
+
+
+# Four scenes of one object each (a scale under the last): the feature benchmark times them,
+# the feature record holds perception's reading of them at full size.
+SHAPES = {
+    'box': [Box(0.02, 0.01, 0.12, 0.05, 0.04, (0.8, 0.1, 0.1), yaw=0.5, stripe_period=0.02)],
+    'cylinder': [Cylinder(0.0, 0.0, 0.04, 0.03, (0.1, 0.7, 0.2))],
+    'sphere': [Sphere(0.03, -0.02, 0.035, (0.85, 0.8, 0.1))],
+    'box on scale': [Box(0.0, 0.0, 0.22, 0.18, 0.03, (0.3, 0.3, 0.3)),
+                     Box(0.01, 0.0, 0.10, 0.05, 0.04, (0.1, 0.7, 0.2), base=0.03)],
+}
