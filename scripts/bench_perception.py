@@ -38,8 +38,6 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 CAMERA = ROOT / 'scripts' / 'camera_stream.py'
-TLI_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE',
-                 'FASTDDS_BUILTIN_TRANSPORTS')
 
 
 def cpu_seconds(pid: int) -> float:
@@ -48,18 +46,12 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def perception_command() -> list[str]:
-    from ament_index_python.packages import get_package_prefix
-    return [str(pathlib.Path(get_package_prefix('tli_perception')) / 'lib' / 'tli_perception'
-                / 'perception_node')]
-
-
 def camera_environment(transport: str) -> dict[str, str]:
     """The camera's environment: the user's shell without any Fast DDS setting of TLI's, and
     with `tli` the one line the docs give."""
-    env = {k: v for k, v in os.environ.items() if k not in TLI_VARIABLES}
+    from tli_common.dds import profile_path, USER_SETTINGS
+    env = {k: v for k, v in os.environ.items() if k not in USER_SETTINGS}
     if transport == 'tli':
-        from tli_common.dds import profile_path
         env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile_path())
     return env
 
@@ -76,14 +68,15 @@ def main() -> None:
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from tli_bringup.graph import executable
     from tli_common import qos, topics
     from tli_msgs.msg import Observation
 
     logs = pathlib.Path(tempfile.mkdtemp(prefix='bench_perception_'))
     perception_log = open(logs / 'perception.log', 'w')   # noqa: SIM115 - closed below
     perception = subprocess.Popen(
-        perception_command() + ['--ros-args', '-p', f'episode_source:={args.episode_source}',
-                                '-p', 'use_scale:=false'],
+        [str(executable('tli_perception', 'perception_node')), '--ros-args',
+         '-p', f'episode_source:={args.episode_source}', '-p', 'use_scale:=false'],
         stdout=perception_log, stderr=subprocess.STDOUT)
     rclpy.init()
     node = rclpy.create_node('bench_perception')

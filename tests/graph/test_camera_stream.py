@@ -19,6 +19,7 @@ import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from tli_bringup.graph import executable
 from tli_common import qos, topics
 from tli_common.dds import profile_path, USER_SETTINGS
 from tli_msgs.msg import Observation
@@ -28,10 +29,9 @@ CAMERA = ROOT / 'scripts' / 'camera_stream.py'
 RATE, SECONDS = 10.0, 4.0       # 40 sets: a rate this machine keeps beside the other tests
 
 
-def perception_executable() -> str:
-    from ament_index_python.packages import get_package_prefix
-    return str(pathlib.Path(get_package_prefix('tli_perception')) / 'lib' / 'tli_perception'
-               / 'perception_node')
+FAST_DDS_ONLY = pytest.mark.skipif(
+    os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp',
+    reason="the camera-side setting is Fast DDS's")
 
 
 def plain_environment() -> dict[str, str]:
@@ -54,9 +54,10 @@ def run(tmp_path, camera_env):
                              lambda m: observed.append(m.episode_id), qos.EVENT_QOS)
     with open(log_path, 'w') as log:
         perception = subprocess.Popen(
-            [perception_executable(), '--ros-args', '-r', '__ns:=/robot1',
-             '-p', 'episode_source:=every', '-p', 'use_scale:=false', '-p', 'max_lag:=0.0',
-             '-p', 'report_period:=1.0'], env=plain_environment(), stdout=log,
+            [str(executable('tli_perception', 'perception_node')), '--ros-args',
+             '-r', '__ns:=/robot1', '-p', 'episode_source:=every', '-p', 'use_scale:=false',
+             '-p', 'max_lag:=0.0', '-p', 'report_period:=1.0'],
+            env=plain_environment(), stdout=log,
             stderr=subprocess.STDOUT)
     try:
         deadline_ok = _spin_until(executor, lambda: node.count_publishers(
@@ -91,8 +92,7 @@ def _spin_until(executor, condition, timeout):
     return condition()
 
 
-@pytest.mark.skipif(os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-                    != 'rmw_fastrtps_cpp', reason='the camera-side setting is for Fast DDS')
+@FAST_DDS_ONLY
 def test_with_the_docs_line_no_frame_set_is_lost(tmp_path):
     camera_env = dict(plain_environment(), FASTRTPS_DEFAULT_PROFILES_FILE=str(profile_path()))
     published, observed, log = run(tmp_path, camera_env)
@@ -104,8 +104,7 @@ def test_with_the_docs_line_no_frame_set_is_lost(tmp_path):
     assert 'transport: Fast DDS, 32 MB shared-memory segment' in log, log
 
 
-@pytest.mark.skipif(os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-                    != 'rmw_fastrtps_cpp', reason="the segment is Fast DDS's")
+@FAST_DDS_ONLY
 def test_a_camera_on_fast_dds_defaults_loses_sets_and_perception_names_the_setting(tmp_path):
     published, observed, log = run(tmp_path, plain_environment())
     assert len(observed) < len(published)
