@@ -30,7 +30,8 @@ import contextlib  # noqa: E402
 import pathlib  # noqa: E402
 import tempfile  # noqa: E402
 
-from tli_bringup.graph import composed_graph, GraphConfig  # noqa: E402
+from tli_bringup.graph import composed_graph  # noqa: E402
+from tli_bringup.graph_config import GraphConfig
 
 
 def free_port() -> int:
@@ -110,7 +111,8 @@ def processes_graph(config: GraphConfig, cpu: dict):
     from rclpy.executors import SingleThreadedExecutor
 
     from tli_bringup.driver import WorldDriver
-    from tli_bringup.graph import node_parameters, start_processes, stop_processes
+    from tli_bringup.graph import start_processes, stop_processes
+    from tli_bringup.graph_config import node_parameters
 
     logs = pathlib.Path(tempfile.mkdtemp(prefix='tli_bench_live_'))
     processes = start_processes(node_parameters(config), logs)

@@ -21,7 +21,7 @@ import pathlib
 import numpy as np
 from sklearn.preprocessing import StandardScaler
 
-from tli_common.bag import build_typestore
+from tli_common.bag_format import build_typestore
 from tli_common.bag_reader import BagReader
 from tli_thinking.categories import GroupSpace, known_spread, reference_inliers, spread
 

@@ -53,7 +53,7 @@ def classify(frame) -> tuple[str, str]:
         for package, phase in PACKAGES.items():
             if f'/{package}/' in path:
                 return phase, _where(frame)
-        if '/tli_common/bag.py' in path or '/tli_bringup/recorder' in path:
+        if '/tli_common/bag_writer.py' in path or '/tli_bringup/recorder' in path:
             return 'bag recording', _where(frame)
         if '/tli_common/' in path:
             return 'common (conversions, drains, logs)', _where(frame)

@@ -18,7 +18,8 @@ import os
 
 from tli_bringup.device_driver import task_succeeded
 from tli_bringup.experiments.runner import checked_params, parse_param
-from tli_bringup.graph import composed_graph, GraphConfig
+from tli_bringup.graph import composed_graph
+from tli_bringup.graph_config import GraphConfig
 from tli_msgs.msg import Relation
 from tli_sim.device import load_device_scenario
 

@@ -16,7 +16,7 @@ import pathlib
 
 import numpy as np
 
-from tli_common.bag import build_typestore
+from tli_common.bag_format import build_typestore
 from tli_common.bag_reader import BagReader
 
 TOPICS = ('/tli/observations', '/tli/thinking/evidence', '/tli/learning/candidate',

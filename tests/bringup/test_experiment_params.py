@@ -5,7 +5,8 @@ import argparse
 
 import pytest
 from tli_bringup.experiments.runner import check_params, main, parse_param
-from tli_bringup.graph import compose, GraphConfig, node_parameters
+from tli_bringup.graph import compose
+from tli_bringup.graph_config import GraphConfig, node_parameters
 
 
 def test_a_param_is_node_name_and_a_yaml_value():

@@ -4,7 +4,8 @@ import subprocess
 
 import pytest
 
-from tli_bringup.graph import executable, GraphConfig, node_parameters, only_nodes
+from tli_bringup.graph import executable
+from tli_bringup.graph_config import GraphConfig, node_parameters, only_nodes
 
 
 def test_only_keeps_the_named_nodes_with_the_whole_graphs_parameters():

@@ -8,7 +8,7 @@ from rosbags.rosbag2 import Reader
 from tli_msgs.msg import Feature, Observation
 
 from tli_bringup.graph import executable
-from tli_common.bag import build_typestore
+from tli_common.bag_format import build_typestore
 from tli_common.qos import EVENT_QOS
 
 RATE = 500          # observations per second
@@ -61,7 +61,7 @@ def test_a_recorder_killed_mid_stream_keeps_everything_but_the_last_second(tmp_p
 def test_tli_bag_info_and_recover(tmp_path):
     from rclpy.serialization import serialize_message
 
-    from tli_common.bag import BagWriter
+    from tli_common.bag_writer import BagWriter
 
     bag = tmp_path / 'bag'
     writer = BagWriter(bag, {'/tli/observations': ('tli_msgs/msg/Observation', EVENT_QOS)})

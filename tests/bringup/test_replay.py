@@ -26,7 +26,7 @@ from tli_msgs.msg import LearningObjects
 from tli_bringup.graph import executable
 from tli_bringup.replay import (history_depth, MAX_DEPTH, MIN_DEPTH, Options, peak_in_window,
                                 plan, qos_from_offered, Schedule, selected)
-from tli_common.bag import build_typestore
+from tli_common.bag_format import build_typestore
 from tli_common.bag_reader import BagReader
 from tli_common.conversions import stamp_to_ns
 

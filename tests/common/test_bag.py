@@ -9,7 +9,8 @@ from mcap_ros2.reader import read_ros2_messages
 from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import get_typestore, Stores
-from tli_common.bag import BagWriter, build_typestore, type_hash
+from tli_common.bag_format import build_typestore, type_hash
+from tli_common.bag_writer import BagWriter
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_msgs.msg import Feature, LearningObjects, Observation
 import yaml
@@ -111,7 +112,7 @@ def test_every_interface_opens_from_the_bag_alone(tmp_path):
 WRITER = """
 import sys, time
 from rclpy.serialization import serialize_message
-from tli_common.bag import BagWriter
+from tli_common.bag_writer import BagWriter
 from tli_common.qos import EVENT_QOS
 from tli_msgs.msg import Feature, Observation
 bag = BagWriter(sys.argv[1], {'/tli/observations': ('tli_msgs/msg/Observation', EVENT_QOS),
@@ -240,7 +241,7 @@ def test_recover_a_bag_another_writer_left_truncated(tmp_path):
     message of the chunks before the cut, and a longer cut never holds fewer."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from tli_common.bag import recover
+    from tli_common.bag_recovery import recover
 
     source = tmp_path / 'source'
     store = build_typestore()

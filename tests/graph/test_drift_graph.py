@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import time
 
-from tli_bringup.graph import composed_graph, GraphConfig
+from tli_bringup.graph import composed_graph
+from tli_bringup.graph_config import GraphConfig
 from tli_sim.scenario import load_scenario
 
 SCENARIO = 'drift'

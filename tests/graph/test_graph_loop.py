@@ -16,10 +16,10 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rosbags.rosbag2 import Reader
 from tli_bringup.driver import DriverError, WorldDriver
-from tli_bringup.graph import (composed_graph, GraphConfig, node_parameters, start_processes,
-                               stop_processes)
+from tli_bringup.graph import composed_graph, start_processes, stop_processes
+from tli_bringup.graph_config import GraphConfig, node_parameters
 from tli_common import topics
-from tli_common.bag import build_typestore
+from tli_common.bag_format import build_typestore
 from tli_msgs.msg import EvidenceRequest, Feature, Observation
 from tli_msgs.srv import Learn, PlaceObject, Recognize
 from tli_sim.scenario import load_scenario

@@ -5,9 +5,10 @@ motion blur)."""
 from __future__ import annotations
 
 from rosbags.rosbag2 import Reader
-from tli_bringup.graph import composed_graph, GraphConfig
+from tli_bringup.graph import composed_graph
+from tli_bringup.graph_config import GraphConfig
 from tli_common import topics
-from tli_common.bag import build_typestore
+from tli_common.bag_format import build_typestore
 from tli_msgs.msg import CandidateUpdate, LabelFeedback
 from tli_sim.scenario import load_scenario
 

@@ -17,10 +17,11 @@ from rclpy.executors import SingleThreadedExecutor
 from rosbags.rosbag2 import Reader
 
 from tli_bringup.driver import WorldDriver
-from tli_bringup.graph import compose, composed_graph, destroy, executable, GraphConfig
-from tli_bringup.graph import node_parameters
+from tli_bringup.graph import compose, composed_graph, destroy, executable
+from tli_bringup.graph_config import GraphConfig
+from tli_bringup.graph_config import node_parameters
 from tli_common import topics
-from tli_common.bag import build_typestore
+from tli_common.bag_format import build_typestore
 
 EPISODES = 48
 THINKING = {'evidence_batch': 0, 'holdout_batch': 0, 'verify_repeats': 6}

@@ -5,7 +5,8 @@ execution; a machine with another mode order gives another routine (nothing is h
 import pytest
 
 from tli_bringup.device_driver import task_succeeded
-from tli_bringup.graph import composed_graph, GraphConfig
+from tli_bringup.graph import composed_graph
+from tli_bringup.graph_config import GraphConfig
 from tli_msgs.msg import Relation, RoutineStep
 from tli_sim.device import load_device_scenario
 
@@ -116,7 +117,7 @@ def test_device_graph_records_every_event_and_survives_bad_input(tmp_path):
     from rosbags.rosbag2 import Reader
     from tli_bringup.driver import DriverError
     from tli_common import topics
-    from tli_common.bag import build_typestore
+    from tli_common.bag_format import build_typestore
     from tli_msgs.action import PerformTask
     from tli_msgs.msg import RoutineExecution
     from tli_msgs.srv import ProposeRoutine

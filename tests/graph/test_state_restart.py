@@ -13,7 +13,8 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from tli_bringup.driver import WorldDriver
-from tli_bringup.graph import GraphConfig, node_parameters, start_processes, stop_processes
+from tli_bringup.graph import start_processes, stop_processes
+from tli_bringup.graph_config import GraphConfig, node_parameters
 from tli_msgs.srv import Recall
 from tli_sim.scenario import load_scenario
 

@@ -14,7 +14,7 @@ from tli_msgs.msg import (ActionStep, Episode, Evidence, LabelFeedback, Learning
 from tli_msgs.srv import Recall
 
 from tli_common import topics
-from tli_common.bag import BagWriter
+from tli_common.bag_writer import BagWriter
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_memory import rebuild
 from tli_memory.journal import Journal, SCHEMA_VERSION

@@ -6,7 +6,7 @@
     ros2 launch tli_bringup tli.launch.py live_port:=8765          # watch it in Foxglove
 
 The scenario is read only to configure the world and perception, exactly as `tli_graph` does
-(`tli_bringup.graph.node_parameters`: one implementation); the nodes never read it.
+(`tli_bringup.graph_config.node_parameters`: one implementation); the nodes never read it.
 ``params_file`` (optional) is given to every node after those parameters, so its values win.
 """
 
@@ -29,7 +29,7 @@ ARGUMENTS = (
 
 
 def _nodes(context, *args, **kwargs):
-    from tli_bringup.graph import ALL_NODES, GraphConfig, node_parameters, node_remaps
+    from tli_bringup.graph_config import ALL_NODES, GraphConfig, node_parameters, node_remaps
 
     value = values(context, ARGUMENTS)
     config = GraphConfig(scenario=value['scenario'], seed=int(value['seed']),

@@ -9,7 +9,7 @@ split or not, with or without metadata.yaml), a single .mcap or .db3 file. Count
 and the storage id come from the files themselves; where metadata.yaml disagrees, or a file is
 unindexed or torn, a ``Notes:`` section says so.
 
-Our recorder's bags need no recovery (they are valid at every moment, `tli_common.bag`);
+Our recorder's bags need no recovery (they are valid at every moment, `tli_common.bag_writer`);
 `recover` is for bags other writers left behind: a file without footer or with a torn last
 record is rewritten with everything readable (the original is kept as ``<file>.orig``) and
 metadata.yaml is rebuilt from what the files hold. Exit status 0, or 2 with a message for a
@@ -95,7 +95,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     import yaml
 
-    from tli_common.bag import recover
+    from tli_common.bag_recovery import recover
     from tli_common.bag_reader import BagError
 
     try:

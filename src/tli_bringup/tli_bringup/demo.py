@@ -39,9 +39,9 @@ from rclpy.executors import SingleThreadedExecutor
 from tqdm import tqdm
 
 from tli_bringup.driver import WorldDriver
-from tli_bringup.graph import (compose, destroy, GraphConfig, is_device_scenario,
-                               node_parameters, raise_stopped, start_processes, stop_processes,
+from tli_bringup.graph import (compose, destroy, raise_stopped, start_processes, stop_processes,
                                Stopped)
+from tli_bringup.graph_config import GraphConfig, is_device_scenario, node_parameters
 
 PHASES = {0: 'idle', 1: 'evaluate', 2: 'identify need', 3: 'plan evidence', 4: 'collect',
           5: 'learn', 6: 'verify', 7: 'update objects'}

@@ -271,8 +271,8 @@ def fuzz_graph(n: int, seed: int, workdir, domain: int,
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
-    from tli_bringup.graph import GraphConfig, node_parameters, start_processes, \
-        stop_processes
+    from tli_bringup.graph import start_processes, stop_processes
+    from tli_bringup.graph_config import GraphConfig, node_parameters
     from tli_common import topics
     from tli_common.node_main import destroy_actions
     from tli_common.qos import EVENT_QOS

@@ -20,7 +20,8 @@ from typing import Any
 
 import yaml
 
-from tli_bringup.graph import ALL_NODES, node_classes
+from tli_bringup.graph import node_classes
+from tli_bringup.graph_config import ALL_NODES
 
 # (package, executable, node name) of every node with a parameters file: the graph's, the
 # recorder and the live view

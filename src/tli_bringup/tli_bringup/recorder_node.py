@@ -7,8 +7,8 @@ round per message would cost more than the write itself, and a recorder that fal
 burst would lose what the publishers' queues no longer hold.
 The bag is flushed every `flush_period` seconds (and whenever a chunk is full): killed at any
 moment, the recorder leaves a bag that opens as it is and holds every message received up to
-the last flush (`tli_common.bag`). `max_bag_size` and `max_bag_duration` are rosbag2's options
-of the same names; `compression` 'zstd' compresses the MCAP chunks.
+the last flush (`tli_common.bag_writer`). `max_bag_size` and `max_bag_duration` are rosbag2's
+options of the same names; `compression` 'zstd' compresses the MCAP chunks.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from tli_common import topics
-from tli_common.bag import BagWriter
+from tli_common.bag_writer import BagWriter
 from tli_common.conversions import message_class
 from tli_common.counted_log import CountedLog
 from tli_common.drain import drain

@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 
 from tli_bringup.experiments.protocol import ExperimentSpec, Metric, round_bag
-from tli_bringup.graph import composed_graph, GraphConfig
+from tli_bringup.graph import composed_graph
+from tli_bringup.graph_config import GraphConfig
 
 SPEC = ExperimentSpec(
     name='feature_adaptation',

@@ -66,7 +66,8 @@ from sklearn.metrics import roc_auc_score, roc_curve
 from tli_msgs.msg import CandidateUpdate
 
 from tli_bringup.experiments.protocol import ExperimentSpec, Metric, round_bag
-from tli_bringup.graph import composed_graph, GraphConfig
+from tli_bringup.graph import composed_graph
+from tli_bringup.graph_config import GraphConfig
 
 # method -> (thinking strategy, open-set evaluation)
 METHODS = {

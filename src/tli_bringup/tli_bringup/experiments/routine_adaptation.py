@@ -31,7 +31,8 @@ import numpy as np
 
 from tli_bringup.device_driver import task_succeeded
 from tli_bringup.experiments.protocol import ExperimentSpec, Metric, round_bag
-from tli_bringup.graph import composed_graph, GraphConfig
+from tli_bringup.graph import composed_graph
+from tli_bringup.graph_config import GraphConfig
 
 METHODS = ('fixed', 'random', 'rl', 'proposed')
 ADAPTATION_TASKS = 14

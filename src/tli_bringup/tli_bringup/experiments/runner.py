@@ -55,7 +55,7 @@ def checked_params(parser: argparse.ArgumentParser,
 def check_params(params: dict[str, dict[str, object]]) -> str:
     """'' when every node is one of the graph's and declares every parameter, else why not
     (before any round: a misspelt name would fail every round, or be ignored by the node)."""
-    from tli_bringup.graph import ALL_NODES
+    from tli_bringup.graph_config import ALL_NODES
     from tli_bringup.params import declared
 
     nodes = [n for _, _, n in ALL_NODES]

@@ -50,7 +50,8 @@ from typing import Any
 import numpy as np
 
 from tli_bringup.experiments.protocol import ExperimentSpec, Metric, round_bag
-from tli_bringup.graph import composed_graph, GraphConfig
+from tli_bringup.graph import composed_graph
+from tli_bringup.graph_config import GraphConfig
 
 DEFAULT_SCENARIO = 'feature_adaptation,output_adaptation,washing_machine'
 METHODS = ('no_improvement', 'memory_only', 'proposed')
