@@ -59,7 +59,7 @@ def after_failure(port, confidence=0.95):
     core.replace_objects(core.objects.with_initial_routine(REACTIVE)
                          .with_routine(FAST, GOAL, 1.0, 'c1'))
     failed = port.history[-1]
-    asyncio.run(core.actions.after_task(GOAL, FAST, failed))
+    asyncio.run(core.after_task(GOAL, FAST, failed))
     return core
 
 

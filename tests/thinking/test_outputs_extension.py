@@ -132,7 +132,7 @@ def _verify(world: World, instances: int, extensions: int, batch: int = 4, other
         """Verify; with `update` (called with the candidate first), UpdateObject too."""
         material = await branch.construct_data(plan, evidence, ev)
         candidate = await branch.learn(plan, material)
-        verdict = await branch.verify(plan, candidate, material)
+        verdict = await loop.verify(core, branch, plan, candidate, material)
         if update is not None:
             update(candidate)
             await branch.update_object(plan, candidate, material, verdict)

@@ -240,9 +240,9 @@ def predict_proba(estimator: Pipeline, X: np.ndarray) -> np.ndarray:
     that dominates.
 
     A scaled forest predicting a few rows spends nearly all of scikit-learn's predict_proba in
-    input validation and joblib dispatch per tree (about 10 ms for 100 trees and one row, 0.3 ms
-    of it the trees). For Pipeline(StandardScaler, single-output forest) this runs the same
-    arithmetic in the same order: the scaler's ``(X - mean_) / scale_`` in float64, the rows as
+    input validation and joblib dispatch per tree, not in the trees (docs/measurements.md).
+    For Pipeline(StandardScaler, single-output forest) this runs the same arithmetic in the
+    same order: the scaler's ``(X - mean_) / scale_`` in float64, the rows as
     float32, every tree's leaf fractions summed in tree order, divided by the number of trees
     (scikit-learn's ForestClassifier.predict_proba with n_jobs=None). Anything else, and input
     that is not finite, goes through scikit-learn.

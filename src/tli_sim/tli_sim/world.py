@@ -289,7 +289,8 @@ class World(PhysicsWorld):
         p.setGravity(0.0, 0.0, -spec.physics.gravity, physicsClientId=c)
         floor = p.loadURDF('plane.urdf', physicsClientId=c)
         # The table hides the floor from the camera, but TinyRenderer would still rasterise it
-        # under the whole image (about 5 ms a frame); alpha 0 makes the renderer skip it.
+        # under the whole image, a large share of a frame's time; alpha 0 makes the renderer
+        # skip it.
         p.changeVisualShape(floor, -1, rgbaColor=(1.0, 1.0, 1.0, 0.0), physicsClientId=c)
         table = spec.table
         self._table = self._static_box(table.half_extents,

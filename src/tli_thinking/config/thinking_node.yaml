@@ -23,20 +23,18 @@
     # the grown pool (0: off) (read-only: set at start)
     category_extensions: 0
     # kinds whose look depends on the pose: clusters holding views of the same object instances
-    # join when they share this share of the smaller one's instances (0: never; README,
-    # experiment 2) (read-only: set at start)
+    # join when they share this share of the smaller one's instances (0: never) (read-only: set
+    # at start)
     category_link_share: 0.25
-    # allowed mean loss of held-out accuracy on the known categories (one error in a check split
-    # of 14 known episodes is 0.07) (read-only: set at start)
+    # allowed mean loss of held-out accuracy on the known categories (read-only: set at start)
     category_max_forgetting: 0.05
     # group spread over the median spread of the known categories, in the inputs of M_t (read-
     # only: set at start)
     category_max_spread_ratio: 2.0
     # distinct object instances a new category needs (read-only: set at start)
     category_min_instances: 6
-    # members' median novelty score over the open-set threshold (the known categories' own odd
-    # observations lie just beyond the threshold; 1.07 at learning_node's novelty_margin 1.4 is
-    # the floor of 1.5 at margin 1.0) (read-only: set at start)
+    # members' median novelty score over the open-set threshold (above 1: the known categories'
+    # own odd observations lie just beyond the threshold) (read-only: set at start)
     category_min_novelty: 1.07
     # held-out members the candidate model must call the new category (read-only: set at start)
     category_min_recall: 0.9
@@ -144,10 +142,10 @@
     # JSON file keeping Phi_t, O_t and the kept rejections across restarts ('': nothing kept;
     # delete the file to reset) (read-only: set at start)
     state_file: ''
-    # thinking strategy: proposed, no_improvement, memory_only, fixed, random (fixed and random
-    # are the baselines of experiments 1-2; no_improvement and memory_only select evidence
-    # without learning from verification, the baselines of experiment 4) (read-only: set at
-    # start)
+    # thinking strategy: proposed, no_improvement, memory_only, fixed, random (fixed never
+    # changes the objects, random expands them without evidence or verification; no_improvement
+    # and memory_only verify but select evidence without learning from the verdicts) (read-only:
+    # set at start)
     strategy: proposed
     # cross-validated accuracy at which the current objects count as sufficient (read-only: set
     # at start)

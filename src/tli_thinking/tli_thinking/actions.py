@@ -41,7 +41,7 @@ from tli_common.routines import (ACT, Execution, kind_of, open_loop, ORIGIN_INIT
                                  ORIGIN_SEARCHED, Routine)
 
 from tli_thinking.vocabulary import (Candidate, candidate_record, Evidence, evidence_record,
-                                     IDENTIFY_NEED, Plan, Retrieval, REJECTED, Situation)
+                                     Plan, Retrieval, Situation, Verification)
 from tli_thinking.port import (Criterion, DIRECT, EXECUTION, FAILED, HOLDOUT, MEMORY,
                                OP_REPLACE_ROUTINE, PAST_TASKS, RANDOM_NOISE, Request,
                                SHARED_ACTIONS, SHARED_GOAL, SUCCESSFUL, TRAIN, Verdict)
@@ -82,17 +82,11 @@ class Verifying:
     runs: list[Execution] = field(default_factory=list)
 
 
-@dataclass
-class TaskOutcome:
-    adapted: bool
-    problem_id: str = ''
-    problem_open: bool = False
-
-
 class ActionsBranch:
     component = 'actions'
     target = COMPONENT_ACTIONS
     waits = True
+    pends = True
 
     def __init__(self, core) -> None:
         self.core = core
@@ -120,10 +114,6 @@ class ActionsBranch:
             self.since[g] = []
         if goal:
             self._last_problem.pop(goal, None)
-            self.core.replace_objects(self.core.objects.without_routine_for(goal))
-            for key, problem in list(self.core.problems.items()):
-                if key.endswith(f'@{goal}'):
-                    self.core.close_problem(problem, self.component)
 
     def closed(self, problem) -> None:
         """Nothing to do when a problem closes."""
@@ -147,33 +137,45 @@ class ActionsBranch:
 
     # --- after a task ----------------------------------------------------------------------
 
-    async def after_task(self, goal: str, routine: Routine, execution: Execution,
-                         learn: bool = True) -> TaskOutcome:
-        """What thinking makes of one execution (the loop, per the routine strategy)."""
-        core = self.core
+    def executed(self, goal: str, execution: Execution) -> None:
+        """One more execution this node ran (for the goal's record since its restart)."""
         self.count += 1
         if goal in self.since:
             self.since[goal].append(execution.execution_id)
-        mode = core.config.mode(self.component)
-        revision = core.objects.revision
-        if execution.purpose == PURPOSE_VERIFICATION and goal in self.verifying:
-            await self._verification_run(goal, execution)
-        elif execution.purpose == PURPOSE_TRIAL and goal in self.searches:
-            self._search_step(goal, execution)
-        elif (mode == 'verified' and not routine.reactive and not execution.success
-              and routine.origin != ORIGIN_INITIAL):
-            # An adopted routine failed: weigh its record against the reactive routine's.
-            # (The search baselines keep what they adopted: they neither verify nor monitor.)
-            await self._weigh_failure(goal, routine, execution)
-        elif mode != 'fixed' and learn:
-            await self._adapt(goal, routine, mode)
-        problem = self._problem(goal)
-        return TaskOutcome(adapted=core.objects.revision != revision,
-                           problem_id=problem.problem_id if problem else '',
-                           problem_open=problem is not None and not problem.closed
-                           or goal in self.verifying)
 
-    async def _weigh_failure(self, goal: str, routine: Routine, execution: Execution) -> None:
+    def verifies(self, goal: str, execution: Execution) -> bool:
+        """The execution is a verification run of the goal's candidate."""
+        return execution.purpose == PURPOSE_VERIFICATION and goal in self.verifying
+
+    def verifying_for(self, goal: str) -> bool:
+        return goal in self.verifying
+
+    def searches_with(self, goal: str, execution: Execution) -> bool:
+        """The execution is a trial of the goal's search baseline."""
+        return execution.purpose == PURPOSE_TRIAL and goal in self.searches
+
+    def failed_adopted(self, routine: Routine, execution: Execution, mode: str) -> bool:
+        """An adopted routine failed a task: its record is weighed (the search baselines keep
+        what they adopted: they neither verify nor monitor)."""
+        return (mode == 'verified' and not routine.reactive and not execution.success
+                and routine.origin != ORIGIN_INITIAL)
+
+    def start_search(self, goal: str, routine: Routine, mode: str) -> None:
+        """The search baseline of a goal (random action search or Q-learning), once."""
+        if goal in self.searches:
+            return
+        budget = self.core.config.routine_search_budget
+        agent = (RandomActionSearch(self.device_actions or routine.acting_actions, self._rng,
+                                    budget=budget)
+                 if mode == 'random' else QLearningSearch(routine, self._rng, budget=3 * budget))
+        self.searches[goal] = {'agent': agent, 'done': False, 'last': (), 'strategy': mode}
+
+    def remember_problem(self, goal: str) -> None:
+        problem = self.problem(goal)
+        if problem is not None:
+            self._last_problem[goal] = problem
+
+    async def weigh_failure(self, goal: str, routine: Routine, execution: Execution) -> None:
         """Keep the adopted routine that failed this task, or fall back (see the module doc)."""
         core = self.core
         executions = await self._executions(goal)
@@ -197,7 +199,8 @@ class ActionsBranch:
         self.port.log('warning', f'{routine.name!r} failed: {weighed.reason}; back to the '
                                  'reactive routine')
 
-    def _problem(self, goal: str):
+    def problem(self, goal: str):
+        """The goal's open problem, or its latest one."""
         for key, problem in self.core.problems.items():
             if key.endswith(f'@{goal}'):
                 return problem
@@ -224,33 +227,6 @@ class ActionsBranch:
 
     def direct_records(self, ev: ActionsEvaluation) -> int:
         return len(ev.executions)
-
-    async def _adapt(self, goal: str, routine: Routine, mode: str) -> None:
-        core = self.core
-        ev = await self.evaluate(Situation(goal=goal, routine=routine))
-        need = self.identify_need(ev)
-        core.need = need
-        core.set_phase(IDENTIFY_NEED)
-        if need is None:
-            return
-        if mode in ('random', 'rl'):
-            if goal not in self.searches:
-                agent = (RandomActionSearch(self.device_actions or routine.acting_actions,
-                                            self._rng, budget=core.config.routine_search_budget)
-                         if mode == 'random'
-                         else QLearningSearch(routine, self._rng,
-                                              budget=3 * core.config.routine_search_budget))
-                self.searches[goal] = {'agent': agent, 'done': False, 'last': (),
-                                       'strategy': mode}
-            return
-        core.cycles += 1
-        for _ in range(core.config.budget + 1):
-            outcome = await core.select_and_learn(self, need, ev, task=goal)
-            problem = self._problem(goal)
-            if problem is not None:
-                self._last_problem[goal] = problem
-            if outcome != REJECTED:
-                return
 
     # --- PlanEvidence ----------------------------------------------------------------------
 
@@ -368,11 +344,10 @@ class ActionsBranch:
         self.port.publish(candidate_record(plan, Candidate(cid), OP_REPLACE_ROUTINE,
                                            routine=candidate, findings=tuple(findings),
                                            evidence_ids=tuple(evidence.evidence_ids)))
-        self.core.pending = [cid]
         return Candidate(cid, candidate)
 
-    async def verify(self, plan: Plan, candidate: Candidate, material) -> Verdict:
-        """Pending: the next tasks of the goal run the candidate (see `_verification_run`)."""
+    async def verify(self, plan: Plan, candidate: Candidate, material) -> Verification:
+        """Pending: the next tasks of the goal run the candidate (see `verification_run`)."""
         ev, evidence = material
         reaching = [e for e in ev.executions if e.goal_reached] or ev.executions
         length = sum(len(e.steps) for e in reaching) / max(1, len(reaching))
@@ -380,16 +355,19 @@ class ActionsBranch:
                                             length)
         self.port.log('info', f'candidate {candidate.payload.acting_actions}: verifying by '
                               f'{self.core.config.routine_verify_runs} executions')
-        return Verdict(False, f'verifying by {self.core.config.routine_verify_runs} '
-                              'executions', pending=True)
+        return Verification(Verdict(False, f'verifying by '
+                                           f'{self.core.config.routine_verify_runs} executions',
+                                    pending=True))
 
-    async def _verification_run(self, goal: str, execution: Execution) -> None:
+    async def verification_run(self, goal: str, execution: Execution) -> tuple | None:
+        """One more run of the goal's candidate; once the runs decide, what the loop concludes
+        with: (plan, evidence, candidate, material, verdict). None while undecided."""
         state = self.verifying[goal]
         state.runs.append(execution)
         v = routine_verdict(state.routine, state.length, state.runs,
                             self.core.config.routine_verify_runs)
         if v.accepted is None:
-            return
+            return None
         del self.verifying[goal]
         verdict = Verdict(
             accepted=bool(v.accepted), reason=v.reason,
@@ -398,8 +376,7 @@ class ActionsBranch:
             candidate_scores=tuple(float(e.success) for e in state.runs),
             win_fraction=v.successes / max(1, v.runs))
         state.evidence.evidence_ids.extend(e.execution_id for e in state.runs)
-        await self.core.conclude(self, state.plan, state.evidence, state.candidate,
-                                 (goal, v), verdict)
+        return state.plan, state.evidence, state.candidate, (goal, v), verdict
 
     async def update_object(self, plan: Plan, candidate: Candidate, material,
                             verdict: Verdict) -> None:
@@ -407,30 +384,30 @@ class ActionsBranch:
         core = self.core
         core.replace_objects(core.objects.with_routine(
             candidate.payload, goal, v.successes / v.runs, candidate.candidate_id))
-        core.need = None
 
     def rejected(self, plan: Plan, candidate: Candidate, material, verdict: Verdict) -> None:
         self.rejected_[candidate.candidate_id] = (verdict.reason, self.count)
 
     # --- the search baselines --------------------------------------------------------------
 
-    def _search_step(self, goal: str, execution: Execution) -> None:
+    def search_step(self, goal: str, execution: Execution) -> bool:
+        """A trial's outcome to the search; True when it ended and A_t adopted its sequence
+        (without verification)."""
         search = self.searches[goal]
         agent = search['agent']
         agent.observe(search['last'], execution.success)
         found = agent.found
         if found is None and not agent.exhausted:
-            return
+            return False
         search['done'] = True
         strategy = search['strategy']
         sequence = found if found is not None else (
             agent.greedy() if strategy == 'rl' else search['last'])
         name = f'{strategy}_routine'
         routine = open_loop(name, sequence, ORIGIN_SEARCHED, goal)
-        self.core.accepted += 1
         self.core.replace_objects(self.core.objects.with_routine(
             routine, goal, 1.0 if found is not None else 0.0,
             f'{name}@{execution.execution_id}'))
         self.port.log('info', f'{strategy} search adopted {sequence} after {agent.trials} '
                               f'trials ({agent.failures} failed)')
-
+        return True

@@ -32,7 +32,7 @@ import numpy as np
 from tli_common.features import FeatureSet
 
 from tli_thinking.vocabulary import (Candidate, CycleError, Evidence, evidence_record, Plan,
-                                     Retrieval, Situation, ADAPTED, OPEN)
+                                     Retrieval, Situation, Verification)
 from tli_thinking.objects import ModelRecord
 from tli_thinking.candidate_book import random_expansion
 from tli_thinking.port import (DIRECT, FAILED, HOLDOUT, LearnAnswer, LearnSpec, MEMORY,
@@ -75,6 +75,7 @@ class InputsBranch:
     component = 'inputs'
     target = COMPONENT_INPUTS
     waits = False
+    pends = False
 
     def __init__(self, core) -> None:
         self.core = core
@@ -97,7 +98,7 @@ class InputsBranch:
         if not samples:
             return InputsEvaluation([], set())
         offered = set.intersection(*(set(s.features) for s in samples))
-        core.objects = core.objects.with_offered(offered)
+        core.note_offered(offered)
         missing = [f for f in core.objects.input_features if f not in offered]
         if missing:
             raise CycleError(f'active features {missing} are not in the observations '
@@ -335,7 +336,7 @@ class InputsBranch:
         return Candidate(cid, (material.candidates, final))
 
     async def verify(self, plan: Plan, candidate: Candidate,
-                     material: InputsMaterial) -> Verdict:
+                     material: InputsMaterial) -> Verification:
         """Repeated splits of the material (X_t vs X_t + candidate on the same splits) and the
         fresh held-out episodes; `reasoning.verify` decides."""
         core = self.core
@@ -357,13 +358,14 @@ class InputsBranch:
         v = verify(base, cand, core.config.protocol)
         if material.holdout_ids:
             v = await self._verify_holdout(plan, material, names, final, base, cand)
-        return Verdict(accepted=v.accepted, reason=v.reason,
-                       inconclusive=not v.accepted
-                       and v.mean_improvement >= core.config.protocol.min_improvement,
-                       baseline_scores=v.baseline_scores, candidate_scores=v.candidate_scores,
-                       mean_improvement=v.mean_improvement, lower_bound=v.lower_bound,
-                       win_fraction=v.win_fraction, holdout_baseline=v.holdout_baseline,
-                       holdout_candidate=v.holdout_candidate)
+        return Verification(Verdict(
+            accepted=v.accepted, reason=v.reason,
+            inconclusive=not v.accepted
+            and v.mean_improvement >= core.config.protocol.min_improvement,
+            baseline_scores=v.baseline_scores, candidate_scores=v.candidate_scores,
+            mean_improvement=v.mean_improvement, lower_bound=v.lower_bound,
+            win_fraction=v.win_fraction, holdout_baseline=v.holdout_baseline,
+            holdout_candidate=v.holdout_candidate))
 
     async def _verify_holdout(self, plan: Plan, material: InputsMaterial, names: tuple[str, ...],
                               final: LearnAnswer, base: list[float], cand: list[float]):
@@ -432,26 +434,27 @@ class InputsBranch:
 
     # --- the random-expansion baseline -----------------------------------------------------
 
-    async def expand_unverified(self, need: Need, ev: InputsEvaluation) -> str:
-        """A random number of random candidate features, adopted without verification."""
+    def plan_unverified(self, plan: Plan, ev: InputsEvaluation) -> None:
+        """A random number of random candidate features, and the training episodes for them."""
         core = self.core
         chosen = random_expansion(self._candidate_features(ev), core.rng)
-        plan = Plan(plan_id=core.next_plan_id(), problem=None, need=need,
-                    selection='random expansion (no verification)',
-                    candidate_features=tuple(chosen),
-                    candidate_scores=tuple(math.nan for _ in chosen))
-        core.plan_id = plan.plan_id
+        plan.selection = 'random expansion (no verification)'
+        plan.candidate_features = tuple(chosen)
+        plan.candidate_scores = tuple(math.nan for _ in chosen)
         plan.requests = (Request(WORLD, core.config.evidence_batch, TRAIN,
                                  'training material for the expanded feature set',
                                  labelled=True),)
-        core.port.publish(plan.record(core.config.strategy, self.target, core.config.protocol))
-        core.pending = list(chosen)
+
+    async def expand_unverified(self, plan: Plan, ev: InputsEvaluation) -> int:
+        """The plan's features adopted without verification, M_t trained with them; the
+        number adopted."""
+        core = self.core
+        chosen = plan.candidate_features
         got = await self.port.collect_episodes(core.config.evidence_batch, labelled=True)
         record = evidence_record(core, plan, 'train', WORLD, TRAIN, got.episode_ids,
                                  cost=got.requested, records=len(got.episode_ids))
-        core.need = None
         if not chosen:
-            return OPEN
+            return 0
         cid = f'{plan.plan_id}-add-{"+".join(chosen)}'
         features = tuple(core.objects.input_features) + tuple(chosen)
         pool = [s.episode_id for s in ev.samples] + list(got.episode_ids)
@@ -460,8 +463,6 @@ class InputsBranch:
             operation=OP_ADD_INPUT_FEATURES, changed=tuple(chosen),
             evidence_ids=(record.evidence_id,), publish=True, seed=core.config.seed,
             model_type=core.objects.model.model_type))
-        core.accepted += len(chosen)
         objects = core.objects.with_inputs(features, cid)
-        core.pending = []
         core.replace_objects(objects.with_model(answer.model, answer.model.validation_score, cid))
-        return ADAPTED
+        return len(chosen)

@@ -27,6 +27,13 @@ One pass (`ThinkingCore.cycle`):
 Steps 8 and 9 run in the order 9, 8 (`ThinkingCore.conclude`): memory and every observer hold
 the verdict before O_t changes, so that nothing is ever in use unverified.
 
+The core's state is written here only: a branch returns what it found (an evaluation, a
+candidate, a `Verification` with the candidates it rejected on the way, the number of
+unverified expansions) and changes O_t only through `ThinkingCore.replace_objects` in its
+UpdateObject; the loop counts, records the verdicts, opens and closes the problems. Device
+tasks enter through `ThinkingCore.routine_for_task` and `ThinkingCore.after_task`, an Adapt
+goal through `ThinkingCore.adapt`.
+
 Strategies are chosen once: ``fixed`` never changes O_t (it still evaluates and reports the
 need), ``random`` expands without evidence or verification (the paper's random baselines), and
 the verified loop selects evidence as ``proposed`` (learns), ``no_improvement`` or
@@ -57,9 +64,10 @@ from tli_thinking.port import (EvidenceRecord, Port,
 from tli_thinking.reasoning import COMPONENT_MODEL, Need, VerificationProtocol
 from tli_thinking.evidence_selection import Choice, make_selection, Problem, SelectionStrategy
 from tli_thinking.vocabulary import (
-    ACCEPTED, Branch, Candidate, COLLECTED, COLLECT, CycleError, EVALUATE, Evidence, IDENTIFY_NEED,
-    IDLE, LEARN, OPEN, PENDING, Phase, Plan, PLAN_EVIDENCE, REJECTED, ROUTINE_STRATEGIES,
-    Situation, STRATEGIES, SUFFICIENT, UPDATE, VERIFY)
+    ACCEPTED, ADAPTED, Branch, Candidate, COLLECTED, COLLECT, CycleError, EVALUATE, Evidence,
+    IDENTIFY_NEED, IDLE, LEARN, OPEN, PENDING, Phase, Plan, PLAN_EVIDENCE, REJECTED,
+    ROUTINE_STRATEGIES, Situation, STRATEGIES, SUFFICIENT, TaskOutcome, UPDATE, VERIFY)
+from tli_common.routines import Execution, Routine
 
 
 @dataclass(frozen=True)
@@ -129,7 +137,12 @@ class ThinkingCore:
     """Owns O_t, Phi_t and the thinking state; runs Algorithm 1 through a Port."""
 
     def __init__(self, config: Config, port: Port, memory: ThinkingMemory | None = None,
-                 objects: LearningObjectSet | None = None) -> None:
+                 objects: LearningObjectSet | None = None,
+                 on_objects: Callable[[], None] = lambda: None,
+                 on_phase: Callable[[int, str], None] = lambda phase, detail: None,
+                 on_state: Callable[[], None] = lambda: None) -> None:
+        """`on_objects`: O_t changed; `on_phase`: the loop entered a phase (with a detail);
+        `on_state`: Phi_t or the kept rejections changed (the node republishes, saves)."""
         self.config = config
         self.port = port
         self.memory = memory if memory is not None else ThinkingMemory()
@@ -154,9 +167,9 @@ class ThinkingCore:
         self.pending: list[str] = []
         self._plans = 0
         self._problems = 0
-        self.on_objects: Callable[[], None] = lambda: None    # the node republishes O_t
-        self.on_phase: Callable[[int, str], None] = lambda phase, detail: None
-        self.on_state: Callable[[], None] = lambda: None    # the node keeps its state file
+        self.on_objects = on_objects
+        self.on_phase = on_phase
+        self.on_state = on_state
         self.inputs = InputsBranch(self)
         self.outputs = OutputsBranch(self)
         self.actions = ActionsBranch(self)
@@ -200,6 +213,44 @@ class ThinkingCore:
             revision=self.objects.revision + 1, input_features=features, routines=routines))
         self.outputs.reset()
         self.actions.reset()
+
+    def note_offered(self, offered: set[str]) -> None:
+        """The features the situation's observations offer (O_t's candidate inputs)."""
+        self.objects = self.objects.with_offered(offered)
+
+    def set_initial_routine(self, routine: Routine, restored: bool) -> None:
+        """A_0: the reactive routine every goal starts from (kept in O_t unless restored)."""
+        self.actions.initial = routine
+        self.initial = self.initial.with_initial_routine(routine)
+        if not restored:
+            self.objects = self.objects.with_initial_routine(routine)
+
+    def device_offers(self, actions: Sequence[str]) -> None:
+        """The acting actions the device describes (what a search baseline may press)."""
+        self.actions.device_actions = tuple(actions)
+
+    def kept(self) -> dict[str, Any]:
+        """The kept rejections, as the state file holds them (O_t and Phi_t apart)."""
+        return {'rejected': dict(self.book.rejected_),
+                'rejected_groups': dict(self.outputs.rejected_groups),
+                'category_names': sorted(self.outputs.names),
+                'rejected_routines': {k: list(v) for k, v in self.actions.rejected_.items()}}
+
+    def restore(self, objects: LearningObjectSet, kept: dict[str, Any]) -> None:
+        """O_t and the kept rejections from a state file (`kept`'s form)."""
+        self.objects = objects
+        self.offered |= set(objects.input_features) | set(objects.candidate_features)
+        self.book.rejected_ = {str(k): int(v) for k, v in kept.get('rejected', {}).items()}
+        self.outputs.rejected_groups = {str(k): int(v) for k, v in
+                                        kept.get('rejected_groups', {}).items()}
+        self.outputs.names = set(kept.get('category_names', []))
+        self.actions.rejected_ = {str(k): (str(v[0]), int(v[1])) for k, v in
+                                  kept.get('rejected_routines', {}).items()}
+
+    def rejected_at(self) -> dict[str, int]:
+        """Every kept rejection -> the evidence (records, executions) it was rejected at."""
+        return {**self.book.rejected_, **self.outputs.rejected_groups,
+                **{k: n for k, (_, n) in self.actions.rejected_.items()}}
 
     async def situation_observations(self, situation: Situation,
                                      labelled_only: bool) -> list[FeatureSet]:
@@ -278,9 +329,92 @@ class ThinkingCore:
             if mode == 'fixed':
                 return OPEN     # the fixed baselines report the need and change nothing
             if mode == 'random':
-                self.set_phase(PLAN_EVIDENCE)
-                return await branch.expand_unverified(need, evaluation)
+                return await expand_unverified(self, branch, need, evaluation)
         return await self.select_and_learn(branch, need, evaluation)
+
+    async def adapt(self, situation: Situation, max_cycles: int, max_problems: int = 0,
+                    restart: bool = False, initial_features: Sequence[str] = (),
+                    cancelled: Callable[[], bool] = lambda: False,
+                    collected: Callable[[], Sequence[str]] = lambda: ()) -> str:
+        """One adaptation goal: cycles on the situation until O_t is sufficient, a need is
+        left open, `max_cycles` ran or `max_problems` problems closed; the episodes the plans
+        collected (`collected`) join the situation. The last outcome, or 'cancelled'."""
+        self.problem_ids = []
+        if restart:
+            self.restart(tuple(initial_features))
+        closed_before = len(self.closed_problems)
+        outcome = OPEN
+        for _ in range(max_cycles):
+            if cancelled():
+                return 'cancelled'
+            outcome = await self.cycle(situation)
+            situation.add(collected())
+            if outcome not in (ACCEPTED, REJECTED, COLLECTED):
+                break
+            if max_problems and len(self.closed_problems) - closed_before >= max_problems:
+                break
+        return outcome
+
+    # --- device tasks: A_t ------------------------------------------------------------------
+
+    def routine_for_task(self, goal: str, restart: bool = False) -> tuple[Routine, str]:
+        """The routine the next task of a goal runs, and what for (task, verification,
+        trial); `restart`: the goal's task starts anew from A_0."""
+        if restart:
+            self.actions.reset(goal)
+            self.replace_objects(self.objects.without_routine_for(goal))
+            for key, problem in list(self.problems.items()):
+                if key.endswith(f'@{goal}'):
+                    self.close_problem(problem, 'actions')
+        return self.actions.choose(goal)
+
+    async def after_task(self, goal: str, routine: Routine, execution: Execution,
+                         learn: bool = True) -> TaskOutcome:
+        """What thinking makes of one execution, per the routine strategy: a verification
+        run (the verdict concludes once the runs are in), a search baseline's trial, the
+        weighing of an adopted routine that failed, or the loop on the routine's need."""
+        actions = self.actions
+        actions.executed(goal, execution)
+        mode = self.config.mode(actions.component)
+        revision = self.objects.revision
+        if actions.verifies(goal, execution):
+            concluded = await actions.verification_run(goal, execution)
+            if concluded is not None:
+                if await self.conclude(actions, *concluded) == ACCEPTED:
+                    self.need = None
+        elif actions.searches_with(goal, execution):
+            if actions.search_step(goal, execution):
+                self.accepted += 1
+        elif actions.failed_adopted(routine, execution, mode):
+            await actions.weigh_failure(goal, routine, execution)
+        elif mode != 'fixed' and learn:
+            await self._adapt_routine(goal, routine, mode)
+        problem = actions.problem(goal)
+        return TaskOutcome(adapted=self.objects.revision != revision,
+                           problem_id=problem.problem_id if problem else '',
+                           problem_open=problem is not None and not problem.closed
+                           or actions.verifying_for(goal))
+
+    async def _adapt_routine(self, goal: str, routine: Routine, mode: str) -> None:
+        """Evaluate and IdentifyNeed for the routine that served a task; the search baselines
+        start a search, the verified loop selects evidence until a selection is not rejected
+        (at most the evidence budget and one more)."""
+        actions = self.actions
+        evaluation = await actions.evaluate(Situation(goal=goal, routine=routine))
+        need = actions.identify_need(evaluation)
+        self.need = need
+        self.set_phase(IDENTIFY_NEED)
+        if need is None:
+            return
+        if mode in ('random', 'rl'):
+            actions.start_search(goal, routine, mode)
+            return
+        self.cycles += 1
+        for _ in range(self.config.budget + 1):
+            outcome = await self.select_and_learn(actions, need, evaluation, task=goal)
+            actions.remember_problem(goal)
+            if outcome != REJECTED:
+                return
 
     async def select_and_learn(self, branch: Branch, need: Need, evaluation: Any,
                                task: str = '') -> str:
@@ -428,7 +562,10 @@ async def construct_data(core: ThinkingCore, branch: Branch, plan: Plan, evidenc
 async def learn(core: ThinkingCore, branch: Branch, plan: Plan, material: Any) -> Candidate:
     """Learn (step 6): L_t = Learn(D_t, O_t), through learning's services."""
     core.set_phase(LEARN, plan.plan_id)
-    return await branch.learn(plan, material)
+    candidate = await branch.learn(plan, material)
+    if branch.pends and candidate.payload is not None:
+        core.pending = [candidate.candidate_id]
+    return candidate
 
 
 async def verify(core: ThinkingCore, branch: Branch, plan: Plan, candidate: Candidate,
@@ -438,7 +575,12 @@ async def verify(core: ThinkingCore, branch: Branch, plan: Plan, candidate: Cand
     if candidate.payload is None:
         return Verdict(False, candidate.reason or 'learning made no candidate of this evidence',
                        inconclusive=candidate.inconclusive)
-    return await branch.verify(plan, candidate, material)
+    verification = await branch.verify(plan, candidate, material)
+    for look in verification.earlier:   # K_t holds each rejection before the final verdict
+        core.port.publish(VerdictRecord(look.candidate_id, plan.plan_id, look.verdict,
+                                        tuple(look.evidence_ids)))
+        core.rejected += 1
+    return verification.verdict
 
 
 async def update_object(core: ThinkingCore, branch: Branch, plan: Plan, candidate: Candidate,
@@ -484,3 +626,21 @@ def improve_thinking(core: ThinkingCore, branch: Branch, plan: Plan, evidence: E
     if problem.solved or (problem.spent and not problem.widen):
         core.close_problem(problem, branch.component)
     core.on_state()
+
+
+async def expand_unverified(core: ThinkingCore, branch: Branch, need: Need,
+                            evaluation: Any) -> str:
+    """The random baselines in place of steps 3-10: the branch plans an expansion of O_t, the
+    plan is published, the branch collects and expands O_t without verification, and every
+    expansion counts as an accepted update."""
+    core.set_phase(PLAN_EVIDENCE)
+    plan = Plan(plan_id=core.next_plan_id(), problem=None, need=need)
+    core.plan_id = plan.plan_id
+    branch.plan_unverified(plan, evaluation)
+    core.port.publish(plan.record(core.config.strategy, branch.target, core.config.protocol))
+    core.pending = list(plan.candidate_features)
+    adopted = await branch.expand_unverified(plan, evaluation)
+    core.need = None
+    core.pending = []
+    core.accepted += adopted
+    return ADAPTED if adopted else OPEN

@@ -41,12 +41,12 @@ from tli_common.features import FeatureSet
 from tli_thinking.categories import (assess_group, category_name, category_verdict, Group,
                                      GroupSpace, find_groups, instance_keys, instance_splits,
                                      random_groups, screen_group, split_persistent)
-from tli_thinking.vocabulary import (ADAPTED, Candidate, candidate_record, Evidence,
-                                     evidence_record, OPEN, Plan, Retrieval, Situation)
+from tli_thinking.vocabulary import (Candidate, candidate_record, Evidence, evidence_record,
+                                     Look, Plan, Retrieval, Situation, Verification)
 from tli_thinking.port import (Criterion, DIRECT, FAILED, LabelRecord, LearnSpec, MEMORY,
                                OP_ADD_OUTPUTS, OpenSetRecord, PARTIAL_MATCHES, PAST_TASKS,
                                RANDOM_NOISE, Request, SHARED_INPUTS, SHARED_OUTPUTS, SUCCESSFUL,
-                               TRAIN, Verdict, VerdictRecord, WORLD)
+                               TRAIN, Verdict, WORLD)
 from tli_thinking.reasoning import (accuracy, COMPONENT_OUTPUTS, identify_output_need, Need)
 
 NEIGHBOURS = 4
@@ -88,6 +88,7 @@ class OutputsBranch:
     component = 'outputs'
     target = COMPONENT_OUTPUTS
     waits = False
+    pends = False
 
     def __init__(self, core) -> None:
         self.core = core
@@ -502,7 +503,7 @@ class OutputsBranch:
         return Candidate(f'{material.groups[0].group_id}-add-output', (name, material.groups))
 
     async def verify(self, plan: Plan, candidate: Candidate,
-                     material: OutputsMaterial) -> Verdict:
+                     material: OutputsMaterial) -> Verification:
         """Every group in turn (see `_verify_groups`). When one of them failed view consistency
         because of disputed instances (as many views in another cluster as in it), and
         otherwise only what more observations settle, thinking looks at each of those
@@ -514,8 +515,9 @@ class OutputsBranch:
         collected, with other views, and the groups are formed and verified again."""
         config = self.core.config
         name, groups = candidate.payload
+        looks: list[Look] = []
         verdict, unsettled, disputed = await self._verify_groups(plan, candidate, material,
-                                                                 name, groups)
+                                                                 name, groups, looks)
         batch = next((r.count for r in plan.requests if r.source == WORLD and not r.episode_ids),
                      0)
         extensions = config.category_extensions if batch > 0 else 0
@@ -545,27 +547,26 @@ class OutputsBranch:
                 break
             self.port.log('info', f'{why}; groups verified again with {len(ids)} more '
                                   'evidence record(s)')
-            self._reject_group(plan, candidate, material, verdict, candidate.payload[2])
+            self._reject_group(candidate, material, verdict, candidate.payload[2], looks)
             material.groups = grown.groups
             verdict, unsettled, disputed = await self._verify_groups(
-                plan, candidate, material, name, grown.groups)
-        return verdict
+                plan, candidate, material, name, grown.groups, looks)
+        return Verification(verdict, looks)
 
-    def _reject_group(self, plan: Plan, candidate: Candidate, material: OutputsMaterial,
-                      verdict: Verdict, group: Group) -> None:
-        """A group's rejection on record before the next group (or the next evidence)."""
-        self.core.port.publish(VerdictRecord(candidate.candidate_id, plan.plan_id, verdict,
-                                             material.evidence_ids))
-        self.core.rejected += 1
+    def _reject_group(self, candidate: Candidate, material: OutputsMaterial, verdict: Verdict,
+                      group: Group, looks: list[Look]) -> None:
+        """A group rejected before the next group (or the next evidence): kept, and its verdict
+        one of the verification's earlier looks."""
+        looks.append(Look(candidate.candidate_id, verdict, tuple(material.evidence_ids)))
         self.rejected_groups[group.group_id] = len(group.members)
         self.judged |= set(group.members)
 
     async def _verify_groups(self, plan: Plan, candidate: Candidate, material: OutputsMaterial,
-                             name: str, groups: Sequence[Group]
+                             name: str, groups: Sequence[Group], looks: list[Look]
                              ) -> tuple[Verdict, tuple[str, list[str]] | None,
                                         tuple[str, tuple[str, ...]] | None]:
-        """Every group in turn (largest first) until one passes all criteria; the verdicts of
-        the groups before it are published here, the last one by UpdateKnowledge. Also the
+        """Every group in turn (largest first) until one passes all criteria; the groups before
+        it are earlier looks (`looks`), the last one is the verdict. Also the
         first group (its id, the failed criteria) that more evidence may settle, and the
         first (its id, the instances to look at again) that another view of its disputed
         instances may settle, if any."""
@@ -575,7 +576,7 @@ class OutputsBranch:
         disputed = None
         for index, group in enumerate(groups):
             if verdict is not None:   # the previous group was rejected
-                self._reject_group(plan, candidate, material, verdict, groups[index - 1])
+                self._reject_group(candidate, material, verdict, groups[index - 1], looks)
             candidate.candidate_id = f'{group.group_id}-add-output'
             own = self._name_of(group, name)
             candidate.payload = (own, groups, group)
@@ -676,8 +677,8 @@ class OutputsBranch:
         # one look are not two samples, and twins would make every cross-validation (model
         # selection, the novelty calibration) optimistic; in two looks (a capsule lying and
         # standing, the group's poses) they are no twins. (Its odd views, in no cluster, are
-        # left out: learnt as the kind's, every occluded or blurred known object was called the
-        # new category in the anomalies world, forgetting on the hard test 0.007 -> 0.051.)
+        # left out: learnt as the kind's, occluded or blurred known objects are called the new
+        # category, and the known kinds are forgotten; docs/measurements.md.)
         keys = instance_keys(group.members, self.views)
         pose_of = {e: i for i, pose in enumerate(group.poses) for e in pose}
         first: dict[tuple[str, int], str] = {}
@@ -723,26 +724,21 @@ class OutputsBranch:
 
     # --- the random-expansion baseline -----------------------------------------------------
 
-    async def expand_unverified(self, need: Need, ev: OutputsEvaluation) -> str:
-        """Decide at random whether to create a category and which first-look candidate
-        becomes it, without more evidence and without verification."""
+    def plan_unverified(self, plan: Plan, ev: OutputsEvaluation) -> None:
+        plan.selection = 'random expansion (no evidence, no verification)'
+
+    async def expand_unverified(self, plan: Plan, ev: OutputsEvaluation) -> int:
+        """Decide at random whether to create categories and which first-look candidates
+        become them, without more evidence and without verification; the number created."""
         core = self.core
-        plan = Plan(plan_id=core.next_plan_id(), problem=None, need=need,
-                    selection='random expansion (no evidence, no verification)')
-        core.plan_id = plan.plan_id
-        core.port.publish(plan.record(core.config.strategy, self.target, core.config.protocol))
         features = self._features()
         pool = {e: ev.checked[e].vector(features) for e in ev.unexplained}
         groups = random_groups(pool, np.vstack([s.vector(features) for s in ev.known]),
                                [s.label for s in ev.known], core.rng, core.config.criteria)
         self.examined |= ev.unexplained
-        core.need = None
-        if not groups:
-            return OPEN
         for index, members in enumerate(groups):
             name = category_name(tuple(core.objects.outputs) + tuple(sorted(self.names)))
-            core.accepted += 1
             await self.add_category(name, members, [s.episode_id for s in ev.known], features,
                                     plan.plan_id, f'{plan.plan_id}-random-{index}-add-output',
                                     [], math.nan)
-        return ADAPTED
+        return len(groups)

@@ -28,8 +28,7 @@ has tried it, and the optimistic start prefers an untried (shorter) exit over a 
 it typically fails about once per repetition count below the needed one before it succeeds, and
 then needs confirm_runs greedy successes: about k + confirm_runs trials, failure fraction near
 k / (k + confirm_runs). epsilon defaults to 0.1: the zero start already explores, and every
-epsilon deviation after the first success costs confirmation trials (30 seeds, k = 2, loop_max 8:
-epsilon 0.0 / 0.1 / 0.2 -> 4.5 / 5.2 / 5.8 trials to convergence).
+epsilon deviation after the first success costs confirmation trials (docs/measurements.md).
 
 Tie rules: the epsilon-greedy rollout breaks ties between equally valued actions at random
 (with the rng); `greedy()` is deterministic and prefers 'leave' on ties (the shorter sequence).

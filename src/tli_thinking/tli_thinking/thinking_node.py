@@ -1,12 +1,13 @@
 """Thinking node: the ROS adapter of the thinking core (`tli_thinking.loop`).
 
 The core runs Algorithm 1 for every learning object (inputs X_t, outputs and model Y_t / M_t,
-action routines A_t / R_t^act) and owns O_t and Phi_t; this node declares the parameters,
-wires the core's port over ROS (`tli_thinking.ros_port`) and the device tasks
-(`tli_thinking.task_runner`), serves the Adapt and PerformTask actions, publishes O_t
-(latched) and the thinking state, and keeps Phi_t, O_t and the kept rejections in its state
-file. Every plan, evidence batch, candidate, open-set check and
-verification is published, so that memory and the recorder keep it.
+action routines A_t / R_t^act) and owns O_t and Phi_t; this node declares the parameters
+(`tli_thinking.parameters`), wires the core's port over ROS (`tli_thinking.ros_port`), the
+device tasks (`tli_thinking.task_runner`) and the autonomous mode (`tli_thinking.autonomous`),
+serves the Adapt and PerformTask actions, publishes O_t (latched) and the thinking state, and
+keeps Phi_t, O_t and the kept rejections in its state file. Every plan, evidence batch,
+candidate, open-set check and verification is published, so that memory and the recorder keep
+it.
 
 With an ``initial_routine`` parameter the node also runs device tasks (PerformTask): each task
 executes the routine A_t holds for its goal through an ExecuteActions server (judge steps here,
@@ -21,27 +22,23 @@ import json
 import math
 import time
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
-from tli_common import ros_async, topics
-from tli_common.conversions import (execution_to_msg)
+from tli_common import parameters, ros_async, topics
+from tli_common.conversions import execution_to_msg
 from tli_common.node_main import destroy_actions, run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS, LATCHED_WRITER_QOS
-from tli_common.routines import (ACT, goal_key, kind_of, parse_routine,
-                                 Routine, RoutineError)
+from tli_common.routines import ACT, goal_key, kind_of, parse_routine, Routine, RoutineError
 from tli_msgs.action import Adapt, PerformTask
-from tli_msgs.msg import (DeviceDescription, LearningObjects, RoutineExecution, ThinkingState)
+from tli_msgs.msg import DeviceDescription, LearningObjects, RoutineExecution, ThinkingState
 
 from tli_thinking import convert
-from tli_thinking.categories import CategoryCriteria
 from tli_thinking.evidence_preferences import ThinkingMemory
-from tli_thinking.loop import Config, ThinkingCore
+from tli_thinking.loop import ThinkingCore
+from tli_thinking.parameters import config_from, PARAMETERS
 from tli_thinking.port import PortError
-from tli_thinking.reasoning import AccuracyWatch, Need, VerificationProtocol
+from tli_thinking.autonomous import AutonomousCheck
 from tli_thinking.ros_port import POLL, RosPort
 from tli_thinking.task_runner import TaskRunner
 from tli_thinking.vocabulary import (ACCEPTED, COLLECT, COLLECTED, CycleError, EVALUATE, IDLE,
@@ -64,38 +61,34 @@ class ThinkingNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('thinking_node', **kwargs)
-        self._declare_parameters()
-        config = self._config()
+        parameters.declare(self, PARAMETERS)
+        config = config_from(parameters.values(self, PARAMETERS))
         self._state_file = str(self.get_parameter('state_file').value)
         memory = ThinkingMemory.load(self._state_file) if self._state_file else ThinkingMemory()
         if not memory.sources.counts_:   # a fresh Phi_0: its satisficing level from the parameter
             memory.sources.aspiration = float(self.get_parameter('evidence_aspiration').value)
         self.port = RosPort(self, lambda: self.core.objects.model.model_type)
-        self.core = ThinkingCore(config, self.port, memory)
+        self.core = ThinkingCore(config, self.port, memory, on_objects=self._publish_objects,
+                                 on_phase=self._on_phase, on_state=self._save_state)
         restored = self._restore()
         self._busy = False
         self._checking = False     # the autonomous check is looking
-        self._last_total = -1
-        self._watch = AccuracyWatch()
+        self._check = AutonomousCheck(self.port, lambda: self.core.objects.model.model_id,
+                                      lambda name: self.get_parameter(name).value,
+                                      config.sufficient_accuracy)
 
         self._pub_objects = self.create_publisher(
             LearningObjects, topics.LEARNING_OBJECTS, LATCHED_WRITER_QOS)
         self._pub_state = self.create_publisher(ThinkingState, topics.THINKING_STATE,
                                                 LATCHED_WRITER_QOS)
         self._goal_handle = None
-        self.core.on_objects = self._publish_objects
-        self.core.on_phase = self._on_phase
-        self.core.on_state = self._save_state
         self._adapt_server = ActionServer(
             self, Adapt, topics.ADAPT, execute_callback=self._execute_adapt,
             goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
         self.runner: TaskRunner | None = None
         if self.get_parameter('initial_routine').value:
             initial = parse_routine_parameter(self.get_parameter('initial_routine').value)
-            self.core.actions.initial = initial
-            self.core.initial = self.core.initial.with_initial_routine(initial)
-            if not restored:
-                self.core.objects = self.core.objects.with_initial_routine(initial)
+            self.core.set_initial_routine(initial, restored)
             self.runner = TaskRunner(self)
             self._pub_execution = self.create_publisher(RoutineExecution, topics.EXECUTIONS,
                                                         EVENT_QOS)
@@ -121,215 +114,6 @@ class ThinkingNode(Node):
         destroy_actions(self)
         super().destroy_node()
 
-    # ------------------------------------------------------------------ parameters
-
-    def _declare_parameters(self) -> None:
-        def d(text: str, read_only: bool = False, low: int | None = None) -> ParameterDescriptor:
-            desc = ParameterDescriptor(description=text, read_only=read_only)
-            if low is not None:
-                desc.integer_range = [IntegerRange(from_value=low, to_value=100_000, step=1)]
-            return desc
-
-        ro = True
-        self.declare_parameter('strategy', 'proposed', d(
-            f'thinking strategy: {", ".join(STRATEGIES)} (fixed and random are the baselines of '
-            'experiments 1-2; no_improvement and memory_only select evidence without learning '
-            'from verification, the baselines of experiment 4)', ro))
-        self.declare_parameter('initial_features', Parameter.Type.STRING_ARRAY, d(
-            'X_0: the input features active at start (unset: none)', ro))
-        self.declare_parameter('seed', 0, d('seed of every random choice', ro))
-        self.declare_parameter('state_file', '', d(
-            'JSON file keeping Phi_t, O_t and the kept rejections across restarts '
-            "('': nothing kept; delete the file to reset)", ro))
-        self.declare_parameter('sufficient_accuracy', 0.9, d(
-            'cross-validated accuracy at which the current objects count as sufficient', ro))
-        self.declare_parameter('min_samples', 12, d(
-            'labelled observations needed before the objects are evaluated (fewer: the need is '
-            'evidence itself, and the plan collects it)', ro, low=2))
-        self.declare_parameter('cv_folds', 5, d('folds of the evaluation cross-validation', ro))
-        self.declare_parameter('evidence_batch', 40, d(
-            'world episodes collected as training evidence per plan', ro, low=0))
-        self.declare_parameter('holdout_batch', 20, d(
-            'fresh world episodes held out for verification per plan (0: none)', ro, low=0))
-        self.declare_parameter('category_batch', -1, d(
-            'unlabelled world episodes a new-category plan collects (-1: evidence_batch)', ro))
-        self.declare_parameter('category_extensions', 0, d(
-            'more such batches Verify may collect when a group fails only criteria more '
-            'observations settle (stability, recall of the new category); the groups are '
-            'formed and verified again on the grown pool (0: off)', ro, low=0))
-        self.declare_parameter('category_dispute_views', 0, d(
-            'times Verify may look once more at the disputed instances of a group that fails '
-            'view consistency because of them (as many views in another cluster as in the '
-            'group) and otherwise only what more observations settle; the groups are formed '
-            'and verified again with the new views (0: off)', ro, low=0))
-        self.declare_parameter('verify_repeats', 5, d('repeated train/check splits in Verify', ro))
-        self.declare_parameter('verify_holdout_fraction', 0.3, d('check fraction per split', ro))
-        self.declare_parameter('min_improvement', 0.03, d('minimum accuracy gain to accept', ro))
-        self.declare_parameter('min_win_fraction', 0.8, d(
-            'fraction of repeats a candidate must win', ro))
-        self.declare_parameter('confidence', 0.95, d('one-sided confidence of the gain bound', ro))
-        self.declare_parameter('holdout_confidence', 0.95, d(
-            'one-sided confidence that the gain on the fresh held-out episodes is no chance (an '
-            'exact sign test on the episodes the two models disagree on, its level shared among '
-            'the 1 + holdout_extensions looks; 0: any gain)', ro))
-        self.declare_parameter('holdout_extensions', 2, d(
-            'more fresh held-out batches Verify may collect while the gain on them is large '
-            'enough but may still be chance (decided again on all of them)', ro, low=0))
-        self.declare_parameter('reverify_growth', 2.0, d(
-            'a rejected candidate feature is a source again once the labelled evidence grew by '
-            'this factor', ro))
-        self.declare_parameter('evidence_budget', 3, d(
-            'evidence selections per learning problem (one instance of a need)', ro, low=1))
-        self.declare_parameter('screening', True, d(
-            "Phi_t also weighs the evidence at hand (e.g. a candidate feature's mutual "
-            'information with the labels) where verification has taught nothing yet', ro))
-        self.declare_parameter('evidence_aspiration', 0.4, d(
-            "Phi_t's satisficing level: a source whose posterior usefulness reaches it is "
-            'exploited rather than searching on (a new state file starts with it)', ro))
-        self.declare_parameter('min_screening', 0.2, d(
-            'screening score a source needs to be preferred on it', ro))
-        self.declare_parameter('control_sources', Parameter.Type.STRING_ARRAY, d(
-            "controls offered as evidence sources besides the real ones (e.g. ['random_noise'])",
-            ro))
-        self.declare_parameter('situation_window', 500, d(
-            'the most recent observations that make the situation when a goal names none',
-            ro, low=1))
-        self.declare_parameter('max_cycles', 6, d('default cycle limit of one Adapt goal'))
-        self.declare_parameter('service_timeout', 120.0, d(
-            '[s] how long a service call waits for its answer (an idempotent one is sent again '
-            'meanwhile): a link to another host may be down this long'))
-        self.declare_parameter('collect_timeout', 10.0, d(
-            '[s] how long to wait for collected episodes to reach memory'))
-        self.declare_parameter('collect_retries', 2, d(
-            'times the world is asked again for collected episodes that did not reach memory',
-            low=0))
-        self.declare_parameter('max_outstanding', 8, d(
-            'flow control: episodes requested from the world but not yet observed'))
-        self.declare_parameter('autonomous', False, d(
-            'run cycles by itself whenever enough new labelled evidence arrived', ro))
-        self.declare_parameter('autonomous_period', 1.0, d('[s] autonomous check period', ro))
-        self.declare_parameter('evaluate_every', 20, d(
-            'autonomous mode: new labelled episodes between two evaluations'))
-        self.declare_parameter('watch_window', 40, d(
-            'autonomous mode: M_t is judged on its latest this many labelled episodes it was '
-            'not trained on, and learned again at once when too few are right (0: no watch)',
-            low=0))
-        alpha = d('autonomous mode: significance of the binomial test that says M_t fell '
-                  'below sufficient_accuracy on the watched episodes')
-        alpha.floating_point_range = [FloatingPointRange(from_value=1e-6, to_value=0.5,
-                                                         step=0.0)]
-        self.declare_parameter('watch_alpha', 0.05, alpha)
-        self.declare_parameter('open_set', True, d(
-            'judge whether unlabelled observations are explained by Y_t (false: closed set)', ro))
-        self.declare_parameter('min_unexplained', 3, d(
-            'unexamined unexplained observations needed before a new category is considered', ro))
-        self.declare_parameter('review_limit', 60, d(
-            'most other views requested per plan (one per unexplained observation)', ro))
-        self.declare_parameter('category_min_instances', 6, d(
-            'distinct object instances a new category needs', ro))
-        self.declare_parameter('category_min_view_consistency', 0.8, d(
-            'share of instances none of whose views lies in another cluster (a view in no '
-            'cluster, such as a glitched frame, is odd itself and does not count)', ro))
-        self.declare_parameter('category_min_sources', 2, d(
-            "evidence sources (before the plan, the plan's new episodes) a category must "
-            'recur in', ro))
-        self.declare_parameter('category_min_stability', 0.75, d(
-            'mean best Jaccard of the group over subsampled re-clusterings', ro))
-        self.declare_parameter('category_link_share', 0.25, d(
-            'kinds whose look depends on the pose: clusters holding views of the same object '
-            "instances join when they share this share of the smaller one's instances (0: "
-            'never; README, experiment 2)', ro))
-        self.declare_parameter('category_max_spread_ratio', 2.0, d(
-            'group spread over the median spread of the known categories, in the inputs of '
-            'M_t', ro))
-        self.declare_parameter('category_min_novelty', 1.07, d(
-            "members' median novelty score over the open-set threshold (the known categories' "
-            "own odd observations lie just beyond the threshold; 1.07 at learning_node's "
-            'novelty_margin 1.4 is the floor of 1.5 at margin 1.0)', ro))
-        self.declare_parameter('category_min_recall', 0.9, d(
-            'held-out members the candidate model must call the new category', ro))
-        self.declare_parameter('category_max_forgetting', 0.05, d(
-            'allowed mean loss of held-out accuracy on the known categories (one error in a '
-            'check split of 14 known episodes is 0.07)', ro))
-        self.declare_parameter('initial_routine', '', d(
-            'A_0: the reactive routine as JSON of its list form (action names and {loop: [...], '
-            "max: n}); '' disables the action-routine branch (no PerformTask server)", ro))
-        self.declare_parameter('routine_strategy', '', d(
-            f'how A_t adapts: {", ".join(ROUTINE_STRATEGIES)}; empty: the strategy parameter',
-            ro))
-        self.declare_parameter('routine_min_support', 2, d(
-            'executions reaching the goal that must agree before learning proposes a routine',
-            ro, low=1))
-        self.declare_parameter('routine_verify_runs', 2, d(
-            'successful repeated executions a candidate routine needs before it replaces A_t',
-            ro, low=1))
-        keep = d('an adopted routine that fails a task stays only when its record beats the '
-                 "reactive routine's at this confidence (one-sided Fisher exact test); 1: any "
-                 'failure drops it', ro)
-        keep.floating_point_range = [FloatingPointRange(from_value=0.0, to_value=1.0, step=0.0)]
-        self.declare_parameter('routine_keep_confidence', 0.95, keep)
-        self.declare_parameter('routine_min_efficiency', 0.5, d(
-            'a reactive routine whose acting steps are a smaller share of its steps is '
-            'inefficient', ro))
-        self.declare_parameter('routine_search_budget', 10, d(
-            'trials of random action search (Q-learning gets three times as many)', ro, low=1))
-        self.declare_parameter('action_timeout', 60.0, d(
-            '[s] wall time allowed for one ExecuteActions goal'))
-        self.declare_parameter('reading_timeout', 10.0, d(
-            '[s] wall time an observe step waits for the display reading of its image; then '
-            'it counts as unreadable and the step looks again'))
-
-    def _config(self) -> Config:
-        gp = self.get_parameter
-
-        def strings(name: str) -> tuple[str, ...]:
-            try:
-                return tuple(gp(name).value)
-            except ParameterUninitializedException:
-                return ()
-
-        protocol = VerificationProtocol(
-            repeats=int(gp('verify_repeats').value),
-            holdout_fraction=float(gp('verify_holdout_fraction').value),
-            min_improvement=float(gp('min_improvement').value),
-            min_win_fraction=float(gp('min_win_fraction').value),
-            confidence=float(gp('confidence').value),
-            use_fresh_holdout=int(gp('holdout_batch').value) > 0,
-            holdout_confidence=float(gp('holdout_confidence').value),
-            holdout_extensions=int(gp('holdout_extensions').value))
-        criteria = CategoryCriteria(
-            min_instances=int(gp('category_min_instances').value),
-            min_view_consistency=float(gp('category_min_view_consistency').value),
-            min_sources=int(gp('category_min_sources').value),
-            min_stability=float(gp('category_min_stability').value),
-            max_spread_ratio=float(gp('category_max_spread_ratio').value),
-            link_share=float(gp('category_link_share').value),
-            min_novelty=float(gp('category_min_novelty').value),
-            min_new_recall=float(gp('category_min_recall').value),
-            max_forgetting=float(gp('category_max_forgetting').value))
-        return Config(
-            strategy=gp('strategy').value, routine_strategy=gp('routine_strategy').value,
-            seed=int(gp('seed').value), initial_features=strings('initial_features'),
-            sufficient_accuracy=float(gp('sufficient_accuracy').value),
-            min_samples=int(gp('min_samples').value), cv_folds=int(gp('cv_folds').value),
-            evidence_batch=int(gp('evidence_batch').value),
-            holdout_batch=int(gp('holdout_batch').value), protocol=protocol,
-            reverify_growth=float(gp('reverify_growth').value),
-            budget=int(gp('evidence_budget').value), screening=bool(gp('screening').value),
-            min_screen=float(gp('min_screening').value),
-            control_sources=strings('control_sources'),
-            situation_window=int(gp('situation_window').value),
-            open_set=bool(gp('open_set').value), min_unexplained=int(gp('min_unexplained').value),
-            review_limit=int(gp('review_limit').value),
-            category_batch=int(gp('category_batch').value),
-            category_extensions=int(gp('category_extensions').value),
-            dispute_views=int(gp('category_dispute_views').value), criteria=criteria,
-            routine_min_support=int(gp('routine_min_support').value),
-            routine_verify_runs=int(gp('routine_verify_runs').value),
-            routine_keep_confidence=float(gp('routine_keep_confidence').value),
-            routine_min_efficiency=float(gp('routine_min_efficiency').value),
-            routine_search_budget=int(gp('routine_search_budget').value))
-
     # ------------------------------------------------------------------ state
     def stamp(self):
         return self.get_clock().now().to_msg()
@@ -347,14 +131,7 @@ class ThinkingNode(Node):
         if not saved:
             return False
         msg = deserialize_message(base64.b64decode(saved), LearningObjects)
-        self.core.objects = convert.objects_from_msg(msg)
-        self.core.offered |= set(msg.input_features) | set(msg.candidate_features)
-        self.core.book.rejected_ = {str(k): int(v) for k, v in extra.get('rejected', {}).items()}
-        self.core.outputs.rejected_groups = {str(k): int(v) for k, v in
-                                             extra.get('rejected_groups', {}).items()}
-        self.core.outputs.names = set(extra.get('category_names', []))
-        self.core.actions.rejected_ = {str(k): (str(v[0]), int(v[1])) for k, v in
-                                       extra.get('rejected_routines', {}).items()}
+        self.core.restore(convert.objects_from_msg(msg), extra)
         return True
 
     def _save_state(self) -> None:
@@ -366,10 +143,7 @@ class ThinkingNode(Node):
         extra = core.memory.extra
         extra['objects'] = base64.b64encode(
             serialize_message(convert.objects_to_msg(core.objects))).decode()
-        extra['rejected'] = dict(core.book.rejected_)
-        extra['rejected_groups'] = dict(core.outputs.rejected_groups)
-        extra['category_names'] = sorted(core.outputs.names)
-        extra['rejected_routines'] = {k: list(v) for k, v in core.actions.rejected_.items()}
+        extra.update(core.kept())
         core.memory.save(self._state_file)
 
     def _on_phase(self, phase: int, detail: str) -> None:
@@ -381,8 +155,7 @@ class ThinkingNode(Node):
     def _publish_state(self) -> None:
         core = self.core
         prefs = core.memory.sources.preferences()
-        rejected_at = {**core.book.rejected_, **core.outputs.rejected_groups,
-                       **{k: n for k, (_, n) in core.actions.rejected_.items()}}
+        rejected_at = core.rejected_at()
         rejected = sorted(rejected_at)
         msg = ThinkingState(
             phase=core.phase, strategy=core.config.strategy, active_plan_id=core.plan_id,
@@ -417,25 +190,17 @@ class ThinkingNode(Node):
         self._busy = True
         self._goal_handle = goal_handle
         core = self.core
-        core.problem_ids = []
         try:
-            if request.restart:
-                core.restart(tuple(request.initial_features))
-            situation = Situation(list(request.episode_ids) or None)
             self.port.take_collected()
-            closed_before = len(core.closed_problems)
-            for _ in range(max_cycles):
-                if goal_handle.is_cancel_requested:
-                    goal_handle.canceled()
-                    result.message = 'cancelled'
-                    return self._fill_result(result)
-                outcome = await core.cycle(situation)
-                situation.add(self.port.take_collected())
-                if outcome not in (ACCEPTED, REJECTED, COLLECTED):
-                    break
-                if request.max_problems and \
-                        len(core.closed_problems) - closed_before >= request.max_problems:
-                    break
+            outcome = await core.adapt(
+                Situation(list(request.episode_ids) or None), max_cycles,
+                request.max_problems, request.restart, tuple(request.initial_features),
+                cancelled=lambda: goal_handle.is_cancel_requested,
+                collected=self.port.take_collected)
+            if outcome == 'cancelled':
+                goal_handle.canceled()
+                result.message = 'cancelled'
+                return self._fill_result(result)
             goal_handle.succeed()
             result.success = True
             result.need_open = core.need is not None
@@ -473,18 +238,10 @@ class ThinkingNode(Node):
     async def _autonomous_check(self) -> None:
         ran = False
         try:
-            every = int(self.get_parameter('evaluate_every').value)
-            total = await self.port.count_labelled()
-            if total - max(self._last_total, 0) < every:
-                need = await self._watch_accuracy(total)
-                if need is None:
-                    return
-                self.get_logger().info(f'{need.description}: learning M_t again')
-            if self._busy:      # a goal started while we looked
+            if not await self._check.due() or self._busy:   # or a goal started while we looked
                 return
             self._busy = ran = True
-            self._last_total = total
-            self._watch.clear()
+            self._check.started()
             situation = Situation()
             for _ in range(int(self.get_parameter('max_cycles').value)):
                 if await self.core.cycle(situation) not in (ACCEPTED, REJECTED, COLLECTED):
@@ -497,34 +254,9 @@ class ThinkingNode(Node):
                 self._busy = False
                 self.core.set_phase(IDLE)
 
-    async def _watch_accuracy(self, total: int) -> Need | None:
-        """Judge the deployed M_t on the labelled episodes memory received since the last look
-        (none it was trained on: what memory held when M_t was adopted counts as seen); the
-        need when the latest `watch_window` of them say it no longer holds."""
-        window = int(self.get_parameter('watch_window').value)
-        model_id = self.core.objects.model.model_id
-        watch = self._watch
-        if window <= 0 or not model_id:
-            return None
-        if (model_id, window) != (watch.model_id, watch.window):
-            watch.adopt(model_id, window, list(await self.port.labels(labelled_only=True)),
-                        total)
-            return None
-        if not watch.due(total):
-            return None
-        labels = await self.port.labels(labelled_only=True)
-        fresh = watch.take(list(labels), total)
-        samples = await self.port.observations(fresh) if fresh else []
-        if samples:
-            answer = await self.port.recognize_open(samples, model_id)
-            watch.record([predicted == labels[s.episode_id]
-                          for s, predicted in zip(samples, answer.labels)])
-        return watch.need(self.core.config.sufficient_accuracy,
-                          float(self.get_parameter('watch_alpha').value))
-
     # ------------------------------------------------------------------ PerformTask
     def _on_description(self, msg: DeviceDescription) -> None:
-        self.core.actions.device_actions = tuple(a for a in msg.actions if kind_of(a) == ACT)
+        self.core.device_offers(tuple(a for a in msg.actions if kind_of(a) == ACT))
 
     def _on_task_goal(self, goal) -> GoalResponse:
         if self._busy:
@@ -548,9 +280,7 @@ class ThinkingNode(Node):
         core = self.core
         self._busy = True
         try:
-            if request.restart:
-                core.actions.reset(goal)
-            routine, purpose = core.actions.choose(goal)
+            routine, purpose = core.routine_for_task(goal, request.restart)
             revision = core.objects.revision
             core.set_phase(COLLECT if purpose != 'task' else EVALUATE)
             execution = await self.runner.run(routine, request.target, done,
@@ -563,8 +293,8 @@ class ThinkingNode(Node):
                 result.message = f'cancelled after {len(execution.steps)} steps'
                 return result
             await self._stored(execution.execution_id, routine.name, goal)
-            outcome = await core.actions.after_task(goal, routine, execution,
-                                                    learn=not request.skip_learning)
+            outcome = await core.after_task(goal, routine, execution,
+                                            learn=not request.skip_learning)
         except (CycleError, PortError, TimeoutError, RuntimeError, RoutineError,
                 ValueError) as exc:
             result.message = f'{type(exc).__name__}: {exc}'.rstrip(': ')

@@ -129,12 +129,46 @@ class Candidate:
     inconclusive: bool = False   # nothing made for want of evidence (more may help)
 
 
+@dataclass
+class TaskOutcome:
+    """What thinking made of a device task: whether O_t changed, and the goal's problem."""
+
+    adapted: bool
+    problem_id: str = ''
+    problem_open: bool = False
+
+
+@dataclass
+class Look:
+    """A candidate Verify rejected before it went on to another with more evidence (outputs:
+    one group after another), with the evidence its verdict rests on."""
+
+    candidate_id: str
+    verdict: Verdict
+    evidence_ids: tuple[str, ...]
+
+
+@dataclass
+class Verification:
+    """What a branch's Verify found: the verdict on the candidate it ends with, and the
+    candidates it rejected on the way (the loop puts those on record first)."""
+
+    verdict: Verdict
+    earlier: list[Look] = field(default_factory=list)
+
+
 class Branch(Protocol):
-    """What differs between the learning objects; see the module docstring."""
+    """What differs between the learning objects; see the module docstring.
+
+    A branch reads the core (O_t, the configuration, the port) and returns what it found; it
+    changes O_t only through `ThinkingCore.replace_objects`, in UpdateObject and in the
+    baselines' unverified expansion. The loop alone counts updates, records verdicts, opens,
+    closes and concludes problems."""
 
     component: str
     target: int
     waits: bool     # an unresolved problem waits for more direct evidence (else it closes)
+    pends: bool     # Verify runs over later tasks: its candidate stays pending meanwhile
 
     async def evaluate(self, situation: Situation) -> Any: ...
     def identify_need(self, evaluation: Any) -> Need | None: ...
@@ -149,13 +183,15 @@ class Branch(Protocol):
     async def construct_data(self, plan: Plan, evidence: Evidence,
                              evaluation: Any) -> Any: ...
     async def learn(self, plan: Plan, material: Any) -> Candidate: ...
-    async def verify(self, plan: Plan, candidate: Candidate, material: Any) -> Verdict: ...
+    async def verify(self, plan: Plan, candidate: Candidate,
+                     material: Any) -> Verification: ...
     async def update_object(self, plan: Plan, candidate: Candidate, material: Any,
                             verdict: Verdict) -> None: ...
     def rejected(self, plan: Plan, candidate: Candidate, material: Any,
                  verdict: Verdict) -> None: ...
     def closed(self, problem: Problem) -> None: ...
-    async def expand_unverified(self, need: Need, evaluation: Any) -> str: ...
+    def plan_unverified(self, plan: Plan, evaluation: Any) -> None: ...
+    async def expand_unverified(self, plan: Plan, evaluation: Any) -> int: ...
 
 
 class Spending(Protocol):
