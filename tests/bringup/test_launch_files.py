@@ -106,12 +106,24 @@ def test_the_robot_launch_file_starts_no_simulator(fake_launch, declared, tmp_pa
 
 # --- the parameters files ------------------------------------------------------------------------
 
+def _flat(values: dict, prefix: str = '') -> dict:
+    """A parameters file's mapping with its groups (verify: {repeats: 5}) as ROS names
+    (verify.repeats)."""
+    out = {}
+    for key, value in values.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f'{prefix}{key}.'))
+        else:
+            out[f'{prefix}{key}'] = value
+    return out
+
+
 @pytest.mark.parametrize('package, name', [(p, n) for p, _, n in node_params.NODES])
 def test_each_nodes_parameters_file_is_read_by_rcl_in_a_namespace(package, name, declared):
     path = pathlib.Path(get_package_share_directory(package)) / 'config' / f'{name}.yaml'
     content = yaml.safe_load(path.read_text())
     assert list(content) == [f'/**/{name}']
-    values = content[f'/**/{name}']['ros__parameters']
+    values = _flat(content[f'/**/{name}']['ros__parameters'])
     assert values and set(values) <= set(declared(name))
     if name == 'recorder_node':
         return    # it opens a bag at once; its two parameters are checked above

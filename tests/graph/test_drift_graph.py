@@ -12,7 +12,7 @@ from tli_sim.scenario import load_scenario
 SCENARIO = 'drift'
 WATCH = {'autonomous': True, 'autonomous_period': 0.3, 'watch_window': 40,
          'evaluate_every': 100_000,      # no evaluation by count: only the watch starts one
-         'evidence_batch': 24, 'holdout_batch': 16, 'verify_repeats': 4}
+         'evidence_batch': 24, 'holdout_batch': 16, 'verify.repeats': 4}
 
 
 def _idle(driver, seconds: float) -> None:

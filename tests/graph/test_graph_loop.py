@@ -24,7 +24,7 @@ from tli_msgs.msg import EvidenceRequest, Feature, Observation
 from tli_msgs.srv import Learn, PlaceObject, Recognize
 from tli_sim.scenario import load_scenario
 
-SMALL = {'evidence_batch': 24, 'holdout_batch': 16, 'verify_repeats': 4}
+SMALL = {'evidence_batch': 24, 'holdout_batch': 16, 'verify.repeats': 4}
 TRAIN = 32
 
 

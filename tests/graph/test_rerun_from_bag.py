@@ -24,7 +24,7 @@ from tli_common import topics
 from tli_common.bag_format import build_typestore
 
 EPISODES = 48
-THINKING = {'evidence_batch': 0, 'holdout_batch': 0, 'verify_repeats': 6}
+THINKING = {'evidence_batch': 0, 'holdout_batch': 0, 'verify.repeats': 6}
 REPLAYED = [topics.COLOR_IMAGE, topics.DEPTH_IMAGE, topics.CAMERA_INFO, topics.SCALE_WRENCH,
             topics.EPISODES, topics.LABELS]
 

@@ -18,7 +18,7 @@ from tli_bringup.graph_config import GraphConfig, node_parameters
 from tli_msgs.srv import Recall
 from tli_sim.scenario import load_scenario
 
-SMALL = {'evidence_batch': 24, 'holdout_batch': 16, 'verify_repeats': 4}
+SMALL = {'evidence_batch': 24, 'holdout_batch': 16, 'verify.repeats': 4}
 TRAIN = 32
 RESTARTED = ('memory_node', 'thinking_node')
 

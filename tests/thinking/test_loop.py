@@ -20,7 +20,7 @@ from fake_port import FakePort
 
 def _core(port, **config):
     settings = dict(initial_features=('weak',), min_samples=12, evidence_batch=30,
-                    holdout_batch=20, protocol=VerificationProtocol(repeats=4), open_set=False)
+                    holdout_batch=20, verify=VerificationProtocol(repeats=4), open_set=False)
     settings.update(config)
     return loop.ThinkingCore(loop.Config(**settings), port, ThinkingMemory())
 
@@ -62,10 +62,22 @@ def test_no_evidence_is_a_need_the_plan_collects_then_the_useful_input_is_adopte
     assert core.memory.sources.outcomes('inputs/insufficient_accuracy', 'tell') == (1.0, 0.0)
 
 
+def test_a_configuration_set_while_running_is_used_from_the_next_cycle():
+    port = FakePort(seed=1)
+    core = _core(port)
+    assert _run(core, vocabulary.Situation(), cycles=1) == [vocabulary.COLLECTED]
+    # the weak input alone is far from 0.9: with the threshold lowered, nothing is to learn
+    assert core.phase != vocabulary.IDLE                  # the cycle's last step
+    core.reconfigure(dataclasses.replace(core.config, sufficient_accuracy=0.0))
+    assert core.config.sufficient_accuracy == 0.9         # not before the next cycle
+    assert _run(core, vocabulary.Situation(), cycles=1) == [vocabulary.SUFFICIENT]
+    assert core.config.sufficient_accuracy == 0.0 and core.objects.input_features == ('weak',)
+
+
 @pytest.mark.parametrize('budget', [1, 3])
 def test_a_problem_ends_when_its_budget_is_spent(budget):
     port = FakePort(seed=2, useful=False)         # no feature separates the classes
-    core = _core(port, budget=budget, screening=False)
+    core = _core(port, evidence_budget=budget, screening=False)
     outcomes = _run(core, vocabulary.Situation(), cycles=10)
     selections = [r for r in port.published if isinstance(r, PlanRecord) and r.evidence_source]
     assert len(selections) == budget and outcomes[-1] == vocabulary.OPEN
@@ -116,7 +128,7 @@ HOLDOUT_BATCH = 8
 
 
 def _first_verdict(port, extensions):
-    core = _core(port, holdout_batch=HOLDOUT_BATCH, protocol=VerificationProtocol(
+    core = _core(port, holdout_batch=HOLDOUT_BATCH, verify=VerificationProtocol(
         repeats=4, holdout_confidence=1.0 - 0.0667 * (1 + extensions),
         holdout_extensions=extensions))
     _run(core, vocabulary.Situation(), cycles=2)

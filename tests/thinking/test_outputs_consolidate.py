@@ -68,7 +68,7 @@ def test_find_groups_gives_the_poses_it_linked():
     core, kept, ev = _setup()
     names = ['f', 'g']
     pool = {e: s.vector(names) for e, s in kept.items() if e != 'x-stray'}
-    criteria = dataclasses.replace(core.config.criteria, link_share=0.25)
+    criteria = dataclasses.replace(core.config.category, link_share=0.25)
     groups = find_groups(pool, np.vstack([s.vector(names) for s in ev.known]),
                          [s.label for s in ev.known], core.outputs.views, {}, criteria, seed=0)
     assert len(groups) == 1

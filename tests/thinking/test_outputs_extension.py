@@ -91,8 +91,8 @@ def _verify(world: World, instances: int, extensions: int, batch: int = 4, other
                                                   ('a', 'b', 'c')))
     core = loop.ThinkingCore(loop.Config(initial_features=('f',), seed=1,
                                          category_extensions=extensions,
-                                         dispute_views=disputes,
-                                         criteria=CategoryCriteria(link_share=link_share)),
+                                         category_dispute_views=disputes,
+                                         category=CategoryCriteria(link_share=link_share)),
                              world,
                              ThinkingMemory(), objects)
     branch = core.outputs

@@ -3,13 +3,13 @@
 # ros2 run tli_bringup live_view --ros-args --params-file $(ros2 pkg prefix tli_bringup)/share/tli_bringup/config/live_view.yaml
 /**/live_view:
   ros__parameters:
-    # messages kept per client before a slow client loses the oldest
+    # messages kept per client before a slow client loses the oldest (read-only: set at start)
     client_backlog: 64
-    # address the WebSocket server listens on
+    # address the WebSocket server listens on (read-only: set at start)
     host: 127.0.0.1
     # camera images served per second at most (0: every one) [Hz]
     max_image_rate: 15.0
-    # its port (0: any free port, logged)
+    # its port (0: any free port, logged) (read-only: set at start)
     port: 8765
     # follow /clock (simulated or replayed time) instead of the system clock
     use_sim_time: false

@@ -6,17 +6,18 @@
     # bytes of messages per MCAP chunk (a full chunk is flushed at once) (read-only: set at
     # start)
     chunk_size: 1048576
-    # MCAP chunk compression: 'none' or 'zstd' (as rosbag2's storage preset zstd_fast) (read-
-    # only: set at start)
+    # MCAP chunk compression (zstd as rosbag2's storage preset zstd_fast) (one of none, zstd)
+    # (read-only: set at start)
     compression: none
     # seconds between flushes (what a kill can lose at most) (read-only: set at start)
     flush_period: 0.5
-    # split the bag into a new file after this many seconds (0: never) (read-only: set at start)
+    # split the bag into a new file after this many seconds (0: never) (read-only: set at
+    # start)
     max_bag_duration: 0.0
     # split the bag into a new file at this many bytes (0: never) (read-only: set at start)
     max_bag_size: 0
-    # bag directory to create (must not exist); empty: output/bags/tli_<date> (read-only: set at
-    # start)
+    # bag directory to create (must not exist); empty: output/bags/tli_<date> (read-only: set
+    # at start)
     output: ''
     # also record camera images, camera info and the scale (read-only: set at start)
     record_sensors: false

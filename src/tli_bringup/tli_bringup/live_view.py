@@ -51,12 +51,12 @@ import queue
 from typing import Any
 
 from geometry_msgs.msg import PolygonStamped
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 from tli_common import qos, topics
 from tli_common.node_main import run_node
+from tli_common.parameters import Param, ParameterTable
 from tli_common.plain import (array_schema, json_schema, message_schema, number_schema,
                               object_schema, to_plain)
 from tli_msgs.msg import (ActionRoutine, ActionStep, CandidateUpdate, DisplayReading, Evidence,
@@ -220,6 +220,18 @@ def _finite(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 
 
+PARAMETERS = ParameterTable((
+    Param('host', '127.0.0.1', 'address the WebSocket server listens on'),
+    Param('port', 8765, 'its port (0: any free port, logged)', low=0, high=65535),
+    Param('max_image_rate', 15.0,
+          'camera images served per second at most (0: every one) [Hz]', low=0.0, high=1000.0,
+          dynamic=True),
+    Param('client_backlog', 64,
+          'messages kept per client before a slow client loses the oldest', low=1,
+          high=1_000_000),
+))
+
+
 class LiveView(Node):
     """Serves the graph's topics to Foxglove (see the module docstring)."""
 
@@ -228,22 +240,12 @@ class LiveView(Node):
         import foxglove
         from foxglove.channels import ImageAnnotationsChannel, RawImageChannel
 
-        host = self.declare_parameter('host', '127.0.0.1', ParameterDescriptor(
-            description='address the WebSocket server listens on')).value
-        port = self.declare_parameter('port', 8765, ParameterDescriptor(
-            description='its port (0: any free port, logged)', integer_range=[
-                IntegerRange(from_value=0, to_value=65535, step=1)])).value
-        rate = self.declare_parameter('max_image_rate', 15.0, ParameterDescriptor(
-            description='camera images served per second at most (0: every one) [Hz]',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1000.0)])).value
-        # 10 % short of the period: a camera's stamps jitter, and a 30 Hz camera at 10 Hz should
-        # give every third image, not every fourth
-        self._image_period_ns = int(0.9e9 / rate) if rate > 0 else 0
+        v = PARAMETERS.declare(self)
+        host, port, backlog = v['host'], v['port'], v['client_backlog']
+        self._set_rate(v['max_image_rate'])
         self._last_image_ns: int | None = None
         self.thinned = 0     # camera images not served because of max_image_rate
-        backlog = self.declare_parameter('client_backlog', 64, ParameterDescriptor(
-            description='messages kept per client before a slow client loses the oldest',
-            integer_range=[IntegerRange(from_value=1, to_value=1_000_000, step=1)])).value
+        PARAMETERS.on_change(self, self._on_parameters)
         self._fox = foxglove.Context()   # its own: not the SDK's global one
         namespace = self.get_namespace()
         self._image = RawImageChannel(channel(IMAGE_CHANNEL, namespace), context=self._fox)
@@ -308,6 +310,16 @@ class LiveView(Node):
         self.url = f'ws://{host}:{self.port}'
         self.get_logger().info(f'live view on {self.url}; open {foxglove_app_url(self.url)} '
                                '(layout: share/tli_bringup/foxglove/tli.json)')
+
+    def _set_rate(self, rate: float) -> None:
+        # 10 % short of the period: a camera's stamps jitter, and a 30 Hz camera at 10 Hz should
+        # give every third image, not every fourth
+        self._image_period_ns = int(0.9e9 / rate) if rate > 0 else 0
+
+    def _on_parameters(self, changes: dict[str, Any]) -> None:
+        if 'max_image_rate' in changes:
+            self._set_rate(float(changes['max_image_rate']))
+        self.get_logger().info(f'parameters set: {changes}')
 
     @property
     def port(self) -> int:

@@ -19,6 +19,7 @@ import sys
 from typing import Any
 
 import yaml
+from tli_common.parameters import READ_ONLY
 
 from tli_bringup.graph import node_classes
 from tli_bringup.graph_config import ALL_NODES
@@ -52,7 +53,7 @@ def declared(name: str) -> dict[str, tuple[Any, str, bool]]:
         node = classes[name](context=context, **overrides)
         out = {}
         for pname, parameter in sorted(node._parameters.items()):
-            if pname in SKIPPED or '.' in pname:
+            if pname in SKIPPED or pname.startswith('qos_overrides.'):
                 continue
             descriptor = node.describe_parameter(pname)
             default = parameter.value
@@ -74,20 +75,30 @@ def render(package: str, name: str, parameters: dict[str, tuple[Any, str, bool]]
              f'# ros2 run {package} {name} --ros-args --params-file '
              f'$(ros2 pkg prefix {package})/share/{package}/config/{name}.yaml',
              f'/**/{name}:', '  ros__parameters:']
+    group = ''
     for pname, (default, description, read_only) in parameters.items():
+        if description.startswith('deprecated:'):    # an old name: still read, not offered
+            continue
+        # a dotted name (verify.repeats) is written nested, under its group
+        prefix, _, key = pname.rpartition('.')
+        if prefix != group:
+            if prefix:
+                lines.append(f'    {prefix}:')
+            group = prefix
+        indent = '      ' if prefix else '    '
         text = ' '.join(description.split()) or (
             'follow /clock (simulated or replayed time) instead of the system clock'
             if pname == 'use_sim_time' else 'no description')
-        note = ' (read-only: set at start)' if read_only else ''
-        for chunk in _wrap(f'{text}{note}', 91):
-            lines.append(f'    # {chunk}')
-        value = yaml.safe_dump({pname: default}, default_flow_style=True, width=1000).strip()
+        note = READ_ONLY if read_only and not text.endswith(READ_ONLY) else ''
+        for chunk in _wrap(f'{text}{note}', 93 - len(indent)):
+            lines.append(f'{indent}# {chunk}')
+        value = yaml.safe_dump({key: default}, default_flow_style=True, width=1000).strip()
         value = value[1:-1] if value.startswith('{') else value
         if default is None or (isinstance(default, (list, tuple)) and not default):
-            lines.append(f'    # {pname}: [...]   (none by default; a file cannot type an '
+            lines.append(f'{indent}# {key}: [...]   (none by default; a file cannot type an '
                          f'empty list)')
         else:
-            lines.append(f'    {value}')
+            lines.append(f'{indent}{value}')
     return '\n'.join(lines) + '\n'
 
 

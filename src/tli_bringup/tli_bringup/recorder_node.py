@@ -17,7 +17,6 @@ import datetime
 import pathlib
 import time
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from tli_common import topics
@@ -26,6 +25,7 @@ from tli_common.conversions import message_class
 from tli_common.counted_log import CountedLog
 from tli_common.drain import drain
 from tli_common.node_main import run_node
+from tli_common.parameters import Param, ParameterTable
 from tli_common.qos import EVENT_QOS, LATCHED_QOS, LATCHED_READER_QOS, SENSOR_QOS
 from tli_common.sequence import PublisherCounts, SequenceGaps
 
@@ -37,49 +37,48 @@ def default_bag_path() -> pathlib.Path:
     return pathlib.Path('output') / 'bags' / f'tli_{stamp}'
 
 
+PARAMETERS = ParameterTable((
+    Param('output', '', 'bag directory to create (must not exist); empty: output/bags/tli_<date>'),
+    Param('record_sensors', False, 'also record camera images, camera info and the scale'),
+    Param('flush_period', 0.5, 'seconds between flushes (what a kill can lose at most)',
+          low=0.01, high=3600.0),
+    Param('chunk_size', 1 << 20,
+          'bytes of messages per MCAP chunk (a full chunk is flushed at once)', low=1024,
+          high=1 << 30),
+    Param('max_bag_size', 0, 'split the bag into a new file at this many bytes (0: never)',
+          low=0, high=1 << 62),
+    Param('max_bag_duration', 0.0,
+          'split the bag into a new file after this many seconds (0: never)', low=0.0),
+    Param('compression', 'none',
+          "MCAP chunk compression (zstd as rosbag2's storage preset zstd_fast)",
+          choices=('none', 'zstd')),
+))
+
+
 class RecorderNode(Node):
     """Writes the TLI event topics (and, if asked, the sensor streams) to a rosbag2 MCAP bag."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('recorder_node', **kwargs)
-        self.declare_parameter('output', '', ParameterDescriptor(
-            description='bag directory to create (must not exist); empty: '
-                        'output/bags/tli_<date>', read_only=True))
-        self.declare_parameter('record_sensors', False, ParameterDescriptor(
-            description='also record camera images, camera info and the scale', read_only=True))
-        self.declare_parameter('flush_period', 0.5, ParameterDescriptor(
-            description='seconds between flushes (what a kill can lose at most)',
-            read_only=True))
-        self.declare_parameter('chunk_size', 1 << 20, ParameterDescriptor(
-            description='bytes of messages per MCAP chunk (a full chunk is flushed at once)',
-            read_only=True))
-        self.declare_parameter('max_bag_size', 0, ParameterDescriptor(
-            description='split the bag into a new file at this many bytes (0: never)',
-            read_only=True))
-        self.declare_parameter('max_bag_duration', 0.0, ParameterDescriptor(
-            description='split the bag into a new file after this many seconds (0: never)',
-            read_only=True))
-        self.declare_parameter('compression', 'none', ParameterDescriptor(
-            description="MCAP chunk compression: 'none' or 'zstd' (as rosbag2's storage "
-                        "preset zstd_fast)", read_only=True))
-        output = self.get_parameter('output').value or str(default_bag_path())
-        period = float(self.get_parameter('flush_period').value)
+        v = PARAMETERS.declare(self)
+        output = v['output'] or str(default_bag_path())
+        period = float(v['flush_period'])
         if not period > 0:
             raise ValueError(f'flush_period must be > 0, got {period}')
         wanted: dict[str, tuple[str, QoSProfile]] = {}
         for topic, msgtype in topics.RECORDED_EVENTS.items():
             wanted[topic] = (msgtype, LATCHED_QOS if topic in LATCHED_TOPICS else EVENT_QOS)
-        if self.get_parameter('record_sensors').value:
+        if v['record_sensors']:
             for topic, msgtype in topics.RECORDED_SENSORS.items():
                 wanted[topic] = (msgtype, SENSOR_QOS)
         # the bag holds the names as resolved in this node's namespace (and remappings), as
         # rosbag2 records them: '/robot1/tli/observations'
         resolved = {self.resolve_topic_name(topic): spec for topic, spec in wanted.items()}
         self.bag = BagWriter(
-            output, resolved, chunk_size=int(self.get_parameter('chunk_size').value),
-            compression=str(self.get_parameter('compression').value),
-            max_bag_size=int(self.get_parameter('max_bag_size').value),
-            max_bag_duration_s=float(self.get_parameter('max_bag_duration').value),
+            output, resolved, chunk_size=int(v['chunk_size']),
+            compression=str(v['compression']),
+            max_bag_size=int(v['max_bag_size']),
+            max_bag_duration_s=float(v['max_bag_duration']),
             monotonic=True)
         self.bag.open()
         # messages lost before the recorder (gaps in a topic's one publisher's sequence numbers)

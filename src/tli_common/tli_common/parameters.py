@@ -3,33 +3,39 @@ parameter may change while the node runs.
 
     PARAMETERS = (
         Param('seed', 0, 'seed of every random choice'),
-        Param('service_timeout', 120.0, '[s] how long a service call waits', low=0.0,
+        Param('sync_slop', 0.05, '[s] how far apart the images of one set may be', low=0.0,
               dynamic=True),
     )
-    declare(node, PARAMETERS)
-    settings = values(node, PARAMETERS)      # name -> value
+    table = ParameterTable(PARAMETERS)
+    settings = table.declare(node)               # name -> value
+    table.on_change(node, apply)                 # `ros2 param set` on a dynamic one
 
-The table is what ``ros2 param describe`` shows (its description says what the parameter
-does); a parameter that is not `dynamic` is declared read-only (it needs a restart).
+The table is what ``ros2 param describe`` shows. A parameter that is not `dynamic` is declared
+read-only (it needs a restart, and the description says so); a dynamic one is validated against
+its range and `check` when set, and the node's `apply` gets every accepted change. A renamed
+parameter lists its old names in `renamed_from`: a value given under an old name is used, with
+a deprecation warning, at start and at run time.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 INT_MAX = 100_000           # the upper end of an integer range given only its lower end
+READ_ONLY = ' (read-only: set at start)'
 
 
 @dataclass(frozen=True)
 class Param:
-    """One parameter. `default` None with `array`: a string array with no default (unset)."""
+    """One parameter. An `array` is a string array whose default may be empty (unset)."""
 
     name: str
     default: Any
@@ -37,11 +43,18 @@ class Param:
     low: float | None = None
     high: float | None = None
     dynamic: bool = False       # settable while the node runs (else read-only)
-    array: bool = False         # a string array (its default may be unset)
+    array: bool = False
+    choices: tuple[Any, ...] = ()
+    check: Callable[[Any], str] | None = None   # '' when the value is fine, else why not
+    renamed_from: tuple[str, ...] = ()
 
     def descriptor(self) -> ParameterDescriptor:
-        descriptor = ParameterDescriptor(description=self.description,
-                                         read_only=not self.dynamic)
+        text = self.description
+        if self.choices:
+            text += f' (one of {", ".join(map(str, self.choices))})'
+        if not self.dynamic:
+            text += READ_ONLY
+        descriptor = ParameterDescriptor(description=text, read_only=not self.dynamic)
         if self.low is None and self.high is None:
             return descriptor
         if isinstance(self.default, bool) or not isinstance(self.default, (int, float)):
@@ -56,25 +69,100 @@ class Param:
                 to_value=float(self.high if self.high is not None else 1e300), step=0.0)]
         return descriptor
 
+    def problem(self, value: Any) -> str:
+        """Why `value` is not a valid value ('' when it is); ranges are ROS's to check."""
+        if self.choices and value not in self.choices:
+            return f'{self.name} must be one of {list(self.choices)}, got {value!r}'
+        if self.check is not None:
+            why = self.check(value)
+            if why:
+                return f'{self.name}: {why}'
+        return ''
 
-def declare(node: Node, params: Sequence[Param]) -> None:
-    """Declare every parameter of the table on the node."""
-    for param in params:
-        default = param.default
-        if param.array and not default:
-            default = Parameter.Type.STRING_ARRAY
-        node.declare_parameter(param.name, default, param.descriptor())
 
+class ParameterTable:
+    """Declares, reads, validates and watches one node's parameters (see the module doc)."""
 
-def values(node: Node, params: Sequence[Param]) -> dict[str, Any]:
-    """name -> the parameter's value (an unset array: an empty tuple)."""
-    out: dict[str, Any] = {}
-    for param in params:
+    def __init__(self, params: Sequence[Param]) -> None:
+        self.params = {p.name: p for p in params}
+        self.old_names = {old: p.name for p in params for old in p.renamed_from}
+        if len(self.params) != len(params):
+            raise ValueError('a parameter is listed twice')
+
+    def __iter__(self):
+        return iter(self.params.values())
+
+    def declare(self, node: Node) -> dict[str, Any]:
+        """Declare every parameter on the node; name -> value (an unset array: ()). A value
+        given under an old name is the default of the new one (given under the new name too,
+        the new one wins)."""
+        for param in self.params.values():
+            default = param.default
+            for old in param.renamed_from:
+                typed = Parameter.Type.STRING_ARRAY if param.array and not default else default
+                given = node.declare_parameter(old, typed, ParameterDescriptor(
+                    description=f'deprecated: the old name of {param.name}',
+                    read_only=not param.dynamic)).value
+                if given is not None and given != default and not (param.array and not given):
+                    node.get_logger().warning(
+                        f'parameter {old!r} is deprecated: use {param.name!r}')
+                    default = given
+            if param.array and not default:
+                default = Parameter.Type.STRING_ARRAY
+            node.declare_parameter(param.name, default, param.descriptor())
+        bad = [why for p in self.params.values() if (why := p.problem(self._value(node, p.name)))]
+        if bad:
+            raise ValueError('; '.join(bad))
+        return self.values(node)
+
+    def values(self, node: Node) -> dict[str, Any]:
+        return {name: self._value(node, name) for name in self.params}
+
+    def _value(self, node: Node, name: str) -> Any:
         try:
-            value = node.get_parameter(param.name).value
+            value = node.get_parameter(name).value
         except ParameterUninitializedException:
             value = None
-        if param.array:
-            value = tuple(value or ())
-        out[param.name] = value
-    return out
+        param = self.params.get(name) or self.params[self.old_names[name]]
+        return tuple(value or ()) if param.array else value
+
+    def on_change(self, node: Node, apply: Callable[[dict[str, Any]], None],
+                  check: Callable[[dict[str, Any]], str] | None = None) -> None:
+        """`ros2 param set`: old names forwarded, values validated (each against its entry,
+        then all of them by `check`, which says why not or ''), `apply` called with every
+        accepted change (name -> value, new names)."""
+
+        def forward(parameters: list[Parameter]) -> list[Parameter]:
+            out = list(parameters)
+            for p in parameters:
+                if p.name in self.old_names:
+                    node.get_logger().warning(
+                        f'parameter {p.name!r} is deprecated: use {self.old_names[p.name]!r}')
+                    out.append(Parameter(self.old_names[p.name], value=p.value))
+            return out
+
+        def validate(parameters: list[Parameter]) -> SetParametersResult:
+            for p in parameters:
+                param = self.params.get(p.name)
+                why = param.problem(p.value) if param is not None else ''
+                if why:
+                    return SetParametersResult(successful=False, reason=why)
+            if check is not None:
+                values = self.values(node)
+                values.update({p.name: tuple(p.value or ()) if self.params[p.name].array
+                               else p.value for p in parameters if p.name in self.params})
+                why = check(values)
+                if why:
+                    return SetParametersResult(successful=False, reason=why)
+            return SetParametersResult(successful=True)
+
+        def applied(parameters: list[Parameter]) -> None:
+            changes = {p.name: self._value(node, p.name) for p in parameters
+                       if p.name in self.params}
+            if changes:
+                apply(changes)
+
+        node.add_pre_set_parameters_callback(forward)
+        node.add_on_set_parameters_callback(validate)
+        node.add_post_set_parameters_callback(applied)
+

@@ -5,8 +5,8 @@
   ros__parameters:
     # Observations kept in RAM so that memory sends each one once (read-only: set at start)
     cache_size: 200000
-    # Model type used when a Learn request names none; one of ['random_forest', 'extra_trees',
-    # 'logistic', 'knn', 'svm']
+    # Model type used when a Learn request names none (one of random_forest, extra_trees,
+    # logistic, knn, svm)
     default_model_type: random_forest
     # How many trained models are kept (least recently used evicted first) (read-only: set at
     # start)
@@ -15,14 +15,14 @@
     n_estimators: 100
     # Open set: every class its own out-of-fold scale (false: one pooled scale for all classes)
     novelty_class_scales: true
-    # Open set: members of a class far from its mean but near each other, at least this many, are
-    # another look of it (a component of their own), not glitches; 0: one look a class (1 is
-    # refused)
+    # Open set: members of a class far from its mean but near each other, at least this many,
+    # are another look of it (a component of their own), not glitches; 0: one look a class (1
+    # is refused)
     novelty_look_min: 0
     # Open set: the threshold is multiplied by this margin
     novelty_margin: 1.4
-    # Open set: quantile of the chi distribution, scaled to the median out-of-fold novelty score
-    # of known data, that sets the threshold
+    # Open set: quantile of the chi distribution, scaled to the median out-of-fold novelty
+    # score of known data, that sets the threshold
     novelty_quantile: 0.9999
     # How long to wait for memory to answer and to hold every requested episode [s]
     recall_timeout: 2.0

@@ -3,13 +3,12 @@
 # ros2 run tli_learning recognition_node --ros-args --params-file $(ros2 pkg prefix tli_learning)/share/tli_learning/config/recognition_node.yaml
 /**/recognition_node:
   ros__parameters:
-    # observations per Recognize request (read-only: set at start)
+    # observations per Recognize request
     batch: 64
-    # observations queued while learning is busy; beyond, the oldest are dropped (counted) (read-
-    # only: set at start)
+    # observations queued while learning is busy; beyond, the oldest are dropped (counted)
     max_pending: 2000
-    # how long a Recognize request may take before it is given up (its observations are retried)
-    # [s] (read-only: set at start)
+    # how long a Recognize request may take before it is given up (its observations are
+    # retried) [s]
     request_timeout: 30.0
     # follow /clock (simulated or replayed time) instead of the system clock
     use_sim_time: false

@@ -11,11 +11,8 @@ import math
 import time
 from typing import Any
 
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from tli_msgs.msg import CandidateUpdate, LearningObjects, ModelInfo
 from tli_msgs.srv import Learn, ProposeRoutine, Recall, Recognize
@@ -26,6 +23,7 @@ from tli_common.conversions import (execution_from_msg, observation_from_msg, ro
                                     routine_to_msg)
 from tli_common.features import FeatureSet
 from tli_common.node_main import run_node
+from tli_common.parameters import Param, ParameterTable
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_common.routines import RoutineError
 from tli_learning.learner import (distinct_feature_names, construct_data, DEFAULT_MODEL_TYPE,
@@ -74,52 +72,51 @@ def _key_error_text(err: KeyError) -> str:
 # Learn answers kept for requests sent again (by their bytes); a request repeats within seconds
 ANSWERS_KEPT = 16
 
+def _look_min_problem(value: int) -> str:
+    return '' if value != 1 else 'must be 0 (one look a class) or >= 2: one far member is a glitch'
+
+
+PARAMETERS = ParameterTable((
+    Param('default_model_type', DEFAULT_MODEL_TYPE, 'Model type used when a Learn request names '
+          'none', choices=tuple(MODEL_TYPES), dynamic=True),
+    Param('n_estimators', 100, 'Number of trees of the tree-ensemble model types', low=1,
+          high=10_000, dynamic=True),
+    Param('max_models', 50,
+          'How many trained models are kept (least recently used evicted first)', low=1,
+          high=10_000),
+    Param('recall_timeout', 2.0,
+          'How long to wait for memory to answer and to hold every requested episode [s]',
+          low=0.0, high=600.0, dynamic=True),
+    Param('seed', 0, 'Seed for models retrained without a request (e.g. after a restart)',
+          low=0, high=2**31 - 1, dynamic=True),
+    Param('novelty_quantile', DEFAULT_QUANTILE,
+          'Open set: quantile of the chi distribution, scaled to the median out-of-fold novelty '
+          'score of known data, that sets the threshold', low=0.5, high=0.999999, dynamic=True),
+    Param('novelty_margin', DEFAULT_MARGIN, 'Open set: the threshold is multiplied by this margin',
+          low=1.0, high=10.0, dynamic=True),
+    Param('novelty_class_scales', True,
+          'Open set: every class its own out-of-fold scale (false: one pooled scale for all '
+          'classes)', dynamic=True),
+    Param('novelty_look_min', DEFAULT_LOOK_MIN,
+          'Open set: members of a class far from its mean but near each other, at least this '
+          'many, are another look of it (a component of their own), not glitches; 0: one look '
+          'a class (1 is refused)', low=0, high=1000, check=_look_min_problem, dynamic=True),
+    Param('cache_size', 200_000, 'Observations kept in RAM so that memory sends each one once',
+          low=1, high=100_000_000),
+))
+
+
 class LearningNode(Node):
     """Trains candidate models on evidence recalled from memory and recognises observations."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('learning_node', **kwargs)
-        self.declare_parameter('default_model_type', DEFAULT_MODEL_TYPE, ParameterDescriptor(
-            description=f'Model type used when a Learn request names none; one of '
-                        f'{list(MODEL_TYPES)}'))
-        self.declare_parameter('n_estimators', 100, ParameterDescriptor(
-            description='Number of trees of the tree-ensemble model types',
-            integer_range=[IntegerRange(from_value=1, to_value=10_000, step=1)]))
-        self.declare_parameter('max_models', 50, ParameterDescriptor(
-            description='How many trained models are kept (least recently used evicted first)',
-            integer_range=[IntegerRange(from_value=1, to_value=10_000, step=1)],
-            read_only=True))
-        self.declare_parameter('recall_timeout', 2.0, ParameterDescriptor(
-            description='How long to wait for memory to answer and to hold every requested '
-                        'episode [s]',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=600.0, step=0.0)]))
-        self.declare_parameter('seed', 0, ParameterDescriptor(
-            description='Seed for models retrained without a request (e.g. after a restart)',
-            integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
-        self.declare_parameter('novelty_quantile', DEFAULT_QUANTILE, ParameterDescriptor(
-            description='Open set: quantile of the chi distribution, scaled to the median '
-                        'out-of-fold novelty score of known data, that sets the threshold',
-            floating_point_range=[FloatingPointRange(from_value=0.5, to_value=0.999999,
-                                                     step=0.0)]))
-        self.declare_parameter('novelty_margin', DEFAULT_MARGIN, ParameterDescriptor(
-            description='Open set: the threshold is multiplied by this margin',
-            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=10.0, step=0.0)]))
-        self.declare_parameter('novelty_class_scales', True, ParameterDescriptor(
-            description='Open set: every class its own out-of-fold scale (false: one pooled '
-                        'scale for all classes)'))
-        self.declare_parameter('novelty_look_min', DEFAULT_LOOK_MIN, ParameterDescriptor(
-            description='Open set: members of a class far from its mean but near each other, '
-                        'at least this many, are another look of it (a component of their '
-                        'own), not glitches; 0: one look a class (1 is refused)',
-            integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)]))
-        self.declare_parameter('cache_size', 200_000, ParameterDescriptor(
-            description='Observations kept in RAM so that memory sends each one once',
-            integer_range=[IntegerRange(from_value=1, to_value=100_000_000, step=1)],
-            read_only=True))
+        PARAMETERS.declare(self)
         default_type = self.get_parameter('default_model_type').value
         make_estimator(default_type)  # a bad default is a configuration error: fail at startup
         ClassNovelty(**self._novelty())
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        PARAMETERS.on_change(
+            self, lambda changes: self.get_logger().info(f'parameters set: {changes}'))
         self.models = ModelStore(max_models=self.get_parameter('max_models').value)
         self._cache = FeatureCache(int(self.get_parameter('cache_size').value))
         self._objects: LearningObjects | None = None
@@ -139,18 +136,6 @@ class LearningNode(Node):
         self.get_logger().info(f'learning ready (default model type {default_type!r})')
 
     # --- parameters ------------------------------------------------------------------------------
-
-    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        for parameter in parameters:
-            if parameter.name == 'default_model_type' and parameter.value not in MODEL_TYPES:
-                return SetParametersResult(
-                    successful=False, reason=f'unknown model type {parameter.value!r}; known '
-                                             f'types: {list(MODEL_TYPES)}')
-            if parameter.name == 'novelty_look_min' and parameter.value == 1:
-                return SetParametersResult(
-                    successful=False, reason='novelty_look_min must be 0 (one look a class) '
-                                             'or >= 2: one far member is a glitch')
-        return SetParametersResult(successful=True)
 
     def _hyper(self) -> dict[str, Any]:
         return {'n_estimators': int(self.get_parameter('n_estimators').value)}

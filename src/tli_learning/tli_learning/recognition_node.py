@@ -20,7 +20,6 @@ from collections import deque
 import time
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from tli_msgs.msg import LearningObjects, Observation, Recognition
@@ -30,7 +29,20 @@ from tli_common import topics
 from tli_common.conversions import observation_from_msg
 from tli_common.counted_log import CountedLog
 from tli_common.node_main import run_node
+from tli_common.parameters import Param, ParameterTable
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
+
+
+PARAMETERS = ParameterTable((
+    Param('max_pending', 2000,
+          'observations queued while learning is busy; beyond, the oldest are dropped (counted)',
+          low=1, high=10_000_000, dynamic=True),
+    Param('batch', 64, 'observations per Recognize request', low=1, high=100_000,
+          dynamic=True),
+    Param('request_timeout', 30.0,
+          'how long a Recognize request may take before it is given up (its observations are '
+          'retried) [s]', low=0.1, high=3600.0, dynamic=True),
+))
 
 
 class RecognitionNode(Node):
@@ -38,17 +50,9 @@ class RecognitionNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('recognition_node', **kwargs)
-        self._max_pending = self._declare(
-            'max_pending', 2000, 'observations queued while learning is busy; beyond, the '
-            'oldest are dropped (counted)',
-            integer_range=[IntegerRange(from_value=1, to_value=10_000_000, step=1)])
-        self._batch = self._declare(
-            'batch', 64, 'observations per Recognize request',
-            integer_range=[IntegerRange(from_value=1, to_value=100_000, step=1)])
-        self._timeout = self._declare(
-            'request_timeout', 30.0, 'how long a Recognize request may take before it is '
-            'given up (its observations are retried) [s]',
-            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=3600.0)])
+        settings = PARAMETERS.declare(self)
+        self._apply(settings)
+        PARAMETERS.on_change(self, self._on_parameters)
         self._pending: deque[Observation] = deque()
         self._objects: LearningObjects | None = None
         self._in_flight: tuple[Any, list[Observation], float, int] | None = None
@@ -88,9 +92,15 @@ class RecognitionNode(Node):
         """Observations learning refused to recognise, one at a time."""
         return self._counted.counts.get('refused', 0)
 
-    def _declare(self, name: str, default: Any, description: str, **ranges: Any) -> Any:
-        descriptor = ParameterDescriptor(description=description, read_only=True, **ranges)
-        return self.declare_parameter(name, default, descriptor).value
+    def _apply(self, values: dict[str, Any]) -> None:
+        for name, attribute in (('max_pending', '_max_pending'), ('batch', '_batch'),
+                                ('request_timeout', '_timeout')):
+            if name in values:
+                setattr(self, attribute, values[name])
+
+    def _on_parameters(self, changes: dict[str, Any]) -> None:
+        self._apply(changes)
+        self.get_logger().info(f'parameters set: {changes}')
 
     # --- input -------------------------------------------------------------------------------
 

@@ -7,7 +7,7 @@
     # start)
     max_rejections_kept: 100
     # With a store: write K_t to <store>.snapshot every this many journaled messages (and on
-    # stop) and compact the journal; 0: never (read-only: set at start)
+    # stop) and compact the journal; 0: never
     snapshot_every: 20000
     # Journal file that makes K_t durable (replayed on start, every received message appended);
     # empty: K_t in RAM only (read-only: set at start)

@@ -18,7 +18,6 @@ import sqlite3
 import time
 from typing import Any
 
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from tli_msgs.msg import (ActionStep, CandidateUpdate, Evidence, LabelFeedback, LearningObjects,
@@ -32,6 +31,7 @@ from tli_common.conversions import (execution_from_msg, message_class, observati
 from tli_common.counted_log import CountedLog
 from tli_common.drain import drain
 from tli_common.node_main import run_node
+from tli_common.parameters import Param, ParameterTable
 from tli_common.readiness import Readiness
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_common.sequence import PublisherCounts, SequenceGaps
@@ -218,26 +218,27 @@ def fill_recall_response(store: KnowledgeStore, request: Recall.Request,
     return response
 
 
+PARAMETERS = ParameterTable((
+    Param('max_rejections_kept', 100,
+          'How many recent rejected observations (with their reason) are kept', low=1,
+          high=100_000),
+    Param('store', '',
+          'Journal file that makes K_t durable (replayed on start, every received message '
+          'appended); empty: K_t in RAM only'),
+    Param('snapshot_every', 20000,
+          'With a store: write K_t to <store>.snapshot every this many journaled messages (and '
+          'on stop) and compact the journal; 0: never', low=0, high=10_000_000, dynamic=True),
+))
+
+
 class MemoryNode(Node):
     """Holds K_t: observations, labels, plans, evidence, candidates, verifications, O_t,
     routine executions and action steps; optionally durable in a journal."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('memory_node', **kwargs)
-        self.declare_parameter('max_rejections_kept', 100, ParameterDescriptor(
-            description='How many recent rejected observations (with their reason) are kept',
-            integer_range=[IntegerRange(from_value=1, to_value=100_000, step=1)],
-            read_only=True))
-        self.declare_parameter('store', '', ParameterDescriptor(
-            description='Journal file that makes K_t durable (replayed on start, every received '
-                        'message appended); empty: K_t in RAM only', read_only=True))
-        self.declare_parameter('snapshot_every', 20000, ParameterDescriptor(
-            description='With a store: write K_t to <store>.snapshot every this many journaled '
-                        'messages (and on stop) and compact the journal; 0: never',
-            integer_range=[IntegerRange(from_value=0, to_value=10_000_000, step=1)],
-            read_only=True))
-        self.store = KnowledgeStore(
-            max_rejections_kept=self.get_parameter('max_rejections_kept').value)
+        settings = PARAMETERS.declare(self)
+        self.store = KnowledgeStore(max_rejections_kept=settings['max_rejections_kept'])
         self.journal: Journal | None = None
         self.skipped_rows: list[str] = []
         self._warn = CountedLog(self.get_logger().warning)
@@ -248,11 +249,12 @@ class MemoryNode(Node):
         # (publisher counts asked at most once a second per topic)
         self.gaps = SequenceGaps()
         self._publisher_count = PublisherCounts(self.count_publishers)
-        self.snapshot_every = int(self.get_parameter('snapshot_every').value)
+        self.snapshot_every = int(settings['snapshot_every'])
+        PARAMETERS.on_change(self, self._on_parameters)
         self.snapshot_path = None
         self._since_snapshot = 0
         self._snapshot_child: tuple[int, int, float] | None = None
-        path = self.get_parameter('store').value
+        path = settings['store']
         if path:
             self.journal = Journal(path)   # ValueError for a file that is no journal: no start
             self.snapshot_path = self.journal.path.with_name(self.journal.path.name + '.snapshot')
@@ -277,6 +279,10 @@ class MemoryNode(Node):
             optional=[s for t, s in self._subscriptions_by_topic.items() if t not in required])
         self.get_logger().info('memory ready')
 
+    def _on_parameters(self, changes: dict[str, Any]) -> None:
+        if 'snapshot_every' in changes:
+            self.snapshot_every = int(changes['snapshot_every'])
+        self.get_logger().info(f'parameters set: {changes}')
     def _restore(self) -> None:
         """K_t from the snapshot (if any) and the journal rows after it. A journal compacted
         past its start whose snapshot cannot be read would give a K_t missing those rows: the

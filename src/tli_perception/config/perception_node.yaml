@@ -3,36 +3,34 @@
 # ros2 run tli_perception perception_node --ros-args --params-file $(ros2 pkg prefix tli_perception)/share/tli_perception/config/perception_node.yaml
 /**/perception_node:
   ros__parameters:
-    # episode_source service: how long a capture call waits for a complete frame set [s] (read-
-    # only: set at start)
+    # episode_source service: how long a capture call waits for a complete frame set [s]
     capture_timeout: 5.0
-    # colour constancy: frames over which the median colour of the support is its usual colour; a
-    # frame whose support differs (a white-balance glitch, other light) is corrected back to it
-    # before colour and texture are measured; 0: colours as the camera gives them (a camera that
-    # looks at another surface in every frame) (read-only: set at start)
+    # colour constancy: frames over which the median colour of the support is its usual colour;
+    # a frame whose support differs (a white-balance glitch, other light) is corrected back to
+    # it before colour and texture are measured; 0: colours as the camera gives them (a camera
+    # that looks at another surface in every frame) (read-only: set at start)
     colour_reference_window: 25
-    # which frame sets become episodes, one of ['steady', 'service', 'topic', 'every']: a set
-    # once the scene is still, the next set after a capture call, the stamps Episode messages
-    # announce, every set (read-only: set at start)
+    # which frame sets become episodes: a set once the scene is still, the next set after a
+    # capture call, the stamps Episode messages announce, every set (one of steady, service,
+    # topic, every) (read-only: set at start)
     episode_source: steady
     # candidate features to compute, any of ['shape', 'size', 'colour', 'texture', 'position',
     # 'weight'] (read-only: set at start)
     features: [shape, size, colour, texture, position, weight]
-    # episode_source steady or every: a complete frame set that waited longer than this after its
-    # last message arrived is dropped (perception is behind the camera) [s]; 0: never drop (read-
-    # only: set at start)
+    # episode_source steady or every: a complete frame set that waited longer than this after
+    # its last message arrived is dropped (perception is behind the camera) [s]; 0: never drop
     max_lag: 0.25
     # stamps buffered while waiting for all streams (read-only: set at start)
     max_pending: 32
-    # smallest object region accepted [px] (read-only: set at start)
+    # smallest object region accepted [px]
     min_object_pixels: 50
     # messages to wait for the scale or episode of a set before going on without it (read-only:
     # set at start)
     optional_grace: 10
-    # also stop waiting for them after this time, when no messages come [s]; 0: never (read-only:
-    # set at start)
+    # also stop waiting for them after this time, when no messages come [s]; 0: never (read-
+    # only: set at start)
     optional_timeout: 1.0
-    # height above the support plane that is object [m] (read-only: set at start)
+    # height above the support plane that is object [m]
     plane_threshold: 0.01
     # publish the object outline of each observation (for display) (read-only: set at start)
     publish_outline: true
@@ -40,18 +38,18 @@
     # set at start)
     report_period: 5.0
     # reliability of the sensor subscriptions: best_effort (matches best-effort and reliable
-    # publishers) or reliable (only reliable ones; none of their sets lost) (read-only: set at
-    # start)
+    # publishers) or reliable (only reliable ones; none of their sets lost) (one of
+    # best_effort, reliable) (read-only: set at start)
     sensor_qos: best_effort
     # episode_source steady: a pixel whose depth changes more than this between sets has moved
-    # [m] (above the depth noise) (read-only: set at start)
+    # [m] (above the depth noise)
     steady_change: 0.01
-    # episode_source steady: still sets in a row before one is taken (read-only: set at start)
+    # episode_source steady: still sets in a row before one is taken
     steady_frames: 5
-    # episode_source steady: the scene has changed when more than this share of the pixels moved,
-    # and is still otherwise (read-only: set at start)
+    # episode_source steady: the scene has changed when more than this share of the pixels
+    # moved, and is still otherwise
     steady_share: 0.005
-    # largest stamp difference within one frame set [s]; 0: exact (read-only: set at start)
+    # largest stamp difference within one frame set [s]; 0: exact
     sync_slop: 0.0
     # read the scale for the weight feature (read-only: set at start)
     use_scale: true

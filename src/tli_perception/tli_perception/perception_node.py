@@ -46,7 +46,6 @@ from typing import Any
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point32, Polygon, PolygonStamped, WrenchStamped
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -59,6 +58,7 @@ from tli_common.conversions import observation_to_msg, stamp_to_ns
 from tli_common.features import FeatureSet, validate_features
 from tli_common.node_main import run_node
 from tli_common.readiness import Readiness
+from tli_common.parameters import Param, ParameterTable
 from tli_common.sequence import PublisherCounts, SequenceGaps
 from tli_msgs.msg import Episode, Observation
 
@@ -137,89 +137,82 @@ def force_from_msg(msg: WrenchStamped) -> float:
     return float(msg.wrench.force.z)
 
 
+PARAMETERS = ParameterTable((
+    Param('features', tuple(FEATURE_NAMES),
+          f'candidate features to compute, any of {list(FEATURE_NAMES)}', array=True,
+          check=lambda v: '' if v else 'name at least one feature'),
+    Param('use_scale', True, 'read the scale for the weight feature'),
+    Param('episode_source', 'steady',
+          'which frame sets become episodes: a set once the scene is still, the next set after '
+          'a capture call, the stamps Episode messages announce, every set',
+          choices=tuple(EPISODE_SOURCES)),
+    Param('report_period', 5.0,
+          'how often the node logs what it lost and which streams it still waits for [s]',
+          low=0.1, high=3600.0),
+    Param('max_lag', 0.25,
+          'episode_source steady or every: a complete frame set that waited longer than this '
+          'after its last message arrived is dropped (perception is behind the camera) [s]; '
+          '0: never drop', low=0.0, high=3600.0, dynamic=True),
+    Param('sensor_qos', 'best_effort',
+          'reliability of the sensor subscriptions: best_effort (matches best-effort and '
+          'reliable publishers) or reliable (only reliable ones; none of their sets lost)',
+          choices=tuple(SENSOR_RELIABILITY)),
+    Param('sync_slop', 0.0, 'largest stamp difference within one frame set [s]; 0: exact',
+          low=0.0, high=1.0, dynamic=True),
+    Param('steady_frames', 5, 'episode_source steady: still sets in a row before one is taken',
+          low=1, high=10_000, dynamic=True),
+    Param('steady_change', 0.01,
+          'episode_source steady: a pixel whose depth changes more than this between sets has '
+          'moved [m] (above the depth noise)', low=0.0, high=1.0, dynamic=True),
+    Param('steady_share', 0.005,
+          'episode_source steady: the scene has changed when more than this share of the '
+          'pixels moved, and is still otherwise', low=0.0, high=1.0, dynamic=True),
+    Param('capture_timeout', 5.0,
+          'episode_source service: how long a capture call waits for a complete frame set [s]',
+          low=0.1, high=600.0, dynamic=True),
+    Param('min_object_pixels', 50, 'smallest object region accepted [px]', low=1,
+          high=10_000_000, dynamic=True),
+    Param('colour_reference_window', 25,
+          'colour constancy: frames over which the median colour of the support is its '
+          'usual colour; a frame whose support differs (a white-balance glitch, other light) '
+          'is corrected back to it before colour and texture are measured; 0: colours as the '
+          'camera gives them (a camera that looks at another surface in every frame)',
+          low=0, high=10_000),
+    Param('plane_threshold', 0.01, 'height above the support plane that is object [m]',
+          low=0.001, high=0.5, dynamic=True),
+    Param('max_pending', 32, 'stamps buffered while waiting for all streams', low=1,
+          high=10_000),
+    Param('optional_grace', 10,
+          'messages to wait for the scale or episode of a set before going on without it',
+          low=0, high=10_000),
+    Param('publish_outline', True,
+          'publish the object outline of each observation (for display)'),
+    Param('optional_timeout', 1.0,
+          'also stop waiting for them after this time, when no messages come [s]; 0: never',
+          low=0.0, high=3600.0),
+))
+# dynamic parameter -> the attribute that holds it
+RUNTIME = {'max_lag': '_max_lag', 'steady_frames': '_steady_frames',
+           'steady_change': '_steady_change', 'steady_share': '_steady_share',
+           'capture_timeout': '_capture_timeout', 'min_object_pixels': '_min_object_pixels',
+           'plane_threshold': '_plane_threshold'}
+
+
 class PerceptionNode(Node):
     """Publishes one Observation of candidate features per synchronized set of sensor data."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('perception_node', **kwargs)
-        features = self._declare('features', list(FEATURE_NAMES),
-                                 f'candidate features to compute, any of {list(FEATURE_NAMES)}')
-        use_scale = self._declare('use_scale', True, 'read the scale for the weight feature')
-        self._source = self._declare(
-            'episode_source', 'steady',
-            f'which frame sets become episodes, one of {list(EPISODE_SOURCES)}: a set once the '
-            'scene is still, the next set after a capture call, the stamps Episode messages '
-            'announce, every set')
-        self._report_period = self._declare(
-            'report_period', 5.0,
-            'how often the node logs what it lost and which streams it still waits for [s]',
-            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=3600.0)])
-        self._max_lag = self._declare(
-            'max_lag', 0.25,
-            'episode_source steady or every: a complete frame set that waited longer than this '
-            'after its last message arrived is dropped (perception is behind the camera) [s]; '
-            '0: never drop',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)])
-        reliability = self._declare(
-            'sensor_qos', 'best_effort',
-            'reliability of the sensor subscriptions: best_effort (matches best-effort and '
-            'reliable publishers) or reliable (only reliable ones; none of their sets lost)')
-        slop = self._declare(
-            'sync_slop', 0.0, 'largest stamp difference within one frame set [s]; 0: exact',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)])
-        self._steady_frames = self._declare(
-            'steady_frames', 5, 'episode_source steady: still sets in a row before one is taken',
-            integer_range=[IntegerRange(from_value=1, to_value=10_000, step=1)])
-        self._steady_change = self._declare(
-            'steady_change', 0.01,
-            'episode_source steady: a pixel whose depth changes more than this between sets has '
-            'moved [m] (above the depth noise)',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)])
-        self._steady_share = self._declare(
-            'steady_share', 0.005,
-            'episode_source steady: the scene has changed when more than this share of the '
-            'pixels moved, and is still otherwise',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)])
-        self._capture_timeout = self._declare(
-            'capture_timeout', 5.0, 'episode_source service: how long a capture call waits '
-            'for a complete frame set [s]',
-            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=600.0)])
-        self._min_object_pixels = self._declare(
-            'min_object_pixels', 50, 'smallest object region accepted [px]',
-            integer_range=[IntegerRange(from_value=1, to_value=10_000_000, step=1)])
-        window = self._declare(
-            'colour_reference_window', 25,
-            'colour constancy: frames over which the median colour of the support is its '
-            'usual colour; a frame whose support differs (a white-balance glitch, other light) '
-            'is corrected back to it before colour and texture are measured; 0: colours as the '
-            'camera gives them (a camera that looks at another surface in every frame)',
-            integer_range=[IntegerRange(from_value=0, to_value=10_000, step=1)])
+        v = PARAMETERS.declare(self)
+        features, use_scale, reliability = v['features'], v['use_scale'], v['sensor_qos']
+        self._source = v['episode_source']
+        self._report_period = v['report_period']
+        self._apply(v)
+        window = v['colour_reference_window']
         self._reference = ColourReference(window) if window > 0 else None
-        self._plane_threshold = self._declare(
-            'plane_threshold', 0.01, 'height above the support plane that is object [m]',
-            floating_point_range=[FloatingPointRange(from_value=0.001, to_value=0.5)])
-        max_pending = self._declare(
-            'max_pending', 32, 'stamps buffered while waiting for all streams',
-            integer_range=[IntegerRange(from_value=1, to_value=10_000, step=1)])
-        grace = self._declare(
-            'optional_grace', 10,
-            'messages to wait for the scale or episode of a set before going on without it',
-            integer_range=[IntegerRange(from_value=0, to_value=10_000, step=1)])
-        outline = self._declare('publish_outline', True,
-                                'publish the object outline of each observation (for display)')
-        timeout = self._declare(
-            'optional_timeout', 1.0,
-            'also stop waiting for them after this time, when no messages come [s]; 0: never',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)])
+        max_pending, grace = v['max_pending'], v['optional_grace']
+        outline, timeout, slop = v['publish_outline'], v['optional_timeout'], v['sync_slop']
 
-        if not features:
-            raise ValueError('parameter features must name at least one feature')
-        if self._source not in EPISODE_SOURCES:
-            raise ValueError(f'episode_source must be one of {list(EPISODE_SOURCES)}, got '
-                             f'{self._source!r}')
-        if reliability not in SENSOR_RELIABILITY:
-            raise ValueError(f'sensor_qos must be one of {list(SENSOR_RELIABILITY)}, got '
-                             f'{reliability!r}')
         sensor_qos = QoSProfile(depth=qos.SENSOR_QOS.depth, history=qos.SENSOR_QOS.history,
                                 durability=qos.SENSOR_QOS.durability,
                                 reliability=SENSOR_RELIABILITY[reliability])
@@ -274,6 +267,7 @@ class PerceptionNode(Node):
             # Steady clock: a paused simulation clock must not stall the safety net.
             self.create_timer(timeout, self._on_timeout, clock=steady)
         self.create_timer(self._report_period, self._on_report, clock=steady)
+        PARAMETERS.on_change(self, self._on_parameters)
         needs = ', '.join(f'{_said(s)} {self._topics[s]}' for s in required)
         self.get_logger().info(
             f'computing {list(self._features)}; episodes: {self._source}; sensors '
@@ -288,9 +282,17 @@ class PerceptionNode(Node):
         self._report_losses()
         super().destroy_node()
 
-    def _declare(self, name: str, default: Any, description: str, **ranges: Any) -> Any:
-        descriptor = ParameterDescriptor(description=description, read_only=True, **ranges)
-        return self.declare_parameter(name, default, descriptor).value
+    def _apply(self, values: dict[str, Any]) -> None:
+        """The parameters that may change while the node runs (`ros2 param set`)."""
+        for name, attribute in RUNTIME.items():
+            if name in values:
+                setattr(self, attribute, values[name])
+        if 'sync_slop' in values and hasattr(self, '_sync'):
+            self._sync.slop_ns = int(round(values['sync_slop'] * 1e9))
+
+    def _on_parameters(self, changes: dict[str, Any]) -> None:
+        self._apply(changes)
+        self.get_logger().info(f'parameters set: {changes}')
 
     def _on_color(self, msg: Image, info: dict | None) -> None:
         self._sensor(COLOR, msg, info)

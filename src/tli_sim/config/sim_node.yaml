@@ -9,8 +9,8 @@
     frame_id: camera_color_optical_frame
     # scenario file path, or a name in share/tli_sim/scenarios (read-only: set at start)
     scenario: feature_adaptation
-    # world seed (episodes, instances and sensor noise); -1: the scenario seed (read-only: set at
-    # start)
+    # world seed (episodes, instances and sensor noise); -1: the scenario seed (read-only: set
+    # at start)
     seed: -1
     # [s] default wall-time limit of one ExecuteActions step
     step_timeout: 10.0

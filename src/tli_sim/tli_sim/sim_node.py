@@ -14,7 +14,6 @@ import time
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.clock import Clock as RclpyClock, ClockType
@@ -25,6 +24,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from tli_common import topics
 from tli_common.conversions import ns_to_stamp
 from tli_common.node_main import destroy_actions, run_node
+from tli_common.parameters import Param, ParameterTable
 from tli_common.qos import EVENT_QOS, SENSOR_QOS
 from tli_common.readiness import Readiness
 from tli_common.ros_async import sleep
@@ -106,21 +106,21 @@ class SimulatorNode(Node):
                  seed_text: str, frame_text: str, step_timeout: float, **kwargs) -> None:
         super().__init__(name, **kwargs)
         self._world_parameter = world_parameter
-        self.declare_parameter(world_parameter, default_world, ParameterDescriptor(
-            description=world_text, read_only=True))
-        self.declare_parameter('seed', -1, ParameterDescriptor(
-            description=f'world seed ({seed_text}); -1: the scenario seed',
-            integer_range=[IntegerRange(from_value=-1, to_value=2**31 - 1, step=1)],
-            read_only=True))
-        self.declare_parameter('frame_id', 'camera_color_optical_frame', ParameterDescriptor(
-            description=frame_text, read_only=True))
-        self.declare_parameter('clock_period', 0.1, ParameterDescriptor(
-            description='[s] wall period of republishing the current sim time on /clock',
-            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=10.0)],
-            read_only=True))
-        self.declare_parameter('step_timeout', step_timeout, ParameterDescriptor(
-            description='[s] default wall-time limit of one ExecuteActions step',
-            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=600.0)]))
+        self.parameters = ParameterTable((
+            Param(world_parameter, default_world, world_text),
+            Param('seed', -1, f'world seed ({seed_text}); -1: the scenario seed', low=-1,
+                  high=2**31 - 1),
+            Param('frame_id', 'camera_color_optical_frame', frame_text),
+            Param('clock_period', 0.1,
+                  '[s] wall period of republishing the current sim time on /clock', low=0.01,
+                  high=10.0),
+            Param('step_timeout', step_timeout,
+                  '[s] default wall-time limit of one ExecuteActions step', low=0.1, high=600.0,
+                  dynamic=True),
+        ))
+        self.parameters.declare(self)
+        self.parameters.on_change(
+            self, lambda changes: self.get_logger().info(f'parameters set: {changes}'))
         self._frame = str(self.get_parameter('frame_id').value)
         # Offset keeping the published time monotonic across resets (the world restarts at 0).
         self._time_offset_ns = 0

@@ -10,71 +10,58 @@
     autonomous: false
     # [s] autonomous check period (read-only: set at start)
     autonomous_period: 1.0
-    # unlabelled world episodes a new-category plan collects (-1: evidence_batch) (read-only: set
-    # at start)
+    category:
+      # kinds whose look depends on the pose: clusters holding views of the same object
+      # instances join when they share this share of the smaller one's instances (0: never)
+      link_share: 0.25
+      # allowed mean loss of held-out accuracy on the known categories
+      max_forgetting: 0.05
+      # group spread over the median spread of the known categories, in the inputs of M_t
+      max_spread_ratio: 2.0
+      # distinct object instances a new category needs
+      min_instances: 6
+      # held-out members the candidate model must call the new category
+      min_new_recall: 0.9
+      # members' median novelty score over the open-set threshold (above 1: the known
+      # categories' own odd observations lie just beyond the threshold)
+      min_novelty: 1.07
+      # evidence sources (before the plan, the plan's new episodes) a category must recur in
+      min_sources: 2
+      # mean best Jaccard of the group over subsampled re-clusterings
+      min_stability: 0.75
+      # share of instances none of whose views lies in another cluster (a view in no cluster,
+      # such as a glitched frame, is odd itself and does not count)
+      min_view_consistency: 0.8
+    # unlabelled world episodes a new-category plan collects (-1: evidence_batch)
     category_batch: -1
     # times Verify may look once more at the disputed instances of a group that fails view
     # consistency because of them (as many views in another cluster as in the group) and
-    # otherwise only what more observations settle; the groups are formed and verified again with
-    # the new views (0: off) (read-only: set at start)
+    # otherwise only what more observations settle; the groups are formed and verified again
+    # with the new views (0: off)
     category_dispute_views: 0
     # more such batches Verify may collect when a group fails only criteria more observations
-    # settle (stability, recall of the new category); the groups are formed and verified again on
-    # the grown pool (0: off) (read-only: set at start)
+    # settle (stability, recall of the new category); the groups are formed and verified again
+    # on the grown pool (0: off)
     category_extensions: 0
-    # kinds whose look depends on the pose: clusters holding views of the same object instances
-    # join when they share this share of the smaller one's instances (0: never) (read-only: set
-    # at start)
-    category_link_share: 0.25
-    # allowed mean loss of held-out accuracy on the known categories (read-only: set at start)
-    category_max_forgetting: 0.05
-    # group spread over the median spread of the known categories, in the inputs of M_t (read-
-    # only: set at start)
-    category_max_spread_ratio: 2.0
-    # distinct object instances a new category needs (read-only: set at start)
-    category_min_instances: 6
-    # members' median novelty score over the open-set threshold (above 1: the known categories'
-    # own odd observations lie just beyond the threshold) (read-only: set at start)
-    category_min_novelty: 1.07
-    # held-out members the candidate model must call the new category (read-only: set at start)
-    category_min_recall: 0.9
-    # evidence sources (before the plan, the plan's new episodes) a category must recur in (read-
-    # only: set at start)
-    category_min_sources: 2
-    # mean best Jaccard of the group over subsampled re-clusterings (read-only: set at start)
-    category_min_stability: 0.75
-    # share of instances none of whose views lies in another cluster (a view in no cluster, such
-    # as a glitched frame, is odd itself and does not count) (read-only: set at start)
-    category_min_view_consistency: 0.8
     # times the world is asked again for collected episodes that did not reach memory
     collect_retries: 2
     # [s] how long to wait for collected episodes to reach memory
     collect_timeout: 10.0
-    # one-sided confidence of the gain bound (read-only: set at start)
-    confidence: 0.95
-    # controls offered as evidence sources besides the real ones (e.g. ['random_noise']) (read-
-    # only: set at start)
+    # controls offered as evidence sources besides the real ones (e.g. ['random_noise'])
     # control_sources: [...]   (none by default; a file cannot type an empty list)
-    # folds of the evaluation cross-validation (read-only: set at start)
+    # folds of the evaluation cross-validation
     cv_folds: 5
     # autonomous mode: new labelled episodes between two evaluations
     evaluate_every: 20
     # Phi_t's satisficing level: a source whose posterior usefulness reaches it is exploited
     # rather than searching on (a new state file starts with it) (read-only: set at start)
     evidence_aspiration: 0.4
-    # world episodes collected as training evidence per plan (read-only: set at start)
+    # world episodes collected as training evidence per plan
     evidence_batch: 40
-    # evidence selections per learning problem (one instance of a need) (read-only: set at start)
+    # evidence selections per learning problem (one instance of a need)
     evidence_budget: 3
-    # fresh world episodes held out for verification per plan (0: none) (read-only: set at start)
+    # fresh world episodes held out for verification per plan (0: none)
     holdout_batch: 20
-    # one-sided confidence that the gain on the fresh held-out episodes is no chance (an exact
-    # sign test on the episodes the two models disagree on, its level shared among the 1 +
-    # holdout_extensions looks; 0: any gain) (read-only: set at start)
-    holdout_confidence: 0.95
-    # more fresh held-out batches Verify may collect while the gain on them is large enough but
-    # may still be chance (decided again on all of them) (read-only: set at start)
-    holdout_extensions: 2
     # X_0: the input features active at start (unset: none) (read-only: set at start)
     # initial_features: [...]   (none by default; a file cannot type an empty list)
     # A_0: the reactive routine as JSON of its list form (action names and {loop: [...], max:
@@ -85,80 +72,80 @@
     max_cycles: 6
     # flow control: episodes requested from the world but not yet observed
     max_outstanding: 8
-    # minimum accuracy gain to accept (read-only: set at start)
-    min_improvement: 0.03
-    # labelled observations needed before the objects are evaluated (fewer: the need is evidence
-    # itself, and the plan collects it) (read-only: set at start)
+    # labelled observations needed before the objects are evaluated (fewer: the need is
+    # evidence itself, and the plan collects it)
     min_samples: 12
     # screening score a source needs to be preferred on it (read-only: set at start)
     min_screening: 0.2
-    # unexamined unexplained observations needed before a new category is considered (read-only:
-    # set at start)
+    # unexamined unexplained observations needed before a new category is considered
     min_unexplained: 3
-    # fraction of repeats a candidate must win (read-only: set at start)
-    min_win_fraction: 0.8
-    # judge whether unlabelled observations are explained by Y_t (false: closed set) (read-only:
-    # set at start)
+    # judge whether unlabelled observations are explained by Y_t (false: closed set)
     open_set: true
-    # [s] wall time an observe step waits for the display reading of its image; then it counts as
-    # unreadable and the step looks again
+    # [s] wall time an observe step waits for the display reading of its image; then it counts
+    # as unreadable and the step looks again
     reading_timeout: 10.0
     # a rejected candidate feature is a source again once the labelled evidence grew by this
     # factor (read-only: set at start)
     reverify_growth: 2.0
-    # most other views requested per plan (one per unexplained observation) (read-only: set at
-    # start)
+    # most other views requested per plan (one per unexplained observation)
     review_limit: 60
     # an adopted routine that fails a task stays only when its record beats the reactive
-    # routine's at this confidence (one-sided Fisher exact test); 1: any failure drops it (read-
-    # only: set at start)
+    # routine's at this confidence (one-sided Fisher exact test); 1: any failure drops it
     routine_keep_confidence: 0.95
     # a reactive routine whose acting steps are a smaller share of its steps is inefficient
-    # (read-only: set at start)
     routine_min_efficiency: 0.5
-    # executions reaching the goal that must agree before learning proposes a routine (read-only:
-    # set at start)
+    # executions reaching the goal that must agree before learning proposes a routine
     routine_min_support: 2
-    # trials of random action search (Q-learning gets three times as many) (read-only: set at
-    # start)
+    # trials of random action search (Q-learning gets three times as many)
     routine_search_budget: 10
     # how A_t adapts: proposed, no_improvement, memory_only, fixed, random, rl; empty: the
     # strategy parameter (read-only: set at start)
     routine_strategy: ''
-    # successful repeated executions a candidate routine needs before it replaces A_t (read-only:
-    # set at start)
+    # successful repeated executions a candidate routine needs before it replaces A_t
     routine_verify_runs: 2
-    # Phi_t also weighs the evidence at hand (e.g. a candidate feature's mutual information with
-    # the labels) where verification has taught nothing yet (read-only: set at start)
+    # Phi_t also weighs the evidence at hand (e.g. a candidate feature's mutual information
+    # with the labels) where verification has taught nothing yet (read-only: set at start)
     screening: true
     # seed of every random choice (read-only: set at start)
     seed: 0
     # [s] how long a service call waits for its answer (an idempotent one is sent again
     # meanwhile): a link to another host may be down this long
     service_timeout: 120.0
-    # the most recent observations that make the situation when a goal names none (read-only: set
-    # at start)
+    # the most recent observations that make the situation when a goal names none
     situation_window: 500
     # JSON file keeping Phi_t, O_t and the kept rejections across restarts ('': nothing kept;
     # delete the file to reset) (read-only: set at start)
     state_file: ''
     # thinking strategy: proposed, no_improvement, memory_only, fixed, random (fixed never
     # changes the objects, random expands them without evidence or verification; no_improvement
-    # and memory_only verify but select evidence without learning from the verdicts) (read-only:
-    # set at start)
+    # and memory_only verify but select evidence without learning from the verdicts) (read-
+    # only: set at start)
     strategy: proposed
-    # cross-validated accuracy at which the current objects count as sufficient (read-only: set
-    # at start)
+    # cross-validated accuracy at which the current objects count as sufficient
     sufficient_accuracy: 0.9
     # follow /clock (simulated or replayed time) instead of the system clock
     use_sim_time: false
-    # check fraction per split (read-only: set at start)
-    verify_holdout_fraction: 0.3
-    # repeated train/check splits in Verify (read-only: set at start)
-    verify_repeats: 5
+    verify:
+      # one-sided confidence of the gain bound
+      confidence: 0.95
+      # one-sided confidence that the gain on the fresh held-out episodes is no chance (an
+      # exact sign test on the episodes the two models disagree on, its level shared among the
+      # 1 + verify.holdout_extensions looks; 0: any gain)
+      holdout_confidence: 0.95
+      # more fresh held-out batches Verify may collect while the gain on them is large enough
+      # but may still be chance (decided again on all of them)
+      holdout_extensions: 2
+      # check fraction per split
+      holdout_fraction: 0.3
+      # minimum accuracy gain to accept
+      min_improvement: 0.03
+      # fraction of repeats a candidate must win
+      min_win_fraction: 0.8
+      # repeated train/check splits in Verify
+      repeats: 5
     # autonomous mode: significance of the binomial test that says M_t fell below
     # sufficient_accuracy on the watched episodes
     watch_alpha: 0.05
-    # autonomous mode: M_t is judged on its latest this many labelled episodes it was not trained
-    # on, and learned again at once when too few are right (0: no watch)
+    # autonomous mode: M_t is judged on its latest this many labelled episodes it was not
+    # trained on, and learned again at once when too few are right (0: no watch)
     watch_window: 40

@@ -264,7 +264,7 @@ class InputsBranch:
             out.append(Request(WORLD, config.evidence_batch, TRAIN,
                                'more labelled episodes, all candidate features observed',
                                labelled=True))
-        if config.protocol.use_fresh_holdout and config.holdout_batch > 0:
+        if config.verify.use_fresh_holdout and config.holdout_batch > 0:
             out.append(Request(WORLD, config.holdout_batch, HOLDOUT,
                                'fresh episodes never used for training, to verify on',
                                labelled=True))
@@ -343,8 +343,8 @@ class InputsBranch:
         names, final = candidate.payload
         active = tuple(core.objects.input_features)
         seed = self._seed()
-        splits = make_splits(material.pool_ids, material.pool_labels, core.config.protocol.repeats,
-                             core.config.protocol.holdout_fraction, seed)
+        splits = make_splits(material.pool_ids, material.pool_labels, core.config.verify.repeats,
+                             core.config.verify.holdout_fraction, seed)
         model_type = core.objects.model.model_type
         base, cand = [], []
         for k, (train, check) in enumerate(splits):
@@ -355,13 +355,13 @@ class InputsBranch:
                     predictions_only=True))
                 scores.append(accuracy(list(answer.predictions),
                                        [material.labels[e] for e in answer.check_ids]))
-        v = verify(base, cand, core.config.protocol)
+        v = verify(base, cand, core.config.verify)
         if material.holdout_ids:
             v = await self._verify_holdout(plan, material, names, final, base, cand)
         return Verification(Verdict(
             accepted=v.accepted, reason=v.reason,
             inconclusive=not v.accepted
-            and v.mean_improvement >= core.config.protocol.min_improvement,
+            and v.mean_improvement >= core.config.verify.min_improvement,
             baseline_scores=v.baseline_scores, candidate_scores=v.candidate_scores,
             mean_improvement=v.mean_improvement, lower_bound=v.lower_bound,
             win_fraction=v.win_fraction, holdout_baseline=v.holdout_baseline,
@@ -374,7 +374,7 @@ class InputsBranch:
         collected and the verdict is taken again on all fresh episodes. Both models are trained
         on the material alone; the candidate's answers on the first batch are `final`'s."""
         core = self.core
-        protocol = core.config.protocol
+        protocol = core.config.verify
         active = tuple(core.objects.input_features)
         seed = self._seed()
         model_type = core.objects.model.model_type

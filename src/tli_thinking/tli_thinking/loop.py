@@ -72,7 +72,9 @@ from tli_common.routines import Execution, Routine
 
 @dataclass(frozen=True)
 class Config:
-    """The thinking parameters the core uses (the node's ROS parameters, as plain values)."""
+    """The thinking parameters the core uses: each field is the thinking node's parameter of
+    the same name (`tli_thinking.parameters`, which documents them), `verify` the
+    ``verify.*`` parameters and `category` the ``category.*`` ones."""
 
     strategy: str = 'proposed'
     routine_strategy: str = ''
@@ -83,24 +85,23 @@ class Config:
     cv_folds: int = 5
     evidence_batch: int = 40
     holdout_batch: int = 20
-    protocol: VerificationProtocol = field(default_factory=VerificationProtocol)
+    verify: VerificationProtocol = field(default_factory=VerificationProtocol)
     reverify_growth: float = 2.0
-    budget: int = 3                 # evidence selections per learning problem
-    screening: bool = True          # use the branches' screening of sources (evidence at hand)
-    min_screen: float = 0.2
+    evidence_budget: int = 3
+    screening: bool = True
+    min_screening: float = 0.2
     control_sources: tuple[str, ...] = ()
-    situation_window: int = 500     # most recent observations when a goal names none
+    situation_window: int = 500
     open_set: bool = True
     min_unexplained: int = 3
     review_limit: int = 60
-    category_batch: int = -1        # unlabelled world episodes per category plan (-1: batch)
-    category_extensions: int = 0    # more such batches Verify may collect (outputs.verify)
-    dispute_views: int = 0          # times Verify may look again at a group's disputed
-                                    # instances (outputs.verify)
-    criteria: CategoryCriteria = field(default_factory=CategoryCriteria)
+    category_batch: int = -1
+    category_extensions: int = 0
+    category_dispute_views: int = 0
+    category: CategoryCriteria = field(default_factory=CategoryCriteria)
     routine_min_support: int = 2
     routine_verify_runs: int = 2
-    routine_keep_confidence: float = 0.95   # an adopted routine that failed stays (see actions)
+    routine_keep_confidence: float = 0.95
     routine_min_efficiency: float = 0.5
     routine_search_budget: int = 10
 
@@ -110,8 +111,8 @@ class Config:
         if self.routine_strategy and self.routine_strategy not in ROUTINE_STRATEGIES:
             raise ValueError(f'routine strategy {self.routine_strategy!r} is not one of '
                              f'{ROUTINE_STRATEGIES}')
-        if self.budget < 1:
-            raise ValueError(f'the evidence budget must be >= 1, got {self.budget}')
+        if self.evidence_budget < 1:
+            raise ValueError(f'the evidence budget must be >= 1, got {self.evidence_budget}')
         if not 0.0 <= self.routine_keep_confidence <= 1.0:
             raise ValueError('routine_keep_confidence must lie in [0, 1], got '
                              f'{self.routine_keep_confidence}')
@@ -167,6 +168,7 @@ class ThinkingCore:
         self.pending: list[str] = []
         self._plans = 0
         self._problems = 0
+        self._next_config: Config | None = None
         self.on_objects = on_objects
         self.on_phase = on_phase
         self.on_state = on_state
@@ -176,12 +178,23 @@ class ThinkingCore:
 
     # --- state -----------------------------------------------------------------------------
 
+    def reconfigure(self, config: Config) -> None:
+        """A configuration set while running: at once when the loop is idle, else from the
+        next cycle or task on (a step never sees two configurations)."""
+        self._next_config = config
+        if self.phase == IDLE:
+            self._take_config()
+
+    def _take_config(self) -> None:
+        if self._next_config is not None:
+            self.config, self._next_config = self._next_config, None
+
     def selection(self, component: str) -> SelectionStrategy:
         name = self.config.selection_name(component)
         if name not in self.selections:
             self.selections[name] = make_selection(
                 name, self.memory, self.config.seed, screening=self.config.screening,
-                min_screen=self.config.min_screen)
+                min_screen=self.config.min_screening)
         return self.selections[name]
 
     def replace_objects(self, objects: LearningObjectSet) -> None:
@@ -286,7 +299,7 @@ class ThinkingCore:
         self._problems += 1
         problem = Problem(problem_id=f'problem-{self.config.seed}-{self._problems}',
                           context=context, direct_records=int(direct_records),
-                          budget=self.config.budget, relations=RELATIONS)
+                          budget=self.config.evidence_budget, relations=RELATIONS)
         self.problems[key] = problem
         self.selection(branch.component).opened(problem)
         self.port.log('info', f'{problem.problem_id}: {need.description}')
@@ -313,6 +326,7 @@ class ThinkingCore:
 
     async def cycle(self, situation: Situation) -> str:
         """One pass of Algorithm 1 for the observations of a situation (inputs, outputs)."""
+        self._take_config()
         self.cycles += 1
         self.plan_id = ''
         self.pending = []
@@ -373,6 +387,7 @@ class ThinkingCore:
         """What thinking makes of one execution, per the routine strategy: a verification
         run (the verdict concludes once the runs are in), a search baseline's trial, the
         weighing of an adopted routine that failed, or the loop on the routine's need."""
+        self._take_config()
         actions = self.actions
         actions.executed(goal, execution)
         mode = self.config.mode(actions.component)
@@ -410,7 +425,7 @@ class ThinkingCore:
             actions.start_search(goal, routine, mode)
             return
         self.cycles += 1
-        for _ in range(self.config.budget + 1):
+        for _ in range(self.config.evidence_budget + 1):
             outcome = await self.select_and_learn(actions, need, evaluation, task=goal)
             actions.remember_problem(goal)
             if outcome != REJECTED:
@@ -507,7 +522,7 @@ async def plan_evidence(core: ThinkingCore, branch: Branch, need: Need, evaluati
                     selection='no evidence to choose from yet: collect it')
         plan.requests = branch.requests(plan, evaluation)
         core.port.publish(plan.record(core.config.strategy, branch.target,
-                                      core.config.protocol))
+                                      core.config.verify))
         return plan
     selection = core.selection(branch.component)
     sources = branch.sources(need, evaluation)
@@ -539,7 +554,7 @@ async def plan_evidence(core: ThinkingCore, branch: Branch, need: Need, evaluati
         core.pending = list(plan.candidate_features)
         core.port.publish(plan.record(selection.name if core.config.mode(branch.component)
                                       == 'verified' else core.config.strategy,
-                                      branch.target, core.config.protocol))
+                                      branch.target, core.config.verify))
         core.port.log('info', f'{plan_id} for {problem.problem_id}: {source}'
                               + (f' widened by {scope}' if scope else '') + f' ({reason})')
         return plan
@@ -637,7 +652,7 @@ async def expand_unverified(core: ThinkingCore, branch: Branch, need: Need,
     plan = Plan(plan_id=core.next_plan_id(), problem=None, need=need)
     core.plan_id = plan.plan_id
     branch.plan_unverified(plan, evaluation)
-    core.port.publish(plan.record(core.config.strategy, branch.target, core.config.protocol))
+    core.port.publish(plan.record(core.config.strategy, branch.target, core.config.verify))
     core.pending = list(plan.candidate_features)
     adopted = await branch.expand_unverified(plan, evaluation)
     core.need = None

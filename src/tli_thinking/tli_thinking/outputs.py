@@ -184,7 +184,7 @@ class OutputsBranch:
         other views yet): the share of the first-look criteria (instances, stability, spread in
         M_t's inputs) its largest group passes."""
         pool = {e: ev.checked[e] for e in ev.unexplained}
-        if len(pool) < self.core.config.criteria.min_instances or not ev.known:
+        if len(pool) < self.core.config.category.min_instances or not ev.known:
             return {}
         scores = {}
         model = self._model_space(pool, ev)
@@ -197,7 +197,7 @@ class OutputsBranch:
                 scores[source] = 0.0
                 continue
             best = max(groups, key=lambda g: len(g.instances))
-            passed = {c.name for c in screen_group(best, self.core.config.criteria) if c.passed}
+            passed = {c.name for c in screen_group(best, self.core.config.category) if c.passed}
             scores[source] = len(passed & {'instances', 'stability', 'spread_ratio'}) / 3.0
         return scores
 
@@ -215,7 +215,7 @@ class OutputsBranch:
                            np.vstack([s.vector(names) for s in ev.known]),
                            [s.label for s in ev.known], views,
                            {e: self.source_of.get(e, BEFORE_PLAN) for e in pool},
-                           self.core.config.criteria, seed, prefix=prefix, model_space=model)
+                           self.core.config.category, seed, prefix=prefix, model_space=model)
 
     async def retrieve(self, need: Need, ev: OutputsEvaluation, source: str,
                        scope: str) -> Retrieval:
@@ -406,7 +406,7 @@ class OutputsBranch:
         # A category is made of observations clearly outside the known categories: a view
         # just beyond the open-set threshold (below `min_novelty` times it, where the known
         # categories' own odd observations lie) joins no group.
-        floor = self.core.config.criteria.min_novelty
+        floor = self.core.config.category.min_novelty
         faint = {e for e in persistent if self.novelty.get(e, 0.0) < floor}
         kept = {e: pool[e] for e in persistent if e not in faint}
         if payload.regions:
@@ -428,7 +428,7 @@ class OutputsBranch:
                                    [s.label for s in ev.known])
                 groups = [assess_group(f'{prefix}-0', members, space, self.views,
                                        {e: self.source_of.get(e, BEFORE_PLAN) for e in kept},
-                                       self.core.config.criteria, seed, model)]
+                                       self.core.config.category, seed, model)]
                 if payload.regions:
                     # what lies in a past category's region, without the strays that lie there
                     # too but far from the rest (the noise control stays as drawn)
@@ -473,7 +473,7 @@ class OutputsBranch:
         a kind seen lying and standing keeps both."""
         if not group.members:
             return group
-        limit = self.core.config.criteria.link_ratio * model.typical
+        limit = self.core.config.category.link_ratio * model.typical
         members = []
         for pose in group.poses or (group.members,):
             Z = model.Z[np.array([model.row[e] for e in pose])]
@@ -487,13 +487,13 @@ class OutputsBranch:
                             [s.label for s in ev.known])
         return assess_group(group.group_id, sorted(members), source, self.views,
                             {e: self.source_of.get(e, BEFORE_PLAN) for e in kept},
-                            self.core.config.criteria, seed, model, group.poses)
+                            self.core.config.category, seed, model, group.poses)
 
     # --- Learn / Verify / UpdateObject -----------------------------------------------------
 
     async def learn(self, plan: Plan, material: OutputsMaterial) -> Candidate:
         if not material.groups:
-            few = plan.retrieval.records < 2 * self.core.config.criteria.min_instances
+            few = plan.retrieval.records < 2 * self.core.config.category.min_instances
             return Candidate(f'{plan.plan_id}-none', None,
                              'no group among the unexplained observations of this evidence'
                              if plan.retrieval.payload.groups
@@ -507,11 +507,11 @@ class OutputsBranch:
         """Every group in turn (see `_verify_groups`). When one of them failed view consistency
         because of disputed instances (as many views in another cluster as in it), and
         otherwise only what more observations settle, thinking looks at each of those
-        instances once more (up to `dispute_views` times per plan) and forms and verifies the
-        groups again: the third view decides where an instance belongs. When one failed only
-        criteria that more observations of the same kind can settle (stability, new-category
-        recall, with or without too few instances; too few instances alone is what a wider
-        scope is for), up to `category_extensions` more unlabelled world batches are
+        instances once more (up to `category_dispute_views` times per plan) and forms and
+        verifies the groups again: the third view decides where an instance belongs. When one
+        failed only criteria that more observations of the same kind can settle (stability,
+        new-category recall, with or without too few instances; too few instances alone is what
+        a wider scope is for), up to `category_extensions` more unlabelled world batches are
         collected, with other views, and the groups are formed and verified again."""
         config = self.core.config
         name, groups = candidate.payload
@@ -521,7 +521,7 @@ class OutputsBranch:
         batch = next((r.count for r in plan.requests if r.source == WORLD and not r.episode_ids),
                      0)
         extensions = config.category_extensions if batch > 0 else 0
-        disputes = config.dispute_views
+        disputes = config.category_dispute_views
         step = 1
         while not verdict.accepted:
             if disputed and disputes > 0:
@@ -594,7 +594,7 @@ class OutputsBranch:
             if disputed is None and again and 'view_consistency' in failed \
                     and failed - {'view_consistency'} <= SETTLED_BY_MORE:
                 disputed = (group.group_id, again)
-        few = plan.retrieval.records < 2 * self.core.config.criteria.min_instances
+        few = plan.retrieval.records < 2 * self.core.config.category.min_instances
         return replace(verdict, inconclusive=short or few), unsettled, disputed
 
     def _disputed(self, group: Group) -> tuple[str, ...]:
@@ -604,7 +604,7 @@ class OutputsBranch:
         if not again:
             return ()
         reachable = group.view_consistency + len(again) / len(group.instances)
-        return again if reachable >= self.core.config.criteria.min_view_consistency else ()
+        return again if reachable >= self.core.config.category.min_view_consistency else ()
 
     def _name_of(self, group: Group, generated: str) -> str:
         """The name a group would get: the category a past problem verified when the group
@@ -623,8 +623,8 @@ class OutputsBranch:
 
     async def _verify_group(self, plan: Plan, group: Group, name: str,
                             material: OutputsMaterial) -> Verdict:
-        criteria = self.core.config.criteria
-        protocol = self.core.config.protocol
+        criteria = self.core.config.category
+        protocol = self.core.config.verify
         screen = screen_group(group, criteria)
         recalls, base, cand = [], [], []
         known = material.known
@@ -734,7 +734,7 @@ class OutputsBranch:
         features = self._features()
         pool = {e: ev.checked[e].vector(features) for e in ev.unexplained}
         groups = random_groups(pool, np.vstack([s.vector(features) for s in ev.known]),
-                               [s.label for s in ev.known], core.rng, core.config.criteria)
+                               [s.label for s in ev.known], core.rng, core.config.category)
         self.examined |= ev.unexplained
         for index, members in enumerate(groups):
             name = category_name(tuple(core.objects.outputs) + tuple(sorted(self.names)))

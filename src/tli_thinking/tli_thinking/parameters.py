@@ -4,16 +4,17 @@ configuration made from their values."""
 from __future__ import annotations
 
 from collections.abc import Mapping
+import dataclasses
 from typing import Any
 
-from tli_common.parameters import Param
+from tli_common.parameters import Param, ParameterTable
 
 from tli_thinking.categories import CategoryCriteria
 from tli_thinking.loop import Config
 from tli_thinking.reasoning import VerificationProtocol
 from tli_thinking.vocabulary import ROUTINE_STRATEGIES, STRATEGIES
 
-PARAMETERS = (
+PARAMETERS = ParameterTable((
     Param('strategy', 'proposed',
           f'thinking strategy: {", ".join(STRATEGIES)} (fixed never changes the objects, '
           'random expands them without evidence or verification; no_improvement and '
@@ -25,43 +26,54 @@ PARAMETERS = (
           'JSON file keeping Phi_t, O_t and the kept rejections across restarts '
           "('': nothing kept; delete the file to reset)"),
     Param('sufficient_accuracy', 0.9,
-          'cross-validated accuracy at which the current objects count as sufficient'),
+          'cross-validated accuracy at which the current objects count as sufficient',
+          dynamic=True),
     Param('min_samples', 12,
           'labelled observations needed before the objects are evaluated (fewer: the need is '
-          'evidence itself, and the plan collects it)', low=2),
-    Param('cv_folds', 5, 'folds of the evaluation cross-validation'),
+          'evidence itself, and the plan collects it)', low=2, dynamic=True),
+    Param('cv_folds', 5, 'folds of the evaluation cross-validation', dynamic=True),
     Param('evidence_batch', 40, 'world episodes collected as training evidence per plan',
-          low=0),
+          low=0, dynamic=True),
     Param('holdout_batch', 20,
-          'fresh world episodes held out for verification per plan (0: none)', low=0),
+          'fresh world episodes held out for verification per plan (0: none)', low=0,
+          dynamic=True),
     Param('category_batch', -1,
-          'unlabelled world episodes a new-category plan collects (-1: evidence_batch)'),
+          'unlabelled world episodes a new-category plan collects (-1: evidence_batch)',
+          dynamic=True),
     Param('category_extensions', 0,
           'more such batches Verify may collect when a group fails only criteria more '
           'observations settle (stability, recall of the new category); the groups are '
-          'formed and verified again on the grown pool (0: off)', low=0),
+          'formed and verified again on the grown pool (0: off)', low=0, dynamic=True),
     Param('category_dispute_views', 0,
           'times Verify may look once more at the disputed instances of a group that fails '
           'view consistency because of them (as many views in another cluster as in the '
           'group) and otherwise only what more observations settle; the groups are formed '
-          'and verified again with the new views (0: off)', low=0),
-    Param('verify_repeats', 5, 'repeated train/check splits in Verify'),
-    Param('verify_holdout_fraction', 0.3, 'check fraction per split'),
-    Param('min_improvement', 0.03, 'minimum accuracy gain to accept'),
-    Param('min_win_fraction', 0.8, 'fraction of repeats a candidate must win'),
-    Param('confidence', 0.95, 'one-sided confidence of the gain bound'),
-    Param('holdout_confidence', 0.95,
+          'and verified again with the new views (0: off)', low=0, dynamic=True),
+    Param('verify.repeats', 5, 'repeated train/check splits in Verify',
+          renamed_from=('verify_repeats',), dynamic=True),
+    Param('verify.holdout_fraction', 0.3, 'check fraction per split',
+          renamed_from=('verify_holdout_fraction',), dynamic=True),
+    Param('verify.min_improvement', 0.03, 'minimum accuracy gain to accept',
+          renamed_from=('min_improvement',), dynamic=True),
+    Param('verify.min_win_fraction', 0.8, 'fraction of repeats a candidate must win',
+          renamed_from=('min_win_fraction',), dynamic=True),
+    Param('verify.confidence', 0.95, 'one-sided confidence of the gain bound',
+          renamed_from=('confidence',), dynamic=True),
+    Param('verify.holdout_confidence', 0.95,
           'one-sided confidence that the gain on the fresh held-out episodes is no chance (an '
           'exact sign test on the episodes the two models disagree on, its level shared among '
-          'the 1 + holdout_extensions looks; 0: any gain)'),
-    Param('holdout_extensions', 2,
+          'the 1 + verify.holdout_extensions looks; 0: any gain)',
+          renamed_from=('holdout_confidence',), dynamic=True),
+    Param('verify.holdout_extensions', 2,
           'more fresh held-out batches Verify may collect while the gain on them is large '
-          'enough but may still be chance (decided again on all of them)', low=0),
+          'enough but may still be chance (decided again on all of them)', low=0,
+          renamed_from=('holdout_extensions',), dynamic=True),
     Param('reverify_growth', 2.0,
           'a rejected candidate feature is a source again once the labelled evidence grew by '
           'this factor'),
     Param('evidence_budget', 3,
-          'evidence selections per learning problem (one instance of a need)', low=1),
+          'evidence selections per learning problem (one instance of a need)', low=1,
+          dynamic=True),
     Param('screening', True,
           "Phi_t also weighs the evidence at hand (e.g. a candidate feature's mutual "
           'information with the labels) where verification has taught nothing yet'),
@@ -71,10 +83,10 @@ PARAMETERS = (
     Param('min_screening', 0.2, 'screening score a source needs to be preferred on it'),
     Param('control_sources', (),
           "controls offered as evidence sources besides the real ones (e.g. ['random_noise'])",
-          array=True),
+          array=True, dynamic=True),
     Param('situation_window', 500,
           'the most recent observations that make the situation when a goal names none',
-          low=1),
+          low=1, dynamic=True),
     Param('max_cycles', 6, 'default cycle limit of one Adapt goal', dynamic=True),
     Param('service_timeout', 120.0,
           '[s] how long a service call waits for its answer (an idempotent one is sent again '
@@ -100,33 +112,44 @@ PARAMETERS = (
           'autonomous mode: significance of the binomial test that says M_t fell below '
           'sufficient_accuracy on the watched episodes', low=1e-6, high=0.5, dynamic=True),
     Param('open_set', True,
-          'judge whether unlabelled observations are explained by Y_t (false: closed set)'),
+          'judge whether unlabelled observations are explained by Y_t (false: closed set)',
+          dynamic=True),
     Param('min_unexplained', 3,
-          'unexamined unexplained observations needed before a new category is considered'),
+          'unexamined unexplained observations needed before a new category is considered',
+          dynamic=True),
     Param('review_limit', 60,
-          'most other views requested per plan (one per unexplained observation)'),
-    Param('category_min_instances', 6, 'distinct object instances a new category needs'),
-    Param('category_min_view_consistency', 0.8,
+          'most other views requested per plan (one per unexplained observation)', dynamic=True),
+    Param('category.min_instances', 6, 'distinct object instances a new category needs',
+          renamed_from=('category_min_instances',), dynamic=True),
+    Param('category.min_view_consistency', 0.8,
           'share of instances none of whose views lies in another cluster (a view in no '
-          'cluster, such as a glitched frame, is odd itself and does not count)'),
-    Param('category_min_sources', 2,
+          'cluster, such as a glitched frame, is odd itself and does not count)',
+          renamed_from=('category_min_view_consistency',), dynamic=True),
+    Param('category.min_sources', 2,
           "evidence sources (before the plan, the plan's new episodes) a category must "
-          'recur in'),
-    Param('category_min_stability', 0.75,
-          'mean best Jaccard of the group over subsampled re-clusterings'),
-    Param('category_link_share', 0.25,
+          'recur in',
+          renamed_from=('category_min_sources',), dynamic=True),
+    Param('category.min_stability', 0.75,
+          'mean best Jaccard of the group over subsampled re-clusterings',
+          renamed_from=('category_min_stability',), dynamic=True),
+    Param('category.link_share', 0.25,
           'kinds whose look depends on the pose: clusters holding views of the same object '
           "instances join when they share this share of the smaller one's instances "
-          '(0: never)'),
-    Param('category_max_spread_ratio', 2.0,
-          'group spread over the median spread of the known categories, in the inputs of M_t'),
-    Param('category_min_novelty', 1.07,
+          '(0: never)',
+          renamed_from=('category_link_share',), dynamic=True),
+    Param('category.max_spread_ratio', 2.0,
+          'group spread over the median spread of the known categories, in the inputs of M_t',
+          renamed_from=('category_max_spread_ratio',), dynamic=True),
+    Param('category.min_novelty', 1.07,
           "members' median novelty score over the open-set threshold (above 1: the known "
-          "categories' own odd observations lie just beyond the threshold)"),
-    Param('category_min_recall', 0.9,
-          'held-out members the candidate model must call the new category'),
-    Param('category_max_forgetting', 0.05,
-          'allowed mean loss of held-out accuracy on the known categories'),
+          "categories' own odd observations lie just beyond the threshold)",
+          renamed_from=('category_min_novelty',), dynamic=True),
+    Param('category.min_new_recall', 0.9,
+          'held-out members the candidate model must call the new category',
+          renamed_from=('category_min_recall',), dynamic=True),
+    Param('category.max_forgetting', 0.05,
+          'allowed mean loss of held-out accuracy on the known categories',
+          renamed_from=('category_max_forgetting',), dynamic=True),
     Param('initial_routine', '',
           'A_0: the reactive routine as JSON of its list form (action names and {loop: [...], '
           "max: n}); '' disables the action-routine branch (no PerformTask server)"),
@@ -134,64 +157,46 @@ PARAMETERS = (
           f'how A_t adapts: {", ".join(ROUTINE_STRATEGIES)}; empty: the strategy parameter'),
     Param('routine_min_support', 2,
           'executions reaching the goal that must agree before learning proposes a routine',
-          low=1),
+          low=1, dynamic=True),
     Param('routine_verify_runs', 2,
           'successful repeated executions a candidate routine needs before it replaces A_t',
-          low=1),
+          low=1, dynamic=True),
     Param('routine_keep_confidence', 0.95,
           'an adopted routine that fails a task stays only when its record beats the '
           "reactive routine's at this confidence (one-sided Fisher exact test); 1: any "
-          'failure drops it', low=0.0, high=1.0),
+          'failure drops it', low=0.0, high=1.0, dynamic=True),
     Param('routine_min_efficiency', 0.5,
           'a reactive routine whose acting steps are a smaller share of its steps is '
-          'inefficient'),
+          'inefficient', dynamic=True),
     Param('routine_search_budget', 10,
-          'trials of random action search (Q-learning gets three times as many)', low=1),
+          'trials of random action search (Q-learning gets three times as many)', low=1,
+          dynamic=True),
     Param('action_timeout', 60.0, '[s] wall time allowed for one ExecuteActions goal',
           dynamic=True),
     Param('reading_timeout', 10.0,
           '[s] wall time an observe step waits for the display reading of its image; then '
           'it counts as unreadable and the step looks again', dynamic=True),
-)
+))
 
 
-def config_from(p: Mapping[str, Any]) -> Config:
-    """The core's configuration from the parameters' values (`tli_common.parameters.values`)."""
-    protocol = VerificationProtocol(
-        repeats=int(p['verify_repeats']),
-        holdout_fraction=float(p['verify_holdout_fraction']),
-        min_improvement=float(p['min_improvement']),
-        min_win_fraction=float(p['min_win_fraction']),
-        confidence=float(p['confidence']),
-        use_fresh_holdout=int(p['holdout_batch']) > 0,
-        holdout_confidence=float(p['holdout_confidence']),
-        holdout_extensions=int(p['holdout_extensions']))
-    criteria = CategoryCriteria(
-        min_instances=int(p['category_min_instances']),
-        min_view_consistency=float(p['category_min_view_consistency']),
-        min_sources=int(p['category_min_sources']),
-        min_stability=float(p['category_min_stability']),
-        max_spread_ratio=float(p['category_max_spread_ratio']),
-        link_share=float(p['category_link_share']),
-        min_novelty=float(p['category_min_novelty']),
-        min_new_recall=float(p['category_min_recall']),
-        max_forgetting=float(p['category_max_forgetting']))
-    return Config(
-        strategy=p['strategy'], routine_strategy=p['routine_strategy'], seed=int(p['seed']),
-        initial_features=tuple(p['initial_features']),
-        sufficient_accuracy=float(p['sufficient_accuracy']),
-        min_samples=int(p['min_samples']), cv_folds=int(p['cv_folds']),
-        evidence_batch=int(p['evidence_batch']), holdout_batch=int(p['holdout_batch']),
-        protocol=protocol, reverify_growth=float(p['reverify_growth']),
-        budget=int(p['evidence_budget']), screening=bool(p['screening']),
-        min_screen=float(p['min_screening']), control_sources=tuple(p['control_sources']),
-        situation_window=int(p['situation_window']), open_set=bool(p['open_set']),
-        min_unexplained=int(p['min_unexplained']), review_limit=int(p['review_limit']),
-        category_batch=int(p['category_batch']),
-        category_extensions=int(p['category_extensions']),
-        dispute_views=int(p['category_dispute_views']), criteria=criteria,
-        routine_min_support=int(p['routine_min_support']),
-        routine_verify_runs=int(p['routine_verify_runs']),
-        routine_keep_confidence=float(p['routine_keep_confidence']),
-        routine_min_efficiency=float(p['routine_min_efficiency']),
-        routine_search_budget=int(p['routine_search_budget']))
+def config_from(values: Mapping[str, Any]) -> Config:
+    """The core's configuration from the parameters' values (`ParameterTable.values`): each
+    field of `Config` is the parameter of its name, `Config.verify` the ``verify.*`` ones and
+    `Config.category` the ``category.*`` ones; the node's own parameters are left out."""
+    def group(prefix: str) -> dict[str, Any]:
+        return {k.removeprefix(prefix): v for k, v in values.items() if k.startswith(prefix)}
+
+    flat = {f.name for f in dataclasses.fields(Config)} - {'verify', 'category'}
+    verify = VerificationProtocol(**group('verify.'),
+                                  use_fresh_holdout=int(values['holdout_batch']) > 0)
+    return Config(**{k: v for k, v in values.items() if k in flat}, verify=verify,
+                  category=CategoryCriteria(**group('category.')))
+
+
+def config_problem(values: Mapping[str, Any]) -> str:
+    """Why these values make no configuration ('' when they do)."""
+    try:
+        config_from(values)
+    except (TypeError, ValueError) as exc:
+        return str(exc)
+    return ''

@@ -25,7 +25,7 @@ import time
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
-from tli_common import parameters, ros_async, topics
+from tli_common import ros_async, topics
 from tli_common.conversions import execution_to_msg
 from tli_common.node_main import destroy_actions, run_node
 from tli_common.qos import EVENT_QOS, LATCHED_QOS, LATCHED_WRITER_QOS
@@ -36,7 +36,7 @@ from tli_msgs.msg import DeviceDescription, LearningObjects, RoutineExecution, T
 from tli_thinking import convert
 from tli_thinking.evidence_preferences import ThinkingMemory
 from tli_thinking.loop import ThinkingCore
-from tli_thinking.parameters import config_from, PARAMETERS
+from tli_thinking.parameters import config_from, config_problem, PARAMETERS
 from tli_thinking.port import PortError
 from tli_thinking.autonomous import AutonomousCheck
 from tli_thinking.ros_port import POLL, RosPort
@@ -61,8 +61,7 @@ class ThinkingNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('thinking_node', **kwargs)
-        parameters.declare(self, PARAMETERS)
-        config = config_from(parameters.values(self, PARAMETERS))
+        config = config_from(PARAMETERS.declare(self))
         self._state_file = str(self.get_parameter('state_file').value)
         memory = ThinkingMemory.load(self._state_file) if self._state_file else ThinkingMemory()
         if not memory.sources.counts_:   # a fresh Phi_0: its satisficing level from the parameter
@@ -101,6 +100,7 @@ class ThinkingNode(Node):
         if self.get_parameter('autonomous').value:
             self._timer = self.create_timer(float(self.get_parameter('autonomous_period').value),
                                             self._on_timer)
+        PARAMETERS.on_change(self, self._on_parameters, check=config_problem)
         self._publish_objects()
         self._publish_state()
         self.get_logger().info(
@@ -113,6 +113,11 @@ class ThinkingNode(Node):
     def destroy_node(self) -> None:
         destroy_actions(self)
         super().destroy_node()
+
+    def _on_parameters(self, changes: dict) -> None:
+        """Parameters set at run time: the core's take effect from its next cycle or task."""
+        self.core.reconfigure(config_from(PARAMETERS.values(self)))
+        self.get_logger().info(f'parameters set: {changes}')
 
     # ------------------------------------------------------------------ state
     def stamp(self):

@@ -226,6 +226,31 @@ def summarise(spec: ExperimentSpec, results: Mapping[str, list]) -> dict[str, An
             'paper': {m: dict(v) for m, v in spec.paper.items()}}
 
 
+def results_lines(spec: ExperimentSpec, summary: Mapping[str, Any]) -> list[str]:
+    """A summary's table (mean and standard deviation over rounds) and the paper's, as
+    Markdown lines (a run's results.md and the repository's RESULTS.md)."""
+    rounds = max((e['rounds'] for e in summary['methods'].values()), default=0)
+    lines = [f'Rounds per method: {rounds} (mean, with the standard deviation over rounds in '
+             'parentheses).', '',
+             '| Method | ' + ' | '.join(m.column for m in spec.metrics) + ' |',
+             '|---|' + '---|' * len(spec.metrics)]
+    ran = summary['methods']
+    for method in [m for m in spec.methods if m in ran] + [m for m in ran if m not in
+                                                            spec.methods]:
+        entry = ran[method]
+        cells = [f'{entry[m.key]:.{m.digits}f} ({entry[m.key + "_std"]:.{m.digits}f})'
+                 for m in spec.metrics]
+        lines.append(f'| {method} | ' + ' | '.join(cells) + ' |')
+    lines += ['', "The paper's table, for comparison:", '',
+              '| Method | ' + ' | '.join(m.column for m in spec.metrics) + ' |',
+              '|---|' + '---|' * len(spec.metrics)]
+    for method, figures in spec.paper.items():
+        cells = [f'{figures[m.key]:.{m.digits}f}' if m.key in figures else '-'
+                 for m in spec.metrics]
+        lines.append(f'| {method} (paper) | ' + ' | '.join(cells) + ' |')
+    return lines
+
+
 def write_outputs(spec: ExperimentSpec, out: pathlib.Path, summary: Mapping[str, Any],
                   results: Mapping[str, list]) -> list[pathlib.Path]:
     out.mkdir(parents=True, exist_ok=True)
@@ -254,23 +279,7 @@ def write_outputs(spec: ExperimentSpec, out: pathlib.Path, summary: Mapping[str,
                                 + [row.get(m.key) for m in spec.metrics])
     written.append(path)
 
-    rounds = max((e['rounds'] for e in summary['methods'].values()), default=0)
-    lines = [f'# {spec.title}', '',
-             f'Rounds per method: {rounds} (mean, with the standard deviation over rounds in '
-             'parentheses).', '',
-             '| Method | ' + ' | '.join(m.column for m in spec.metrics) + ' |',
-             '|---|' + '---|' * len(spec.metrics)]
-    for method, entry in summary['methods'].items():
-        cells = [f'{entry[m.key]:.{m.digits}f} ({entry[m.key + "_std"]:.{m.digits}f})'
-                 for m in spec.metrics]
-        lines.append(f'| {method} | ' + ' | '.join(cells) + ' |')
-    lines += ['', "The paper's table, for comparison:", '',
-              '| Method | ' + ' | '.join(m.column for m in spec.metrics) + ' |',
-              '|---|' + '---|' * len(spec.metrics)]
-    for method, figures in spec.paper.items():
-        cells = [f'{figures[m.key]:.{m.digits}f}' if m.key in figures else '-'
-                 for m in spec.metrics]
-        lines.append(f'| {method} (paper) | ' + ' | '.join(cells) + ' |')
+    lines = [f'# {spec.title}', ''] + results_lines(spec, summary)
     path = out / 'results.md'
     path.write_text('\n'.join(lines) + '\n')
     written.append(path)
