@@ -62,7 +62,7 @@ def test_collect_takes_complete_runs_and_write_makes_the_tables(tmp_path):
     readme = texts[root / 'README.md']
     assert 'old' not in readme and readme.endswith('after\n')
     assert '| Experiment 1: input feature adaptation | 2 | Acc. 0.500 / 0.845;' in readme
-    assert '| Experiment 3: action routine reconstruction | - | not in results/ yet |' in readme
+    assert '| Experiment 3: action routine reconstruction | - | not in results/ yet (' in readme
 
 
 def test_a_readme_without_the_markers_is_an_error(tmp_path):

@@ -5,11 +5,12 @@
     python -m tli_bringup.experiments.results check
 
 `collect` copies what a `tli_experiment` run wrote into OUTPUT/<experiment>/ (`summary.json`,
-`rounds.csv`) to `results/<experiment>/`, with `run.json`: the commit the run was made at, the
-command, the date, the rounds and seeds. It takes only complete summaries and says what it
-leaves out. `write` makes RESULTS.md and the results table of README.md from `results/`;
-`check` exits 1 when either differs from what `write` would make (a test runs it). A change
-that moves a table commits the new summaries and runs `write`.
+`rounds.csv`) to `results/<experiment>/`, with `run.json`: the commit the run was made at (that
+of the checkout OUTPUT lies in, or `--commit`), the command, the date, the rounds and seeds.
+It takes only complete summaries and says what it leaves out. `write` makes RESULTS.md and the
+results table of README.md from `results/`; `check` exits 1 when either differs from what
+`write` would make (a test runs it). A change that moves a table commits the new summaries
+and runs `write`.
 """
 
 from __future__ import annotations
@@ -73,7 +74,8 @@ def results_md(held: Mapping[str, Mapping[str, Any]]) -> str:
         lines += [f'## {spec.title}', '']
         if name not in held:
             lines += ['Not in `results/` yet: run `make experiments '
-                      f'EXPERIMENTS={name}`, then `collect` and `write`.', '']
+                      f'EXPERIMENTS={name}`, then `collect` and `write`. The last figures '
+                      'kept by hand are in [docs/results.md](docs/results.md).', '']
             continue
         run = _run_line(held[name]['run'])
         lines += ([run, ''] if run else []) + results_lines(spec, held[name]['summary']) + ['']
@@ -86,7 +88,8 @@ def readme_table(held: Mapping[str, Mapping[str, Any]]) -> str:
     for name, spec in specs().items():
         paper = spec.paper.get('proposed', {})
         if name not in held:
-            lines.append(f'| {spec.title} | - | not in results/ yet |')
+            lines.append(f'| {spec.title} | - | not in results/ yet ([docs/results.md]'
+                         '(docs/results.md) has the last figures kept by hand) |')
             continue
         ours = held[name]['summary']['methods'].get('proposed', {})
         cells = [f'{m.column} {ours[m.key]:.{m.digits}f} / {paper[m.key]:.{m.digits}f}'
@@ -110,11 +113,18 @@ def expected(root: pathlib.Path = ROOT) -> dict[pathlib.Path, str]:
             readme: readme_with(readme.read_text(), readme_table(held))}
 
 
-def collect(output: pathlib.Path, command: str, root: pathlib.Path = ROOT) -> list[str]:
-    """A run's complete summaries into results/; what was taken and what was left out."""
+def _commit(folder: pathlib.Path) -> str:
+    return subprocess.run(['git', '-C', str(folder), 'rev-parse', 'HEAD'], capture_output=True,
+                          text=True).stdout.strip()
+
+
+def collect(output: pathlib.Path, command: str, root: pathlib.Path = ROOT,
+            commit: str = '') -> list[str]:
+    """A run's complete summaries into results/; what was taken and what was left out. The
+    commit is the one given, else that of the checkout the output folder lies in (the run's),
+    else this repository's."""
     said = []
-    commit = subprocess.run(['git', '-C', str(root), 'rev-parse', 'HEAD'], capture_output=True,
-                            text=True).stdout.strip()
+    commit = commit or _commit(output) or _commit(root)
     for name, spec in specs().items():
         source = output / name
         if not (source / 'summary.json').exists():
@@ -147,11 +157,14 @@ def main(argv: list[str] | None = None) -> int:
     take.add_argument('output', type=pathlib.Path, help="the run's --output folder")
     take.add_argument('--command', default='make experiments',
                       help='the command that made the run (written into run.json)')
+    take.add_argument('--commit', default='',
+                      help="the commit the run was made at (default: the output folder's "
+                           "checkout's, else this repository's)")
     sub.add_parser('write', help='RESULTS.md and the README table from results/')
     sub.add_parser('check', help='exit 1 when RESULTS.md or the README table is stale')
     args = parser.parse_args(argv)
     if args.what == 'collect':
-        for line in collect(args.output, args.command):
+        for line in collect(args.output, args.command, commit=args.commit):
             print(line)
         return 0
     stale = []
