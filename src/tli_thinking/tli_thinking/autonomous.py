@@ -15,7 +15,8 @@ class AutonomousCheck:
     not trained on right (a binomial test at `watch_alpha` against `sufficient_accuracy`)."""
 
     def __init__(self, port: Port, model_id: Callable[[], str],
-                 parameter: Callable[[str], Any], sufficient_accuracy: float) -> None:
+                 parameter: Callable[[str], Any],
+                 sufficient_accuracy: Callable[[], float]) -> None:
         self.port = port
         self.model_id = model_id
         self.parameter = parameter
@@ -62,4 +63,4 @@ class AutonomousCheck:
             answer = await self.port.recognize_open(samples, model_id)
             watch.record([predicted == labels[s.episode_id]
                           for s, predicted in zip(samples, answer.labels)])
-        return watch.need(self.sufficient_accuracy, float(self.parameter('watch_alpha')))
+        return watch.need(self.sufficient_accuracy(), float(self.parameter('watch_alpha')))

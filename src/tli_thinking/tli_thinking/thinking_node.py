@@ -74,7 +74,7 @@ class ThinkingNode(Node):
         self._checking = False     # the autonomous check is looking
         self._check = AutonomousCheck(self.port, lambda: self.core.objects.model.model_id,
                                       lambda name: self.get_parameter(name).value,
-                                      config.sufficient_accuracy)
+                                      lambda: self.core.config.sufficient_accuracy)
 
         self._pub_objects = self.create_publisher(
             LearningObjects, topics.LEARNING_OBJECTS, LATCHED_WRITER_QOS)
