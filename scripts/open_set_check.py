@@ -17,7 +17,7 @@ how many of an instance's views M_0 calls unexplained (normal frames and anomalo
 how often a kind whose look depends on its pose is explained in one view and not in another.
 
     python scripts/open_set_check.py output_adaptation --seeds 5 [--margin 1.4] [--quantile 0.9999]
-        [--pooled] [--with-new 15] [--views 3]
+        [--pooled] [--with-new 15 [--add orange]] [--views 3]
 """
 
 from __future__ import annotations
@@ -67,6 +67,9 @@ def main() -> None:
     parser.add_argument('--pooled', action='store_true', help='one pooled scale for all classes')
     parser.add_argument('--with-new', type=int, default=0, metavar='K',
                         help='also the final model with K labelled episodes of every new category')
+    parser.add_argument('--add', default='', metavar='NAME[,NAME]',
+                        help='with --with-new: only these new objects get labelled episodes (the '
+                             'others are judged by the final model as kinds it has not seen)')
     parser.add_argument('--views', type=int, default=0, metavar='K',
                         help='K views of every fresh instance: unexplained views per instance')
     args = parser.parse_args()
@@ -78,6 +81,11 @@ def main() -> None:
     after: dict[str, list[float]] = defaultdict(list)
     new_objects = [o.name for o in scenario.objects
                    if o.category in scenario.evaluation.new_categories]
+    added_objects = [n for n in args.add.split(',') if n] or new_objects
+    unknown_names = set(added_objects) - set(new_objects)
+    if unknown_names:
+        parser.error(f'--add names no new object of this world: {sorted(unknown_names)} '
+                     f'(its new objects: {new_objects})')
     scores, unknown = [], []
     per_instance: dict[str, list[int]] = defaultdict(list)   # object -> unexplained views
     started = time.monotonic()
@@ -105,7 +113,7 @@ def main() -> None:
                         unknown.append(spec.category not in classes)
             if args.with_new and new_objects:
                 added = []
-                for name in new_objects:
+                for name in added_objects:
                     label = scenario.object(name).category
                     while sum(fs.label == label for fs in added) < args.with_new:
                         fs, kind = episode(world, name)
@@ -133,10 +141,12 @@ def main() -> None:
     if after:
         share = np.mean([v for name, values in after.items() if name not in new_objects
                          for v in values])
-        new_share = np.mean([v for name, values in after.items() if name in new_objects
+        new_share = np.mean([v for name, values in after.items() if name in added_objects
                              for v in values])
-        print(f'final model (+{args.with_new} labelled episodes of each of {new_objects}): '
-              f'known objects unexplained {share:.3f}, the new ones {new_share:.3f}')
+        print(f'final model (+{args.with_new} labelled episodes of each of {added_objects}): '
+              f'known objects unexplained {share:.3f}, the added ones {new_share:.3f}'
+              + ''.join(f', {name} (not added) {np.mean(after[name]):.3f}'
+                        for name in new_objects if name not in added_objects))
         for name, values in sorted(after.items()):
             print(f'  {name:12s} {np.mean(values):.3f}  (n={len(values)})')
     if per_instance:

@@ -524,3 +524,41 @@ def test_a_drifting_object_changes_from_after_to_until_and_nothing_else_does():
                 break
         else:
             pytest.fail('no apple after the drift')
+
+
+# -- the worlds of a world that stays open --------------------------------------------------------
+
+
+def _look(obj) -> tuple:
+    """What tells a kind apart: shape, the orientations it lies in, its size range, its colour."""
+    return obj.shape, tuple(o.name for o in obj.orientations), obj.dimensions, obj.colour.rgb
+
+
+def test_the_two_kinds_world_brings_a_second_kind_unlike_the_rest_after_the_first():
+    world = load_scenario('output_adaptation_two_kinds')
+    objects = {o.name: o for o in world.objects}
+    assert world.evaluation.new_categories == ('orange', 'bottle')
+    assert (objects['orange'].appears_after, objects['bottle'].appears_after) == (45, 65)
+    assert not objects['orange'].labelled and not objects['bottle'].labelled
+    bottle = objects['bottle']
+    for name in ('apple', 'banana', 'cup', 'orange'):
+        other = objects[name]
+        assert bottle.shape != other.shape or _look(bottle)[1] != _look(other)[1], name
+        assert bottle.colour.rgb != other.colour.rgb and bottle.dimensions != other.dimensions
+    with World(world, 5) as sim:
+        drawn = [sim.place_object().object_name for _ in range(110)]
+    assert 'bottle' not in drawn[:65] and 'orange' not in drawn[:45]
+    assert drawn[65:].count('bottle') >= 5 and 'orange' in drawn[45:65]
+
+
+def test_the_look_alike_world_has_every_anomaly_and_a_new_kind_in_a_known_colour():
+    world = load_scenario('output_adaptation_lookalike')
+    objects = {o.name: o for o in world.objects}
+    anomalies = world.world.anomalies
+    assert anomalies.probability == pytest.approx(0.18)
+    assert None not in (anomalies.colour_gain, anomalies.occlusion, anomalies.partial_view,
+                        anomalies.motion_blur)
+    assert world.evaluation.new_categories == ('domino',)
+    domino = objects['domino']
+    assert domino.colour.rgb == objects['apple'].colour.rgb and not domino.labelled
+    assert all(domino.shape != objects[n].shape for n in ('apple', 'banana', 'cup'))
