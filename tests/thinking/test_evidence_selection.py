@@ -16,19 +16,18 @@ def problem(number, context, direct=30, budget=3):
     return Problem(f'p{number}', context, direct, budget, relations=RELATIONS)
 
 
-def solve(strategy, p, useful, widen_needed=False, screening=None):
-    """Run one problem: a selection is useful when it is the context's useful source (and, if
-    widen_needed, only when widened); a direct try of it is then inconclusive."""
+def run_problem(strategy, p, sources, judge, inconclusive, screening=None):
+    """One problem to its end: the strategy chooses until a choice verifies (`judge(source,
+    scope)`) or the budget is spent; `inconclusive(source, ok)` says which verdicts were."""
     strategy.opened(p)
     while not p.spent:
-        pick = strategy.choose(p, SOURCES, screening or {}, [])
+        pick = strategy.choose(p, sources, screening or {}, [])
         if pick is None:
             break
         source, scope, _ = pick
         p.tried[(source, scope)] = p.direct_records
-        ok = source == useful and (scope != DIRECT or not widen_needed)
-        choice = Choice(source, scope, useful=ok,
-                        inconclusive=source == useful and not ok)
+        ok = judge(source, scope)
+        choice = Choice(source, scope, useful=ok, inconclusive=inconclusive(source, ok))
         p.choices.append(choice)
         strategy.selected(p, choice)
         if ok:
@@ -36,6 +35,15 @@ def solve(strategy, p, useful, widen_needed=False, screening=None):
             break
     strategy.closed(p)
     return p
+
+
+def solve(strategy, p, useful, widen_needed=False, screening=None):
+    """Run one problem: a selection is useful when it is the context's useful source (and, if
+    widen_needed, only when widened); a direct try of it is then inconclusive."""
+    return run_problem(strategy, p, SOURCES,
+                       lambda source, scope: source == useful and (scope != DIRECT
+                                                                   or not widen_needed),
+                       lambda source, ok: source == useful and not ok, screening)
 
 
 @pytest.mark.parametrize('seed', [0, 1, 2])
@@ -84,21 +92,8 @@ def test_a_kind_whose_direct_evidence_fails_more_often_than_widened_widens_at_on
         return source == 's09' and (scope != DIRECT or next(flaky))
 
     def run(n, context, judge):
-        p = problem(n, context, direct=20, budget=4)
-        strategy.opened(p)
-        while not p.spent:
-            pick = strategy.choose(p, SOURCES, {}, [])
-            if pick is None:
-                break
-            source, scope, _ = pick
-            p.tried[(source, scope)] = p.direct_records
-            ok = judge(source, scope)
-            p.choices.append(Choice(source, scope, useful=ok, inconclusive=source == 's09'))
-            strategy.selected(p, p.choices[-1])
-            if ok:
-                break
-        strategy.closed(p)
-        return p
+        return run_problem(strategy, problem(n, context, direct=20, budget=4), SOURCES, judge,
+                      lambda source, ok: source == 's09')
 
     for n in range(16):
         run(n, 'outputs/b', verdict)
@@ -118,21 +113,9 @@ def test_the_scope_is_learned_per_source_within_a_kind():
     strategy = ProposedSelection(ThinkingMemory(), 5, screening=False)
 
     def run(n, source):
-        p = problem(n, 'outputs/b', direct=20, budget=4)
-        strategy.opened(p)
-        while not p.spent:
-            pick = strategy.choose(p, [source], {}, [])
-            if pick is None:
-                break
-            chosen, scope, _ = pick
-            p.tried[(chosen, scope)] = p.direct_records
-            ok = source == 's01' or scope != DIRECT
-            p.choices.append(Choice(chosen, scope, useful=ok, inconclusive=not ok))
-            strategy.selected(p, p.choices[-1])
-            if ok:
-                break
-        strategy.closed(p)
-        return p
+        return run_problem(strategy, problem(n, 'outputs/b', direct=20, budget=4), [source],
+                      lambda chosen, scope: source == 's01' or scope != DIRECT,
+                      lambda chosen, ok: not ok)
 
     for n in range(8):
         run(n, 's01')
