@@ -319,7 +319,6 @@ class LiveView(Node):
     def _on_parameters(self, changes: dict[str, Any]) -> None:
         if 'max_image_rate' in changes:
             self._set_rate(float(changes['max_image_rate']))
-        self.get_logger().info(f'parameters set: {changes}')
 
     @property
     def port(self) -> int:

@@ -12,14 +12,15 @@ parameter may change while the node runs.
 
 The table is what ``ros2 param describe`` shows. A parameter that is not `dynamic` is declared
 read-only (it needs a restart, and the description says so); a dynamic one is validated against
-its range and `check` when set, and the node's `apply` gets every accepted change. A renamed
+its range and `check` when set, then logged, put into the node attributes it is bound to
+(`attributes`, see `assign`) and handed to the node's `apply`. A renamed
 parameter lists its old names in `renamed_from`: a value given under an old name is used, with
 a deprecation warning, at start and at run time.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -69,6 +70,10 @@ class Param:
                 to_value=float(self.high if self.high is not None else 1e300), step=0.0)]
         return descriptor
 
+    def normal(self, value: Any) -> Any:
+        """The value as the node reads it (an array as a tuple, unset as empty)."""
+        return tuple(value or ()) if self.array else value
+
     def problem(self, value: Any) -> str:
         """Why `value` is not a valid value ('' when it is); ranges are ROS's to check."""
         if self.choices and value not in self.choices:
@@ -88,9 +93,6 @@ class ParameterTable:
         self.old_names = {old: p.name for p in params for old in p.renamed_from}
         if len(self.params) != len(params):
             raise ValueError('a parameter is listed twice')
-
-    def __iter__(self):
-        return iter(self.params.values())
 
     def declare(self, node: Node) -> dict[str, Any]:
         """Declare every parameter on the node; name -> value (an unset array: ()). A value
@@ -123,14 +125,15 @@ class ParameterTable:
             value = node.get_parameter(name).value
         except ParameterUninitializedException:
             value = None
-        param = self.params.get(name) or self.params[self.old_names[name]]
-        return tuple(value or ()) if param.array else value
+        return self.params[name].normal(value)
 
-    def on_change(self, node: Node, apply: Callable[[dict[str, Any]], None],
-                  check: Callable[[dict[str, Any]], str] | None = None) -> None:
+    def on_change(self, node: Node, apply: Callable[[dict[str, Any]], None] | None = None,
+                  check: Callable[[dict[str, Any]], str] | None = None,
+                  attributes: Mapping[str, str] | None = None) -> None:
         """`ros2 param set`: old names forwarded, values validated (each against its entry,
-        then all of them by `check`, which says why not or ''), `apply` called with every
-        accepted change (name -> value, new names)."""
+        then all of them by `check`, which says why not or ''); every accepted change (name ->
+        value, new names) is logged, assigned to the node's `attributes` and given to
+        `apply`."""
 
         def forward(parameters: list[Parameter]) -> list[Parameter]:
             out = list(parameters)
@@ -149,8 +152,8 @@ class ParameterTable:
                     return SetParametersResult(successful=False, reason=why)
             if check is not None:
                 values = self.values(node)
-                values.update({p.name: tuple(p.value or ()) if self.params[p.name].array
-                               else p.value for p in parameters if p.name in self.params})
+                values.update({p.name: self.params[p.name].normal(p.value)
+                               for p in parameters if p.name in self.params})
                 why = check(values)
                 if why:
                     return SetParametersResult(successful=False, reason=why)
@@ -159,10 +162,20 @@ class ParameterTable:
         def applied(parameters: list[Parameter]) -> None:
             changes = {p.name: self._value(node, p.name) for p in parameters
                        if p.name in self.params}
-            if changes:
+            if not changes:
+                return
+            node.get_logger().info(f'parameters set: {changes}')
+            assign(node, changes, attributes or {})
+            if apply is not None:
                 apply(changes)
 
         node.add_pre_set_parameters_callback(forward)
         node.add_on_set_parameters_callback(validate)
         node.add_post_set_parameters_callback(applied)
 
+
+def assign(target: Any, values: Mapping[str, Any], attributes: Mapping[str, str]) -> None:
+    """Each value whose parameter is bound to an attribute (name -> attribute) into it."""
+    for name, attribute in attributes.items():
+        if name in values:
+            setattr(target, attribute, values[name])

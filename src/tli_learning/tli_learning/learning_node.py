@@ -115,8 +115,7 @@ class LearningNode(Node):
         default_type = self.get_parameter('default_model_type').value
         make_estimator(default_type)  # a bad default is a configuration error: fail at startup
         ClassNovelty(**self._novelty())
-        PARAMETERS.on_change(
-            self, lambda changes: self.get_logger().info(f'parameters set: {changes}'))
+        PARAMETERS.on_change(self)
         self.models = ModelStore(max_models=self.get_parameter('max_models').value)
         self._cache = FeatureCache(int(self.get_parameter('cache_size').value))
         self._objects: LearningObjects | None = None

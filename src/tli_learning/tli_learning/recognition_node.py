@@ -29,7 +29,7 @@ from tli_common import topics
 from tli_common.conversions import observation_from_msg
 from tli_common.counted_log import CountedLog
 from tli_common.node_main import run_node
-from tli_common.parameters import Param, ParameterTable
+from tli_common.parameters import assign, Param, ParameterTable
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 
 
@@ -44,6 +44,9 @@ PARAMETERS = ParameterTable((
           'retried) [s]', low=0.1, high=3600.0, dynamic=True),
 ))
 
+# parameter -> the attribute that holds it (every one may change while running)
+RUNTIME = {'max_pending': '_max_pending', 'batch': '_batch', 'request_timeout': '_timeout'}
+
 
 class RecognitionNode(Node):
     """Recognises every observation with the model O_t names and publishes the outcome."""
@@ -51,8 +54,8 @@ class RecognitionNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('recognition_node', **kwargs)
         settings = PARAMETERS.declare(self)
-        self._apply(settings)
-        PARAMETERS.on_change(self, self._on_parameters)
+        assign(self, settings, RUNTIME)
+        PARAMETERS.on_change(self, attributes=RUNTIME)
         self._pending: deque[Observation] = deque()
         self._objects: LearningObjects | None = None
         self._in_flight: tuple[Any, list[Observation], float, int] | None = None
@@ -92,15 +95,6 @@ class RecognitionNode(Node):
         """Observations learning refused to recognise, one at a time."""
         return self._counted.counts.get('refused', 0)
 
-    def _apply(self, values: dict[str, Any]) -> None:
-        for name, attribute in (('max_pending', '_max_pending'), ('batch', '_batch'),
-                                ('request_timeout', '_timeout')):
-            if name in values:
-                setattr(self, attribute, values[name])
-
-    def _on_parameters(self, changes: dict[str, Any]) -> None:
-        self._apply(changes)
-        self.get_logger().info(f'parameters set: {changes}')
 
     # --- input -------------------------------------------------------------------------------
 

@@ -250,7 +250,7 @@ class MemoryNode(Node):
         self.gaps = SequenceGaps()
         self._publisher_count = PublisherCounts(self.count_publishers)
         self.snapshot_every = int(settings['snapshot_every'])
-        PARAMETERS.on_change(self, self._on_parameters)
+        PARAMETERS.on_change(self, attributes={'snapshot_every': 'snapshot_every'})
         self.snapshot_path = None
         self._since_snapshot = 0
         self._snapshot_child: tuple[int, int, float] | None = None
@@ -278,11 +278,6 @@ class MemoryNode(Node):
             self, [self._subscriptions_by_topic[t] for t in required],
             optional=[s for t, s in self._subscriptions_by_topic.items() if t not in required])
         self.get_logger().info('memory ready')
-
-    def _on_parameters(self, changes: dict[str, Any]) -> None:
-        if 'snapshot_every' in changes:
-            self.snapshot_every = int(changes['snapshot_every'])
-        self.get_logger().info(f'parameters set: {changes}')
     def _restore(self) -> None:
         """K_t from the snapshot (if any) and the journal rows after it. A journal compacted
         past its start whose snapshot cannot be read would give a K_t missing those rows: the

@@ -58,7 +58,7 @@ from tli_common.conversions import observation_to_msg, stamp_to_ns
 from tli_common.features import FeatureSet, validate_features
 from tli_common.node_main import run_node
 from tli_common.readiness import Readiness
-from tli_common.parameters import Param, ParameterTable
+from tli_common.parameters import assign, Param, ParameterTable
 from tli_common.sequence import PublisherCounts, SequenceGaps
 from tli_msgs.msg import Episode, Observation
 
@@ -207,7 +207,7 @@ class PerceptionNode(Node):
         features, use_scale, reliability = v['features'], v['use_scale'], v['sensor_qos']
         self._source = v['episode_source']
         self._report_period = v['report_period']
-        self._apply(v)
+        assign(self, v, RUNTIME)
         window = v['colour_reference_window']
         self._reference = ColourReference(window) if window > 0 else None
         max_pending, grace = v['max_pending'], v['optional_grace']
@@ -267,7 +267,7 @@ class PerceptionNode(Node):
             # Steady clock: a paused simulation clock must not stall the safety net.
             self.create_timer(timeout, self._on_timeout, clock=steady)
         self.create_timer(self._report_period, self._on_report, clock=steady)
-        PARAMETERS.on_change(self, self._on_parameters)
+        PARAMETERS.on_change(self, self._on_parameters, attributes=RUNTIME)
         needs = ', '.join(f'{_said(s)} {self._topics[s]}' for s in required)
         self.get_logger().info(
             f'computing {list(self._features)}; episodes: {self._source}; sensors '
@@ -282,17 +282,9 @@ class PerceptionNode(Node):
         self._report_losses()
         super().destroy_node()
 
-    def _apply(self, values: dict[str, Any]) -> None:
-        """The parameters that may change while the node runs (`ros2 param set`)."""
-        for name, attribute in RUNTIME.items():
-            if name in values:
-                setattr(self, attribute, values[name])
-        if 'sync_slop' in values and hasattr(self, '_sync'):
-            self._sync.slop_ns = int(round(values['sync_slop'] * 1e9))
-
     def _on_parameters(self, changes: dict[str, Any]) -> None:
-        self._apply(changes)
-        self.get_logger().info(f'parameters set: {changes}')
+        if 'sync_slop' in changes:
+            self._sync.slop_ns = int(round(changes['sync_slop'] * 1e9))
 
     def _on_color(self, msg: Image, info: dict | None) -> None:
         self._sensor(COLOR, msg, info)

@@ -119,8 +119,7 @@ class SimulatorNode(Node):
                   dynamic=True),
         ))
         self.parameters.declare(self)
-        self.parameters.on_change(
-            self, lambda changes: self.get_logger().info(f'parameters set: {changes}'))
+        self.parameters.on_change(self)
         self._frame = str(self.get_parameter('frame_id').value)
         # Offset keeping the published time monotonic across resets (the world restarts at 0).
         self._time_offset_ns = 0

@@ -117,7 +117,6 @@ class ThinkingNode(Node):
     def _on_parameters(self, changes: dict) -> None:
         """Parameters set at run time: the core's take effect from its next cycle or task."""
         self.core.reconfigure(config_from(PARAMETERS.values(self)))
-        self.get_logger().info(f'parameters set: {changes}')
 
     # ------------------------------------------------------------------ state
     def stamp(self):
