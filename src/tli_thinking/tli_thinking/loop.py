@@ -377,9 +377,9 @@ class ThinkingCore:
         if restart:
             self.actions.reset(goal)
             self.replace_objects(self.objects.without_routine_for(goal))
-            for key, problem in list(self.problems.items()):
-                if key.endswith(f'@{goal}'):
-                    self.close_problem(problem, 'actions')
+            problem = self.actions.problem(goal)     # the goal's open one (reset forgot the last)
+            if problem is not None:
+                self.close_problem(problem, 'actions')
         return self.actions.choose(goal)
 
     async def after_task(self, goal: str, routine: Routine, execution: Execution,
