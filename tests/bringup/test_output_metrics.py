@@ -140,3 +140,31 @@ def test_forgetting_measured_harder_shares_the_test_among_the_worlds_anomaly_kin
     got = hard_forgetting(calm, _world(0.0), ['apple'], 15, initial, final)
     assert calm.asked == [] and got.pop('hard_lost') == {}
     assert all(v != v for v in got.values())   # NaN: nothing to measure
+
+
+def test_a_model_update_succeeds_only_when_every_new_kind_was_formed():
+    truth = TRUTH + ['other'] * 10
+    initial = ['a'] * 10 + ['b'] * 10 + ['a'] * 20
+    explained = [True] * 20 + [False] * 20
+    both = ['a'] * 10 + ['b'] * 10 + ['c4'] * 10 + ['c5'] * 10
+    m = round_metrics(['c4', 'c5'], ['new', 'other'], truth, initial, explained, both)
+    assert m['new_category_formation_accuracy'] == 1.0 and m['model_update_success_rate'] == 1.0
+    # the second kind went to a known category: formed half, and no successful update
+    one = ['a'] * 10 + ['b'] * 10 + ['c4'] * 10 + ['b'] * 10
+    m = round_metrics(['c4'], ['new', 'other'], truth, initial, explained, one)
+    assert m['new_category_formation_accuracy'] == 0.5 and m['model_update_success_rate'] == 0.0
+
+
+def test_the_new_kinds_odd_views_are_counted_per_anomaly_kind():
+    from tli_bringup.experiments.output_adaptation import new_kind_anomalies
+    final = SimpleNamespace(model=SimpleNamespace(model_id='final'))
+    driver = _Driver(wrong_after={'occlusion'})
+    got = new_kind_anomalies(driver, _world(0.16), ['domino'], 15, final, {'domino': 'domino'})
+    assert driver.asked == [('domino', kind, 4) for kind in
+                            ('colour_cast', 'occlusion', 'partial_view', 'motion_blur')]
+    assert got == {'colour_cast': [4, 4], 'occlusion': [0, 4], 'partial_view': [4, 4],
+                   'motion_blur': [4, 4]}
+    # a kind no created category matches names none of its views
+    unmatched = new_kind_anomalies(_Driver(set()), _world(0.16), ['domino'], 15, final, {})
+    assert all(hits == 0 and shown == 4 for hits, shown in unmatched.values())
+    assert new_kind_anomalies(_Driver(set()), _world(0.0), ['domino'], 15, final, {}) == {}

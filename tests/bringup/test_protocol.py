@@ -105,3 +105,23 @@ def test_outputs(tmp_path):
     assert '| a | 1.000 (1.000) | 2.0 (0.0) |' in table and '(paper)' in table
     assert json.loads((tmp_path / 'summary.json').read_text())['methods']['b']['rounds'] == 3
     assert (tmp_path / 'score.png').read_bytes()[:4] == b'\x89PNG'
+
+
+def test_pooled_rates_sum_the_rounds_counts(tmp_path):
+    from tli_bringup.experiments.protocol import Pooled
+    spec = ExperimentSpec(name='toy', title='Toy', methods=('a', 'b'),
+                          metrics=(Metric('score', 'S'),), paper={}, plots=(),
+                          pooled=(Pooled('recall', 'counts', 'Recall by kind'),))
+    rounds = {0: {'x': [1, 2], 'y': [0, 1]}, 1: {'x': [3, 3]}, 2: {}}
+    results = run_rounds(spec, tmp_path, 3, ['a', 'b'],
+                         lambda m, i: {'score': 1.0, 'counts': rounds[i] if m == 'a' else {}})
+    summary = summarise(spec, results)
+    # pooled: (1 + 3) / (2 + 3), not the mean of the rounds' rates (0.5 and 1.0)
+    assert summary['pooled']['recall']['a'] == {
+        'x': {'hits': 4, 'shown': 5, 'rate': pytest.approx(0.8)},
+        'y': {'hits': 0, 'shown': 1, 'rate': 0.0}}
+    assert summary['pooled']['recall']['b'] == {}
+    write_outputs(spec, tmp_path, summary, results)
+    table = (tmp_path / 'results.md').read_text()
+    assert '| a | 0.800 (4/5) | 0.000 (0/1) |' in table and '| b |' not in table.split(
+        'Recall by kind')[1]

@@ -19,7 +19,7 @@ Metrics (per round; the tables average them):
   matches (it receives >= `MATCH` of their test episodes, and >= `MATCH` of the test episodes it
   receives are theirs);
 * false_category_creation_rate: 1 when a category was created that matches no new category;
-* model_update_success_rate: 1 when the new category was formed and the final model recognises
+* model_update_success_rate: 1 when every new category was formed and the final model recognises
   old and new categories (accuracy >= `UPDATE_ACCURACY` on the whole test set, new episodes
   counted right when given the matched name) without forgetting more than `UPDATE_FORGETTING`;
 * forgetting_rate: max(0, accuracy of M_0 - accuracy of the final model) on the known-category
@@ -47,6 +47,11 @@ one (the evaluator forces it through PlaceObject's `anomaly`):
 * forgetting_hard: max(0, the first minus the second);
 * hard_lost: the episodes M_0 names right and the final model does not ('true -> final').
 
+The new kinds under the same odd views, after that: as many episodes of every new object,
+shared among the anomaly kinds in the same way; new_kind_anomalies: anomaly kind -> [episodes
+the final model names with the category matched to their kind, episodes shown]; pooled over
+the rounds in the summary (`new_kind_anomaly_recall`).
+
 formed_from: every accepted category's member views by the world's truth ('object' or
 'object/anomaly' of the first frame -> views), to see what a false category was made of;
 final_confusion: the final model's labels of the test episodes by true category, those whose
@@ -65,7 +70,7 @@ import numpy as np
 from sklearn.metrics import roc_auc_score, roc_curve
 from tli_msgs.msg import CandidateUpdate
 
-from tli_bringup.experiments.protocol import ExperimentSpec, Metric, round_bag
+from tli_bringup.experiments.protocol import ExperimentSpec, Metric, Pooled, round_bag
 from tli_bringup.graph import composed_graph
 from tli_bringup.graph_config import GraphConfig
 
@@ -112,6 +117,8 @@ SPEC = ExperimentSpec(
                         'forgetting_rate': 0.003}},
     plots=(('unknown_detection_rate', 'unknown_detection'),
            ('model_update_success_rate', 'model_update_success')),
+    pooled=(Pooled('new_kind_anomaly_recall', 'new_kind_anomalies',
+                   'New kinds under odd views named as their category, by anomaly kind'),),
 )
 DEFAULT_SCENARIO = 'output_adaptation'
 
@@ -181,7 +188,9 @@ def round_metrics(created: Sequence[str], new_categories: Sequence[str], truth: 
     forget = forgetting(np.asarray(initial_labels)[~novel], final[~novel], truth[~novel])
     formed = len(matches) / len(new_categories) if len(new_categories) else 0.0
     overall = float(np.mean(final == renamed)) if truth.size else 0.0
-    success = bool(matches) and overall >= UPDATE_ACCURACY and forget <= UPDATE_FORGETTING
+    # a success only when every new kind of the round became a category of its own
+    every = bool(new_categories) and len(matches) == len(new_categories)
+    success = every and overall >= UPDATE_ACCURACY and forget <= UPDATE_FORGETTING
     return {
         'unknown_detection_rate': float(np.mean(~explained[novel])) if novel.any() else 0.0,
         'known_false_alarm_rate': float(np.mean(~explained[~novel])) if (~novel).any() else 0.0,
@@ -216,6 +225,28 @@ def hard_forgetting(driver, world, known_objects: Sequence[str], per_object: int
             'accuracy_hard_final': float(np.mean(after == truth)),
             'forgetting_hard': forgetting(before, after, truth),
             'hard_lost': dict(sorted(lost.items()))}
+
+
+def new_kind_anomalies(driver, world, novel_objects: Sequence[str], per_object: int,
+                       final, matches: Mapping[str, str]) -> dict[str, list[int]]:
+    """How the final model names the new kinds' odd views: anomaly kind -> [episodes named the
+    category matched to their kind, episodes shown]; `per_object` episodes of every new object,
+    shared among the world's anomaly kinds (first frame set forced through PlaceObject's
+    `anomaly`). A kind no created category matches names none. Empty for a world without
+    anomalies or without new kinds."""
+    kinds = world.world.anomalies.drawn_kinds
+    if not kinds or not novel_objects:
+        return {}
+    each = max(1, -(-per_object // len(kinds)))
+    counts = {}
+    for kind in kinds:
+        shown = [e for name in novel_objects
+                 for e in driver.present(each, labelled=False, object_name=name, anomaly=kind)]
+        truth = driver.truth(shown)
+        named = driver.recognize(shown, final.model.model_id)
+        hits = sum(bool(matches.get(t)) and p == matches[t] for t, p in zip(truth, named))
+        counts[kind] = [int(hits), len(shown)]
+    return counts
 
 
 def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
@@ -288,6 +319,9 @@ def run_round(method: str, index: int, scenario: str = DEFAULT_SCENARIO,
         # Forgetting measured harder: every known object again in each of the world's anomaly
         # kinds (first frame set), after everything else, recognised by both models.
         metrics.update(hard_forgetting(driver, world, known_objects, per_object, initial, final))
+        # The new kinds under the same odd views, named by the final model.
+        metrics['new_kind_anomalies'] = new_kind_anomalies(
+            driver, world, novel_objects, per_object, final, metrics['matches'])
         # What the first open-set check of the deployment flagged, by true category.
         flagged: dict[str, int] = {}
         for check in driver.open_set_checks[checks_before:checks_before + 1]:

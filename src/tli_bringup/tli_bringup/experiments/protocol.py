@@ -30,6 +30,15 @@ class Metric:
 
 
 @dataclass(frozen=True)
+class Pooled:
+    """A rate pooled over the rounds rather than averaged: every round file holds `counts`,
+    group -> [hits, shown] (an anomaly kind, say); the summary holds hits / shown per group."""
+    key: str            # key in the JSON summary's `pooled`
+    counts: str         # key of the counts in the round files
+    title: str          # what the rate is, for the tables
+
+
+@dataclass(frozen=True)
 class ExperimentSpec:
     name: str
     title: str
@@ -37,6 +46,7 @@ class ExperimentSpec:
     metrics: tuple[Metric, ...]
     paper: Mapping[str, Mapping[str, float]]   # method -> metric key -> the paper's figure
     plots: tuple[tuple[str, str], ...]          # (metric key, png file stem)
+    pooled: tuple[Pooled, ...] = ()
 
 
 def round_path(out: pathlib.Path, method: str, index: int) -> pathlib.Path:
@@ -222,8 +232,27 @@ def summarise(spec: ExperimentSpec, results: Mapping[str, list]) -> dict[str, An
             entry[metric.key] = mean
             entry[f'{metric.key}_std'] = std
         methods[method] = entry
-    return {'experiment': spec.name, 'title': spec.title, 'methods': methods,
-            'paper': {m: dict(v) for m, v in spec.paper.items()}}
+    summary = {'experiment': spec.name, 'title': spec.title, 'methods': methods,
+               'paper': {m: dict(v) for m, v in spec.paper.items()}}
+    if spec.pooled:
+        summary['pooled'] = {p.key: {method: pool_counts(rows, p.counts)
+                                     for method, rows in results.items()}
+                             for p in spec.pooled}
+    return summary
+
+
+def pool_counts(rows: Sequence[Mapping[str, Any]], key: str) -> dict[str, dict[str, Any]]:
+    """group -> {'hits', 'shown', 'rate'} summed over the rounds' `key` counts (rate NaN
+    when nothing was shown); a round without them adds nothing."""
+    hits: dict[str, int] = {}
+    shown: dict[str, int] = {}
+    for row in rows:
+        for group, (h, n) in (row.get(key) or {}).items():
+            hits[group] = hits.get(group, 0) + int(h)
+            shown[group] = shown.get(group, 0) + int(n)
+    return {g: {'hits': hits[g], 'shown': shown[g],
+                'rate': hits[g] / shown[g] if shown[g] else float('nan')}
+            for g in sorted(shown)}
 
 
 def results_lines(spec: ExperimentSpec, summary: Mapping[str, Any]) -> list[str]:
@@ -241,6 +270,19 @@ def results_lines(spec: ExperimentSpec, summary: Mapping[str, Any]) -> list[str]
         cells = [f'{entry[m.key]:.{m.digits}f} ({entry[m.key + "_std"]:.{m.digits}f})'
                  for m in spec.metrics]
         lines.append(f'| {method} | ' + ' | '.join(cells) + ' |')
+    for pooled in spec.pooled:
+        table = summary.get('pooled', {}).get(pooled.key, {})
+        groups = sorted({g for counts in table.values() for g in counts})
+        if not groups:
+            continue
+        lines += ['', f'{pooled.title}, pooled over the rounds (hits / shown):', '',
+                  '| Method | ' + ' | '.join(groups) + ' |', '|---|' + '---|' * len(groups)]
+        for method, counts in table.items():
+            if not counts:
+                continue
+            cells = [f'{counts[g]["rate"]:.3f} ({counts[g]["hits"]}/{counts[g]["shown"]})'
+                     if g in counts else '-' for g in groups]
+            lines.append(f'| {method} | ' + ' | '.join(cells) + ' |')
     lines += ['', "The paper's table, for comparison:", '',
               '| Method | ' + ' | '.join(m.column for m in spec.metrics) + ' |',
               '|---|' + '---|' * len(spec.metrics)]
