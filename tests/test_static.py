@@ -115,3 +115,26 @@ def test_lint():
     result = subprocess.run([sys.executable, '-m', 'ruff', 'check', 'src', 'tests', 'scripts'],
                             cwd=ROOT, capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+TRUTH_SERVICES = ('EpisodeTruth', 'DeviceTruth', 'SelectWorld', 'ResetWorld')
+
+
+@pytest.mark.parametrize('package', BLIND_PACKAGES)
+def test_blind_packages_neither_name_objects_nor_anomalies_in_requests_nor_ask_for_truth(
+        package):
+    """The world's requests can name an object and force an anomaly (the evaluator's tests);
+    thinking and learning never fill those fields and never use the services that answer
+    with the world's truth or choose the world."""
+    for path in _python_files(package):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.keyword):
+                assert node.arg not in ('object_name', 'anomaly'), \
+                    f'{path}:{node.value.lineno} sets {node.arg} in a call'
+            elif isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store):
+                assert node.attr not in ('object_name', 'anomaly'), \
+                    f'{path}:{node.lineno} assigns .{node.attr}'
+            elif isinstance(node, (ast.Name, ast.alias)):
+                name = node.id if isinstance(node, ast.Name) else node.name
+                assert name not in TRUTH_SERVICES, f'{path} uses {name}'
