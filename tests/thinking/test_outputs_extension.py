@@ -34,6 +34,8 @@ class World:
         self.collected: list[tuple[int, tuple[str, ...]]] = []
         self.count = 0
         self.specs: list = []
+        self.shown_again: dict[str, str] = {}   # other view -> the episode it shows again
+        self.swallow = False   # a candidate's detector explains the other unknowns as known
 
     def _new(self, centre=NEW) -> FeatureSet:
         self.count += 1
@@ -47,6 +49,7 @@ class World:
         self.collected.append((count, tuple(revisit_ids)))
         if revisit_ids:
             made = {self._new().episode_id: first for first in revisit_ids}
+            self.shown_again.update(made)
             return Collected(tuple(made), made, len(made))
         return Collected(tuple(self._new().episode_id for _ in range(count)), {}, count)
 
@@ -64,8 +67,12 @@ class World:
         predictions = tuple((spec.assigned[e] if knows else 'a') if e in spec.assigned
                             or e.startswith(('n', 'w')) else self.memory[e].label
                             for e in spec.check_ids)
+        # a model with its open-set detector (not one of Verify's splits): does it explain
+        # what it was not trained on? `swallow` says
+        explained = () if spec.predictions_only else tuple(
+            self.swallow and e not in spec.assigned for e in spec.check_ids)
         return LearnAnswer(ModelRecord('m2', 'random_forest', spec.features, ()),
-                           spec.check_ids, predictions)
+                           spec.check_ids, predictions, explained=explained)
 
     def publish(self, record):
         self.published.append(record)
@@ -81,7 +88,8 @@ OTHER = np.array([-4.0, 4.0])
 
 
 def _verify(world: World, instances: int, extensions: int, batch: int = 4, others: int = 0,
-            split: int = 0, disputes: int = 0, link_share: float = 0.25, odd: int = 0):
+            split: int = 0, disputes: int = 0, link_share: float = 0.25, odd: int = 0,
+            odd_views: bool = False):
     """Three known classes and `instances` instances (two views each) of the new kind at hand,
     `others` of another odd kind that only one evidence batch holds (the last `split` of the
     new kind's instances show their second view with those, the first `odd` of them a second
@@ -92,10 +100,12 @@ def _verify(world: World, instances: int, extensions: int, batch: int = 4, other
     core = loop.ThinkingCore(loop.Config(initial_features=('f',), seed=1,
                                          category_extensions=extensions,
                                          category_dispute_views=disputes,
+                                         category_odd_views=odd_views,
                                          category=CategoryCriteria(link_share=link_share)),
                              world,
                              ThinkingMemory(), objects)
     branch = core.outputs
+    world.branch = branch
     rng = np.random.default_rng(1)
     known = [FeatureSet(f'k{c}{i}', i, {'f': rng.normal([3.0 * c, 0.0], 0.3)}, label)
              for c, label in enumerate('abc') for i in range(10)]
@@ -246,3 +256,90 @@ def test_the_category_is_learnt_from_one_view_per_instance_and_pose():
     verdict, _, _ = asyncio.run(go(update=two_looks))
     assert verdict.accepted, verdict.reason
     assert set(world.specs[-1].assigned) == {f'n{i}v{v}' for i in range(8) for v in (0, 1)}
+
+
+@pytest.mark.parametrize('odd_views', [False, True])
+def test_a_new_category_learns_its_odd_views_beside_other_views_of_the_known(odd_views):
+    """Two of eight instances show their second view far from everything (an odd view, in no
+    group). With `category_odd_views` the category learns them too, and the known categories
+    another view of each labelled episode, collected once before the first group is learnt
+    and labelled as the episode it shows again, in Verify's two models and in UpdateObject's;
+    without it neither."""
+    world = World(enough=1)
+    go, _ = _verify(world, instances=8, extensions=0, odd=2, odd_views=odd_views)
+    verdict, candidate, material = asyncio.run(go(update=lambda c: None))
+    assert verdict.accepted, verdict.reason
+    name, _, group = candidate.payload
+    assert not {'n0v1', 'n1v1'} & set(group.members)          # the odd views are in no group
+    known = sorted(f'k{c}{i}' for c in range(3) for i in range(10))
+    viewed = [ids for _, ids in world.collected if ids and ids[0].startswith('k')]
+    final = world.specs[-1]
+    assert final.publish
+    if not odd_views:
+        assert viewed == [] and not {'n0v1', 'n1v1'} & set(final.train_ids)
+        assert all(set(s.assigned.values()) <= {name} for s in world.specs)
+        return
+    assert viewed == [tuple(known)]                          # once, for every labelled one
+    views = material.known_views                             # other view -> its label
+    assert len(views) == len(known)
+    assert all(views[e] == world.memory[world.shown_again[e]].label for e in views)
+    # UpdateObject: the odd views as the category's, the known views as their episode's label
+    assert final.assigned['n0v1'] == name and final.assigned['n1v1'] == name
+    for e, label in views.items():
+        assert final.assigned[e] == label and e in final.train_ids
+    # Verify: the current objects' model and the candidate both learn the known views, each
+    # on the same side of the split as the episode it shows again
+    splits = [s for s in world.specs if s.predictions_only]
+    assert len(splits) >= 2
+    for spec in splits:
+        train, check = set(spec.train_ids), set(spec.check_ids)
+        for e, label in views.items():
+            first = world.shown_again[e]
+            assert (e in train) == (first in train) and (e in check) == (first in check)
+            assert spec.assigned[e] == label
+
+
+@pytest.mark.parametrize('swallow', [False, True])
+def test_a_category_whose_model_explains_another_unknown_kind_as_known_is_rejected(swallow):
+    """Another odd kind is in the pool too. Before a group is accepted, a candidate model
+    with its open-set detector judges the other kind's views, held out: when it explains
+    them as a known category (the known categories grew over them), the group is rejected."""
+    world = World(enough=1)
+    world.swallow = swallow
+    go, _ = _verify(world, instances=8, extensions=0, others=6)
+    verdict, candidate, _ = asyncio.run(go())
+    judged = [s for s in world.specs if not s.predictions_only]
+    assert judged, 'no candidate model was judged on the other unknowns'
+    first = judged[0]
+    assert sorted(first.check_ids) == sorted(f'o{i}v{v}' for i in range(6) for v in (0, 1))
+    assert not set(first.check_ids) & set(first.train_ids)
+    looks = [r.verdict for r in _records(world, VerdictRecord)] + [verdict]
+    kept = [next(c for c in v.criteria if c.name == 'unknown_kept') for v in looks
+            if any(c.name == 'unknown_kept' for c in v.criteria)]
+    if swallow:
+        assert not verdict.accepted
+        assert kept and all(c.value == 1.0 and not c.passed for c in kept)
+    else:
+        assert verdict.accepted, verdict.reason
+        assert kept[-1].value == 0.0 and kept[-1].passed
+
+
+def test_after_a_category_what_the_problem_rejected_beside_it_is_a_need_again():
+    """A larger group of another odd kind, seen in one evidence source only, is rejected
+    first; the new kind's group is accepted. What the rejected group held was judged with the
+    M_t the category changes: it is not examined once the problem closes, so the next
+    evaluation with the new M_t can make it a need again; the accepted members are, and so
+    are the views in no group (two odd second views)."""
+    world = World(enough=1)
+    go, _ = _verify(world, instances=8, extensions=0, others=10, odd=2)
+    verdict, candidate, _ = asyncio.run(go(update=lambda c: None))
+    assert verdict.accepted, verdict.reason
+    rejected = [r.verdict for r in _records(world, VerdictRecord)]
+    assert [sorted(c.name for c in v.criteria if not c.passed) for v in rejected] == \
+        [['evidence_sources']]
+    branch = world.branch
+    branch.closed(None)
+    others = {f'o{i}v{v}' for i in range(10) for v in (0, 1)}
+    assert set(candidate.payload[2].members) <= branch.examined
+    assert {'n0v1', 'n1v1'} <= branch.examined
+    assert not others & branch.examined

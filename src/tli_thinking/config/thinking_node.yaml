@@ -18,6 +18,11 @@
       max_forgetting: 0.05
       # group spread over the median spread of the known categories, in the inputs of M_t
       max_spread_ratio: 2.0
+      # share of the other persistently and clearly unexplained observations (not of the group,
+      # novelty at least category.min_novelty) that the candidate model with its open-set
+      # detector may explain as a known category: the known categories may not take over what
+      # is still unknown (1: no check)
+      max_swallowed: 0.5
       # distinct object instances a new category needs
       min_instances: 6
       # held-out members the candidate model must call the new category
@@ -43,6 +48,11 @@
     # settle (stability, recall of the new category); the groups are formed and verified again
     # on the grown pool (0: off)
     category_extensions: 0
+    # a new category learns its instances' odd views too (their views in no cluster, the same
+    # objects seen again) and, as their counterpart, the known categories another view of each
+    # labelled episode of the situation, collected with the plan and labelled as the episode it
+    # shows again; Verify checks forgetting on those views
+    category_odd_views: false
     # times the world is asked again for collected episodes that did not reach memory
     collect_retries: 2
     # [s] how long to wait for collected episodes to reach memory

@@ -62,6 +62,8 @@ class CategoryCriteria:
     min_novelty: float = 1.07         # median novelty score of the members / the threshold
     min_new_recall: float = 0.9       # held-out members recognised as the new category
     max_forgetting: float = 0.05      # allowed loss of known-category accuracy on held-out data
+    max_swallowed: float = 0.5        # share of the other clearly unexplained observations the
+                                      # candidate model may explain as a known category
     resamples: int = 20
     subsample: float = 0.8
 
@@ -407,12 +409,16 @@ def instance_splits(known_ids: Sequence[str], known_labels: Sequence[str],
 
 def category_verdict(screen: Sequence[Criterion], new_recalls: Sequence[float],
                      known_baseline: Sequence[float], known_candidate: Sequence[float],
-                     criteria: CategoryCriteria) -> CategoryVerdict:
+                     criteria: CategoryCriteria,
+                     swallowed: float | None = None) -> CategoryVerdict:
     """Accept only when every screening check passed and learning confirms the group.
 
     new_recalls: per split, the share of held-out members the candidate model calls the new
     category; known_baseline / known_candidate: per split, the accuracy on held-out known
-    episodes of the current objects and of the candidate (forgetting = the mean loss).
+    episodes of the current objects and of the candidate (forgetting = the mean loss);
+    swallowed: the share of the other persistently unexplained observations (another kind's,
+    say) that the candidate model, open-set detector and all, explains as a known category
+    (None: none to judge).
     """
     checks = list(screen)
     if len(new_recalls):
@@ -422,6 +428,9 @@ def category_verdict(screen: Sequence[Criterion], new_recalls: Sequence[float],
                                 recall >= criteria.min_new_recall))
         checks.append(Criterion('forgetting', forgetting, criteria.max_forgetting,
                                 forgetting <= criteria.max_forgetting))
+    if swallowed is not None:
+        checks.append(Criterion('unknown_kept', swallowed, criteria.max_swallowed,
+                                swallowed <= criteria.max_swallowed))
     failed = [c for c in checks if not c.passed]
     if not len(new_recalls) and not failed:
         failed = [Criterion('held_out_splits', 0.0, 1.0, False)]

@@ -189,7 +189,8 @@ def learn_answer(response):
                        cv_accuracy=float(response.cv_accuracy), classes=classes,
                        confusion=confusion,
                        model_types=dict(zip(response.model_types_tried,
-                                            response.model_type_scores)))
+                                            response.model_type_scores)),
+                       explained=tuple(bool(v) for v in response.check_explained))
 
 
 def component_name(component: int) -> str:

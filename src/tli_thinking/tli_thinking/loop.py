@@ -98,6 +98,7 @@ class Config:
     category_batch: int = -1
     category_extensions: int = 0
     category_dispute_views: int = 0
+    category_odd_views: bool = False
     category: CategoryCriteria = field(default_factory=CategoryCriteria)
     routine_min_support: int = 2
     routine_verify_runs: int = 2

@@ -82,6 +82,8 @@ class OutputsMaterial:
     pool: dict[str, FeatureSet] = field(default_factory=dict)
     unexplained: set[str] = field(default_factory=set)
     evaluation: OutputsEvaluation | None = None
+    # other views of the known labelled episodes -> the label of the one each shows again
+    known_views: dict[str, str] = field(default_factory=dict)
 
 
 class OutputsBranch:
@@ -101,6 +103,8 @@ class OutputsBranch:
         self.past_labels: dict[str, str] = {}  # related episode -> its category Y_t lacks
         self.novelty: dict[str, float] = {}    # episode -> novelty score / threshold (M_t's)
         self.disputes: set[str] = set()        # disputed instances looked at once more
+        self.known_views: dict[str, str] = {}  # other view of a labelled episode -> that one
+        self.rejected_members: set[str] = set()   # members of the open problem's rejected groups
         self._last: OutputsEvaluation | None = None
 
     @property
@@ -112,12 +116,15 @@ class OutputsBranch:
         self.examined = set()
         self.judged = set()
         self.novelty = {}
+        self.known_views = {}
+        self.rejected_members = set()
 
     def closed(self, problem) -> None:
         """A problem is closed: what it judged is examined (a need again only with new
         unexplained evidence); while it is open, its pool is the need it works on."""
         self.examined |= self.judged
         self.judged = set()
+        self.rejected_members = set()
 
     def _features(self) -> list[str]:
         return list(self.core.objects.model.input_features)
@@ -560,6 +567,7 @@ class OutputsBranch:
         looks.append(Look(candidate.candidate_id, verdict, tuple(material.evidence_ids)))
         self.rejected_groups[group.group_id] = len(group.members)
         self.judged |= set(group.members)
+        self.rejected_members |= set(group.members)
 
     async def _verify_groups(self, plan: Plan, candidate: Candidate, material: OutputsMaterial,
                              name: str, groups: Sequence[Group], looks: list[Look]
@@ -631,28 +639,41 @@ class OutputsBranch:
         features = material.features
         seed = self._seed()
         if all(c.passed for c in screen):
-            keys = instance_keys(group.members, self.views)
+            await self._view_known(plan, material)
+            odd = self._odd_views(group, material)
+            keys = instance_keys(list(group.members) + odd, self.views)
             by_instance: dict[str, list[str]] = {}
-            for e in group.members:
+            for e in list(group.members) + odd:
                 by_instance.setdefault(keys[e], []).append(e)
-            assigned = {e: name for e in group.members}
+            assigned = {e: name for e in list(group.members) + odd}
             labels = {s.episode_id: s.label for s in known}
             splits = instance_splits([s.episode_id for s in known], [s.label for s in known],
                                      by_instance, protocol.repeats, protocol.holdout_fraction,
                                      seed)
+            if material.known_views:
+                # a known view goes with the episode it shows again, labelled as it
+                labels.update(material.known_views)
+                shown = {e: self.views[e] for e in material.known_views}
+                splits = [(train + [e for e, o in shown.items() if o in set(train)],
+                           check + [e for e, o in shown.items() if o in set(check)])
+                          for train, check in splits]
             members = set(group.members)
             model_type = self.core.objects.model.model_type
             for k, (train, check) in enumerate(splits):
                 known_train = [e for e in train if e not in members]
                 known_check = [e for e in check if e not in members]
+                known_train = [e for e in known_train if e not in assigned]
+                known_check = [e for e in known_check if e not in assigned]
                 rb = await self.port.learn(LearnSpec(
                     features=tuple(features), train_ids=tuple(known_train),
                     check_ids=tuple(known_check), seed=seed + k, model_type=model_type,
-                    plan_id=plan.plan_id, predictions_only=True))
+                    assigned=material.known_views, plan_id=plan.plan_id,
+                    predictions_only=True))
                 rc = await self.port.learn(LearnSpec(
                     features=tuple(features), train_ids=tuple(train), check_ids=tuple(check),
-                    seed=seed + k, model_type=model_type, assigned=assigned,
-                    plan_id=plan.plan_id, predictions_only=True))
+                    seed=seed + k, model_type=model_type,
+                    assigned={**material.known_views, **assigned}, plan_id=plan.plan_id,
+                    predictions_only=True))
                 base.append(accuracy(list(rb.predictions), [labels[e] for e in rb.check_ids]))
                 predicted = dict(zip(rc.check_ids, rc.predictions))
                 cand.append(accuracy([predicted[e] for e in known_check if e in predicted],
@@ -661,6 +682,9 @@ class OutputsBranch:
                 recalls.append(float(np.mean([predicted[e] == name for e in held]))
                                if held else 0.0)
         verdict = category_verdict(screen, recalls, base, cand, criteria)
+        if verdict.accepted:
+            swallowed = await self._swallowed(plan, group, name, material, assigned, seed)
+            verdict = category_verdict(screen, recalls, base, cand, criteria, swallowed)
         return Verdict(
             accepted=verdict.accepted, reason=verdict.reason,
             criteria=tuple(Criterion(c.name, float(c.value), float(c.threshold), bool(c.passed))
@@ -669,45 +693,130 @@ class OutputsBranch:
             mean_improvement=float(np.mean(np.subtract(cand, base))) if base else math.nan,
             holdout_candidate=float(np.mean(recalls)) if recalls else math.nan)
 
+    async def _swallowed(self, plan: Plan, group: Group, name: str, material: OutputsMaterial,
+                         assigned: Mapping[str, str], seed: int) -> float | None:
+        """The share of the other persistently unexplained observations (both views unexplained
+        by M_t, clearly: at least `category.min_novelty` times the threshold, of none of the
+        group's instances: another kind's, or the same distractor seen twice) that the
+        candidate model, trained on everything with its open-set detector, explains as a known
+        category; None with fewer than two of them. Adding a category moves the detector's
+        statistics; the known categories may not grow over what is clearly unknown (a view
+        just beyond the threshold may fall either side of it after any retraining)."""
+        views = {a: b for a, b in self.views.items()
+                 if a in material.pool and b in material.pool}
+        persistent, _ = split_persistent(material.unexplained, views)
+        instances = set(group.instances)
+        keys = instance_keys(persistent, self.views)
+        floor = self.core.config.category.min_novelty
+        others = [e for e in persistent if keys[e] not in instances and e not in assigned
+                  and self.novelty.get(e, 0.0) >= floor]
+        if len(others) < 2:
+            return None
+        known = [s.episode_id for s in material.known]
+        answer = await self.port.learn(LearnSpec(
+            features=tuple(material.features),
+            train_ids=tuple(known + sorted(material.known_views) + sorted(assigned)),
+            check_ids=tuple(others), seed=seed, model_type=self.core.objects.model.model_type,
+            assigned={**material.known_views, **assigned}, plan_id=plan.plan_id))
+        if not answer.explained:
+            return None
+        swallowed = [ok and label != name for ok, label in zip(answer.explained,
+                                                                answer.predictions)]
+        return float(np.mean(swallowed))
+
+    async def _view_known(self, plan: Plan, material: OutputsMaterial) -> None:
+        """With `category_odd_views`, before the first group is learnt: another view of every
+        labelled known episode that has none yet (at most `review_limit`, once per task),
+        labelled as the episode it shows again, into `material.known_views`: the known
+        categories' counterpart of a new category's odd views, and what Verify checks
+        forgetting on."""
+        if not self.core.config.category_odd_views:
+            return
+        labels = {s.episode_id: s.label for s in material.known}
+        viewed = set(self.known_views.values())
+        targets = sorted(e for e in labels if e not in viewed and e not in self.views)
+        targets = targets[:max(0, self.core.config.review_limit - len(viewed))]
+        if targets:
+            got = await self.port.collect_episodes(len(targets), labelled=False,
+                                                   revisit_ids=targets)
+            record = evidence_record(self.core, plan, 'known-views', WORLD, TRAIN,
+                                     got.episode_ids, cost=got.requested,
+                                     records=len(got.episode_ids),
+                                     revisit_of=[got.revisit_of[e] for e in got.episode_ids])
+            material.evidence_ids += (record.evidence_id,)
+            self.views.update(got.revisit_of)
+            features = self._features()
+            readable = [s.episode_id for s in await self.port.observations(
+                list(got.episode_ids)) if all(n in s.features for n in features)]
+            self.known_views.update({e: got.revisit_of[e] for e in readable})
+        material.known_views = {e: labels[k] for e, k in self.known_views.items()
+                                if k in labels}
+
+    def _odd_views(self, group: Group, material: OutputsMaterial) -> list[str]:
+        """The views of the group's instances in no group (an occluded or blurred view of the
+        same object seen again), when `category_odd_views`; else none."""
+        if not self.core.config.category_odd_views:
+            return []
+        instances = set(group.instances)
+        grouped = {e for g in material.groups for e in g.members}
+        pool = sorted(e for e in material.pool if e not in grouped)
+        keys = instance_keys(pool, self.views)
+        return [e for e in pool if keys[e] in instances]
+
     async def update_object(self, plan: Plan, candidate: Candidate, material: OutputsMaterial,
                             verdict: Verdict) -> None:
         name, _, group = candidate.payload
+        # The groups this problem rejected were judged with the M_t the category changes:
+        # still unexplained by the new one, they are a need again (a second kind whose group
+        # fell short beside the first one's): once per update. Strays and transient views stay
+        # examined.
+        self.judged -= self.rejected_members - set(group.members)
         self.judged |= set(group.members)
         # One view per instance and pose becomes a labelled member: two views of one object in
         # one look are not two samples, and twins would make every cross-validation (model
         # selection, the novelty calibration) optimistic; in two looks (a capsule lying and
         # standing, the group's poses) they are no twins. (Its odd views, in no cluster, are
-        # left out: learnt as the kind's, occluded or blurred known objects are called the new
-        # category, and the known kinds are forgotten; docs/measurements.md.)
+        # left out unless the known categories learn their own odd views beside them: learnt
+        # as the kind's alone, occluded or blurred known objects are called the new category,
+        # and the known kinds are forgotten; docs/measurements.md.)
         keys = instance_keys(group.members, self.views)
         pose_of = {e: i for i, pose in enumerate(group.poses) for e in pose}
         first: dict[tuple[str, int], str] = {}
         for e in sorted(group.members, key=lambda e: (e != keys[e], e)):
             first.setdefault((keys[e], pose_of.get(e, 0)), e)
-        await self.add_category(name, sorted(first.values()),
+        members = sorted(set(first.values()) | set(self._odd_views(group, material)))
+        await self.add_category(name, members,
                                 [s.episode_id for s in material.known], material.features,
                                 plan.plan_id, candidate.candidate_id, material.evidence_ids,
-                                verdict.holdout_candidate)
+                                verdict.holdout_candidate, material.known_views)
 
     async def add_category(self, name: str, members: list[str], known_ids: list[str],
                            features: list[str], plan_id: str, candidate_id: str,
-                           evidence_ids: Sequence[str], reliability: float) -> None:
+                           evidence_ids: Sequence[str], reliability: float,
+                           known_views: Mapping[str, str] | None = None) -> None:
         """Y_t + {name}, M_t retrained with the model type reselected by validation, R_t
-        rebuilt; the members' labels go to memory as thinking's feedback."""
+        rebuilt; the members' labels (and those of `known_views`, other views of known
+        episodes labelled as the episode each shows again) go to memory as thinking's
+        feedback."""
         core = self.core
         self.names.add(name)
+        known_views = dict(known_views or {})
         answer = await self.port.learn(LearnSpec(
-            features=tuple(features), train_ids=tuple(known_ids + members),
+            features=tuple(features),
+            train_ids=tuple(known_ids + sorted(known_views) + members),
             cv_folds=core.config.cv_folds, candidate_id=candidate_id, plan_id=plan_id,
             operation=OP_ADD_OUTPUTS, publish=True, evidence_ids=tuple(evidence_ids),
             model_type='', select_model_type=True, seed=self._seed(),
-            assigned={e: name for e in members}))
+            assigned={**known_views, **{e: name for e in members}}))
+        for label in sorted(set(known_views.values())):
+            self.port.publish(LabelRecord(
+                tuple(sorted(e for e, v in known_views.items() if v == label)), label))
         self.port.publish(LabelRecord(tuple(members), name))
         model = answer.model
         core.replace_objects(core.objects.with_model(
             model, model.validation_score if math.isfinite(model.validation_score)
             else reliability, candidate_id))
-        await self.port.wait_labelled(members)
+        await self.port.wait_labelled(sorted(known_views) + members)
         tried = ', '.join(f'{t} {a:.3f}' for t, a in answer.model_types.items())
         self.port.log('info', f'Y_t now {list(core.objects.outputs)}; model type '
                               f'{model.model_type!r} selected by validation ({tried})')
@@ -719,6 +828,7 @@ class OutputsBranch:
             if group is not None:
                 self.rejected_groups[group.group_id] = len(group.members)
                 self.judged |= set(group.members)
+                self.rejected_members |= set(group.members)
         for group in material.groups:
             self.judged |= set(group.members)
 

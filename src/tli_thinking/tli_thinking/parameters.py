@@ -49,6 +49,12 @@ PARAMETERS = ParameterTable((
           'view consistency because of them (as many views in another cluster as in the '
           'group) and otherwise only what more observations settle; the groups are formed '
           'and verified again with the new views (0: off)', low=0, dynamic=True),
+    Param('category_odd_views', False,
+          "a new category learns its instances' odd views too (their views in no cluster, the "
+          'same objects seen again) and, as their counterpart, the known categories another '
+          'view of each labelled episode of the situation, collected with the plan and '
+          'labelled as the episode it shows again; Verify checks forgetting on those views',
+          dynamic=True),
     Param('verify.repeats', 5, 'repeated train/check splits in Verify',
           renamed_from=('verify_repeats',), dynamic=True),
     Param('verify.holdout_fraction', 0.3, 'check fraction per split',
@@ -150,6 +156,11 @@ PARAMETERS = ParameterTable((
     Param('category.max_forgetting', 0.05,
           'allowed mean loss of held-out accuracy on the known categories',
           renamed_from=('category_max_forgetting',), dynamic=True),
+    Param('category.max_swallowed', 0.5,
+          'share of the other persistently and clearly unexplained observations (not of the '
+          'group, novelty at least category.min_novelty) that the candidate model with its '
+          'open-set detector may explain as a known category: the known categories may not '
+          'take over what is still unknown (1: no check)', low=0.0, high=1.0, dynamic=True),
     Param('initial_routine', '',
           'A_0: the reactive routine as JSON of its list form (action names and {loop: [...], '
           "max: n}); '' disables the action-routine branch (no PerformTask server)"),

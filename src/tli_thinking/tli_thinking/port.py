@@ -93,6 +93,8 @@ class LearnAnswer:
     classes: tuple[str, ...] = ()
     confusion: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     model_types: Mapping[str, float] = field(default_factory=dict)   # tried -> cv accuracy
+    explained: tuple[bool, ...] = ()   # per check episode: explained by the model's classes
+                                       # (empty for a predictions-only model)
 
 
 @dataclass(frozen=True)
