@@ -4,7 +4,8 @@ import json
 
 import pytest
 from tli_bringup.experiments.protocol import (ExperimentSpec, load_round, Metric, round_path,
-                                              run_rounds, summarise, write_outputs)
+                                              results_lines, run_rounds, summarise,
+                                              write_outputs)
 
 SPEC = ExperimentSpec(name='toy', title='Toy experiment', methods=('a', 'b'),
                       metrics=(Metric('score', 'S'), Metric('cost', 'C', 1)),
@@ -125,3 +126,17 @@ def test_pooled_rates_sum_the_rounds_counts(tmp_path):
     table = (tmp_path / 'results.md').read_text()
     assert '| a | 0.800 (4/5) | 0.000 (0/1) |' in table and '| b |' not in table.split(
         'Recall by kind')[1]
+
+
+def test_pooled_table_lists_the_methods_in_the_experiments_order():
+    from tli_bringup.experiments.protocol import Pooled
+    spec = ExperimentSpec(name='toy', title='Toy', methods=('zeta', 'alpha'),
+                          metrics=(Metric('score', 'S'),), paper={}, plots=(),
+                          pooled=(Pooled('recall', 'counts', 'Recall by kind'),))
+    counts = {'x': {'hits': 1, 'shown': 2, 'rate': 0.5}}
+    # a summary read back from disk has its keys sorted
+    summary = {'methods': {'alpha': {'rounds': 1, 'score': 1.0, 'score_std': 0.0},
+                           'zeta': {'rounds': 1, 'score': 1.0, 'score_std': 0.0}},
+               'pooled': {'recall': {'alpha': counts, 'zeta': counts}}}
+    pooled = '\n'.join(results_lines(spec, summary)).split('Recall by kind')[1]
+    assert pooled.index('| zeta |') < pooled.index('| alpha |')

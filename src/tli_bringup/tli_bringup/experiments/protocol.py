@@ -264,8 +264,8 @@ def results_lines(spec: ExperimentSpec, summary: Mapping[str, Any]) -> list[str]
              '| Method | ' + ' | '.join(m.column for m in spec.metrics) + ' |',
              '|---|' + '---|' * len(spec.metrics)]
     ran = summary['methods']
-    for method in [m for m in spec.methods if m in ran] + [m for m in ran if m not in
-                                                            spec.methods]:
+    order = [m for m in spec.methods if m in ran] + [m for m in ran if m not in spec.methods]
+    for method in order:
         entry = ran[method]
         cells = [f'{entry[m.key]:.{m.digits}f} ({entry[m.key + "_std"]:.{m.digits}f})'
                  for m in spec.metrics]
@@ -277,7 +277,9 @@ def results_lines(spec: ExperimentSpec, summary: Mapping[str, Any]) -> list[str]
             continue
         lines += ['', f'{pooled.title}, pooled over the rounds (hits / shown):', '',
                   '| Method | ' + ' | '.join(groups) + ' |', '|---|' + '---|' * len(groups)]
-        for method, counts in table.items():
+        for method in [m for m in order if m in table] + [m for m in table
+                                                          if m not in order]:
+            counts = table[method]
             if not counts:
                 continue
             cells = [f'{counts[g]["rate"]:.3f} ({counts[g]["hits"]}/{counts[g]["shown"]})'
