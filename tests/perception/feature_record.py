@@ -3,7 +3,8 @@ synthetic scenes, with the features perception read from them when the record wa
 
 The frames are not stored (they are several MB of sensor noise); they are made again the same
 way (the simulator with seed 1000, the synthetic renderer) and recognised by the SHA-256 of
-their bytes, so a test can tell "the frames changed" from "perception reads them differently".
+their bytes, so a test can tell "the frames changed" from "perception reads them differently"
+(within `RTOL`: the last bit of a sum depends on the CPU).
 
     python tests/perception/feature_record.py --write    # after a change of the features is meant
 
@@ -84,6 +85,27 @@ def read(frame: Frame, reference: features.ColourReference | None) -> dict:
     except features.PerceptionError as error:
         return {'error': str(error)}
     return {name: feature.values.tolist() for name, feature in found.items()}
+
+
+# A reading is compared to the record within this relative tolerance, not bit for bit: numpy's
+# reductions take the SIMD path of the CPU they run on, and another CPU's sums can differ in the
+# last bit (seen on the shape and size of 4 of the record's frames). Any real change of the
+# features is many orders of magnitude larger.
+RTOL = 1e-12
+
+
+def same_reading(now: dict, then: dict, rtol: float = RTOL) -> bool:
+    """True when two readings of a frame name the same features (or the same refusal) with
+    values equal within `rtol` (NaN equal to NaN)."""
+    if now.keys() != then.keys():
+        return False
+    if 'error' in now:
+        return now['error'] == then['error']
+    for name, values in now.items():
+        a, b = np.asarray(values, dtype=float), np.asarray(then[name], dtype=float)
+        if a.shape != b.shape or not np.allclose(a, b, rtol=rtol, atol=0.0, equal_nan=True):
+            return False
+    return True
 
 
 def readings() -> Iterator[dict]:

@@ -1,6 +1,7 @@
 """Perception reads the record's frames exactly as it did when the record was written: the
-faster feature path (regions of interest, sampled plane fit) gives the same features, bit for
-bit, on frames of every shipped world and on 640x480 and 1280x720 scenes."""
+faster feature path (regions of interest, sampled plane fit) gives the same features (bit for
+bit on one CPU, within `feature_record.RTOL` across CPUs) on frames of every shipped world and
+on 640x480 and 1280x720 scenes."""
 
 import json
 import pathlib
@@ -10,7 +11,7 @@ import pytest
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
-from feature_record import readings, RECORD  # noqa: E402
+from feature_record import readings, RECORD, same_reading  # noqa: E402
 
 
 @pytest.fixture(scope='module')
@@ -33,5 +34,19 @@ def test_features_are_the_recorded_ones_on_every_frame(now_and_then):
     assert not changed_frames, ('these frames are not the recorded ones (the renderer or a '
                                 f'world changed; see feature_record.py): {changed_frames}')
     for mode in ('with_reference', 'without_reference'):
-        differ = [e['frame'] for e, r in zip(current, recorded) if e[mode] != r[mode]]
+        differ = [e['frame'] for e, r in zip(current, recorded)
+                  if not same_reading(e[mode], r[mode])]
         assert not differ, f'perception reads these frames differently ({mode}): {differ}'
+
+
+def test_a_reading_differs_beyond_the_last_bits_or_in_what_it_names():
+    then = {'shape': [0.8693042063380829, 0.25], 'size': [0.1]}
+    last_bit = {'shape': [0.869304206338083, 0.25], 'size': [0.1]}
+    assert same_reading(last_bit, then)
+    assert not same_reading({'shape': [0.8693042063380829 * (1 + 1e-9), 0.25], 'size': [0.1]},
+                            then)
+    assert not same_reading({'shape': [0.8693042063380829], 'size': [0.1]}, then)
+    assert not same_reading({'shape': then['shape']}, then)
+    assert not same_reading({'error': 'no object'}, then)
+    assert same_reading({'error': 'no object'}, {'error': 'no object'})
+    assert same_reading({'c': [float('nan')]}, {'c': [float('nan')]})
