@@ -4,7 +4,8 @@ A stand-in world answers `PlaceObject` and publishes each episode's observation 
 straight to memory, but loses the first one (as a perception that rejected its frames would).
 thinking_node's port, with real memory_node, asks again for what memory does not hold in
 `collect_timeout`, up to `collect_retries` times; nothing it keeps is missing from memory and
-every request counts in the cost.
+every request counts in the cost. Episodes that reach memory late because memory itself was
+out of reach are waited for, not asked again.
 """
 
 import numpy as np
@@ -64,6 +65,60 @@ def test_lost_episodes_are_asked_again_and_none_kept_is_missing(ros_graph, retri
     held = ros_graph.executor.create_task(thinking.port.labels(list(got.episode_ids)))
     assert ros_graph.spin_until(held.done, 10.0)
     assert held.result() == {e: 'a' for e in got.episode_ids}   # everything kept is in memory
+
+
+class LateWorld:
+    """PlaceObject answers at once, but the episodes reach memory only `delay` s after memory
+    has come up (the backlog of a link that was down arriving after it is back)."""
+
+    def __init__(self, node, delay: float) -> None:
+        self.node = node
+        self.delay = delay
+        self.asked: list[str] = []
+        self.sent = 0
+        self.memory_seen: float | None = None
+        self.observations = node.create_publisher(Observation, topics.OBSERVATIONS, EVENT_QOS)
+        node.create_service(PlaceObject, topics.PLACE_OBJECT, self.place)
+        node.create_timer(0.05, self.deliver)
+
+    def place(self, request, response):
+        episode = f'late-{len(self.asked) + 1:03d}'
+        self.asked.append(episode)
+        response.success, response.episode_id, response.labelled = True, episode, False
+        return response
+
+    def deliver(self):
+        # thinking's port reads observations too: memory is the second reader
+        if self.observations.get_subscription_count() < 2:
+            return
+        now = self.node.get_clock().now().nanoseconds * 1e-9
+        if self.memory_seen is None:
+            self.memory_seen = now
+        if now - self.memory_seen < self.delay:
+            return
+        for i, episode in enumerate(self.asked[self.sent:], start=self.sent + 1):
+            self.observations.publish(observation_to_msg(
+                FeatureSet(episode, i, {'f': np.array([float(i)])})))
+        self.sent = len(self.asked)
+
+
+def test_episodes_sent_while_memory_was_out_of_reach_are_waited_for_not_asked_again(
+        ros_graph):
+    """Memory is away for longer than `collect_timeout` and a Recall's retry period (a link
+    to its host down); when it is back, thinking waits `collect_timeout` again for what was
+    published meanwhile instead of asking the world for new episodes."""
+    from tli_thinking import ros_port
+    thinking = ros_graph.add(ThinkingNode, collect_timeout=2.0, collect_retries=1)
+    world = LateWorld(ros_graph.node('late_world'), delay=0.5)
+    assert ros_graph.spin_until(lambda: world.observations.get_subscription_count() >= 1, 20.0)
+    task = ros_graph.executor.create_task(thinking.port.collect_episodes(3, labelled=False))
+    ros_graph.spin_for(ros_port._RETRY_AFTER + 1.0)
+    assert not task.done() and world.sent == 0
+    ros_graph.add(MemoryNode)
+    assert ros_graph.spin_until(task.done, 30.0), 'collect_episodes did not return'
+    got = task.result()
+    assert world.asked == ['late-001', 'late-002', 'late-003'] and got.requested == 3
+    assert got.episode_ids == ('late-001', 'late-002', 'late-003')
 
 
 def test_the_port_logs_every_severity_from_one_method(ros_graph, capfd):

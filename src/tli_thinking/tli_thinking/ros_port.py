@@ -193,10 +193,12 @@ class RosPort:
         """Episodes from the world (new ones, or other views of earlier ones), confirmed to be
         in memory (with their label when the world said one follows): memory's Recall of the
         collected ids is the acknowledgement. What has not reached memory in `collect_timeout`
-        is asked of the world again (a new episode for a new one, the same revisit), up to
-        `collect_retries` times, each time logged; what is still missing then is logged and
-        left out (the evidence is smaller, the cost counts every request). Flow control: at
-        most `max_outstanding` episodes wait for perception at any time."""
+        (counted again from memory's answer after it was out of reach: a Recall unanswered
+        for longer than its retry period) is asked of the world again (a new episode for a new
+        one, the same revisit), up to `collect_retries` times, each time logged; what is still
+        missing then is logged and left out (the evidence is smaller, the cost counts every
+        request). Flow control: at most `max_outstanding` episodes wait for perception at any
+        time."""
         node = self.node
         gp = node.get_parameter
         ids: list[str] = []
@@ -231,7 +233,12 @@ class RosPort:
             ids.extend(asked)
             deadline = time.monotonic() + timeout
             while True:
+                called = time.monotonic()
                 labels = await self.labels(sorted(set(ids) - present))   # late ones too
+                if time.monotonic() - called > _RETRY_AFTER:
+                    # memory was out of reach (its Recall had to be sent again): what was
+                    # published meanwhile is still on its way, so the wait starts again
+                    deadline = max(deadline, time.monotonic() + timeout)
                 present.update(e for e, label in labels.items()
                                if label or e not in with_label)
                 if present >= set(asked) or time.monotonic() > deadline:
