@@ -176,13 +176,31 @@ class RosPort:
             kind=Recall.Request.KIND_OBSERVATIONS, max_results=1, without_features=True))
         return int(answer.total_labelled)
 
+    async def _labels_by(self, deadline: float, timeout: float, episode_ids: Sequence[str],
+                         labelled_only: bool = False) -> tuple[dict[str, str], float]:
+        """labels() inside a wait for memory that ends at `deadline`, and the wait's deadline
+        after it: `timeout` from memory's answer when memory was out of reach (its Recall
+        unanswered past the retry period), since what was published meanwhile is still on
+        its way."""
+        called = time.monotonic()
+        labels = await self.labels(episode_ids, labelled_only=labelled_only)
+        if time.monotonic() - called > _RETRY_AFTER:
+            deadline = max(deadline, time.monotonic() + timeout)
+        return labels, deadline
+
     async def wait_labelled(self, episode_ids: Sequence[str]) -> None:
+        """Until memory holds a label of every one of `episode_ids`, at most `collect_timeout`
+        (counted again from memory's answer after it was out of reach); logged if not."""
         wanted = set(episode_ids)
-        deadline = time.monotonic() + float(self.node.get_parameter('collect_timeout').value)
-        while time.monotonic() < deadline:
-            labels = await self.labels(sorted(wanted), labelled_only=True)
+        timeout = float(self.node.get_parameter('collect_timeout').value)
+        deadline = time.monotonic() + timeout
+        while True:
+            labels, deadline = await self._labels_by(deadline, timeout, sorted(wanted),
+                                                     labelled_only=True)
             if set(labels) >= wanted:
                 return
+            if time.monotonic() >= deadline:
+                break
             await ros_async.sleep(self.node, POLL)
         self.log('warning', f'labels of {len(wanted)} episodes not all in memory yet')
 
@@ -233,12 +251,8 @@ class RosPort:
             ids.extend(asked)
             deadline = time.monotonic() + timeout
             while True:
-                called = time.monotonic()
-                labels = await self.labels(sorted(set(ids) - present))   # late ones too
-                if time.monotonic() - called > _RETRY_AFTER:
-                    # memory was out of reach (its Recall had to be sent again): what was
-                    # published meanwhile is still on its way, so the wait starts again
-                    deadline = max(deadline, time.monotonic() + timeout)
+                labels, deadline = await self._labels_by(
+                    deadline, timeout, sorted(set(ids) - present))   # late ones too
                 present.update(e for e, label in labels.items()
                                if label or e not in with_label)
                 if present >= set(asked) or time.monotonic() > deadline:
