@@ -640,12 +640,12 @@ class OutputsBranch:
         seed = self._seed()
         if all(c.passed for c in screen):
             await self._view_known(plan, material)
-            odd = self._odd_views(group, material)
-            keys = instance_keys(list(group.members) + odd, self.views)
+            learnt = list(group.members) + self._odd_views(group, material)
+            keys = instance_keys(learnt, self.views)
             by_instance: dict[str, list[str]] = {}
-            for e in list(group.members) + odd:
+            for e in learnt:
                 by_instance.setdefault(keys[e], []).append(e)
-            assigned = {e: name for e in list(group.members) + odd}
+            assigned = {e: name for e in learnt}
             labels = {s.episode_id: s.label for s in known}
             splits = instance_splits([s.episode_id for s in known], [s.label for s in known],
                                      by_instance, protocol.repeats, protocol.holdout_fraction,
@@ -654,16 +654,17 @@ class OutputsBranch:
                 # a known view goes with the episode it shows again, labelled as it
                 labels.update(material.known_views)
                 shown = {e: self.views[e] for e in material.known_views}
-                splits = [(train + [e for e, o in shown.items() if o in set(train)],
-                           check + [e for e, o in shown.items() if o in set(check)])
-                          for train, check in splits]
+
+                def with_views(side: list[str]) -> list[str]:
+                    ids = set(side)
+                    return side + [e for e, o in shown.items() if o in ids]
+                splits = [(with_views(train), with_views(check)) for train, check in splits]
             members = set(group.members)
             model_type = self.core.objects.model.model_type
             for k, (train, check) in enumerate(splits):
-                known_train = [e for e in train if e not in members]
-                known_check = [e for e in check if e not in members]
-                known_train = [e for e in known_train if e not in assigned]
-                known_check = [e for e in known_check if e not in assigned]
+                # the known side: neither the group's members nor its odd views
+                known_train = [e for e in train if e not in assigned]
+                known_check = [e for e in check if e not in assigned]
                 rb = await self.port.learn(LearnSpec(
                     features=tuple(features), train_ids=tuple(known_train),
                     check_ids=tuple(known_check), seed=seed + k, model_type=model_type,

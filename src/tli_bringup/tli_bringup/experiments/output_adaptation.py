@@ -204,6 +204,12 @@ def round_metrics(created: Sequence[str], new_categories: Sequence[str], truth: 
     }
 
 
+def _per_kind(per_object: int, kinds: Sequence[str]) -> int:
+    """Episodes of an object per anomaly kind: `per_object` shared among the kinds, rounded
+    up (at least one)."""
+    return max(1, -(-per_object // len(kinds)))
+
+
 def hard_forgetting(driver, world, known_objects: Sequence[str], per_object: int,
                     initial, final) -> dict[str, float]:
     """`accuracy_hard_initial` / `_final` and `forgetting_hard` on a harder known test:
@@ -214,7 +220,7 @@ def hard_forgetting(driver, world, known_objects: Sequence[str], per_object: int
     if not kinds or not known_objects:
         return {'accuracy_hard_initial': float('nan'), 'accuracy_hard_final': float('nan'),
                 'forgetting_hard': float('nan'), 'hard_lost': {}}
-    each = max(1, -(-per_object // len(kinds)))
+    each = _per_kind(per_object, kinds)
     hard = [e for name in known_objects for kind in kinds
             for e in driver.present(each, labelled=False, object_name=name, anomaly=kind)]
     truth = np.asarray(driver.truth(hard))
@@ -237,14 +243,14 @@ def new_kind_anomalies(driver, world, novel_objects: Sequence[str], per_object: 
     kinds = world.world.anomalies.drawn_kinds
     if not kinds or not novel_objects:
         return {}
-    each = max(1, -(-per_object // len(kinds)))
+    each = _per_kind(per_object, kinds)
     counts = {}
     for kind in kinds:
         shown = [e for name in novel_objects
                  for e in driver.present(each, labelled=False, object_name=name, anomaly=kind)]
         truth = driver.truth(shown)
         named = driver.recognize(shown, final.model.model_id)
-        hits = sum(bool(matches.get(t)) and p == matches[t] for t, p in zip(truth, named))
+        hits = sum(p == matches.get(t) for t, p in zip(truth, named))
         counts[kind] = [int(hits), len(shown)]
     return counts
 

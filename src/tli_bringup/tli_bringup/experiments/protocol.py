@@ -277,9 +277,8 @@ def results_lines(spec: ExperimentSpec, summary: Mapping[str, Any]) -> list[str]
             continue
         lines += ['', f'{pooled.title}, pooled over the rounds (hits / shown):', '',
                   '| Method | ' + ' | '.join(groups) + ' |', '|---|' + '---|' * len(groups)]
-        for method in [m for m in order if m in table] + [m for m in table
-                                                          if m not in order]:
-            counts = table[method]
+        for method in order:
+            counts = table.get(method)
             if not counts:
                 continue
             cells = [f'{counts[g]["rate"]:.3f} ({counts[g]["hits"]}/{counts[g]["shown"]})'
