@@ -3,6 +3,8 @@ SHELL := /bin/bash
 ENV := source scripts/env.sh &&
 EXPERIMENTS ?=
 ROUNDS ?= 30
+# `make experiments RAY=local` (a Ray instance on this machine) or RAY=HEAD:6379 (a cluster)
+RAY ?=
 # pytest-xdist workers of `make test` (each on a block of ROS domains of its own; 0: in-process)
 TEST_JOBS ?= 2
 
@@ -15,7 +17,7 @@ test: setup
 	$(ENV) python -m pytest tests -n $(TEST_JOBS) --dist worksteal $(PYTEST_ARGS)
 
 experiments: setup
-	$(ENV) tli_experiment $(EXPERIMENTS) --rounds $(ROUNDS) $(EXPERIMENT_ARGS)
+	$(ENV) tli_experiment $(EXPERIMENTS) --rounds $(ROUNDS) $(if $(RAY),--ray $(RAY)) $(EXPERIMENT_ARGS)
 
 setup:
 	@bash scripts/setup_env.sh

@@ -17,7 +17,7 @@ import pathlib
 import sys
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -47,6 +47,31 @@ class ExperimentSpec:
     paper: Mapping[str, Mapping[str, float]]   # method -> metric key -> the paper's figure
     plots: tuple[tuple[str, str], ...]          # (metric key, png file stem)
     pooled: tuple[Pooled, ...] = ()
+
+
+class RemoteReport(Protocol):
+    """What a remote run of rounds tells the user at its end."""
+
+    def lines(self) -> list[str]: ...
+
+
+@dataclass(frozen=True)
+class RoundTask:
+    """One experiment's round function with the run's settings: `task(method, index)` runs a
+    round. Plain data, so that a worker process or another machine can run it."""
+    experiment: str                     # module of tli_bringup.experiments
+    scenario: str
+    base_seed: int = 1000
+    bag_dir: str = ''                   # '' records no bags
+    params: Mapping[str, Mapping[str, Any]] | None = None
+
+    def __call__(self, method: str, index: int) -> Mapping[str, Any]:
+        import importlib
+
+        module = importlib.import_module(f'tli_bringup.experiments.{self.experiment}')
+        return module.run_round(method, index, scenario=self.scenario,
+                                base_seed=self.base_seed, bag_dir=self.bag_dir,
+                                params=self.params)
 
 
 def round_path(out: pathlib.Path, method: str, index: int) -> pathlib.Path:
@@ -90,15 +115,22 @@ class RoundsFailed(RuntimeError):
         super().__init__(f'{len(self.failures)} round(s) failed ({names})')
 
 
+_LEASE: list = []     # a pool worker's hold on its ROS domain, for the process's life
+
+
 def _init_worker(domain_ids, parent: int) -> None:
-    """Give every worker process a ROS domain of its own (set before rclpy starts there), and
-    end it when the runner is gone: a worker the runner no longer reads from (the runner was
-    killed) would go on with its round and take that ROS domain from the next run."""
-    import multiprocessing
+    """Give every worker process a ROS domain no other round on this machine holds (the
+    lock `domains.domain_lease` takes, kept until the process ends; set before rclpy starts
+    there), and end it when the runner is gone: a worker the runner no longer reads from (the
+    runner was killed) would go on with its round and take that ROS domain from the next
+    run."""
     import threading
 
-    index = multiprocessing.current_process()._identity[0] - 1
-    os.environ['ROS_DOMAIN_ID'] = str(domain_ids[index % len(domain_ids)])
+    from tli_bringup.experiments.domains import domain_lease
+
+    lease = domain_lease(list(domain_ids))
+    os.environ['ROS_DOMAIN_ID'] = str(lease.__enter__())
+    _LEASE.append(lease)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
     def orphaned() -> None:
@@ -130,8 +162,8 @@ def stop_pool(pool, timeout: float = 5.0) -> None:
 def run_rounds(spec: ExperimentSpec, out: pathlib.Path, rounds: int, methods: Sequence[str],
                run_one: Callable[[str, int], Mapping[str, Any]],
                progress: Callable[[str, int, bool], None] | None = None,
-               jobs: int = 1, params: Mapping[str, Mapping[str, Any]] | None = None
-               ) -> dict[str, list]:
+               jobs: int = 1, params: Mapping[str, Mapping[str, Any]] | None = None,
+               remote: Callable[..., RemoteReport] | None = None) -> dict[str, list]:
     """Run every missing round; return all complete results per method (round order).
 
     ``params``: the node parameters `run_one` runs the graph with (`tli_experiment --param`),
@@ -140,6 +172,10 @@ def run_rounds(spec: ExperimentSpec, out: pathlib.Path, rounds: int, methods: Se
 
     With jobs > 1 the missing rounds run in that many worker processes, each on its own ROS
     domain; every round is independent and seeded, so the results do not depend on `jobs`.
+    With ``remote`` the missing rounds run elsewhere instead: ``remote(todo=[(method,
+    index)], finish=, failed=)`` calls ``finish(method, index, result)`` or ``failed(method,
+    index, exc)`` for each and returns what to tell the user (`cluster.run_rounds_ray`: every
+    round a Ray task); the round files are the same.
     A round that raises is reported on stderr and the others go on; `RoundsFailed` is raised
     at the end (running again reruns the failed ones). An interrupt (Ctrl-C) stops at once.
     """
@@ -174,7 +210,11 @@ def run_rounds(spec: ExperimentSpec, out: pathlib.Path, rounds: int, methods: Se
         print(f'{spec.name}: round {index} of {method} failed: {type(exc).__name__}: {exc}',
               file=sys.stderr, flush=True)
 
-    if jobs <= 1 or len(todo) <= 1:
+    if remote is not None:
+        if todo:
+            for line in remote(todo=todo, finish=finish, failed=failed).lines():
+                print(f'{spec.name}: {line}', flush=True)
+    elif jobs <= 1 or len(todo) <= 1:
         for method, index in todo:
             try:
                 result = run_one(method, index)
@@ -186,8 +226,9 @@ def run_rounds(spec: ExperimentSpec, out: pathlib.Path, rounds: int, methods: Se
         import concurrent.futures
         import multiprocessing
 
-        base = int(os.environ.get('ROS_DOMAIN_ID', '42'))
-        domains = [(base + 1 + k) % 230 for k in range(jobs)]
+        from tli_bringup.experiments.domains import block
+
+        domains = block(int(os.environ.get('ROS_DOMAIN_ID', '42')), jobs)
         pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=jobs, mp_context=multiprocessing.get_context('spawn'),
             initializer=_init_worker, initargs=(domains, os.getpid()))

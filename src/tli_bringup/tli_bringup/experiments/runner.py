@@ -14,7 +14,7 @@ import yaml
 
 from tli_bringup.experiments import (feature_adaptation, output_adaptation, routine_adaptation,
                                      thinking_adaptation)
-from tli_bringup.experiments.protocol import (RoundsFailed, run_rounds, summarise,
+from tli_bringup.experiments.protocol import (RoundsFailed, RoundTask, run_rounds, summarise,
                                               write_outputs)
 
 EXPERIMENTS = {
@@ -83,9 +83,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--output', default='output', help='parent folder of the results')
     parser.add_argument('--scenario', default='', help='another scenario file for the world')
     parser.add_argument('--seed', type=int, default=1000, help='base seed (round i: seed+i)')
-    parser.add_argument('--jobs', type=int, default=min(2, os.cpu_count() or 1),
+    parser.add_argument('--jobs', type=int, default=None,
                         help='rounds run in parallel worker processes, on the ROS domains '
-                        'ROS_DOMAIN_ID + 1 .. + jobs (keep other runs off them)')
+                        'ROS_DOMAIN_ID + 1 .. + jobs (keep other runs off them; default: '
+                        f'{min(2, os.cpu_count() or 1)})')
+    ray = parser.add_argument_group('Ray', 'every round a Ray task, on this machine or a '
+                                    'cluster (docs/ray.md)')
+    ray.add_argument('--ray', nargs='?', const='', default=None, metavar='ADDRESS',
+                     help="run the rounds on Ray: without ADDRESS (or 'local') a local Ray "
+                     "instance; else the cluster at ADDRESS ('auto', HOST:PORT, "
+                     'ray://HOST:PORT)')
+    ray.add_argument('--ray-cpus', type=float, default=1.0, metavar='N',
+                     help="CPUs a round's task asks Ray for")
+    ray.add_argument('--ray-domains', type=int, default=16, metavar='N',
+                     help='ROS domains ROS_DOMAIN_ID + 1 .. + N that rounds on one machine '
+                     'share out among themselves')
+    ray.add_argument('--ray-max-bag-mb', type=float, default=512.0, metavar='MB',
+                     help="a round's bag larger than this stays on its worker (the round file "
+                     'says where)')
+    ray.add_argument('--ray-keep-bags', action='store_true',
+                     help="leave every round's bag on its worker (the round file says where)")
     parser.add_argument('--no-bags', dest='bags', action='store_false',
                         help="do not record each round's events to output/<experiment>/bags")
     parser.add_argument('--param', '-p', dest='params', action='append', default=[],
@@ -95,23 +112,51 @@ def main(argv: list[str] | None = None) -> int:
                         'round file, so give such a run its own --output')
     args = parser.parse_args(argv)
     params = checked_params(parser, args.params)
+    if args.ray is not None and args.jobs is not None:
+        parser.error('--jobs and --ray exclude each other: Ray places the rounds itself')
+    jobs = args.jobs if args.jobs is not None else min(2, os.cpu_count() or 1)
+    ray_options = None
+    if args.ray is not None:
+        from tli_bringup.experiments.cluster import RayOptions
+
+        if args.ray_cpus <= 0 or args.ray_domains < 1 or args.ray_max_bag_mb < 0:
+            parser.error('--ray-cpus must be > 0, --ray-domains >= 1, --ray-max-bag-mb >= 0')
+        ray_options = RayOptions(address='' if args.ray == 'local' else args.ray,
+                                 cpus=args.ray_cpus, max_bag_mb=args.ray_max_bag_mb,
+                                 keep_bags=args.ray_keep_bags, domains=args.ray_domains)
 
     def terminated(signum, frame):    # `kill`, a supervisor stopping: as Ctrl-C (the pool ends)
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, terminated)
-    failed = False
     for name in args.experiments:
         if name not in EXPERIMENTS:
             parser.error(f'unknown experiment {name!r}; known: {list(EXPERIMENTS)}')
+    import contextlib
+
+    with contextlib.ExitStack() as stack:
+        if ray_options is not None:
+            from tli_bringup.experiments.cluster import session
+
+            try:
+                stack.enter_context(session(ray_options, lambda text: print(text, flush=True)))
+            except ConnectionError as exc:    # no Ray cluster at the address
+                print(f'tli_experiment: {exc}', file=sys.stderr, flush=True)
+                return 2
+        return _run(args, params, jobs, ray_options)
+
+
+def _run(args, params, jobs, ray_options) -> int:
+    """Every experiment of `args` in turn: its missing rounds, then its tables."""
+    failed = False
+    for name in args.experiments:
         module = EXPERIMENTS[name]
         spec = module.SPEC
         methods = [m for m in args.methods.split(',') if m] or list(spec.methods)
         scenario = args.scenario or module.DEFAULT_SCENARIO
         out = pathlib.Path(args.output) / spec.name
-        run_one = functools.partial(module.run_round, scenario=scenario, base_seed=args.seed,
-                                    bag_dir=str(out / 'bags') if args.bags else '',
-                                    params=params)
+        run_one = RoundTask(module.__name__.rsplit('.', 1)[-1], scenario, args.seed,
+                            str(out / 'bags') if args.bags else '', params)
         bar = tqdm(total=args.rounds * len(methods), desc=spec.name, unit='round')
 
         def progress(method: str, index: int, resumed: bool) -> None:
@@ -119,15 +164,22 @@ def main(argv: list[str] | None = None) -> int:
                                 + (' (done earlier)' if resumed else ''))
             bar.update(1)
 
+        remote = None
+        if ray_options is not None:
+            from tli_bringup.experiments.cluster import run_rounds_ray
+
+            remote = functools.partial(run_rounds_ray, run_one, options=ray_options,
+                                       bag_dir=out / 'bags' if args.bags else None)
         try:
             results = run_rounds(spec, out, args.rounds, methods, run_one, progress,
-                                 jobs=args.jobs, params=params)
+                                 jobs=jobs, params=params, remote=remote)
         except KeyboardInterrupt:
             bar.close()
             print(f'{spec.name}: interrupted; the complete rounds are kept in {out}/rounds, '
                   'the same command resumes', file=sys.stderr, flush=True)
             return 130
-        except ValueError as exc:   # rounds on record with other parameters, an unknown method
+        except ValueError as exc:   # rounds on record with other parameters, an unknown method,
+            #                         a Ray cluster without the CPUs a round asks for
             bar.close()
             print(f'{spec.name}: {exc}', file=sys.stderr, flush=True)
             return 2
