@@ -234,6 +234,8 @@ def test_a_round_that_raises_is_reported_with_where_and_the_others_go_on(nodes, 
 def test_bad_requests_are_refused_before_any_round(nodes, tmp_path):
     code, text = _run(ROUTINE, tmp_path, '127.0.0.1:1', timeout=60)
     assert code == 2 and "no Ray cluster at '127.0.0.1:1'" in text, text
+    code, text = _run(ROUTINE, tmp_path, 'ray://127.0.0.1:1', timeout=60)
+    assert code == 2 and ('Ray Client' in text or 'no Ray cluster' in text), text
     code, text = _run(ROUTINE + ['--ray-cpus', '3'], tmp_path, nodes.address, timeout=120)
     assert code == 2 and 'has 2 CPU(s); a round asks for 3' in text, text
     command = _command(ROUTINE, tmp_path, nodes.address) + ['--jobs', '2']

@@ -15,9 +15,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Mapping, Sequence
 import contextlib
+import dataclasses
 from dataclasses import dataclass, field
 import hashlib
 import importlib
+import importlib.util
 import os
 import pathlib
 import shutil
@@ -197,10 +199,6 @@ class _Captured:
         return '\n'.join(self.text.splitlines()[-lines:])
 
 
-def _seed(task: RoundTask, index: int) -> int:
-    return task.base_seed + index
-
-
 WORK_PREFIX = 'tli_ray_round_'
 
 
@@ -245,12 +243,10 @@ def run_on_worker(task: RoundTask, method: str, index: int, expected: Mapping[st
             captured = _Captured()
             try:
                 with captured:
-                    result = dict(RoundTask(task.experiment, task.scenario, task.base_seed,
-                                            bag_dir, task.params)(method, index))
+                    result = dict(dataclasses.replace(task, bag_dir=bag_dir)(method, index))
             except Exception as exc:  # noqa: BLE001 - reported to the driver with its log
-                raise RoundError(method, index, _seed(task, index), node, host,
-                                 f'{type(exc).__name__}: {exc}',
-                                 getattr(captured, 'text', '') and captured.tail()) from None
+                raise RoundError(method, index, task.base_seed + index, node, host,
+                                 f'{type(exc).__name__}: {exc}', captured.tail()) from None
         files: dict[str, bytes] = {}
         left = ''
         if bags:
@@ -280,6 +276,10 @@ def connect(options: RayOptions) -> None:
     """ray.init: a local instance on the loopback address (with a token of its own when the
     user has none), or the cluster at options.address."""
     os.environ.setdefault('RAY_USAGE_STATS_ENABLED', '0')
+    if options.address.startswith('ray://') and importlib.util.find_spec('grpc') is None:
+        raise ConnectionError(f'{options.address!r} is a Ray Client address, and Ray Client '
+                              "needs grpcio: pip install 'ray[client]==2.61.0' here, or run "
+                              'tli_experiment on a machine of the cluster with --ray HEAD:6379')
     host = reachable(options.address) if options.address else '127.0.0.1'
     if host in LOOPBACK:
         # A cluster on this machine only: without this (read when ray is imported) Ray
