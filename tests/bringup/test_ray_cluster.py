@@ -131,6 +131,14 @@ def reference(tmp_path_factory):
     return out
 
 
+def test_the_clusters_servers_listen_on_the_loopback_address_only(nodes):
+    listening = subprocess.run(['ss', '-ltnpH'], capture_output=True, text=True).stdout
+    servers = [line.split()[3] for line in listening.splitlines()
+               if '"raylet"' in line or '"gcs_server"' in line]
+    assert len(servers) >= 3, listening                 # the GCS and two raylets
+    assert all(a.startswith(('127.0.0.1:', '[::ffff:127.0.0.1]:')) for a in servers), servers
+
+
 def test_rounds_on_two_nodes_equal_those_of_a_pool(nodes, reference, tmp_path):
     code, text = _run(ROUTINE, tmp_path, nodes.address)
     assert code == 0, text

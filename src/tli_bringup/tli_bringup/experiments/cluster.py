@@ -274,7 +274,9 @@ def run_on_worker(task: RoundTask, method: str, index: int, expected: Mapping[st
 
 def connect(options: RayOptions) -> None:
     """ray.init: a local instance on the loopback address (with a token of its own when the
-    user has none), or the cluster at options.address."""
+    user has none), or the cluster at options.address. What the rounds log on their workers
+    (their warnings and errors, as a `--jobs` pool's workers print them) comes to this
+    console."""
     os.environ.setdefault('RAY_USAGE_STATS_ENABLED', '0')
     if options.address.startswith('ray://') and importlib.util.find_spec('grpc') is None:
         raise ConnectionError(f'{options.address!r} is a Ray Client address, and Ray Client '
@@ -293,13 +295,13 @@ def connect(options: RayOptions) -> None:
 
     if options.address:
         try:
-            ray.init(address=options.address, log_to_driver=False)
+            ray.init(address=options.address)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise ConnectionError(f'no Ray cluster at {options.address!r}: {exc}') from exc
         return
     ensure_token()
     ray.init(num_cpus=os.cpu_count() or 1, include_dashboard=False,
-             _node_ip_address='127.0.0.1', log_to_driver=False)
+             _node_ip_address='127.0.0.1')
 
 
 LOOPBACK = {'127.0.0.1', 'localhost', '::1'}
