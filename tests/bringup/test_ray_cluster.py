@@ -220,7 +220,7 @@ def test_a_worker_with_other_code_refuses_the_round_and_says_what_to_do(nodes):
         with pytest.raises(ray.exceptions.RayTaskError) as caught:
             ray.get(task.remote(RoundTask('routine_adaptation', 'washing_machine'), 'fixed', 0,
                                 driver, block(int(os.environ['ROS_DOMAIN_ID']), DOMAINS),
-                                False, 0, False), timeout=120)
+                                0, False), timeout=120)
     finally:
         ray.shutdown()
     assert isinstance(caught.value.cause, WorkspaceMismatch)

@@ -17,6 +17,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 import contextlib
 import dataclasses
 from dataclasses import dataclass, field
+import functools
 import hashlib
 import importlib
 import importlib.util
@@ -106,40 +107,47 @@ def _mean(values: Sequence[float]) -> float:
 
 # --- the code a machine runs ---------------------------------------------------------------
 
-def _files(root: pathlib.Path, skip_machine: bool) -> list[pathlib.Path]:
+def _python_files(root: pathlib.Path) -> list[pathlib.Path]:
+    return sorted(p for p in root.rglob('*.py') if '__pycache__' not in p.parts)
+
+
+def _shared_files(root: pathlib.Path) -> list[pathlib.Path]:
+    """An installed share folder's files, less the ones that name the machine's paths (the
+    colcon hooks and environment files, package.sh and the like; package.xml stays)."""
     out = []
-    for path in sorted(root.rglob('*')):
+    for path in sorted(p for p in root.rglob('*') if p.is_file()):
         rel = path.relative_to(root)
-        if '__pycache__' in rel.parts or not path.is_file():
-            continue
-        if skip_machine and (rel.parts[0] in MACHINE_PARTS or (
-                len(rel.parts) == 1 and rel.name != 'package.xml')):
-            continue
-        if not skip_machine and path.suffix != '.py':
+        if rel.parts[0] in MACHINE_PARTS or (len(rel.parts) == 1 and rel.name != 'package.xml'):
             continue
         out.append(path)
     return out
 
 
+def _interface_files(root: pathlib.Path) -> list[pathlib.Path]:
+    return sorted(p for part in ('msg', 'srv', 'action') for p in (root / part).glob('*')
+                  if p.is_file())
+
+
+@functools.cache
 def fingerprint() -> dict[str, str]:
-    """This machine's project code: {'code': a hash of the Python packages that run, the
+    """This process's project code: {'code': a hash of the Python packages it runs, the
     installed shared files (configuration, scenarios, launch files) and the built interfaces,
     'commit': the git commit they come from ('unknown' outside a checkout)}. Two checkouts of
-    one commit in different folders give the same code hash."""
+    one commit in different folders give the same code hash. Taken once per process: a
+    process keeps the code it imported, whatever changes on disk after."""
     from ament_index_python.packages import get_package_share_directory
 
-    digest = hashlib.sha256()
     roots = []
     for name in PACKAGES:
         roots.append((f'{name}/', pathlib.Path(importlib.import_module(name).__file__).parent,
-                      False))
-        roots.append((f'share/{name}/', pathlib.Path(get_package_share_directory(name)), True))
-    share = pathlib.Path(get_package_share_directory(INTERFACES))
-    roots += [(f'share/{INTERFACES}/{part}/', share / part, False)
-              for part in ('msg', 'srv', 'action')]
-    for label, root, skip in roots:
-        for path in (_files(root, skip) if not label.startswith(f'share/{INTERFACES}/')
-                     else sorted(p for p in root.glob('*') if p.is_file())):
+                      _python_files))
+        roots.append((f'share/{name}/', pathlib.Path(get_package_share_directory(name)),
+                      _shared_files))
+    roots.append((f'share/{INTERFACES}/', pathlib.Path(get_package_share_directory(INTERFACES)),
+                  _interface_files))
+    digest = hashlib.sha256()
+    for label, root, files in roots:
+        for path in files(root):
             digest.update(f'{label}{path.relative_to(root)}\0'.encode())
             digest.update(path.read_bytes())
             digest.update(b'\0')
@@ -152,9 +160,9 @@ def fingerprint() -> dict[str, str]:
     return {'code': digest.hexdigest()[:16], 'commit': commit or 'unknown'}
 
 
-def check_fingerprint(expected: Mapping[str, str], here: Mapping[str, str] | None = None) -> None:
+def check_fingerprint(expected: Mapping[str, str]) -> None:
     """WorkspaceMismatch, saying what to do, when this machine's code is not `expected`."""
-    here = dict(here or fingerprint())
+    here = fingerprint()
     if here['code'] == expected['code']:
         return
     same = here['commit'] == expected['commit']
@@ -223,10 +231,12 @@ def sweep_work_folders(folder: str | os.PathLike | None = None) -> list[pathlib.
 
 
 def run_on_worker(task: RoundTask, method: str, index: int, expected: Mapping[str, str],
-                  domains: Sequence[int], bags: bool, max_bag_bytes: int, keep_bags: bool
+                  domains: Sequence[int], max_bag_bytes: int, keep_bags: bool
                   ) -> dict[str, Any]:
-    """One round where Ray placed it: {'result', 'node', 'host', 'elapsed', 'bag_files'
+    """One round where Ray placed it, its bag (when `task.bag_dir`, the driver's, names one)
+    in a work folder of its own: {'result', 'node', 'host', 'elapsed', 'ended', 'bag_files'
     (relative path -> bytes), 'bag_left' (where the bag stayed, else '')}."""
+    bags = bool(task.bag_dir)
     import ray
 
     node = ray.get_runtime_context().get_node_id()
@@ -373,12 +383,11 @@ def session(options: RayOptions, say: Callable[[str], None] | None = None) -> It
             say(f'Ray: session closed in {time.monotonic() - ended:.2f} s')
 
 
-def run_rounds_ray(task: RoundTask, *, options: RayOptions, bag_dir: pathlib.Path | None,
-                   todo: Sequence[tuple[str, int]],
+def run_rounds_ray(task: RoundTask, *, options: RayOptions, todo: Sequence[tuple[str, int]],
                    finish: Callable[[str, int, Mapping[str, Any]], None],
                    failed: Callable[[str, int, Exception], None]) -> RayReport:
     """Run `todo` as Ray tasks; `finish` each result as it arrives (bags written into
-    `bag_dir` first), `failed` each round that raised. Ctrl-C cancels every task. Inside a
+    `task.bag_dir` first), `failed` each round that raised. Ctrl-C cancels every task. Inside a
     `session` it uses that one, else it opens its own for the call."""
     owned = contextlib.ExitStack()
     if not ray_connected():
@@ -403,7 +412,7 @@ def run_rounds_ray(task: RoundTask, *, options: RayOptions, bag_dir: pathlib.Pat
             ref = remote.options(
                 name=f'tli {task.experiment} {method} {index}', num_cpus=options.cpus,
                 max_retries=RETRIES, retry_exceptions=False).remote(
-                task, method, index, expected, domains, bags, limit, options.keep_bags)
+                task, method, index, expected, domains, limit, options.keep_bags)
             pending[ref] = (method, index)
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
@@ -423,8 +432,8 @@ def run_rounds_ray(task: RoundTask, *, options: RayOptions, bag_dir: pathlib.Pat
                 if answer['bag_left']:
                     result['bag'] = answer['bag_left']
                     report.bags_left.append(answer['bag_left'])
-                elif bags and bag_dir is not None:
-                    target = pathlib.Path(round_bag(bag_dir, method, index))
+                elif bags:
+                    target = pathlib.Path(round_bag(task.bag_dir, method, index))
                     target.mkdir(parents=True, exist_ok=True)
                     for rel, data in answer['bag_files'].items():
                         (target / rel).parent.mkdir(parents=True, exist_ok=True)

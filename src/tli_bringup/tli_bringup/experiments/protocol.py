@@ -9,6 +9,7 @@ one entry per method (the paper's metric names) and PNG plots under output/<expe
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+import contextlib
 import csv
 import json
 import math
@@ -115,7 +116,7 @@ class RoundsFailed(RuntimeError):
         super().__init__(f'{len(self.failures)} round(s) failed ({names})')
 
 
-_LEASE: list = []     # a pool worker's hold on its ROS domain, for the process's life
+_HELD = contextlib.ExitStack()   # a pool worker's hold on its ROS domain, for its life
 
 
 def _init_worker(domain_ids, parent: int) -> None:
@@ -128,9 +129,7 @@ def _init_worker(domain_ids, parent: int) -> None:
 
     from tli_bringup.experiments.domains import domain_lease
 
-    lease = domain_lease(list(domain_ids))
-    os.environ['ROS_DOMAIN_ID'] = str(lease.__enter__())
-    _LEASE.append(lease)
+    os.environ['ROS_DOMAIN_ID'] = str(_HELD.enter_context(domain_lease(list(domain_ids))))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
     def orphaned() -> None:

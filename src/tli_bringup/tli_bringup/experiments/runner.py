@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import os
 import pathlib
@@ -132,8 +133,6 @@ def main(argv: list[str] | None = None) -> int:
     for name in args.experiments:
         if name not in EXPERIMENTS:
             parser.error(f'unknown experiment {name!r}; known: {list(EXPERIMENTS)}')
-    import contextlib
-
     with contextlib.ExitStack() as stack:
         if ray_options is not None:
             from tli_bringup.experiments.cluster import session
@@ -155,7 +154,7 @@ def _run(args, params, jobs, ray_options) -> int:
         methods = [m for m in args.methods.split(',') if m] or list(spec.methods)
         scenario = args.scenario or module.DEFAULT_SCENARIO
         out = pathlib.Path(args.output) / spec.name
-        run_one = RoundTask(module.__name__.rsplit('.', 1)[-1], scenario, args.seed,
+        run_one = RoundTask(name, scenario, args.seed,
                             str(out / 'bags') if args.bags else '', params)
         bar = tqdm(total=args.rounds * len(methods), desc=spec.name, unit='round')
 
@@ -168,8 +167,7 @@ def _run(args, params, jobs, ray_options) -> int:
         if ray_options is not None:
             from tli_bringup.experiments.cluster import run_rounds_ray
 
-            remote = functools.partial(run_rounds_ray, run_one, options=ray_options,
-                                       bag_dir=out / 'bags' if args.bags else None)
+            remote = functools.partial(run_rounds_ray, run_one, options=ray_options)
         try:
             results = run_rounds(spec, out, args.rounds, methods, run_one, progress,
                                  jobs=jobs, params=params, remote=remote)
