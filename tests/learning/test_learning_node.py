@@ -356,3 +356,39 @@ def test_a_repeated_learn_request_gets_the_same_answer_and_one_candidate(graph):
     changed = probe.ask_learn(**good_request(train, seed=2))      # another request: learned
     assert changed.success and changed.candidate.model.model_id != first.candidate.model.model_id
     assert ros_graph.spin_until(lambda: len(published) == 2)
+
+
+def test_view_pairs_teach_the_classifier_and_bad_ones_are_dropped_or_refused(graph):
+    """Pairs of views of one object (unlabelled) reach the classifier as variations; a pair
+    memory does not hold or with a bad view is dropped and said in the answer; misaligned or
+    empty ids refuse the request, and the node keeps serving."""
+    ros_graph, learning, probe = graph
+    train = make_sets('t', 30, 1)
+    rng = np.random.default_rng(9)
+    # another view of five training episodes: f1 far off (an odd view), f0 as it was
+    odd = [FeatureSet(f'v{i}', 5_000 + i, {'f0': train[i].features['f0'],
+                                           'f1': train[i].features['f1'] + 25.0 + rng.normal()})
+           for i in range(5)]
+    lacking = FeatureSet('v-bad', 6_000, {'f0': np.array([1.0])})
+    probe.publish(train)
+    probe.publish(odd + [lacking], labelled=False)
+    pairs = [(train[i].episode_id, odd[i].episode_id) for i in range(5)]
+    pairs += [('t5', 'v-bad'), ('t6', 'ghost')]
+    answer = probe.ask_learn(**good_request(
+        train, cv_folds=0, publish_candidate=False, view_first_ids=[a for a, _ in pairs],
+        view_second_ids=[b for _, b in pairs]))
+    assert answer.success, answer.message
+    assert answer.view_variations == 5
+    assert '5 view variation(s) from 5 of 5 view pair(s)' in answer.message
+    assert '2 pair(s) dropped' in answer.message and 'ghost' in answer.message
+    assert 'v-bad' in answer.message and answer.rejected_samples == 0
+    plain = probe.ask_learn(**good_request(train, cv_folds=0, publish_candidate=False))
+    assert plain.success and plain.view_variations == 0 and 'view' not in plain.message
+    assert plain.candidate.model.model_id != answer.candidate.model.model_id
+
+    misaligned = probe.ask_learn(**good_request(train, view_first_ids=['t0', 't1'],
+                                                view_second_ids=['v0']))
+    assert not misaligned.success and '2 first view ids but 1 second' in misaligned.message
+    empty = probe.ask_learn(**good_request(train, view_first_ids=[''], view_second_ids=['v0']))
+    assert not empty.success and 'must not be empty' in empty.message
+    assert probe.ask_learn(**good_request(train, publish_candidate=False)).success

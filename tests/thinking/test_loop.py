@@ -151,3 +151,38 @@ def test_a_held_out_gain_that_may_be_chance_is_decided_on_more_fresh_episodes():
     weak, batches = _first_verdict(ScriptedHoldout(weak=True), extensions=2)
     assert not weak.accepted and 'may be chance' in weak.reason and '6 episodes won' in weak.reason
     assert len(batches) == 3 and sum(len(b.episode_ids) for b in batches) == 24
+
+
+class RecordingPort(FakePort):
+    """FakePort that keeps every Learn request."""
+
+    def __init__(self, seed):
+        super().__init__(seed)
+        self.specs = []
+
+    async def learn(self, spec):
+        self.specs.append(spec)
+        return await super().learn(spec)
+
+
+@pytest.mark.parametrize('on', [False, True])
+def test_with_view_variations_m_t_and_the_input_problem_learn_the_view_pairs(on):
+    """M_t in Evaluate, the input candidate and every split of its Verify name the view pairs
+    thinking has seen (none a model is checked on) when `view_variations` is on; else none."""
+    port = RecordingPort(seed=1)
+    core = _core(port, view_variations=on)
+    episodes = [port._episode(labelled=True) for _ in range(8)]
+    port.memory.update({s.episode_id: s for s in episodes})
+    core.views = {episodes[i + 4].episode_id: episodes[i].episode_id for i in range(4)}
+    seen = {(b, a) for a, b in core.views.items()}
+    _run(core, vocabulary.Situation())
+    assert len(port.specs) > 5
+    for spec in port.specs:
+        if not on:
+            assert spec.view_pairs == ()
+            continue
+        checked = set(spec.check_ids)
+        assert set(spec.view_pairs) == {p for p in seen if not checked & set(p)}, spec
+    if on:
+        evaluations = [s for s in port.specs if s.candidate_id.startswith('eval-')]
+        assert evaluations and all(set(s.view_pairs) == seen for s in evaluations)

@@ -41,7 +41,7 @@ def _setup():
                                                   ('a', 'b')))
     core = loop.ThinkingCore(loop.Config(initial_features=('f', 'g'), seed=1), QuietPort(),
                              ThinkingMemory(), objects)
-    core.outputs.views = {f's{i}': f'l{i}' for i in range(4)}
+    core.views = {f's{i}': f'l{i}' for i in range(4)}
     ev = OutputsEvaluation(known, dict(kept), set(kept), set(kept))
     return core, kept, ev
 

@@ -89,7 +89,7 @@ OTHER = np.array([-4.0, 4.0])
 
 def _verify(world: World, instances: int, extensions: int, batch: int = 4, others: int = 0,
             split: int = 0, disputes: int = 0, link_share: float = 0.25, odd: int = 0,
-            odd_views: bool = False):
+            odd_views: bool = False, view_variations: bool = False):
     """Three known classes and `instances` instances (two views each) of the new kind at hand,
     `others` of another odd kind that only one evidence batch holds (the last `split` of the
     new kind's instances show their second view with those, the first `odd` of them a second
@@ -101,6 +101,7 @@ def _verify(world: World, instances: int, extensions: int, batch: int = 4, other
                                          category_extensions=extensions,
                                          category_dispute_views=disputes,
                                          category_odd_views=odd_views,
+                                         view_variations=view_variations,
                                          category=CategoryCriteria(link_share=link_share)),
                              world,
                              ThinkingMemory(), objects)
@@ -343,3 +344,35 @@ def test_after_a_category_what_the_problem_rejected_beside_it_is_a_need_again():
     assert set(candidate.payload[2].members) <= branch.examined
     assert {'n0v1', 'n1v1'} <= branch.examined
     assert not others & branch.examined
+
+
+@pytest.mark.parametrize('view_variations', [False, True])
+def test_with_view_variations_every_model_learns_the_pairs_seen_but_none_it_is_checked_on(
+        view_variations):
+    """With `view_variations` every Learn of the output problem (both sides of each
+    of Verify's splits, the swallow check and the updated M_t) names the pairs of views of one
+    object thinking has seen, (episode, other view), except the pairs with a view the model is
+    checked on; without it, none."""
+    world = World(enough=3)
+    go, plan = _verify(world, instances=6, extensions=0, view_variations=view_variations)
+    verdict, candidate, material = asyncio.run(go(update=lambda c: None))
+    assert verdict.accepted, verdict.reason
+    seen = {(b, a) for a, b in world.branch.views.items()}
+    assert len(seen) == 6
+    splits = [s for s in world.specs if s.predictions_only]
+    others = [s for s in world.specs if not s.predictions_only]
+    assert splits and others
+    if not view_variations:
+        assert all(spec.view_pairs == () for spec in world.specs)
+        return
+    # a split's known side and its candidate learn the same variations, none from a view of
+    # the split's check side (the candidate's check ids: the known side's and the members')
+    for known_side, candidate_side in zip(splits[0::2], splits[1::2], strict=True):
+        checked = set(candidate_side.check_ids)
+        assert set(known_side.check_ids) < checked
+        expected = {p for p in seen if not checked & set(p)}
+        assert set(known_side.view_pairs) == set(candidate_side.view_pairs) == expected
+    assert any(len(s.view_pairs) < len(seen) for s in splits)   # some were checked on
+    for spec in others:
+        assert set(spec.view_pairs) == {p for p in seen if not set(spec.check_ids) & set(p)}
+    assert others[-1].select_model_type and set(others[-1].view_pairs) == seen

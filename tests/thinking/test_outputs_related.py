@@ -73,7 +73,7 @@ def test_a_category_met_again_keeps_the_name_a_past_problem_verified():
                            set(pool), set(pool))
     asyncio.run(core.outputs._related(ev, pool, SHARED_INPUTS))
     outputs = core.outputs
-    outputs.views = {'past-0-view': 'past-0'}     # two views of one instance count once
+    outputs.core.views = {'past-0-view': 'past-0'}     # two views of one instance count once
     # a group holding a past category's members keeps its name, however many new ones join
     assert outputs._name_of(_group(['past-0', 'past-0-view', 'new-0', 'new-1', 'new-2'],
                                    ['past-0', 'new-0', 'new-1', 'new-2']),

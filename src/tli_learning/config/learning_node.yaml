@@ -30,3 +30,11 @@
     seed: 0
     # follow /clock (simulated or replayed time) instead of the system clock
     use_sim_time: false
+    # View pairs: made-up training rows per class and variation (a usual view of the class plus
+    # the difference a pair with one odd view shows)
+    view_variation_copies: 3
+    # View pairs of a Learn request: a view is odd when it lies farther than this many times
+    # the training samples' median distance from the nearest class's usual look
+    view_variation_factor: 3.0
+    # View pairs: at most this many variations per model (a seeded choice beyond; 0: none used)
+    view_variation_limit: 100

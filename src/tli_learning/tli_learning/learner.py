@@ -29,6 +29,8 @@ from sklearn.svm import SVC
 
 from tli_common.features import FeatureSet
 from tli_learning.novelty import ClassNovelty, NoveltyResult, standardize
+from tli_learning.variations import (VariationSettings, Variations, view_variations,
+                                     with_variations)
 
 DEFAULT_MODEL_TYPE = 'random_forest'
 
@@ -207,6 +209,44 @@ def construct_data(feature_sets: Sequence[FeatureSet], feature_names: Sequence[s
                    sizes={n: expected[n] for n in names if n in expected}, rejected=rejected)
 
 
+@dataclass(frozen=True)
+class ViewPairs:
+    """Two views of one object per row: `first[i]` and `second[i]`, laid out as a data set's
+    rows; `ids` the pairs' episode ids ('a/b'), and why every other pair was dropped."""
+
+    first: np.ndarray
+    second: np.ndarray
+    ids: list[str]
+    rejected: dict[str, str] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+
+def construct_pairs(pairs: Sequence[tuple[FeatureSet, FeatureSet]],
+                    dataset: Dataset) -> ViewPairs:
+    """View pairs laid out as the data set's rows; a pair is dropped, with its reason in
+    ``rejected``, when either view lacks one of the features, is not finite or has another
+    component count than the data set's, or when both views are one episode."""
+    names, sizes = dataset.features, dataset.sizes
+    first, second, ids = [], [], []
+    rejected: dict[str, str] = {}
+    for a, b in pairs:
+        key = f'{a.episode_id}/{b.episode_id}'
+        problem = ('both views are one episode' if a.episode_id == b.episode_id else
+                   next((f'{fs.episode_id}: {p}' for fs in (a, b)
+                         if (p := _sample_problem(fs, names, sizes, False))), ''))
+        if problem:
+            rejected[key] = problem
+            continue
+        first.append(a.vector(names))
+        second.append(b.vector(names))
+        ids.append(key)
+    width = dataset.X.shape[1]
+    return ViewPairs(np.vstack(first) if first else np.zeros((0, width)),
+                     np.vstack(second) if second else np.zeros((0, width)), ids, rejected)
+
+
 def make_estimator(model_type: str = DEFAULT_MODEL_TYPE, seed: int = 0, **hyper: Any) -> Pipeline:
     """An unfitted Pipeline(StandardScaler, estimator) of the named type.
 
@@ -297,12 +337,15 @@ def cross_validate(dataset: Dataset, folds: int, seed: int = 0,
 
 
 def model_id_for(prefix: str, model_type: str, features: Sequence[str],
-                 episode_ids: Sequence[str], seed: int, hyper: Mapping[str, Any]) -> str:
-    """A deterministic id: the prefix and a short hash of everything that determines the model."""
-    key = json.dumps({'type': model_type, 'features': list(features),
-                      'episodes': list(episode_ids), 'seed': int(seed),
-                      'hyper': {k: hyper[k] for k in sorted(hyper)}},
-                     sort_keys=True, default=str)
+                 episode_ids: Sequence[str], seed: int, hyper: Mapping[str, Any],
+                 views: Sequence[Any] = ()) -> str:
+    """A deterministic id: the prefix and a short hash of everything that determines the model
+    (`views`: what identifies the view pairs it learnt variations from, if any)."""
+    content = {'type': model_type, 'features': list(features), 'episodes': list(episode_ids),
+               'seed': int(seed), 'hyper': {k: hyper[k] for k in sorted(hyper)}}
+    if views:
+        content['views'] = list(views)
+    key = json.dumps(content, sort_keys=True, default=str)
     return f'{prefix or "model"}-{hashlib.sha1(key.encode()).hexdigest()[:10]}'
 
 
@@ -319,11 +362,16 @@ class TrainedModel:
         self.novelty = dict(novelty or {})   # ClassNovelty parameters (quantile, margin)
         self.hyper = dict(hyper)
 
-    def fit(self, dataset: Dataset, cv_folds: int = 0, open_set: bool = True) -> TrainedModel:
+    def fit(self, dataset: Dataset, cv_folds: int = 0, open_set: bool = True,
+            views: tuple[np.ndarray, np.ndarray] | None = None,
+            variation: VariationSettings | None = None) -> TrainedModel:
         """Fit on the data set (whose features must be this model's); cross-validate if asked.
 
         ``open_set`` False fits no open-set detector: the model predicts but cannot judge
-        whether the known classes explain an input (a model for one verification split)."""
+        whether the known classes explain an input (a model for one verification split).
+        ``views`` (first, second: rows laid out as the data set's, two views of one object
+        each) give the classifier the variations they show (`tli_learning.variations`); the
+        open-set detector and the cross-validation use the data set alone."""
         if tuple(dataset.features) != self.features:
             raise ValueError(f'data set features {list(dataset.features)} differ from the '
                              f'model features {list(self.features)}')
@@ -336,7 +384,12 @@ class TrainedModel:
         else:
             estimator = _fit_to_size(make_estimator(self.model_type, self.seed, **self.hyper),
                                      len(dataset))
-        estimator.fit(dataset.X, dataset.y)
+        settings = variation or VariationSettings()
+        self.variations_ = (view_variations(dataset.X, dataset.y, *views, settings, self.seed)
+                            if views is not None
+                            else Variations(np.zeros((0, dataset.X.shape[1])), 0, 0))
+        X, y = with_variations(dataset.X, dataset.y, self.variations_, settings, self.seed)
+        estimator.fit(X, y)
         self.estimator_ = estimator
         self.classes_ = [str(c) for c in estimator.classes_]
         self.feature_sizes_ = dict(dataset.sizes)
@@ -394,14 +447,18 @@ class TrainedModel:
 def train_model(dataset: Dataset, model_type: str = DEFAULT_MODEL_TYPE, seed: int = 0,
                 prefix: str = '', cv_folds: int = 0, model_id: str = '',
                 novelty: Mapping[str, float] | None = None, open_set: bool = True,
+                views: ViewPairs | None = None, variation: VariationSettings | None = None,
                 **hyper: Any) -> TrainedModel:
-    """Fit a TrainedModel, named ``model_id`` or else deterministically from its inputs."""
+    """Fit a TrainedModel, named ``model_id`` or else deterministically from its inputs
+    (``views``: see `TrainedModel.fit`)."""
     make_estimator(model_type, seed, **hyper)  # fail early on a bad type or hyperparameter
+    pairs = (views.first, views.second) if views is not None and len(views) else None
     model_id = model_id or model_id_for(prefix, model_type, dataset.features,
                                         list(zip(dataset.episode_ids, dataset.y.tolist())),
-                                        seed, hyper)
+                                        seed, hyper, views.ids if pairs is not None else ())
     return TrainedModel(model_id, model_type, dataset.features, seed, novelty=novelty,
-                        **hyper).fit(dataset, cv_folds=cv_folds, open_set=open_set)
+                        **hyper).fit(dataset, cv_folds=cv_folds, open_set=open_set,
+                                     views=pairs, variation=variation)
 
 
 def select_model_type(dataset: Dataset, folds: int, seed: int = 0,

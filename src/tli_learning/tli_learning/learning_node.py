@@ -26,10 +26,12 @@ from tli_common.node_main import run_node
 from tli_common.parameters import Param, ParameterTable
 from tli_common.qos import EVENT_QOS, LATCHED_QOS
 from tli_common.routines import RoutineError
-from tli_learning.learner import (distinct_feature_names, construct_data, DEFAULT_MODEL_TYPE,
-                                  make_estimator, MODEL_TYPES, ModelStore, select_model_type,
-                                  train_model, TrainedModel)
+from tli_learning.learner import (construct_data, construct_pairs, DEFAULT_MODEL_TYPE,
+                                  distinct_feature_names, make_estimator, MODEL_TYPES,
+                                  ModelStore, select_model_type, train_model, TrainedModel)
 from tli_learning.novelty import ClassNovelty, DEFAULT_LOOK_MIN, DEFAULT_MARGIN, DEFAULT_QUANTILE
+from tli_learning.variations import (DEFAULT_COPIES, DEFAULT_FACTOR, DEFAULT_LIMIT,
+                                     VariationSettings)
 from tli_learning.routines import reconstruct
 
 # Pause between Recall attempts while memory catches up with the topics [s].
@@ -101,6 +103,16 @@ PARAMETERS = ParameterTable((
           'Open set: members of a class far from its mean but near each other, at least this '
           'many, are another look of it (a component of their own), not glitches; 0: one look '
           'a class (1 is refused)', low=0, high=1000, check=_look_min_problem, dynamic=True),
+    Param('view_variation_factor', DEFAULT_FACTOR,
+          'View pairs of a Learn request: a view is odd when it lies farther than this many '
+          "times the training samples' median distance from the nearest class's usual look",
+          low=1.0, high=100.0, dynamic=True),
+    Param('view_variation_copies', DEFAULT_COPIES,
+          'View pairs: made-up training rows per class and variation (a usual view of the class '
+          'plus the difference a pair with one odd view shows)', low=1, high=100, dynamic=True),
+    Param('view_variation_limit', DEFAULT_LIMIT,
+          'View pairs: at most this many variations per model (a seeded choice beyond; 0: none '
+          'used)', low=0, high=100_000, dynamic=True),
     Param('cache_size', 200_000, 'Observations kept in RAM so that memory sends each one once',
           low=1, high=100_000_000),
 ))
@@ -248,6 +260,12 @@ class LearningNode(Node):
             self.get_logger().warning(f'{response.message} (candidate {request.candidate_id!r})')
         return response
 
+    def _variation(self) -> VariationSettings:
+        gp = self.get_parameter
+        return VariationSettings(float(gp('view_variation_factor').value),
+                                 int(gp('view_variation_copies').value),
+                                 int(gp('view_variation_limit').value))
+
     async def _learn(self, request: Learn.Request, response: Learn.Response) -> None:
         model_type = request.model_type or self.get_parameter('default_model_type').value
         make_estimator(model_type, request.seed, **self._hyper())  # reject a bad type early
@@ -261,8 +279,10 @@ class LearningNode(Node):
             raise ValueError('no training episodes given')
         check_ids = list(dict.fromkeys(request.check_episode_ids))
         assigned = _assigned_labels(request)
+        pairs = _view_pairs(request)
+        viewed = [e for pair in pairs for e in pair]
         sets, unconvertible = await self._recall_sets(
-            list(dict.fromkeys(train_ids + check_ids)),
+            list(dict.fromkeys(train_ids + check_ids + viewed)),
             labelled=[e for e in train_ids if e not in assigned])
         # Labels thinking assigns for this candidate (a category it is forming) override memory's.
         by_id = {fs.episode_id: (dataclasses.replace(fs, label=assigned[fs.episode_id])
@@ -287,10 +307,17 @@ class LearningNode(Node):
             response.model_types_tried = list(scores)
             response.model_type_scores = [float(v) for v in scores.values()]
 
+        views = construct_pairs([(by_id[a], by_id[b]) for a, b in pairs
+                                 if a in by_id and b in by_id], train)
+        views.rejected.update({f'{a}/{b}': 'not held by memory' for a, b in pairs
+                               if a not in by_id or b not in by_id})
+
         # Learn, then predict the check episodes (their labels are not used).
         model = train_model(train, model_type, int(request.seed), prefix=request.candidate_id,
                             cv_folds=int(request.cv_folds), novelty=self._novelty(),
-                            open_set=not request.predictions_only, **self._hyper())
+                            open_set=not request.predictions_only, views=views,
+                            variation=self._variation(), **self._hyper())
+        response.view_variations = len(model.variations_.shifts)
         check = construct_data([by_id[e] for e in check_ids if e in by_id], model.features,
                                require_label=False, sizes=model.feature_sizes_)
         check_dropped = {**check.rejected, **{e: unconvertible.get(e, 'not held by memory')
@@ -313,7 +340,8 @@ class LearningNode(Node):
         if request.publish_candidate:
             self._candidates.publish(response.candidate)
         response.success = True
-        response.message = _learn_summary(model, rejected, len(check_ids), check_dropped, evicted)
+        response.message = _learn_summary(model, rejected, len(check_ids), check_dropped, evicted,
+                                          views.rejected)
 
     def _candidate(self, request: Learn.Request, model: TrainedModel) -> CandidateUpdate:
         candidate = CandidateUpdate(candidate_id=request.candidate_id, plan_id=request.plan_id,
@@ -435,8 +463,19 @@ def _assigned_labels(request: Learn.Request) -> dict[str, str]:
     return dict(zip(ids, labels))
 
 
+def _view_pairs(request: Learn.Request) -> list[tuple[str, str]]:
+    """The request's view pairs; ValueError for misaligned or empty entries."""
+    first, second = list(request.view_first_ids), list(request.view_second_ids)
+    if len(first) != len(second):
+        raise ValueError(f'{len(first)} first view ids but {len(second)} second view ids')
+    if not all(first) or not all(second):
+        raise ValueError('view pair episode ids must not be empty')
+    return list(dict.fromkeys(zip(first, second)))
+
+
 def _learn_summary(model: TrainedModel, rejected: dict[str, str], n_check: int,
-                   check_dropped: dict[str, str], evicted: list[str]) -> str:
+                   check_dropped: dict[str, str], evicted: list[str],
+                   pairs_dropped: dict[str, str] | None = None) -> str:
     # a model learnt for a split of a verification is not cross-validated itself
     cv = (f', cv accuracy {model.cv_accuracy_:.3f}' if math.isfinite(model.cv_accuracy_)
           else '')
@@ -446,6 +485,14 @@ def _learn_summary(model: TrainedModel, rejected: dict[str, str], n_check: int,
              + (f' ({_summarise(rejected)})' if rejected else ''),
              f'{n_check - len(check_dropped)} of {n_check} check episode(s) predicted'
              + (f' (dropped: {_summarise(check_dropped)})' if check_dropped else '')]
+    variations = model.variations_
+    if variations.pairs or pairs_dropped:
+        used = len(variations.shifts)
+        parts.append(f'{used} view variation(s) from {variations.odd} of {variations.pairs} view '
+                     'pair(s) with one odd view'
+                     + (f' (limit {used})' if used < variations.odd else '')
+                     + (f'; {len(pairs_dropped)} pair(s) dropped ({_summarise(pairs_dropped)})'
+                        if pairs_dropped else ''))
     if evicted:
         parts.append(f'evicted {evicted}')
     return '; '.join(parts)

@@ -153,6 +153,13 @@
       min_win_fraction: 0.8
       # repeated train/check splits in Verify
       repeats: 5
+    # every Learn request thinking sends (M_t in Evaluate, the candidates and the splits of
+    # Verify of the input and the output problem, the updated M_t) also names the pairs of
+    # views of one object thinking has seen (an episode and another view of it), none with a
+    # view the model is checked on: learning trains every class with the differences between a
+    # usual and an odd view they show, so that a category formed from unlabelled normal views
+    # learns odd looks as the known ones do
+    view_variations: false
     # autonomous mode: significance of the binomial test that says M_t fell below
     # sufficient_accuracy on the watched episodes
     watch_alpha: 0.05

@@ -171,7 +171,9 @@ def learn_request(spec, default_model_type: str):
         model_type=spec.model_type if spec.model_type or spec.select_model_type
         else default_model_type, select_model_type=bool(spec.select_model_type),
         assigned_episode_ids=list(spec.assigned),
-        assigned_labels=list(spec.assigned.values()))
+        assigned_labels=list(spec.assigned.values()),
+        view_first_ids=[a for a, _ in spec.view_pairs],
+        view_second_ids=[b for _, b in spec.view_pairs])
 
 
 def learn_answer(response):

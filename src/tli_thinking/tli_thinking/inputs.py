@@ -109,7 +109,8 @@ class InputsBranch:
         answer = await self.port.learn(LearnSpec(
             features=core.objects.input_features, train_ids=tuple(s.episode_id for s in samples),
             cv_folds=core.config.cv_folds, candidate_id=f'eval-{core.cycles}',
-            seed=self._seed(), model_type=core.objects.model.model_type))
+            seed=self._seed(), model_type=core.objects.model.model_type,
+            view_pairs=core.view_pairs()))
         n = len(answer.classes)
         confusion = answer.confusion if answer.confusion.shape == (n, n) else np.zeros((n, n))
         result.evaluation = Evaluation(accuracy=float(answer.cv_accuracy),
@@ -332,7 +333,8 @@ class InputsBranch:
             check_ids=tuple(material.holdout_ids), candidate_id=cid, plan_id=plan.plan_id,
             operation=OP_ADD_INPUT_FEATURES, changed=material.candidates,
             evidence_ids=material.evidence_ids, publish=True, seed=self._seed(),
-            model_type=self.core.objects.model.model_type))
+            model_type=self.core.objects.model.model_type,
+            view_pairs=self.core.view_pairs(set(material.holdout_ids))))
         return Candidate(cid, (material.candidates, final))
 
     async def verify(self, plan: Plan, candidate: Candidate,
@@ -348,11 +350,12 @@ class InputsBranch:
         model_type = core.objects.model.model_type
         base, cand = [], []
         for k, (train, check) in enumerate(splits):
+            pairs = core.view_pairs(set(check))
             for features, scores in ((active, base), (active + names, cand)):
                 answer = await self.port.learn(LearnSpec(
                     features=features, train_ids=tuple(train), check_ids=tuple(check),
                     seed=seed + k, model_type=model_type, plan_id=plan.plan_id,
-                    predictions_only=True))
+                    predictions_only=True, view_pairs=pairs))
                 scores.append(accuracy(list(answer.predictions),
                                        [material.labels[e] for e in answer.check_ids]))
         v = verify(base, cand, core.config.verify)
@@ -386,7 +389,8 @@ class InputsBranch:
         while True:
             rb = await self.port.learn(LearnSpec(
                 features=active, train_ids=tuple(material.pool_ids), check_ids=check,
-                seed=seed, model_type=model_type, plan_id=plan.plan_id, predictions_only=True))
+                seed=seed, model_type=model_type, plan_id=plan.plan_id, predictions_only=True,
+                view_pairs=core.view_pairs(set(check))))
             was.update({e: p == labels[e] for e, p in zip(rb.check_ids, rb.predictions)})
             both = [e for e in now if e in was]
             v = verify(base, cand, protocol, float(np.mean([was[e] for e in both]))
@@ -408,7 +412,8 @@ class InputsBranch:
                 return v
             rc = await self.port.learn(LearnSpec(
                 features=active + names, train_ids=tuple(material.pool_ids), check_ids=check,
-                seed=seed, model_type=model_type, plan_id=plan.plan_id, predictions_only=True))
+                seed=seed, model_type=model_type, plan_id=plan.plan_id, predictions_only=True,
+                view_pairs=core.view_pairs(set(check))))
             now.update({e: p == labels[e] for e, p in zip(rc.check_ids, rc.predictions)})
 
     async def update_object(self, plan: Plan, candidate: Candidate, material: InputsMaterial,
@@ -462,7 +467,7 @@ class InputsBranch:
             features=features, train_ids=tuple(pool), candidate_id=cid, plan_id=plan.plan_id,
             operation=OP_ADD_INPUT_FEATURES, changed=tuple(chosen),
             evidence_ids=(record.evidence_id,), publish=True, seed=core.config.seed,
-            model_type=core.objects.model.model_type))
+            model_type=core.objects.model.model_type, view_pairs=core.view_pairs()))
         objects = core.objects.with_inputs(features, cid)
         core.replace_objects(objects.with_model(answer.model, answer.model.validation_score, cid))
         return len(chosen)

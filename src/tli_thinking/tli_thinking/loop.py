@@ -42,7 +42,7 @@ the verified loop selects evidence as ``proposed`` (learns), ``no_improvement`` 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Sequence, Set
 from dataclasses import dataclass, field
 import math
 from typing import Any
@@ -99,6 +99,7 @@ class Config:
     category_extensions: int = 0
     category_dispute_views: int = 0
     category_odd_views: bool = False
+    view_variations: bool = False
     category: CategoryCriteria = field(default_factory=CategoryCriteria)
     routine_min_support: int = 2
     routine_verify_runs: int = 2
@@ -173,11 +174,23 @@ class ThinkingCore:
         self.on_objects = on_objects
         self.on_phase = on_phase
         self.on_state = on_state
+        # other view of an episode -> the episode it shows again (every revisit thinking asked
+        # for): the output problem's instances, and the view pairs every model learns from
+        self.views: dict[str, str] = {}
         self.inputs = InputsBranch(self)
         self.outputs = OutputsBranch(self)
         self.actions = ActionsBranch(self)
 
     # --- state -----------------------------------------------------------------------------
+
+    def view_pairs(self, leave_out: Set[str] = frozenset()) -> tuple[tuple[str, str], ...]:
+        """With `view_variations`: every pair of views of one object thinking has seen (the
+        episode, the other view of it), but none with a view in `leave_out` (what the model
+        will be checked on), for a Learn request; else none."""
+        if not self.config.view_variations:
+            return ()
+        return tuple(sorted((b, a) for a, b in self.views.items()
+                            if a not in leave_out and b not in leave_out))
 
     def reconfigure(self, config: Config) -> None:
         """A configuration set while running: at once when the loop is idle, else from the

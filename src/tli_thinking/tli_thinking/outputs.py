@@ -94,7 +94,6 @@ class OutputsBranch:
 
     def __init__(self, core) -> None:
         self.core = core
-        self.views: dict[str, str] = {}        # other-view episode -> the episode it shows again
         self.source_of: dict[str, str] = {}    # episode -> evidence it was collected as
         self.examined: set[str] = set()        # unexplained episodes already judged
         self.judged: set[str] = set()          # ... by the open problem (examined once closed)
@@ -110,6 +109,11 @@ class OutputsBranch:
     @property
     def port(self):
         return self.core.port
+
+    @property
+    def views(self) -> dict[str, str]:
+        """Other-view episode -> the episode it shows again (the core's)."""
+        return self.core.views
 
     def reset(self) -> None:
         """A new task: nothing of it has been judged yet."""
@@ -665,16 +669,18 @@ class OutputsBranch:
                 # the known side: neither the group's members nor its odd views
                 known_train = [e for e in train if e not in assigned]
                 known_check = [e for e in check if e not in assigned]
+                # both sides learn the same variations, none from a view they are checked on
+                pairs = self.core.view_pairs(set(check))
                 rb = await self.port.learn(LearnSpec(
                     features=tuple(features), train_ids=tuple(known_train),
                     check_ids=tuple(known_check), seed=seed + k, model_type=model_type,
                     assigned=material.known_views, plan_id=plan.plan_id,
-                    predictions_only=True))
+                    predictions_only=True, view_pairs=pairs))
                 rc = await self.port.learn(LearnSpec(
                     features=tuple(features), train_ids=tuple(train), check_ids=tuple(check),
                     seed=seed + k, model_type=model_type,
                     assigned={**material.known_views, **assigned}, plan_id=plan.plan_id,
-                    predictions_only=True))
+                    predictions_only=True, view_pairs=pairs))
                 base.append(accuracy(list(rb.predictions), [labels[e] for e in rb.check_ids]))
                 predicted = dict(zip(rc.check_ids, rc.predictions))
                 cand.append(accuracy([predicted[e] for e in known_check if e in predicted],
@@ -718,7 +724,8 @@ class OutputsBranch:
             features=tuple(material.features),
             train_ids=tuple(known + sorted(material.known_views) + sorted(assigned)),
             check_ids=tuple(others), seed=seed, model_type=self.core.objects.model.model_type,
-            assigned={**material.known_views, **assigned}, plan_id=plan.plan_id))
+            assigned={**material.known_views, **assigned}, plan_id=plan.plan_id,
+            view_pairs=self.core.view_pairs(set(others))))
         if not answer.explained:
             return None
         swallowed = [ok and label != name for ok, label in zip(answer.explained,
@@ -808,7 +815,8 @@ class OutputsBranch:
             cv_folds=core.config.cv_folds, candidate_id=candidate_id, plan_id=plan_id,
             operation=OP_ADD_OUTPUTS, publish=True, evidence_ids=tuple(evidence_ids),
             model_type='', select_model_type=True, seed=self._seed(),
-            assigned={**known_views, **{e: name for e in members}}))
+            assigned={**known_views, **{e: name for e in members}},
+            view_pairs=self.core.view_pairs()))
         for label in sorted(set(known_views.values())):
             self.port.publish(LabelRecord(
                 tuple(sorted(e for e, v in known_views.items() if v == label)), label))

@@ -55,6 +55,13 @@ PARAMETERS = ParameterTable((
           'view of each labelled episode of the situation, collected with the plan and '
           'labelled as the episode it shows again; Verify checks forgetting on those views',
           dynamic=True),
+    Param('view_variations', False,
+          'every Learn request thinking sends (M_t in Evaluate, the candidates and the splits '
+          'of Verify of the input and the output problem, the updated M_t) also names the pairs '
+          'of views of one object thinking has seen (an episode and another view of it), none '
+          'with a view the model is checked on: learning trains every class with the '
+          'differences between a usual and an odd view they show, so that a category formed '
+          'from unlabelled normal views learns odd looks as the known ones do', dynamic=True),
     Param('verify.repeats', 5, 'repeated train/check splits in Verify',
           renamed_from=('verify_repeats',), dynamic=True),
     Param('verify.holdout_fraction', 0.3, 'check fraction per split',

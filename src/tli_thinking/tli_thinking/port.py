@@ -82,6 +82,7 @@ class LearnSpec:
     evidence_ids: tuple[str, ...] = ()
     publish: bool = False
     predictions_only: bool = False    # a verification split: no open-set check, not kept
+    view_pairs: tuple[tuple[str, str], ...] = ()   # two views of one object each (variations)
 
 
 @dataclass(frozen=True)
