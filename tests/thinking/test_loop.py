@@ -186,3 +186,20 @@ def test_with_view_variations_m_t_and_the_input_problem_learn_the_view_pairs(on)
     if on:
         evaluations = [s for s in port.specs if s.candidate_id.startswith('eval-')]
         assert evaluations and all(set(s.view_pairs) == seen for s in evaluations)
+
+
+def test_the_view_pairs_survive_a_restart_through_the_state_file(tmp_path):
+    """The view pairs are kept in the state file with the rejections (as the node saves it) and
+    come back with it; a file written before they were kept restores none."""
+    port = FakePort(seed=1)
+    core = _core(port)
+    core.views = {'e-view': 'e', 'f-view': 'f'}
+    core.memory.extra.update(core.kept())
+    core.memory.save(tmp_path / 'state.json')
+    again = _core(FakePort(seed=1))
+    again.restore(core.objects, ThinkingMemory.load(tmp_path / 'state.json').extra)
+    assert again.views == {'e-view': 'e', 'f-view': 'f'}
+    assert again.outputs.views is again.views
+    older = {k: v for k, v in core.kept().items() if k != 'views'}
+    again.restore(core.objects, older)
+    assert again.views == {}

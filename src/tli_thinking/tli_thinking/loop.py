@@ -257,14 +257,17 @@ class ThinkingCore:
         self.actions.device_actions = tuple(actions)
 
     def kept(self) -> dict[str, Any]:
-        """The kept rejections, as the state file holds them (O_t and Phi_t apart)."""
+        """The kept rejections and the view pairs, as the state file holds them (O_t and
+        Phi_t apart)."""
         return {'rejected': dict(self.book.rejected_),
                 'rejected_groups': dict(self.outputs.rejected_groups),
                 'category_names': sorted(self.outputs.names),
-                'rejected_routines': {k: list(v) for k, v in self.actions.rejected_.items()}}
+                'rejected_routines': {k: list(v) for k, v in self.actions.rejected_.items()},
+                'views': dict(self.views)}
 
     def restore(self, objects: LearningObjectSet, kept: dict[str, Any]) -> None:
-        """O_t and the kept rejections from a state file (`kept`'s form)."""
+        """O_t, the kept rejections and the view pairs from a state file (`kept`'s form; a
+        file written before the view pairs were kept has none)."""
         self.objects = objects
         self.offered |= set(objects.input_features) | set(objects.candidate_features)
         self.book.rejected_ = {str(k): int(v) for k, v in kept.get('rejected', {}).items()}
@@ -273,6 +276,7 @@ class ThinkingCore:
         self.outputs.names = set(kept.get('category_names', []))
         self.actions.rejected_ = {str(k): (str(v[0]), int(v[1])) for k, v in
                                   kept.get('rejected_routines', {}).items()}
+        self.views = {str(k): str(v) for k, v in kept.get('views', {}).items()}
 
     def rejected_at(self) -> dict[str, int]:
         """Every kept rejection -> the evidence (records, executions) it was rejected at."""
