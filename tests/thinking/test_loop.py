@@ -203,3 +203,18 @@ def test_the_view_pairs_survive_a_restart_through_the_state_file(tmp_path):
     older = {k: v for k, v in core.kept().items() if k != 'views'}
     again.restore(core.objects, older)
     assert again.views == {}
+
+
+def test_beyond_views_kept_the_oldest_view_pairs_are_forgotten_and_logged():
+    port = FakePort(seed=1)
+    lines = []
+    port.log = lambda level, text: lines.append(text)
+    core = _core(port, views_kept=3)
+    core.note_views({'a-view': 'a', 'b-view': 'b'})
+    assert not lines
+    core.note_views({'c-view': 'c', 'd-view': 'd', 'e-view': 'e'})
+    assert list(core.views) == ['c-view', 'd-view', 'e-view']
+    assert lines == ['forgot the 2 oldest view pair(s): 3 kept (views_kept)']
+    again = _core(port, views_kept=2)
+    again.restore(core.objects, core.kept())
+    assert list(again.views) == ['d-view', 'e-view']

@@ -160,6 +160,10 @@
     # usual and an odd view they show, so that a category formed from unlabelled normal views
     # learns odd looks as the known ones do
     view_variations: false
+    # pairs of views of one object thinking keeps (an episode and another view of it: the
+    # instances of the output problem, the pairs of view_variations); beyond, the oldest are
+    # forgotten (logged)
+    views_kept: 5000
     # autonomous mode: significance of the binomial test that says M_t fell below
     # sufficient_accuracy on the watched episodes
     watch_alpha: 0.05

@@ -42,7 +42,7 @@ the verified loop selects evidence as ``proposed`` (learns), ``no_improvement`` 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence, Set
+from collections.abc import Callable, Mapping, Sequence, Set
 from dataclasses import dataclass, field
 import math
 from typing import Any
@@ -100,6 +100,7 @@ class Config:
     category_dispute_views: int = 0
     category_odd_views: bool = False
     view_variations: bool = False
+    views_kept: int = 5000
     category: CategoryCriteria = field(default_factory=CategoryCriteria)
     routine_min_support: int = 2
     routine_verify_runs: int = 2
@@ -182,6 +183,17 @@ class ThinkingCore:
         self.actions = ActionsBranch(self)
 
     # --- state -----------------------------------------------------------------------------
+
+    def note_views(self, revisit_of: Mapping[str, str]) -> None:
+        """Other views thinking collected (other view -> the episode it shows again); beyond
+        `views_kept` the oldest are forgotten, and the log says how many."""
+        self.views.update(revisit_of)
+        over = len(self.views) - self.config.views_kept
+        if over > 0:
+            for key in list(self.views)[:over]:
+                del self.views[key]
+            self.port.log('info', f'forgot the {over} oldest view pair(s): {len(self.views)} '
+                                  f'kept (views_kept)')
 
     def view_pairs(self, leave_out: Set[str] = frozenset()) -> tuple[tuple[str, str], ...]:
         """With `view_variations`: every pair of views of one object thinking has seen (the
@@ -276,7 +288,8 @@ class ThinkingCore:
         self.outputs.names = set(kept.get('category_names', []))
         self.actions.rejected_ = {str(k): (str(v[0]), int(v[1])) for k, v in
                                   kept.get('rejected_routines', {}).items()}
-        self.views = {str(k): str(v) for k, v in kept.get('views', {}).items()}
+        self.views = {}
+        self.note_views({str(k): str(v) for k, v in kept.get('views', {}).items()})
 
     def rejected_at(self) -> dict[str, int]:
         """Every kept rejection -> the evidence (records, executions) it was rejected at."""

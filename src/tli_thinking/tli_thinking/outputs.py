@@ -388,7 +388,7 @@ class OutputsBranch:
                                      cost=got.requested, records=len(got.episode_ids),
                                      revisit_of=[got.revisit_of[e] for e in got.episode_ids])
             ids.append(record.evidence_id)
-            self.views.update(got.revisit_of)
+            self.core.note_views(got.revisit_of)
             for e in got.episode_ids:
                 self.source_of.setdefault(e, record.evidence_id)
             again = await self.port.observations(list(got.episode_ids))
@@ -752,7 +752,7 @@ class OutputsBranch:
                                      records=len(got.episode_ids),
                                      revisit_of=[got.revisit_of[e] for e in got.episode_ids])
             material.evidence_ids += (record.evidence_id,)
-            self.views.update(got.revisit_of)
+            self.core.note_views(got.revisit_of)
             features = self._features()
             readable = [s.episode_id for s in await self.port.observations(
                 list(got.episode_ids)) if all(n in s.features for n in features)]

@@ -62,6 +62,10 @@ PARAMETERS = ParameterTable((
           'with a view the model is checked on: learning trains every class with the '
           'differences between a usual and an odd view they show, so that a category formed '
           'from unlabelled normal views learns odd looks as the known ones do', dynamic=True),
+    Param('views_kept', 5000,
+          'pairs of views of one object thinking keeps (an episode and another view of it: '
+          'the instances of the output problem, the pairs of view_variations); beyond, the '
+          'oldest are forgotten (logged)', low=1, high=10_000_000, dynamic=True),
     Param('verify.repeats', 5, 'repeated train/check splits in Verify',
           renamed_from=('verify_repeats',), dynamic=True),
     Param('verify.holdout_fraction', 0.3, 'check fraction per split',
