@@ -29,8 +29,7 @@ from sklearn.svm import SVC
 
 from tli_common.features import FeatureSet
 from tli_learning.novelty import ClassNovelty, NoveltyResult, standardize
-from tli_learning.variations import (VariationSettings, Variations, view_variations,
-                                     with_variations)
+from tli_learning.variations import VariationSettings, view_variations, with_variations
 
 DEFAULT_MODEL_TYPE = 'random_forest'
 
@@ -363,14 +362,14 @@ class TrainedModel:
         self.hyper = dict(hyper)
 
     def fit(self, dataset: Dataset, cv_folds: int = 0, open_set: bool = True,
-            views: tuple[np.ndarray, np.ndarray] | None = None,
+            views: ViewPairs | None = None,
             variation: VariationSettings | None = None) -> TrainedModel:
         """Fit on the data set (whose features must be this model's); cross-validate if asked.
 
         ``open_set`` False fits no open-set detector: the model predicts but cannot judge
         whether the known classes explain an input (a model for one verification split).
-        ``views`` (first, second: rows laid out as the data set's, two views of one object
-        each) give the classifier the variations they show (`tli_learning.variations`); the
+        ``views`` (two views of one object each, laid out as the data set's rows) give the
+        classifier the variations they show (`tli_learning.variations`); the
         open-set detector and the cross-validation use the data set alone."""
         if tuple(dataset.features) != self.features:
             raise ValueError(f'data set features {list(dataset.features)} differ from the '
@@ -385,9 +384,10 @@ class TrainedModel:
             estimator = _fit_to_size(make_estimator(self.model_type, self.seed, **self.hyper),
                                      len(dataset))
         settings = variation or VariationSettings()
-        self.variations_ = (view_variations(dataset.X, dataset.y, *views, settings, self.seed)
-                            if views is not None
-                            else Variations(np.zeros((0, dataset.X.shape[1])), 0, 0))
+        none = np.zeros((0, dataset.X.shape[1]))
+        first, second = (views.first, views.second) if views is not None else (none, none)
+        self.variations_ = view_variations(dataset.X, dataset.y, first, second, settings,
+                                           self.seed)
         X, y = with_variations(dataset.X, dataset.y, self.variations_, settings, self.seed)
         estimator.fit(X, y)
         self.estimator_ = estimator
@@ -452,13 +452,12 @@ def train_model(dataset: Dataset, model_type: str = DEFAULT_MODEL_TYPE, seed: in
     """Fit a TrainedModel, named ``model_id`` or else deterministically from its inputs
     (``views``: see `TrainedModel.fit`)."""
     make_estimator(model_type, seed, **hyper)  # fail early on a bad type or hyperparameter
-    pairs = (views.first, views.second) if views is not None and len(views) else None
     model_id = model_id or model_id_for(prefix, model_type, dataset.features,
                                         list(zip(dataset.episode_ids, dataset.y.tolist())),
-                                        seed, hyper, views.ids if pairs is not None else ())
+                                        seed, hyper, views.ids if views is not None else ())
     return TrainedModel(model_id, model_type, dataset.features, seed, novelty=novelty,
                         **hyper).fit(dataset, cv_folds=cv_folds, open_set=open_set,
-                                     views=pairs, variation=variation)
+                                     views=views, variation=variation)
 
 
 def select_model_type(dataset: Dataset, folds: int, seed: int = 0,

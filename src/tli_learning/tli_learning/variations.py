@@ -51,6 +51,7 @@ class Variations:
     shifts: np.ndarray    # (k, d): the odd view minus the usual one
     pairs: int            # pairs given
     odd: int              # pairs with exactly one odd view (before the limit)
+    usual: np.ndarray | None = None   # training rows no farther than the factor allows
 
 
 class _Looks:
@@ -93,6 +94,7 @@ def view_variations(X: np.ndarray, y: np.ndarray, first: np.ndarray, second: np.
                          f'{width}')
     looks = _Looks(X, np.asarray(y))
     limit = settings.factor * float(np.median(looks.own))
+    usual = looks.own <= limit
     da, db = looks.nearest(first), looks.nearest(second)
     odd_first = (da > limit) & (db <= limit)
     odd_second = (db > limit) & (da <= limit)
@@ -102,25 +104,24 @@ def view_variations(X: np.ndarray, y: np.ndarray, first: np.ndarray, second: np.
     if odd > settings.limit:
         keep = np.sort(np.random.default_rng(seed).choice(odd, settings.limit, replace=False))
         shifts = shifts[keep]
-    return Variations(shifts, len(first), odd)
+    return Variations(shifts, len(first), odd, usual)
 
 
 def with_variations(X: np.ndarray, y: np.ndarray, variations: Variations,
                     settings: VariationSettings = VariationSettings(),
                     seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """X, y and, for every class, `settings.copies` made-up rows per variation: a usual row of
-    the class (seeded choice among those no farther than the factor allows) plus the variation.
-    Unchanged without variations."""
+    """X, y (the rows `variations` was found with) and, for every class, `settings.copies`
+    made-up rows per variation: a usual row of the class (seeded choice among those no farther
+    than the factor allows) plus the variation. Unchanged without variations."""
     shifts = variations.shifts
     if len(shifts) == 0:
         return X, y
     y = np.asarray(y)
-    looks = _Looks(X, y)
-    usual = looks.own <= settings.factor * float(np.median(looks.own))
+    usual = variations.usual
     rng = np.random.default_rng(seed)
     rows, labels = [X], [y]
     count = len(shifts) * settings.copies
-    for c in looks.classes:
+    for c in np.unique(y):
         members = np.flatnonzero((y == c) & usual)
         if len(members) == 0:
             members = np.flatnonzero(y == c)
